@@ -1,0 +1,21 @@
+# The README's two commands: `make run` and `make test`. Both bootstrap what they need.
+VENV ?= .venv
+PY := $(VENV)/bin/python
+export MUJOCO_GL ?= egl
+
+.PHONY: run test bootstrap bench clean
+
+bootstrap:
+	@bash scripts/bootstrap.sh
+
+run: bootstrap
+	$(VENV)/bin/rswa train --config default
+
+test: bootstrap
+	$(PY) -m pytest tests
+
+bench: bootstrap
+	$(VENV)/bin/rswa bench learner --json
+
+clean:
+	rm -rf build ros2_ws/build ros2_ws/install ros2_ws/log

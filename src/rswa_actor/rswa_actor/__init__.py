@@ -1,0 +1,1 @@
+"""rswa actor: environments and the actor node."""

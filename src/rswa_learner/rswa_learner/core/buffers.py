@@ -1,0 +1,124 @@
+"""Experience storage: a preallocated ring replay buffer (off-policy) and a GAE rollout buffer (PPO)."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+TRANSITION_FIELDS = ("obs", "action", "reward", "next_obs", "terminated")
+
+
+class ReplayBuffer:
+    """Fixed-capacity ring of transitions in numpy arrays: O(1) insert per batch, O(batch) sample.
+
+    Actions are stored normalised to [-1, 1]. With bootstrap_k > 0 every transition also gets a
+    Bernoulli(p) mask over the K critics, drawn once at insert (Bootstrapped DQN).
+    """
+
+    def __init__(self, capacity: int, obs_dim: int, action_dim: int, seed: int = 0,
+                 bootstrap_k: int = 0, bootstrap_p: float = 0.5):
+        self.capacity, self.obs_dim, self.action_dim = capacity, obs_dim, action_dim
+        self.obs = np.zeros((capacity, obs_dim), np.float32)
+        self.next_obs = np.zeros((capacity, obs_dim), np.float32)
+        self.action = np.zeros((capacity, action_dim), np.float32)
+        self.reward = np.zeros(capacity, np.float32)
+        self.terminated = np.zeros(capacity, np.float32)
+        self.masks = np.zeros((capacity, bootstrap_k), np.bool_) if bootstrap_k else None
+        self.bootstrap_p = bootstrap_p
+        self.rng = np.random.default_rng(seed)
+        self.size = 0
+        self.next_index = 0
+        self.total_added = 0
+
+    def __len__(self) -> int:
+        return self.size
+
+    def add(self, obs, action, reward, next_obs, terminated) -> None:
+        """Append n transitions (arrays with a leading axis n); wraps around, overwriting the oldest."""
+        n = len(reward)
+        if n > self.capacity:  # only the newest `capacity` can be kept
+            obs, action, reward, next_obs, terminated = (x[-self.capacity:] for x in
+                                                         (obs, action, reward, next_obs, terminated))
+            n = self.capacity
+        idx = (self.next_index + np.arange(n)) % self.capacity
+        self.obs[idx], self.action[idx], self.reward[idx] = obs, action, reward
+        self.next_obs[idx], self.terminated[idx] = next_obs, terminated
+        if self.masks is not None:
+            self.masks[idx] = self.rng.random((n, self.masks.shape[1])) < self.bootstrap_p
+        self.next_index = (self.next_index + n) % self.capacity
+        self.size = min(self.size + n, self.capacity)
+        self.total_added += n
+
+    def sample(self, batch_size: int, device: torch.device | str = "cpu") -> dict[str, torch.Tensor]:
+        if self.size == 0:
+            raise RuntimeError("cannot sample from an empty replay buffer")
+        idx = self.rng.integers(0, self.size, batch_size)
+        batch = {name: torch.from_numpy(getattr(self, name)[idx]).to(device) for name in TRANSITION_FIELDS}
+        if self.masks is not None:
+            batch["masks"] = torch.from_numpy(self.masks[idx].T.astype(np.float32)).to(device)  # [K, B]
+        return batch
+
+    def state(self) -> dict:
+        n = self.size
+        arrays = {name: getattr(self, name)[:n].copy() for name in TRANSITION_FIELDS}
+        if self.masks is not None:
+            arrays["masks"] = self.masks[:n].copy()
+        return {"arrays": arrays, "next_index": self.next_index, "total_added": self.total_added,
+                "rng": self.rng.bit_generator.state}
+
+    def load_state(self, state: dict) -> None:
+        arrays = state["arrays"]
+        n = len(arrays["reward"])
+        for name, value in arrays.items():
+            getattr(self, name)[:n] = value
+        self.size, self.next_index, self.total_added = n, state["next_index"], state["total_added"]
+        self.rng.bit_generator.state = state["rng"]
+
+
+class RolloutBuffer:
+    """On-policy transitions of one policy version, kept per actor stream so GAE runs over contiguous steps."""
+
+    def __init__(self):
+        self.streams: dict[str, list[dict[str, np.ndarray]]] = {}
+        self.size = 0
+
+    def __len__(self) -> int:
+        return self.size
+
+    def add(self, stream: str, obs, action, reward, next_obs, terminated, truncated, log_prob) -> None:
+        self.streams.setdefault(stream, []).append(dict(
+            obs=np.asarray(obs, np.float32), action=np.asarray(action, np.float32),
+            reward=np.asarray(reward, np.float32), next_obs=np.asarray(next_obs, np.float32),
+            terminated=np.asarray(terminated, np.float32), truncated=np.asarray(truncated, np.float32),
+            log_prob=np.asarray(log_prob, np.float32)))
+        self.size += len(reward)
+
+    def clear(self) -> None:
+        self.streams.clear()
+        self.size = 0
+
+    def concatenated(self) -> dict[str, np.ndarray]:
+        """All streams joined; `segment_end` is 1 where the next row does not continue the same trajectory."""
+        parts = []
+        for chunks in self.streams.values():
+            stream = {k: np.concatenate([c[k] for c in chunks]) for k in chunks[0]}
+            end = np.maximum(stream["terminated"], stream["truncated"])
+            end[-1] = 1.0  # the stream stops here: bootstrap from V(next_obs), no advantage carried over
+            stream["segment_end"] = end
+            parts.append(stream)
+        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+def generalized_advantages(reward: np.ndarray, value: np.ndarray, next_value: np.ndarray,
+                           terminated: np.ndarray, segment_end: np.ndarray, gamma: float,
+                           lam: float) -> np.ndarray:
+    """GAE over rows in time order. Terminated: no bootstrap; truncated or stream end: bootstrap from
+    V(next_obs) but carry no advantage across the boundary. All inputs [T] -> advantages [T]."""
+    delta = reward + gamma * (1.0 - terminated) * next_value - value  # [T]
+    carry = gamma * lam * (1.0 - segment_end)  # [T]
+    advantages = np.zeros_like(delta)
+    running = 0.0
+    for t in range(len(delta) - 1, -1, -1):
+        running = delta[t] + carry[t] * running
+        advantages[t] = running
+    return advantages

@@ -1,0 +1,76 @@
+"""K networks as one: parameters stacked on a leading member axis, evaluated by batched matmul."""
+
+from __future__ import annotations
+
+import math
+from typing import Iterable, Sequence
+
+import torch
+from torch import nn
+
+
+class EnsembleLinear(nn.Module):
+    """M independent affine maps, weight [M, in, out], bias [M, 1, out]."""
+
+    def __init__(self, members: int, in_features: int, out_features: int):
+        super().__init__()
+        self.members, self.in_features, self.out_features = members, in_features, out_features
+        self.weight = nn.Parameter(torch.empty(members, in_features, out_features))
+        self.bias = nn.Parameter(torch.empty(members, 1, out_features))
+        # Same distribution as each nn.Linear would get: U(-1/sqrt(in), 1/sqrt(in)).
+        bound = 1.0 / math.sqrt(in_features)
+        nn.init.uniform_(self.weight, -bound, bound)
+        nn.init.uniform_(self.bias, -bound, bound)
+
+    def forward(self, x: torch.Tensor, members: slice | None = None) -> torch.Tensor:
+        """x: [B, in] (shared by all members) or [M, B, in] -> [M, B, out]."""
+        weight, bias = self.weight, self.bias
+        if members is not None:
+            weight, bias = weight[members], bias[members]
+        if x.dim() == 2:
+            x = x.expand(weight.shape[0], *x.shape)  # a view: the shared input is not copied per member
+        return torch.baddbmm(bias, x, weight)
+
+
+class EnsembleMLP(nn.Module):
+    """M MLPs with ReLU hidden layers; output [M, B, out]."""
+
+    def __init__(self, members: int, in_features: int, hidden: Sequence[int], out_features: int):
+        super().__init__()
+        sizes = [in_features, *hidden, out_features]
+        self.members = members
+        self.layers = nn.ModuleList(EnsembleLinear(members, a, b) for a, b in zip(sizes[:-1], sizes[1:]))
+
+    def forward(self, x: torch.Tensor, members: slice | None = None) -> torch.Tensor:
+        for i, layer in enumerate(self.layers):
+            x = layer(x, members)
+            if i < len(self.layers) - 1:
+                x = x.relu_()  # in place: baddbmm's backward does not need its output
+        return x
+
+
+class EnsembleQ(nn.Module):
+    """G groups of K critics Q^k_i(s, a) (G=2: the two ensembles of eq. 5's clipped double Q)."""
+
+    def __init__(self, groups: int, k: int, obs_dim: int, action_dim: int, hidden: Sequence[int]):
+        super().__init__()
+        self.groups, self.k = groups, k
+        self.net = EnsembleMLP(groups * k, obs_dim + action_dim, hidden, 1)
+
+    def forward(self, obs: torch.Tensor, action: torch.Tensor, group: int | None = None) -> torch.Tensor:
+        """obs [B, obs_dim], action [B, act_dim] -> Q [G, K, B] (or [1, K, B] for one group)."""
+        members = None if group is None else slice(group * self.k, (group + 1) * self.k)
+        q = self.net(torch.cat([obs, action], dim=-1), members)  # [G*K, B, 1]
+        return q.view(-1, self.k, obs.shape[0])
+
+
+def polyak_update(target: Iterable[torch.Tensor], online: Iterable[torch.Tensor], tau: float) -> None:
+    """target <- (1 - tau) * target + tau * online, for all tensors in one fused call."""
+    target, online = list(target), list(online)
+    with torch.no_grad():
+        torch._foreach_lerp_(target, online, tau)
+
+
+def set_requires_grad(module: nn.Module, flag: bool) -> None:
+    for p in module.parameters():
+        p.requires_grad_(flag)

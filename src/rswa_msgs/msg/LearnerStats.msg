@@ -1,0 +1,31 @@
+# Training statistics, published by the learner at a fixed period.
+# NaN means "not available yet" (e.g. no update run, no evaluation done).
+
+std_msgs/Header header
+string algorithm              # "td3", "sac" or "ppo"
+string weighting              # "rswa", "rswu", "averaged", "bootstrapped" or "none"
+uint32 ensemble_size          # K, critics per ensemble
+uint64 update_step            # gradient updates done
+uint64 env_steps              # transitions accepted from all actors
+uint64 policy_version         # latest published PolicyWeights.version
+float64 updates_per_s         # over the last stats period
+float64 env_steps_per_s       # accepted transitions per second, over the last stats period
+float64 update_to_data_ratio  # update_step / env_steps after warm-up
+uint64 replay_size            # transitions held in the replay (or rollout) buffer
+float64 critic_loss
+float64 actor_loss
+float64 alpha                 # SAC entropy temperature; NaN for TD3/PPO
+float64 q_mean                # mean mixed Q (or V) on the last minibatch
+float64 td_error_mean         # per-critic |TD error| (eq. 1) over the K critics: mean, std, min, max
+float64 td_error_std
+float64 td_error_min
+float64 td_error_max
+float32[] critic_weights      # the K weights w_k of the last update, in critic order (RSWA: sorted by TD error)
+float32[] critic_td_errors    # the K per-critic |TD errors| of the last update
+float64 version_lag_mean      # mean (latest version - batch policy_version) of batches accepted in the period
+uint32 num_actors             # actors heard from within the heartbeat timeout
+uint64 batches_accepted
+uint64 batches_rejected       # all reasons together; the reasons are logged
+uint64 sequence_gaps          # batches missing per the per-actor sequence numbers
+float64 eval_return           # mean return of the last evaluation; NaN before the first
+uint64 eval_env_steps         # env_steps at which eval_return was measured
