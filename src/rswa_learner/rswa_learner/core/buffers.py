@@ -36,6 +36,7 @@ class ReplayBuffer:
     def add(self, obs, action, reward, next_obs, terminated) -> None:
         """Append n transitions (arrays with a leading axis n); wraps around, overwriting the oldest."""
         n = len(reward)
+        self.total_added += n
         if n > self.capacity:  # only the newest `capacity` can be kept
             obs, action, reward, next_obs, terminated = (x[-self.capacity:] for x in
                                                          (obs, action, reward, next_obs, terminated))
@@ -47,7 +48,6 @@ class ReplayBuffer:
             self.masks[idx] = self.rng.random((n, self.masks.shape[1])) < self.bootstrap_p
         self.next_index = (self.next_index + n) % self.capacity
         self.size = min(self.size + n, self.capacity)
-        self.total_added += n
 
     def sample(self, batch_size: int, device: torch.device | str = "cpu") -> dict[str, torch.Tensor]:
         if self.size == 0:

@@ -54,7 +54,7 @@ class SACLearner(Learner):
 
         self.critics.soft_update(p.tau)
         self.update_step += 1
-        return {**critic_stats(step), "actor_loss": float(actor_loss), "alpha": self.alpha,
+        return {**critic_stats(step), "actor_loss": float(actor_loss.detach()), "alpha": self.alpha,
                 "weights": step.weights[:, 0].cpu(), "td_errors": step.td_abs.cpu()}
 
     def _module_state(self) -> dict:

@@ -45,7 +45,7 @@ class TD3Learner(Learner):
             self.actor_optimizer.zero_grad(set_to_none=True)
             actor_loss.backward()
             self.actor_optimizer.step()
-            self.last_actor_loss = float(actor_loss)
+            self.last_actor_loss = float(actor_loss.detach())
             self.critics.soft_update(p.tau)
             polyak_update(self.actor_target.parameters(), self.actor.parameters(), p.tau)
 
