@@ -48,11 +48,15 @@ class WeightedCriticEnsemble:
         batch_size = reward.shape[0]
         q = self.online(obs, action)  # [G, K, B]
         with torch.no_grad():
-            q_next = self.target(next_obs, next_action) + next_entropy  # [G, K, B]
+            use_target = self.weighting.needs_td_errors and self.cfg.td_error_source == "target"
+            if use_target:  # Q_bar(s', a~') and Q_bar(s, a) in one pass over the target critics
+                both = self.target(torch.cat([next_obs, obs]), torch.cat([next_action, action]))  # [G, K, 2B]
+                q_next, q_sa = both[..., :batch_size], both[..., batch_size:]
+            else:
+                q_next, q_sa = self.target(next_obs, next_action), q.detach()  # [G, K, B]
+            q_next = q_next + next_entropy
             # Terminated ends the return; truncated (time limit) does not, so it still bootstraps.
             discount = gamma * (1.0 - batch["terminated"])  # [B]
-            use_target = self.weighting.needs_td_errors and self.cfg.td_error_source == "target"
-            q_sa = self.target(obs, action) if use_target else q.detach()  # [G, K, B]
             # eq. 1 (eq. 2 with SAC's entropy term in q_next); the k-th critics of the G ensembles share one weight.
             td_abs = (reward + discount * q_next - q_sa).abs().mean(0)  # [K, B]
             weights = self.weighting.sample(td_abs, batch_size, generator, device=obs.device)  # [K, N]

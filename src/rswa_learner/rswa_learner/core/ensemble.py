@@ -33,18 +33,38 @@ class EnsembleLinear(nn.Module):
 
 
 class EnsembleMLP(nn.Module):
-    """M MLPs with ReLU hidden layers; output [M, B, out]."""
+    """M MLPs with ReLU hidden layers; output [M, B, out].
 
-    def __init__(self, members: int, in_features: int, hidden: Sequence[int], out_features: int):
+    Members are evaluated `chunk` at a time, each chunk through the whole MLP: every chunk is one
+    batched matmul per layer, and its activations stay in cache. All M at once would stream
+    activations of M*B*hidden floats (52 MB per layer at M=200, B=256) through memory.
+    """
+
+    def __init__(self, members: int, in_features: int, hidden: Sequence[int], out_features: int,
+                 chunk: int = 16):
         super().__init__()
         sizes = [in_features, *hidden, out_features]
-        self.members = members
+        self.members, self.chunk = members, chunk
         self.layers = nn.ModuleList(EnsembleLinear(members, a, b) for a, b in zip(sizes[:-1], sizes[1:]))
 
     def forward(self, x: torch.Tensor, members: slice | None = None) -> torch.Tensor:
-        for i, layer in enumerate(self.layers):
-            x = layer(x, members)
-            if i < len(self.layers) - 1:
+        params = [(layer.weight, layer.bias) for layer in self.layers]
+        if members is not None:
+            params = [(w[members], b[members]) for w, b in params]
+        count = params[0][0].shape[0]
+        if count <= self.chunk:
+            return self._mlp(x, params)
+        pieces = [(w.split(self.chunk), b.split(self.chunk)) for w, b in params]
+        xs = x.split(self.chunk) if x.dim() == 3 else [x] * len(pieces[0][0])
+        return torch.cat([self._mlp(xc, [(ws[c], bs[c]) for ws, bs in pieces]) for c, xc in enumerate(xs)])
+
+    @staticmethod
+    def _mlp(x: torch.Tensor, params) -> torch.Tensor:
+        for i, (weight, bias) in enumerate(params):
+            if x.dim() == 2:
+                x = x.expand(weight.shape[0], *x.shape)  # a view: the shared input is not copied per member
+            x = torch.baddbmm(bias, x, weight)
+            if i < len(params) - 1:
                 x = x.relu_()  # in place: baddbmm's backward does not need its output
         return x
 

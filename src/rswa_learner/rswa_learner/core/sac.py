@@ -29,7 +29,7 @@ class SACLearner(Learner):
 
     @property
     def alpha(self) -> float:
-        return float(self.log_alpha.exp())
+        return float(self.log_alpha.detach().exp())
 
     def update(self, batch: dict[str, torch.Tensor]) -> dict:
         p = self.cfg.sac
