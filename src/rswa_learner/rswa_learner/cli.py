@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
+from pathlib import Path
 
 from .core.config import ConfigError, load_config, set_dotted
 
@@ -26,35 +26,22 @@ def _overrides(args) -> dict:
 
 
 def cmd_train(args) -> int:
-    from rswa_actor.envs import EnvError, make_env
+    from .launch import train
 
-    from .core.loop import train_local
-
+    overrides = [f"{key}={value}" for key, value in _flat(_overrides(args))]
     try:
-        cfg = load_config(args.config, _overrides(args))
-        env, eval_env = make_env(cfg.env, cfg.seed), make_env(cfg.env, cfg.seed + 1000)
-    except (ConfigError, EnvError) as e:
+        return train(args.config, overrides, Path(args.out) if args.out else None, args.actors, args.resume)
+    except ConfigError as e:
         print(f"rswa train: {e}", file=sys.stderr)
         return 2
-    print(f"rswa train: {cfg.algo} + {cfg.ensemble.weighting} (K={cfg.ensemble.k}) on {cfg.env}, "
-          f"{cfg.total_env_steps} env steps, seed {cfg.seed}", flush=True)
-    start = time.perf_counter()
-    every = max(cfg.total_env_steps // 20, 1)
 
-    def progress(step, result):
-        if step % every and step != cfg.total_env_steps:
-            return
-        rets = result.episode_returns[-10:]
-        mean = sum(rets) / len(rets) if rets else float("nan")
-        ev = f"{result.evaluations[-1][1]:.1f}" if result.evaluations else "-"
-        print(f"  step {step:>8}/{cfg.total_env_steps}  {step / (time.perf_counter() - start):6.0f} steps/s  "
-              f"updates {result.updates:>7}  episodes {len(result.episode_returns):>5}  "
-              f"return(last10) {mean:8.1f}  eval {ev}", flush=True)
 
-    result, _ = train_local(cfg, env, eval_env, progress)
-    print(json.dumps({"env_steps": cfg.total_env_steps, "updates": result.updates,
-                      "seconds": round(result.seconds, 1), "evaluations": result.evaluations}))
-    return 0
+def _flat(tree: dict, prefix: str = ""):
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            yield from _flat(value, f"{prefix}{key}.")
+        else:
+            yield prefix + key, json.dumps(value)
 
 
 def cmd_bench(args) -> int:
@@ -76,6 +63,9 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--steps", type=int, help="total env steps")
     train.add_argument("--seed", type=int)
     train.add_argument("--set", action="append", metavar="KEY=VALUE", help="any config key, e.g. td3.tau=0.01")
+    train.add_argument("--actors", type=int, default=2, help="actor processes (default 2)")
+    train.add_argument("--out", help="run directory")
+    train.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its latest checkpoint")
     train.set_defaults(func=cmd_train)
 
     bench = sub.add_parser("bench", help="benchmarks that print JSON")

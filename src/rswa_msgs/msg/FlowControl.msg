@@ -1,9 +1,14 @@
 # Back-pressure from the learner to the actors (as Reverb's rate limiter does).
 # The learner keeps the update-to-data ratio by granting a budget of env steps; actors pause
-# publishing once the transitions they sent would exceed their share of it.
+# publishing once the transitions they sent reach their share of it. An actor that hears no
+# FlowControl for a few seconds (no learner) pauses too.
 
 std_msgs/Header header
 uint64 update_step            # learner updates done
 uint64 env_steps              # transitions accepted so far
 uint64 env_steps_allowed      # total transitions the learner accepts before it must update more
-uint32 num_actors             # live actors sharing the budget
+uint64 warmup_steps           # actors act uniformly at random while env_steps < warmup_steps
+uint64 total_env_steps        # the run's budget; actors stop stepping once env_steps reaches it
+string[] actor_ids            # live actors; for each, the same index in the two arrays below:
+int64[] actor_last_sequence   # the last TransitionBatch.sequence accepted from it (-1: none yet)
+uint64[] actor_steps_granted  # transitions it may send after that batch; then it pauses

@@ -1,0 +1,245 @@
+"""The actor node: steps one env with the latest policy and publishes transition batches.
+
+    ros2 run rswa_actor actor --ros-args -p env:=InvertedPendulum-v5 -p actor_id:=actor-0
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import sys
+import threading
+import time
+from collections import deque
+
+import numpy as np
+import rclpy
+import torch
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+from rswa_learner.core.acting import PolicyActor
+from rswa_learner.core.networks import PolicySpec
+from rswa_learner.ros import topics
+from rswa_learner.ros.convert import Transitions, WeightsError, msg_to_weights, transitions_to_msg
+from rswa_msgs.msg import ActorStatus, EpisodeReturn, FlowControl, PolicyWeights, TransitionBatch
+
+from .envs import make_env
+
+PARAMETERS = {
+    "env": ("InvertedPendulum-v5", "Gymnasium id or dmc:DOMAIN-TASK"),
+    "seed": (0, "env and exploration seed"),
+    "actor_id": ("", "unique id (default: actor-<pid>)"),
+    "batch_size": (64, "transitions per TransitionBatch message"),
+    "status_period": (1.0, "seconds between ActorStatus heartbeats"),
+    "flow_timeout": (3.0, "seconds without FlowControl after which the actor pauses (no learner)"),
+}
+
+
+class ActorNode(Node):
+    def __init__(self):
+        super().__init__("rswa_actor")
+        for name, (default, description) in PARAMETERS.items():
+            self.declare_parameter(name, default)
+        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        self.params = p
+        if p["batch_size"] < 1:
+            raise ValueError("batch_size must be >= 1")
+        self.actor_id = p["actor_id"] or f"actor-{os.getpid()}"
+        self.env_id = p["env"]
+        self.env = make_env(self.env_id, p["seed"])
+        self.obs_dim = self.env.observation_space.shape[0]
+        self.action_dim = self.env.action_space.shape[0]
+        self.rng_seed = p["seed"]
+        self.policy: PolicyActor | None = None
+        self.policy_version = 0
+        self.weights_rejected, self.last_rejection = 0, ""
+        self.flow: FlowControl | None = None
+        self.flow_time = -math.inf
+        self.sequence = 0
+        self.sent_steps = 0
+        self.sent_through: dict[int, int] = {}  # sequence -> cumulative steps sent with it
+        self.env_steps, self.episodes = 0, 0
+        self.returns: deque[float] = deque(maxlen=10)
+        self.state = ActorStatus.STATE_WARMUP
+        self._status_clock = (time.monotonic(), 0)
+        self._pending: list[tuple] = []
+        self._pending_version = 0
+        self.stop_event = threading.Event()
+
+        self.batch_pub = self.create_publisher(TransitionBatch, topics.TRANSITIONS, topics.TRANSITIONS_QOS)
+        self.status_pub = self.create_publisher(ActorStatus, topics.ACTOR_STATUS, topics.TELEMETRY_QOS)
+        self.episode_pub = self.create_publisher(EpisodeReturn, topics.EPISODES, topics.TELEMETRY_QOS)
+        self.create_subscription(PolicyWeights, topics.POLICY, self.on_weights, topics.LATCHED_QOS)
+        self.create_subscription(FlowControl, topics.FLOW, self.on_flow, topics.LATCHED_QOS)
+        self.create_timer(p["status_period"], self.publish_status)
+        self.get_logger().info(f"{self.actor_id} on {self.env_id} (obs {self.obs_dim}, action {self.action_dim})")
+
+    # --- policy: rebuilt from the message's spec, refused when it does not fit ---
+    def on_weights(self, msg: PolicyWeights) -> None:
+        try:
+            spec = PolicySpec.from_json(msg.network_spec)
+            if (spec.obs_dim, spec.action_dim) != (self.obs_dim, self.action_dim):
+                raise WeightsError(f"policy is for obs {spec.obs_dim} / action {spec.action_dim}, "
+                                   f"{self.env_id} has {self.obs_dim} / {self.action_dim}")
+            tensors = msg_to_weights(msg)
+            policy = self.policy if self.policy is not None and self.policy.spec == spec else \
+                PolicyActor(spec, seed=self.rng_seed)
+            policy.load_weights(tensors)
+        except (ValueError, TypeError, KeyError) as e:  # WeightsError, JSON and shape errors
+            self.weights_rejected += 1
+            self.last_rejection = f"version {msg.version}: {e}"
+            self.get_logger().error(f"refused weights {self.last_rejection}; keeping version {self.policy_version}")
+            return
+        if spec.kind == "gaussian" and self._pending:  # PPO: a batch holds one policy version only
+            self.flush()
+        self.policy, self.policy_version = policy, msg.version
+
+    def on_flow(self, msg: FlowControl) -> None:
+        self.flow, self.flow_time = msg, time.monotonic()
+
+    # --- flow control ---
+    def may_step(self) -> bool:
+        flow = self.flow
+        if flow is None or time.monotonic() - self.flow_time > self.params["flow_timeout"] or self.policy is None:
+            return False
+        if flow.env_steps >= flow.total_env_steps:
+            return False
+        try:
+            i = list(flow.actor_ids).index(self.actor_id)
+        except ValueError:
+            return False  # not yet live at the learner: its heartbeat registers it within a status period
+        last_seq, granted = flow.actor_last_sequence[i], flow.actor_steps_granted[i]
+        base = self.sent_through.get(last_seq, self.sent_steps) if last_seq >= 0 else self.sent_steps
+        return self.sent_steps + len(self._pending) < base + granted
+
+    # --- acting ---
+    def step(self) -> None:
+        flow = self.flow
+        random = flow.env_steps < flow.warmup_steps
+        a_norm, a_env, log_prob = self.policy.act(self.obs, random=random)
+        next_obs, reward, terminated, truncated, _ = self.env.step(a_env)
+        if not self._pending:
+            self._pending_version = 0 if random else self.policy_version
+        self._pending.append((self.obs, self.policy.scale.to_env(a_norm), reward, next_obs, terminated, truncated,
+                              log_prob, self.episodes))
+        self.env_steps += 1
+        self.episode_return += float(reward)
+        self.episode_length += 1
+        self.state = ActorStatus.STATE_WARMUP if random else ActorStatus.STATE_RUNNING
+        if terminated or truncated:
+            self.end_episode()
+            self.obs, _ = self.env.reset()
+        else:
+            self.obs = next_obs
+        if len(self._pending) >= self.params["batch_size"]:
+            self.flush()
+
+    def end_episode(self) -> None:
+        msg = EpisodeReturn()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.actor_id, msg.env_id, msg.episode_id = self.actor_id, self.env_id, self.episodes
+        msg.policy_version, msg.episode_return, msg.length = self.policy_version, self.episode_return, self.episode_length
+        msg.actor_env_steps, msg.evaluation = self.env_steps, False
+        self.episode_pub.publish(msg)
+        self.returns.append(self.episode_return)
+        self.episodes += 1
+        self.episode_return, self.episode_length = 0.0, 0
+
+    def flush(self) -> None:
+        if not self._pending:
+            return
+        obs, action, reward, next_obs, term, trunc, log_prob, episode = zip(*self._pending)
+        t = Transitions(obs=np.asarray(obs, np.float32), action=np.asarray(action, np.float32),
+                        reward=np.asarray(reward, np.float32), next_obs=np.asarray(next_obs, np.float32),
+                        terminated=np.asarray(term), truncated=np.asarray(trunc),
+                        log_prob=np.asarray(log_prob, np.float32) if self._pending_version and not
+                        math.isnan(log_prob[0]) else np.zeros(0, np.float32),
+                        episode_id=np.asarray(episode, np.uint64))
+        msg = transitions_to_msg(t, self.actor_id, self.sequence, self._pending_version, self.env_id,
+                                 self.get_clock().now().to_msg())
+        publish_with_retry(self.batch_pub, msg, self.stop_event)
+        self.sent_steps += len(t)
+        self.sent_through[self.sequence] = self.sent_steps
+        self.sent_through.pop(self.sequence - 1000, None)
+        self.sequence += 1
+        self._pending = []
+
+    def publish_status(self) -> None:
+        now = time.monotonic()
+        t0, s0 = self._status_clock
+        self._status_clock = (now, self.env_steps)
+        msg = ActorStatus()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.actor_id, msg.env_id, msg.state = self.actor_id, self.env_id, self.state
+        msg.policy_version, msg.env_steps, msg.episodes = self.policy_version, self.env_steps, self.episodes
+        msg.last_sequence = max(self.sequence - 1, 0)
+        msg.env_steps_per_s = (self.env_steps - s0) / max(now - t0, 1e-9)
+        msg.last_episode_return = self.returns[-1] if self.returns else math.nan
+        msg.mean_episode_return = float(np.mean(self.returns)) if self.returns else math.nan
+        msg.weights_rejected, msg.last_rejection = self.weights_rejected, self.last_rejection
+        self.status_pub.publish(msg)
+
+    def run(self) -> None:
+        from rclpy.experimental import EventsExecutor
+
+        executor = EventsExecutor()
+        executor.add_node(self)
+        self.obs, _ = self.env.reset(seed=self.rng_seed)
+        self.episode_return, self.episode_length = 0.0, 0
+        while rclpy.ok() and not self.stop_event.is_set():
+            if self.may_step():
+                executor.spin_once(timeout_sec=0.0)
+                self.step()
+            else:
+                self.flush()  # a partial batch must not wait: the learner needs it to grant more
+                if self.policy is not None and self.state != ActorStatus.STATE_STOPPING:
+                    self.state = ActorStatus.STATE_PAUSED
+                executor.spin_once(timeout_sec=0.01)
+        self.state = ActorStatus.STATE_STOPPING
+        self.publish_status()
+
+
+def publish_with_retry(publisher, msg, stop_event: threading.Event, timeout: float = 10.0) -> None:
+    """publish() raises RCLError when a reliable writer's history is full; wait and retry, never drop."""
+    from rclpy._rclpy_pybind11 import RCLError
+
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            publisher.publish(msg)
+            return
+        except RCLError:
+            if stop_event.is_set() or time.monotonic() > deadline:
+                raise
+            time.sleep(0.005)
+
+
+def main(args=None) -> int:
+    torch.set_num_threads(1)  # actors share cores with the learner; 2 threads each thrash OpenMP
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+
+    def on_signal(signum, frame):
+        if node is not None:
+            node.stop_event.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    try:
+        node = ActorNode()
+    except ValueError as e:  # EnvError included: a bad env id is one clear line
+        print(f"rswa-actor: {e}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        node.run()
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,122 @@
+"""`rswa train`: one learner and N actor processes on this machine, with a progress line from the
+learner's stats topic, and a clean shutdown of all of them on completion or Ctrl-C."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from .core.config import load_config
+
+
+def _ros_list(items: list[str]) -> str:
+    return "[" + ",".join("'" + i.replace("'", "") + "'" for i in items) + "]"
+
+
+def node_commands(config: str, overrides: list[str], out: Path, actors: int, seed: int, env: str,
+                  resume: bool) -> list[tuple[str, list[str]]]:
+    py = sys.executable
+    learner = [py, "-m", "rswa_learner.ros.learner_node", "--ros-args"]
+    learner += ["-p", f"resume:={out}"] if resume else ["-p", f"config:={config}", "-p", f"out:={out}",
+                                                         "-p", f"overrides:={_ros_list(overrides or [''])}"]
+    cmds = [("learner", learner)]
+    for i in range(actors):
+        cmds.append((f"actor-{i}", [py, "-m", "rswa_actor.actor_node", "--ros-args", "-p", f"env:={env}",
+                                    "-p", f"seed:={seed + 1000 * (i + 1)}", "-p", f"actor_id:=actor-{i}"]))
+    return cmds
+
+
+def train(config: str, overrides: list[str], out: Path | None, actors: int, resume: str | None = None) -> int:
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    from rswa_msgs.msg import LearnerStats
+
+    from .ros import topics
+
+    if resume:
+        out = Path(resume)
+        import yaml
+
+        from .core.config import TrainConfig, from_dict
+        cfg = from_dict(TrainConfig, yaml.safe_load((out / "config.yaml").read_text())).validate()
+    else:
+        over: dict = {}
+        from .core.config import set_dotted
+        import yaml
+        for item in overrides:
+            key, _, raw = item.partition("=")
+            set_dotted(over, key, yaml.safe_load(raw))
+        cfg = load_config(config, over)  # fail here, with the config error, before any process starts
+        out = out or Path("runs") / f"{cfg.algo}-{cfg.ensemble.weighting}-{cfg.env.replace(':', '_')}-" \
+                                    f"{time.strftime('%Y%m%d-%H%M%S')}"
+    logs = out / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    print(f"rswa train: {cfg.algo} + {cfg.ensemble.weighting} (K={cfg.ensemble.k}) on {cfg.env}, "
+          f"{actors} actors, {cfg.total_env_steps} env steps -> {out}", flush=True)
+    procs: dict[str, subprocess.Popen] = {}
+    for name, cmd in node_commands(config, overrides, out, actors, cfg.seed, cfg.env, bool(resume)):
+        log = open(logs / f"{name}.log", "w")
+        procs[name] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+
+    rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node("rswa_train_monitor")
+    last: list[LearnerStats] = []
+    node.create_subscription(LearnerStats, topics.STATS, lambda m: last.append(m), topics.TELEMETRY_QOS)
+    interrupted = False
+
+    def on_sigint(signum, frame):
+        nonlocal interrupted
+        interrupted = True
+
+    signal.signal(signal.SIGINT, on_sigint)
+    signal.signal(signal.SIGTERM, on_sigint)
+    printed = 0.0
+    try:
+        while not interrupted and procs["learner"].poll() is None:
+            rclpy.spin_once(node, timeout_sec=0.2)
+            if last and time.monotonic() - printed > 5.0:
+                printed = time.monotonic()
+                print(progress_line(last[-1], cfg.total_env_steps), flush=True)
+                del last[:-1]
+            dead = [n for n, p in procs.items() if n != "learner" and p.poll() is not None]
+            if dead and len(dead) == actors:
+                print(f"rswa train: all actors exited (see {logs}); stopping", file=sys.stderr)
+                break
+    finally:
+        for name, p in procs.items():  # learner first: it checkpoints and writes the summary
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + 60
+        for p in procs.values():
+            try:
+                p.wait(timeout=max(deadline - time.monotonic(), 1))
+            except subprocess.TimeoutExpired:
+                p.kill()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    summary_path = out / "summary.json"
+    if summary_path.exists():
+        summary = json.loads(summary_path.read_text())
+        print(f"rswa train: {'finished' if summary['finished'] else 'stopped'} after {summary['env_steps']} env "
+              f"steps and {summary['update_step']} updates; eval return {summary['eval_return']:.1f}; "
+              f"run dir {out}", flush=True)
+    code = procs["learner"].returncode
+    if code not in (0, None) and not interrupted:
+        print(f"rswa train: the learner exited with {code}; its log: {logs / 'learner.log'}", file=sys.stderr)
+        return 1
+    return 130 if interrupted else 0
+
+
+def progress_line(s, total: int) -> str:
+    pct = 100.0 * s.env_steps / max(total, 1)
+    ev = f"{s.eval_return:8.1f}" if not math.isnan(s.eval_return) else "       -"
+    return (f"  {pct:5.1f}%  env steps {s.env_steps:>8}  updates {s.update_step:>8}  "
+            f"{s.env_steps_per_s:6.0f} steps/s  {s.updates_per_s:6.0f} upd/s  ratio {s.update_to_data_ratio:5.2f}  "
+            f"actors {s.num_actors}  critic loss {s.critic_loss:8.3f}  eval {ev}  policy v{s.policy_version}")
