@@ -86,7 +86,9 @@ def flow_budget(intake: Intake, allowed_total: int, now: float | None = None) ->
     live = intake.live_actors(now)
     if not live:
         return {}
-    share = max(allowed_total - intake.accepted_steps, 0) // len(live)
+    # Rounded up: a remainder smaller than the number of actors must still be granted, or the
+    # last few steps of a run would never be sent.
+    share = -(-max(allowed_total - intake.accepted_steps, 0) // len(live))
     out = {}
     for a in live:
         r = intake.actors[a]

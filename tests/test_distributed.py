@@ -1,0 +1,234 @@
+"""Issue 4: learner and actor processes over real DDS (Fast DDS, isolated domain, localhost)."""
+
+from __future__ import annotations
+
+import array
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+SMALL = ["network.hidden=[64,64]", "ensemble.k=3", "warmup_steps=300", "eval_episodes=2", "eval_every=100000"]
+
+
+def rswa_train(env, out: Path, steps: int, actors: int, extra=(), resume: bool = False):
+    cmd = [sys.executable, "-m", "rswa_learner.cli", "train", "--actors", str(actors)]
+    if resume:
+        cmd += ["--resume", str(out)]
+    else:
+        cmd += ["--out", str(out), "--steps", str(steps)] + [a for kv in [*SMALL, *extra] for a in ("--set", kv)]
+    return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)
+
+
+def stats_records(out: Path) -> list[dict]:
+    path = out / "stats.jsonl"
+    return [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
+
+
+def wait_for(predicate, timeout: float, what: str, proc=None):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        if proc is not None and proc.poll() is not None:
+            raise AssertionError(f"process exited while waiting for {what}: {proc.stdout.read()[-3000:]}")
+        time.sleep(0.2)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+def finish(proc, timeout=240) -> str:
+    try:
+        output, _ = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        raise
+    assert proc.returncode == 0, output[-4000:]
+    return output
+
+
+def test_learner_and_two_actors_train(ros_env, tmp_path):
+    out = tmp_path / "run"
+    output = finish(rswa_train(ros_env, out, steps=2500, actors=2))
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["finished"] and summary["env_steps"] >= 2500
+    assert set(summary["actors"]) == {"actor-0", "actor-1"} and min(summary["actors"].values()) > 200
+    assert summary["update_step"] == 2500 - 300 and summary["batches_rejected"] == {}
+    for name in ("config.yaml", "stats.jsonl", "episodes.jsonl", "summary.json", "logs/learner.log",
+                 "logs/actor-0.log", "logs/actor-1.log", "checkpoints/latest/state.json",
+                 "checkpoints/latest/tensors.safetensors"):
+        assert (out / name).is_file(), name
+    episodes = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
+    for actor in ("actor-0", "actor-1"):
+        versions = [e["policy_version"] for e in episodes if e["actor_id"] == actor]
+        assert max(versions) > min(versions) + 5, f"{actor} never received newer weights: {versions[-5:]}"
+    records = stats_records(out)
+    assert len(records) >= 3 and records[-1]["update_step"] > records[0]["update_step"]
+    assert "finished after" in output
+
+
+@pytest.mark.parametrize("actors", [1, 3])
+def test_flow_control_keeps_the_update_to_data_ratio(ros_env, tmp_path, actors):
+    out = tmp_path / "run"
+    finish(rswa_train(ros_env, out, steps=2300, actors=actors, extra=["warmup_steps=300"] if actors == 1 else []),
+           timeout=300)
+    # Mid-run samples: after 1000 learning steps and before the actors hit the budget.
+    mid = [r for r in stats_records(out) if 1300 <= r["env_steps"] < 2300]
+    assert mid, "no stats in the middle of the run"
+    ratios = [r["update_to_data_ratio"] for r in mid]
+    print(f"{actors} actors: update-to-data ratios mid-run {['%.3f' % x for x in ratios]}")
+    # Lead allowed: 4 batches of 64 per actor, so the ratio may dip by lead / learning steps.
+    lead = 4 * 64 * actors
+    for r in mid:
+        floor = 1.0 - (lead + 64 * actors) / (r["env_steps"] - 300)
+        assert floor - 0.02 <= r["update_to_data_ratio"] <= 1.0 + 1e-9, r
+
+
+def start_node(module: str, params: list[str], env, log: Path):
+    args = [a for p in params for a in ("-p", p)]
+    return subprocess.Popen([sys.executable, "-m", module, "--ros-args", *args], env=env,
+                            stdout=open(log, "w"), stderr=subprocess.STDOUT, start_new_session=True)
+
+
+def stop(*procs):
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    for p in procs:
+        try:
+            p.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            p.kill()
+
+
+@pytest.fixture
+def listener(ros_env, monkeypatch):
+    """An rclpy node in the test process, on the test's domain."""
+    for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
+        monkeypatch.setenv(k, ros_env[k])
+    import rclpy
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("rswa_test_listener", context=context)
+    from rclpy.executors import SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    yield node, executor
+    node.destroy_node()
+    rclpy.shutdown(context=context)
+
+
+def spin_until(executor, predicate, timeout, what):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.1)
+        if predicate():
+            return
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+def learner_params(out: Path, steps: int = 100000) -> list[str]:
+    overrides = "[" + ",".join(f"'{kv}'" for kv in [*SMALL, f"total_env_steps={steps}"]) + "]"
+    return [f"out:={out}", f"overrides:={overrides}", "publish_every:=20"]
+
+
+def test_late_actor_gets_current_policy(ros_env, tmp_path, listener):
+    from rswa_learner.ros import topics
+    from rswa_msgs.msg import ActorStatus, LearnerStats
+
+    node, executor = listener
+    statuses, stats = {}, []
+    node.create_subscription(ActorStatus, topics.ACTOR_STATUS, lambda m: statuses.__setitem__(m.actor_id, m),
+                             topics.TELEMETRY_QOS)
+    node.create_subscription(LearnerStats, topics.STATS, stats.append, topics.TELEMETRY_QOS)
+    learner = start_node("rswa_learner.ros.learner_node", learner_params(tmp_path / "run"), ros_env,
+                         tmp_path / "learner.log")
+    first = start_node("rswa_actor.actor_node", ["actor_id:=early"], ros_env, tmp_path / "early.log")
+    late = None
+    try:
+        spin_until(executor, lambda: stats and stats[-1].policy_version >= 5, 90, "policy version 5")
+        late = start_node("rswa_actor.actor_node", ["actor_id:=late", "seed:=5"], ros_env, tmp_path / "late.log")
+        started = time.monotonic()
+        spin_until(executor, lambda: "late" in statuses and statuses["late"].policy_version >= 5, 60,
+                   "the late actor to report a current policy")
+        # Within a few seconds of its first heartbeat (process start-up, torch import included, is slower).
+        assert time.monotonic() - started < 30
+        assert statuses["late"].policy_version >= stats[-1].policy_version - 3
+    finally:
+        stop(*(p for p in (first, late, learner) if p is not None))
+
+
+def test_bad_batches_are_rejected_and_counted(ros_env, tmp_path, listener):
+    import numpy as np
+
+    from rswa_learner.ros import topics
+    from rswa_learner.ros.convert import Transitions, transitions_to_msg
+    from rswa_msgs.msg import LearnerStats, TransitionBatch
+
+    node, executor = listener
+    stats = []
+    node.create_subscription(LearnerStats, topics.STATS, stats.append, topics.TELEMETRY_QOS)
+    pub = node.create_publisher(TransitionBatch, topics.TRANSITIONS, topics.TRANSITIONS_QOS)
+    learner = start_node("rswa_learner.ros.learner_node", learner_params(tmp_path / "run"), ros_env,
+                         tmp_path / "learner.log")
+    actor = start_node("rswa_actor.actor_node", ["actor_id:=good"], ros_env, tmp_path / "actor.log")
+    try:
+        spin_until(executor, lambda: stats and stats[-1].update_step > 50, 90, "training to start")
+
+        def batch(obs_dim=4, reward=0.5, seq=0, n=8):
+            rng = np.random.default_rng(seq)
+            t = Transitions(obs=rng.standard_normal((n, obs_dim), np.float32), action=np.zeros((n, 1), np.float32),
+                            reward=np.full(n, reward, np.float32), next_obs=rng.standard_normal((n, obs_dim), np.float32),
+                            terminated=np.zeros(n, bool), truncated=np.zeros(n, bool), log_prob=np.zeros(0, np.float32),
+                            episode_id=np.zeros(n, np.uint64))
+            return transitions_to_msg(t, "crafted", seq, 1, "InvertedPendulum-v5")
+
+        wrong_dim = batch(obs_dim=5, seq=0)
+        nan_reward = batch(reward=float("nan"), seq=1)
+        good = batch(seq=2)
+        duplicate = batch(seq=2)
+        short = batch(seq=3)
+        short.reward = array.array("f", [0.0])  # a length that does not match num_steps
+        for msg in (wrong_dim, nan_reward, good, duplicate, short):
+            pub.publish(msg)
+            executor.spin_once(timeout_sec=0.05)
+        before = stats[-1].update_step
+        spin_until(executor, lambda: stats[-1].batches_rejected >= 4 and stats[-1].update_step > before + 50, 60,
+                   "4 rejections and training to go on")
+    finally:
+        stop(actor, learner)
+    reasons = stats_records(tmp_path / "run")[-1]["rejected"]
+    assert reasons == {"dim_mismatch": 1, "non_finite": 1, "duplicate_or_stale_sequence": 1, "bad_length": 1}
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["actors"]["crafted"] == 8, "the one good crafted batch is accepted"
+
+
+def test_resume_continues_counters_and_policy(ros_env, tmp_path):
+    out = tmp_path / "run"
+    proc = rswa_train(ros_env, out, steps=3000, actors=1)
+    wait_for(lambda: any(r["update_step"] >= 600 for r in stats_records(out)), 120, "600 updates", proc)
+    os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C: the learner checkpoints on its way out
+    proc.communicate(timeout=60)
+    stopped = json.loads((out / "summary.json").read_text())
+    assert not stopped["finished"] and stopped["update_step"] >= 600
+    records_before = len(stats_records(out))
+    state = json.loads((out / "checkpoints" / "latest" / "state.json").read_text())
+    assert state["meta"]["update_step"] == stopped["update_step"]
+
+    finish(rswa_train(ros_env, out, steps=0, actors=1, resume=True))
+    log = (out / "logs" / "learner.log").read_text()
+    assert f"resumed from {out}: update {stopped['update_step']}" in log
+    resumed = json.loads((out / "summary.json").read_text())
+    assert resumed["finished"] and resumed["update_step"] == 3000 - 300
+    assert resumed["policy_version"] > stopped["policy_version"]
+    after_resume = stats_records(out)[records_before:]
+    assert after_resume and min(r["update_step"] for r in after_resume) >= stopped["update_step"]
+    assert min(r["env_steps"] for r in after_resume) >= stopped["env_steps"]
