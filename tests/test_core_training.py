@@ -162,9 +162,8 @@ def test_config_errors_are_clear(override, message):
 
 def test_every_config_field_is_used_by_the_code():
     """Acme's drift (a config field that never reaches the code) cannot happen silently here."""
-    source = "\n".join(p.read_text() for p in Path(config_module.__file__).parent.glob("*.py")
-                       if p.name != "config.py")
-    source += Path(config_module.__file__).parent.parent.joinpath("cli.py").read_text()
+    package = Path(config_module.__file__).parent.parent  # rswa_learner/
+    source = "\n".join(p.read_text() for p in package.rglob("*.py") if p.name != "config.py")
     sections = [config_module.EnsembleConfig, config_module.NetworkConfig, config_module.TD3Config,
                 config_module.SACConfig, config_module.PPOConfig, config_module.TrainConfig]
     unused = [f"{cls.__name__}.{f.name}" for cls in sections for f in dataclasses.fields(cls)

@@ -16,8 +16,13 @@ import pytest
 SMALL = ["network.hidden=[64,64]", "ensemble.k=3", "warmup_steps=300", "eval_episodes=2", "eval_every=100000"]
 
 
-def rswa_train(env, out: Path, steps: int, actors: int, extra=(), resume: bool = False):
+def rswa_train(env, out: Path, steps: int, actors: int, extra=(), resume: bool = False, save_replay=False,
+               no_record=False):
     cmd = [sys.executable, "-m", "rswa_learner.cli", "train", "--actors", str(actors)]
+    if no_record:
+        cmd.append("--no-record")
+    if save_replay:
+        cmd.append("--save-replay")
     if resume:
         cmd += ["--resume", str(out)]
     else:

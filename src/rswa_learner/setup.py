@@ -19,6 +19,8 @@ setup(
             # `ros2 run rswa_learner learner` in a colcon workspace; `rswa-learner` from pip.
             "learner = rswa_learner.ros.learner_node:main",
             "rswa-learner = rswa_learner.ros.learner_node:main",
+            "recorder = rswa_learner.ros.recorder_node:main",
+            "rswa-recorder = rswa_learner.ros.recorder_node:main",
             "rswa = rswa_learner.cli:main",
         ],
     },

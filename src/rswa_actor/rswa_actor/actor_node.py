@@ -34,6 +34,7 @@ PARAMETERS = {
     "batch_size": (64, "transitions per TransitionBatch message"),
     "status_period": (1.0, "seconds between ActorStatus heartbeats"),
     "flow_timeout": (3.0, "seconds without FlowControl after which the actor pauses (no learner)"),
+    "min_subscribers": (1, "transition subscribers (learner, recorder) to wait for before stepping"),
 }
 
 
@@ -106,6 +107,8 @@ class ActorNode(Node):
             return False
         if flow.env_steps >= flow.total_env_steps:
             return False
+        if self.batch_pub.get_subscription_count() < self.params["min_subscribers"]:
+            return False  # e.g. the recorder not matched yet: its bag would miss the first batches
         try:
             i = list(flow.actor_ids).index(self.actor_id)
         except ValueError:

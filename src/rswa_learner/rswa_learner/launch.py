@@ -20,19 +20,35 @@ def _ros_list(items: list[str]) -> str:
 
 
 def node_commands(config: str, overrides: list[str], out: Path, actors: int, seed: int, env: str,
-                  resume: bool) -> list[tuple[str, list[str]]]:
+                  resume: bool, record: bool, seed_from: str | None, save_replay: bool,
+                  foxglove: bool = False) -> list[tuple[str, list[str]]]:
     py = sys.executable
     learner = [py, "-m", "rswa_learner.ros.learner_node", "--ros-args"]
     learner += ["-p", f"resume:={out}"] if resume else ["-p", f"config:={config}", "-p", f"out:={out}",
                                                          "-p", f"overrides:={_ros_list(overrides or [''])}"]
-    cmds = [("learner", learner)]
+    if seed_from:
+        learner += ["-p", f"seed_from:={seed_from}"]
+    if save_replay:
+        learner += ["-p", "save_replay:=true"]
+    cmds = []
+    if record:  # first, so that it is subscribed before any transition is sent
+        bag = out / "bag"
+        if resume:
+            bag = out / f"bag-resumed-{time.strftime('%Y%m%d-%H%M%S')}"
+        cmds.append(("recorder", [py, "-m", "rswa_learner.ros.recorder_node", "--ros-args", "-p", f"bag:={bag}"]))
+    cmds.append(("learner", learner))
+    if foxglove:
+        cmds.append(("foxglove", [py, "-m", "rswa_learner.cli", "foxglove"]))
     for i in range(actors):
         cmds.append((f"actor-{i}", [py, "-m", "rswa_actor.actor_node", "--ros-args", "-p", f"env:={env}",
-                                    "-p", f"seed:={seed + 1000 * (i + 1)}", "-p", f"actor_id:=actor-{i}"]))
+                                    "-p", f"seed:={seed + 1000 * (i + 1)}", "-p", f"actor_id:=actor-{i}",
+                                    "-p", f"min_subscribers:={2 if record else 1}"]))
     return cmds
 
 
-def train(config: str, overrides: list[str], out: Path | None, actors: int, resume: str | None = None) -> int:
+def train(config: str, overrides: list[str], out: Path | None, actors: int, resume: str | None = None,
+          record: bool = True, seed_from: str | None = None, save_replay: bool = False,
+          foxglove: bool = False) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
@@ -61,7 +77,8 @@ def train(config: str, overrides: list[str], out: Path | None, actors: int, resu
     print(f"rswa train: {cfg.algo} + {cfg.ensemble.weighting} (K={cfg.ensemble.k}) on {cfg.env}, "
           f"{actors} actors, {cfg.total_env_steps} env steps -> {out}", flush=True)
     procs: dict[str, subprocess.Popen] = {}
-    for name, cmd in node_commands(config, overrides, out, actors, cfg.seed, cfg.env, bool(resume)):
+    for name, cmd in node_commands(config, overrides, out, actors, cfg.seed, cfg.env, bool(resume), record,
+                                   seed_from, save_replay, foxglove):
         log = open(logs / f"{name}.log", "w")
         procs[name] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
 
@@ -85,14 +102,22 @@ def train(config: str, overrides: list[str], out: Path | None, actors: int, resu
                 printed = time.monotonic()
                 print(progress_line(last[-1], cfg.total_env_steps), flush=True)
                 del last[:-1]
-            dead = [n for n, p in procs.items() if n != "learner" and p.poll() is not None]
+            dead = [n for n, p in procs.items() if n.startswith("actor") and p.poll() is not None]
             if dead and len(dead) == actors:
                 print(f"rswa train: all actors exited (see {logs}); stopping", file=sys.stderr)
                 break
     finally:
-        for name, p in procs.items():  # learner first: it checkpoints and writes the summary
-            if p.poll() is None:
+        # Learner first (it checkpoints and writes the summary), then the actors, the recorder last.
+        order = ["learner", *[n for n in procs if n.startswith("actor")], "foxglove", "recorder"]
+        for name in order:
+            p = procs.get(name)
+            if p is not None and p.poll() is None:
                 p.send_signal(signal.SIGINT)
+                if name == "learner":
+                    try:
+                        p.wait(timeout=60)
+                    except subprocess.TimeoutExpired:
+                        p.kill()
         deadline = time.monotonic() + 60
         for p in procs.values():
             try:

@@ -30,6 +30,7 @@ from ..core.config import ConfigError, TrainConfig, from_dict, load_config, set_
 from ..core.factory import make_learner
 from ..core.loop import evaluate
 from ..core.networks import ActionScale
+from ..tensorboard import EventWriter
 from . import topics
 from .convert import BatchError, weights_to_msg
 from .intake import Intake, flow_budget
@@ -45,6 +46,7 @@ PARAMETERS = {  # name: (default, description)
     "max_lead_steps": (0, "env steps actors may run ahead of the update-to-data ratio (0: 4 batches per actor)"),
     "heartbeat_timeout": (5.0, "seconds of silence after which an actor counts as gone"),
     "save_replay": (False, "also checkpoint the replay buffer, so --resume continues with it"),
+    "seed_from": ("", "bag whose recorded transitions fill the replay buffer before training"),
 }
 
 
@@ -93,14 +95,18 @@ class LearnerNode(Node):
         self.last_stats: dict = {}
         self.eval_return, self.eval_env_steps = math.nan, 0
         self.next_eval = cfg.eval_every
-        self.episode_log: list[dict] = []
+        self.seeded = 0
         self._stats_clock = (time.monotonic(), 0, 0)
         self.run_dir.mkdir(parents=True, exist_ok=True)
         (self.run_dir / "config.yaml").write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
         self.stats_file = open(self.run_dir / "stats.jsonl", "a")
         self.episodes_file = open(self.run_dir / "episodes.jsonl", "a")
+        self.tensorboard = EventWriter(self.run_dir / "tensorboard")
+        self._logged_eval_steps = 0
         if resume:
             self._load_checkpoint()
+        if p["seed_from"]:
+            self._seed_from_bag(p["seed_from"])
 
         self.weights_pub = self.create_publisher(PolicyWeights, topics.POLICY, topics.LATCHED_QOS)
         self.flow_pub = self.create_publisher(FlowControl, topics.FLOW, topics.LATCHED_QOS)
@@ -275,6 +281,16 @@ class LearnerNode(Node):
         record["rejected"] = dict(self.intake.rejected)
         self.stats_file.write(json.dumps(record) + "\n")
         self.stats_file.flush()
+        self.tensorboard.scalars(steps, {
+            "train/updates_per_s": msg.updates_per_s, "train/env_steps_per_s": msg.env_steps_per_s,
+            "train/update_to_data_ratio": msg.update_to_data_ratio, "loss/critic": msg.critic_loss,
+            "loss/actor": msg.actor_loss, "sac/alpha": msg.alpha, "critics/q_mean": msg.q_mean,
+            "critics/td_error_mean": msg.td_error_mean, "critics/td_error_std": msg.td_error_std,
+            "critics/weight_max": max(msg.critic_weights) if len(msg.critic_weights) else math.nan,
+            "data/version_lag": msg.version_lag_mean, "data/batches_rejected": msg.batches_rejected})
+        if self.eval_env_steps != self._logged_eval_steps:  # each evaluation once, at its own env step
+            self._logged_eval_steps = self.eval_env_steps
+            self.tensorboard.scalars(self.eval_env_steps, {"eval/return": self.eval_return})
 
     def save_checkpoint(self) -> None:
         state = {"learner": self.learner.state(), "policy_version": self.policy_version,
@@ -297,6 +313,29 @@ class LearnerNode(Node):
         self.get_logger().info(f"resumed from {self.run_dir}: update {self.learner.update_step}, "
                                f"{self.intake.accepted_steps} env steps, policy version {self.policy_version}")
 
+    def _seed_from_bag(self, bag: str) -> None:
+        """Offline data into the replay buffer. It counts as data already seen for the warm-up, not
+        for total_env_steps or the update-to-data ratio."""
+        from ..bag import BagError
+        from .bag_io import LoadReport, transitions_from_bag
+
+        if self.on_policy:
+            raise ConfigError("seed_from needs an off-policy algorithm: PPO learns from its own policy only")
+        report = LoadReport()
+        try:
+            for _, t in transitions_from_bag(bag, self.cfg.env, self.obs_dim, self.action_dim, report):
+                self.replay.add(t.obs, self.scale.to_norm(t.action), t.reward, t.next_obs,
+                                t.terminated.astype(np.float32))
+        except BagError as e:
+            raise ConfigError(f"seed_from {bag}: {e}") from None
+        if report.transitions == 0:
+            raise ConfigError(f"seed_from {bag}: no transitions for {self.cfg.env} (obs {self.obs_dim}, action "
+                              f"{self.action_dim}); skipped {dict(report.skipped)}")
+        self.seeded = report.transitions
+        self.get_logger().info(f"seeded the replay buffer from {bag}: {report.transitions} transitions in "
+                               f"{report.batches} batches; skipped {dict(report.skipped) or 'none'}"
+                               + (f"; truncated: {report.read.truncated}" if report.read.truncated else ""))
+
     def write_summary(self) -> None:
         summary = {"algo": self.cfg.algo, "weighting": self.cfg.ensemble.weighting, "k": self.cfg.ensemble.k,
                    "env": self.cfg.env, "seed": self.cfg.seed, "update_step": self.learner.update_step,
@@ -304,7 +343,8 @@ class LearnerNode(Node):
                    "finished": self.finished or self._done(), "eval_return": self.eval_return,
                    "eval_env_steps": self.eval_env_steps, "batches_accepted": self.intake.accepted_batches,
                    "batches_rejected": dict(self.intake.rejected), "sequence_gaps": self.intake.sequence_gaps,
-                   "actors": {a: r.accepted_steps for a, r in self.intake.actors.items()}}
+                   "actors": {a: r.accepted_steps for a, r in self.intake.actors.items()},
+                   "seeded_transitions": self.seeded}
         (self.run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
 
     def shutdown(self) -> None:
@@ -316,6 +356,7 @@ class LearnerNode(Node):
             self.write_summary()
         self.stats_file.close()
         self.episodes_file.close()
+        self.tensorboard.close()
 
 
 def spin_until(node: LearnerNode) -> None:

@@ -1,0 +1,22 @@
+"""Count TransitionBatch messages on rswa/transitions: `count_topic.py N TIMEOUT` prints JSON."""
+
+import json
+import sys
+import time
+
+import rclpy
+
+from rswa_learner.ros import topics
+from rswa_msgs.msg import TransitionBatch
+
+want, timeout = int(sys.argv[1]), float(sys.argv[2])
+rclpy.init()
+node = rclpy.create_node("count_topic")
+got = []
+node.create_subscription(TransitionBatch, topics.TRANSITIONS, lambda m: got.append((time.monotonic(), m.obs[0])),
+                         topics.TRANSITIONS_QOS)
+deadline = time.monotonic() + timeout
+while len(got) < want and time.monotonic() < deadline:
+    rclpy.spin_once(node, timeout_sec=0.05)
+print(json.dumps({"count": len(got), "first_obs": [int(o) for _, o in got],
+                  "span_s": got[-1][0] - got[0][0] if got else None}))
