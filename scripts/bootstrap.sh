@@ -52,4 +52,11 @@ if ! up_to_date pkgs "$key"; then
     2> >(grep -v "is ignored: it is neither a file nor a directory" >&2)
   mark pkgs "$key"
 fi
+# Debian's docker-compose validates docker/compose.yaml offline in the tests (no engine needed).
+if ! command -v docker-compose >/dev/null && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+  log "installing docker-compose (Debian) for the compose-file test"
+  { DEBIAN_FRONTEND=noninteractive apt-get install -y -q docker-compose >/dev/null 2>&1 ||
+    { apt-get update -q >/dev/null 2>&1 && DEBIAN_FRONTEND=noninteractive apt-get install -y -q docker-compose >/dev/null 2>&1; }; } ||
+    log "docker-compose could not be installed; its test will be skipped"
+fi
 log "ready: $VENV"

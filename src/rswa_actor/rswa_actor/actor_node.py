@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 import os
 import signal
+import socket
 import sys
 import threading
 import time
@@ -30,7 +31,7 @@ from .envs import make_env
 PARAMETERS = {
     "env": ("InvertedPendulum-v5", "Gymnasium id or dmc:DOMAIN-TASK"),
     "seed": (0, "env and exploration seed"),
-    "actor_id": ("", "unique id (default: actor-<pid>)"),
+    "actor_id": ("", "unique id (default: actor-<host>-<pid>, unique across containers too)"),
     "batch_size": (64, "transitions per TransitionBatch message"),
     "status_period": (1.0, "seconds between ActorStatus heartbeats"),
     "flow_timeout": (3.0, "seconds without FlowControl after which the actor pauses (no learner)"),
@@ -47,7 +48,7 @@ class ActorNode(Node):
         self.params = p
         if p["batch_size"] < 1:
             raise ValueError("batch_size must be >= 1")
-        self.actor_id = p["actor_id"] or f"actor-{os.getpid()}"
+        self.actor_id = p["actor_id"] or f"actor-{socket.gethostname()}-{os.getpid()}"
         self.env_id = p["env"]
         self.env = make_env(self.env_id, p["seed"])
         self.obs_dim = self.env.observation_space.shape[0]

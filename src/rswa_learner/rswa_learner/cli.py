@@ -201,9 +201,26 @@ def cmd_foxglove(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from . import bench
+    log = (lambda *_: None) if args.json else (lambda msg: print(msg, file=sys.stderr, flush=True))
+    if args.target == "learner":
+        from . import bench
 
-    return bench.main(args)
+        return bench.main(args)
+    from . import bench_ros
+
+    if args.target == "transport":
+        result = bench_ros.transport([int(b) for b in args.batch_sizes.split(",")],
+                                     [int(p) for p in args.publishers.split(",")], args.seconds, log)
+    elif args.target == "actor":
+        result = bench_ros.actor(args.env, args.steps, log)
+    else:
+        transport = bench_ros.transport([256], [1], args.seconds, log)
+        result = bench_ros.record(args.seconds, 256, log)
+        result["transport_transitions_per_s"] = transport["transitions_per_s"]
+        result["record_vs_transport"] = round(result["record_transitions_per_s"] /
+                                              max(transport["transitions_per_s"], 1), 3)
+    print(json.dumps(result), flush=True)
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -275,11 +292,15 @@ def build_parser() -> argparse.ArgumentParser:
     fox.set_defaults(func=cmd_foxglove)
 
     bench = sub.add_parser("bench", help="benchmarks that print JSON")
-    bench.add_argument("target", choices=["learner"])
+    bench.add_argument("target", choices=["learner", "transport", "actor", "record"])
     bench.add_argument("--json", action="store_true", help="print only the JSON result line")
     bench.add_argument("--threads", type=int, default=2)
     bench.add_argument("--ks", default="2,10,100")
     bench.add_argument("--seconds", type=float, default=3.0, help="timed seconds per measurement")
+    bench.add_argument("--batch-sizes", default="64,256,1024", help="transport: transitions per message")
+    bench.add_argument("--publishers", default="1,3", help="transport: publisher process counts")
+    bench.add_argument("--env", default="HalfCheetah-v5", help="actor: env id")
+    bench.add_argument("--steps", type=int, default=5000, help="actor: env steps per measurement")
     bench.set_defaults(func=cmd_bench)
     return parser
 

@@ -75,7 +75,7 @@ class PPOLearner(Learner):
                     kl = ((ratio - 1) - log_ratio).mean()
                 for key, value in (("policy_loss", policy_loss), ("value_loss", value_loss),
                                    ("entropy", entropy), ("approx_kl", kl)):
-                    totals[key] += float(value)
+                    totals[key] += float(value.detach())
         self.update_step += minibatches
         self.iterations += 1
         td = td_abs.mean(1)
