@@ -181,3 +181,36 @@ def test_rollout_buffer_marks_stream_ends():
     data = rb.concatenated()
     assert len(rb) == 6
     np.testing.assert_array_equal(data["segment_end"], [0, 1, 1, 0, 1, 1])
+
+
+@pytest.mark.parametrize("kind_algo", ["td3", "sac", "ppo"])
+def test_numpy_acting_matches_the_torch_policy(kind_algo):
+    """Actors run the policy in numpy; the torch network is the definition."""
+    import math
+
+    from rswa_learner.core.acting import PolicyActor
+    from rswa_learner.core.factory import make_learner
+
+    cfg = load_config(f"{kind_algo}-rswa", {"ensemble": {"k": 2}, "network": {"hidden": [32, 32]}})
+    learner = make_learner(cfg, 5, 2, [-2.0, -1.0], [2.0, 1.0])
+    actor = PolicyActor(learner.spec, seed=0)
+    actor.load_weights(learner.policy_state())
+    obs = np.random.default_rng(0).standard_normal((20, 5)).astype(np.float32)
+    net = learner.actor
+    with torch.no_grad():
+        for o in obs:
+            a, _ = actor.policy_output(o, deterministic=True)
+            t = torch.as_tensor(o)[None]
+            if kind_algo == "td3":
+                want = net(t)[0]
+            elif kind_algo == "sac":
+                want = net(t, torch.Generator().manual_seed(0))[2][0]
+            else:
+                want = net.distribution(t).mean[0]
+            np.testing.assert_allclose(a, want.numpy(), rtol=1e-5, atol=1e-6)
+            sample, log_prob = actor.policy_output(o, deterministic=False)
+            if kind_algo == "ppo":  # the log-prob PPO trusts must be the torch distribution's
+                want_lp = float(net.log_prob(t, torch.as_tensor(sample)[None])[0])
+                assert log_prob == pytest.approx(want_lp, rel=1e-4, abs=1e-4)
+            elif kind_algo == "sac":
+                assert math.isfinite(log_prob) and np.all(np.abs(sample) < 1)

@@ -87,9 +87,15 @@ def test_killed_learner_pauses_actors_and_resumes(ros_env, tmp_path, listener): 
         restarted = start_node("rswa_learner.ros.learner_node", [f"resume:={out}"], ros_env,
                                tmp_path / "learner2.log")
         before = len(seen["stats"])
-        spin_until(executor, lambda: len(seen["stats"]) > before + 2
-                   and seen["status"]["a"].state == ActorStatus.STATE_RUNNING
-                   and seen["status"]["a"].env_steps > steps_paused, 90, "the actor to feed the resumed learner")
+        # Its state flips between running and paused by flow control; its step count is what tells.
+        try:
+            spin_until(executor, lambda: len(seen["stats"]) > before + 2
+                       and seen["status"]["a"].env_steps > steps_paused + 100, 90,
+                       "the actor to feed the resumed learner")
+        except AssertionError as e:
+            raise AssertionError(f"{e}: stats {len(seen['stats'])} (before {before}), actor steps "
+                                 f"{seen['status']['a'].env_steps} (paused at {steps_paused}), "
+                                 f"state {seen['status']['a'].state}") from None
         resumed = seen["stats"][before:]
         assert min(s.update_step for s in resumed) >= meta["update_step"], "no counter went back"
         spin_until(executor, lambda: seen["stats"][-1].update_step > meta["update_step"] + 100, 60,

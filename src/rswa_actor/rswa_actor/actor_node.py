@@ -58,6 +58,9 @@ class ActorNode(Node):
         self.policy_version = 0
         self.weights_rejected, self.last_rejection = 0, ""
         self.flow: FlowControl | None = None
+        self.grant: tuple[int, int] | None = None
+        self._last_spin = 0.0
+        self.subscribers_ready = False
         self.flow_time = -math.inf
         self.sequence = 0
         self.sent_steps = 0
@@ -100,21 +103,21 @@ class ActorNode(Node):
 
     def on_flow(self, msg: FlowControl) -> None:
         self.flow, self.flow_time = msg, time.monotonic()
+        ids = list(msg.actor_ids)
+        # Not listed: not yet live at the learner; its heartbeat registers it within a status period.
+        self.grant = (msg.actor_last_sequence[ids.index(self.actor_id)],
+                      msg.actor_steps_granted[ids.index(self.actor_id)]) if self.actor_id in ids else None
 
     # --- flow control ---
     def may_step(self) -> bool:
         flow = self.flow
         if flow is None or time.monotonic() - self.flow_time > self.params["flow_timeout"] or self.policy is None:
             return False
-        if flow.env_steps >= flow.total_env_steps:
+        if flow.env_steps >= flow.total_env_steps or self.grant is None:
             return False
-        if self.batch_pub.get_subscription_count() < self.params["min_subscribers"]:
+        if not self.subscribers_ready:
             return False  # e.g. the recorder not matched yet: its bag would miss the first batches
-        try:
-            i = list(flow.actor_ids).index(self.actor_id)
-        except ValueError:
-            return False  # not yet live at the learner: its heartbeat registers it within a status period
-        last_seq, granted = flow.actor_last_sequence[i], flow.actor_steps_granted[i]
+        last_seq, granted = self.grant
         base = self.sent_through.get(last_seq, self.sent_steps) if last_seq >= 0 else self.sent_steps
         return self.sent_steps + len(self._pending) < base + granted
 
@@ -193,16 +196,24 @@ class ActorNode(Node):
         self.obs, _ = self.env.reset(seed=self.rng_seed)
         self.episode_return, self.episode_length = 0.0, 0
         while rclpy.ok() and not self.stop_event.is_set():
-            if self.may_step():
-                executor.spin_once(timeout_sec=0.0)
-                self.step()
-            else:
-                self.flush()  # a partial batch must not wait: the learner needs it to grant more
-                if self.policy is not None and self.state != ActorStatus.STATE_STOPPING:
-                    self.state = ActorStatus.STATE_PAUSED
-                executor.spin_once(timeout_sec=0.01)
+            self.run_once(executor)
         self.state = ActorStatus.STATE_STOPPING
         self.publish_status()
+
+    def run_once(self, executor) -> None:
+        """One turn of the actor loop: a step when flow control allows one, else wait for messages."""
+        now = time.monotonic()
+        if now - self._last_spin >= 0.002:  # messages and graph checks every 2 ms, not every step
+            executor.spin_once(timeout_sec=0.0)
+            self.subscribers_ready = self.batch_pub.get_subscription_count() >= self.params["min_subscribers"]
+            self._last_spin = now
+        if self.may_step():
+            self.step()
+        else:
+            self.flush()  # a partial batch must not wait: the learner needs it to grant more
+            if self.policy is not None and self.state != ActorStatus.STATE_STOPPING:
+                self.state = ActorStatus.STATE_PAUSED
+            executor.spin_once(timeout_sec=0.01)
 
 
 def publish_with_retry(publisher, msg, stop_event: threading.Event, timeout: float = 10.0) -> None:

@@ -184,11 +184,11 @@ def actor(env_id: str, steps: int, log) -> dict:
     policy.load_weights(learner.policy_state())
     with_policy = loop(lambda o: policy.act(o)[1])
 
-    rclpy.init(args=["--ros-args", "-p", f"env:={env_id}", "-p", "actor_id:=bench"])
+    rclpy.init(args=["--ros-args", "-p", f"env:={env_id}", "-p", "actor_id:=bench", "-p", "flow_timeout:=1e9"])
     node = ActorNode()
     node.on_weights(weights_to_msg(learner.policy_state(), 1, 0, "td3", "rswa", learner.spec.to_json()))
-    flow = FlowControl(env_steps=10**9, env_steps_allowed=10**12, warmup_steps=0, total_env_steps=10**12,
-                       actor_ids=["bench"], actor_last_sequence=[-1], actor_steps_granted=[10**12])
+    node.on_flow(FlowControl(env_steps=10**9, env_steps_allowed=10**12, warmup_steps=0, total_env_steps=10**12,
+                             actor_ids=["bench"], actor_last_sequence=[-1], actor_steps_granted=[10**12]))
     sink = _spawn(["sink", str(steps + 1000)])  # a real subscriber, so every batch really goes out
     while node.batch_pub.get_subscription_count() == 0:
         time.sleep(0.05)
@@ -198,14 +198,9 @@ def actor(env_id: str, steps: int, log) -> dict:
     executor.add_node(node)
     node.obs, _ = node.env.reset(seed=0)
     node.episode_return, node.episode_length = 0.0, 0
-    node.on_flow(flow)
     start = time.perf_counter()
-    for _ in range(steps):  # the body of ActorNode.run while it may step
-        node.on_flow(flow)
-        if not node.may_step():
-            raise RuntimeError("bench actor was paused")
-        executor.spin_once(timeout_sec=0.0)
-        node.step()
+    while node.env_steps < steps:  # ActorNode.run's loop, as it runs in a real actor
+        node.run_once(executor)
     node_rate = steps / (time.perf_counter() - start)
     node.flush()
     sink.kill()
