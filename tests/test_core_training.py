@@ -186,3 +186,21 @@ def test_dm_control_task_steps():
     assert obs.dtype == np.float32 and obs.shape == env.observation_space.shape
     obs, reward, terminated, truncated, _ = env.step(env.action_space.sample())
     assert math.isfinite(reward) and not terminated and not truncated
+
+
+def test_interrupted_checkpoint_write_keeps_the_previous_one(tmp_path, monkeypatch):
+    """A kill during a checkpoint write (simulated: the tensor write dies) leaves `latest` intact."""
+    from rswa_learner.core import checkpoint as ckpt
+
+    learner = make_learner(small_config("td3", "rswa"), 4, 1, [-3.0], [3.0])
+    save_checkpoint(tmp_path / "latest", learner.state(), {"update_step": 1})
+    learner.update(_batch("td3", learner))
+
+    def dies(*args, **kwargs):
+        raise KeyboardInterrupt("killed mid-write")
+
+    monkeypatch.setattr(ckpt, "save_file", dies)
+    with pytest.raises(KeyboardInterrupt):
+        save_checkpoint(tmp_path / "latest", learner.state(), {"update_step": 2})
+    state, meta = load_checkpoint(tmp_path / "latest")
+    assert meta == {"update_step": 1} and state["update_step"] == 0
