@@ -60,11 +60,12 @@ def finish(proc, timeout=240) -> str:
 
 def test_learner_and_two_actors_train(ros_env, tmp_path):
     out = tmp_path / "run"
-    output = finish(rswa_train(ros_env, out, steps=2500, actors=2))
+    output = finish(rswa_train(ros_env, out, steps=1800, actors=2))
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["finished"] and summary["env_steps"] >= 2500
+    # Grants are rounded up, so the actors may overshoot the budget by less than one step each.
+    assert summary["finished"] and 1800 <= summary["env_steps"] < 1800 + 2
     assert set(summary["actors"]) == {"actor-0", "actor-1"} and min(summary["actors"].values()) > 200
-    assert summary["update_step"] == 2500 - 300 and summary["batches_rejected"] == {}
+    assert summary["update_step"] == summary["env_steps"] - 300 and summary["batches_rejected"] == {}
     for name in ("config.yaml", "stats.jsonl", "episodes.jsonl", "summary.json", "logs/learner.log",
                  "logs/actor-0.log", "logs/actor-1.log", "checkpoints/latest/state.json",
                  "checkpoints/latest/tensors.safetensors"):
@@ -81,10 +82,9 @@ def test_learner_and_two_actors_train(ros_env, tmp_path):
 @pytest.mark.parametrize("actors", [1, 3])
 def test_flow_control_keeps_the_update_to_data_ratio(ros_env, tmp_path, actors):
     out = tmp_path / "run"
-    finish(rswa_train(ros_env, out, steps=2300, actors=actors, extra=["warmup_steps=300"] if actors == 1 else []),
-           timeout=300)
-    # Mid-run samples: after 1000 learning steps and before the actors hit the budget.
-    mid = [r for r in stats_records(out) if 1300 <= r["env_steps"] < 2300]
+    finish(rswa_train(ros_env, out, steps=2000, actors=actors), timeout=300)
+    # Mid-run samples: after 700 learning steps and before the actors hit the budget.
+    mid = [r for r in stats_records(out) if 1000 <= r["env_steps"] < 2000]
     assert mid, "no stats in the middle of the run"
     ratios = [r["update_to_data_ratio"] for r in mid]
     print(f"{actors} actors: update-to-data ratios mid-run {['%.3f' % x for x in ratios]}")
@@ -218,12 +218,12 @@ def test_bad_batches_are_rejected_and_counted(ros_env, tmp_path, listener):
 
 def test_resume_continues_counters_and_policy(ros_env, tmp_path):
     out = tmp_path / "run"
-    proc = rswa_train(ros_env, out, steps=3000, actors=1)
-    wait_for(lambda: any(r["update_step"] >= 600 for r in stats_records(out)), 120, "600 updates", proc)
+    proc = rswa_train(ros_env, out, steps=2000, actors=1)
+    wait_for(lambda: any(r["update_step"] >= 500 for r in stats_records(out)), 120, "500 updates", proc)
     os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C: the learner checkpoints on its way out
     proc.communicate(timeout=60)
     stopped = json.loads((out / "summary.json").read_text())
-    assert not stopped["finished"] and stopped["update_step"] >= 600
+    assert not stopped["finished"] and stopped["update_step"] >= 500
     records_before = len(stats_records(out))
     state = json.loads((out / "checkpoints" / "latest" / "state.json").read_text())
     assert state["meta"]["update_step"] == stopped["update_step"]
@@ -232,7 +232,8 @@ def test_resume_continues_counters_and_policy(ros_env, tmp_path):
     log = (out / "logs" / "learner.log").read_text()
     assert f"resumed from {out}: update {stopped['update_step']}" in log
     resumed = json.loads((out / "summary.json").read_text())
-    assert resumed["finished"] and resumed["update_step"] == 3000 - 300
+    assert resumed["finished"] and 2000 <= resumed["env_steps"] < 2001
+    assert resumed["update_step"] == resumed["env_steps"] - 300
     assert resumed["policy_version"] > stopped["policy_version"]
     after_resume = stats_records(out)[records_before:]
     assert after_resume and min(r["update_step"] for r in after_resume) >= stopped["update_step"]

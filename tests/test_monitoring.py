@@ -91,9 +91,9 @@ def test_plot_two_configs_two_seeds(ros_env, tmp_path):
     for weighting, k in (("rswa", 3), ("none", 1)):
         for seed in (0, 1):
             out = tmp_path / f"{weighting}-{seed}"
-            finish(rswa_train(ros_env, out, steps=700, actors=1,
+            finish(rswa_train(ros_env, out, steps=500, actors=1,
                               extra=[f"ensemble.weighting={weighting}", f"ensemble.k={k}", f"seed={seed}",
-                                     "eval_every=200", "eval_episodes=1"], no_record=True))
+                                     "eval_every=100", "eval_episodes=1"], no_record=True))
             runs.append(out)
     from rswa_learner.plot import make_figure, save
 

@@ -58,7 +58,7 @@ class ActorNode(Node):
         self.policy_version = 0
         self.weights_rejected, self.last_rejection = 0, ""
         self.flow: FlowControl | None = None
-        self.grant: tuple[int, int] | None = None
+        self.send_limit: int | None = None
         self._last_spin = 0.0
         self.subscribers_ready = False
         self.flow_time = -math.inf
@@ -69,7 +69,15 @@ class ActorNode(Node):
         self.returns: deque[float] = deque(maxlen=10)
         self.state = ActorStatus.STATE_WARMUP
         self._status_clock = (time.monotonic(), 0)
-        self._pending: list[tuple] = []
+        self.batch_size = p["batch_size"]
+        self._batch = {  # one batch of steps, reused: filled by step(), sent by flush()
+            "obs": np.zeros((self.batch_size, self.obs_dim), np.float32),
+            "next_obs": np.zeros((self.batch_size, self.obs_dim), np.float32),
+            "action": np.zeros((self.batch_size, self.action_dim), np.float32),
+            "reward": np.zeros(self.batch_size, np.float32), "terminated": np.zeros(self.batch_size, bool),
+            "truncated": np.zeros(self.batch_size, bool), "log_prob": np.zeros(self.batch_size, np.float32),
+            "episode_id": np.zeros(self.batch_size, np.uint64)}
+        self._n = 0  # steps pending in self._batch
         self._pending_version = 0
         self.stop_event = threading.Event()
 
@@ -97,29 +105,34 @@ class ActorNode(Node):
             self.last_rejection = f"version {msg.version}: {e}"
             self.get_logger().error(f"refused weights {self.last_rejection}; keeping version {self.policy_version}")
             return
-        if spec.kind == "gaussian" and self._pending:  # PPO: a batch holds one policy version only
+        if spec.kind == "gaussian" and self._n:  # PPO: a batch holds one policy version only
             self.flush()
         self.policy, self.policy_version = policy, msg.version
 
     def on_flow(self, msg: FlowControl) -> None:
+        """Turn the learner's grant into a fixed limit on this actor's sent steps. The limit is set here,
+        once per message, so a stale or repeated grant can never let the actor run on unbounded."""
         self.flow, self.flow_time = msg, time.monotonic()
         ids = list(msg.actor_ids)
-        # Not listed: not yet live at the learner; its heartbeat registers it within a status period.
-        self.grant = (msg.actor_last_sequence[ids.index(self.actor_id)],
-                      msg.actor_steps_granted[ids.index(self.actor_id)]) if self.actor_id in ids else None
+        if self.actor_id not in ids:  # not yet live at the learner: its heartbeat registers it
+            self.send_limit = None
+            return
+        i = ids.index(self.actor_id)
+        last_seq, granted = msg.actor_last_sequence[i], msg.actor_steps_granted[i]
+        # Steps sent up to the last batch the learner accepted; batches after it are in flight.
+        base = self.sent_through.get(last_seq, self.sent_steps) if last_seq >= 0 else self.sent_steps
+        self.send_limit = base + granted
 
     # --- flow control ---
     def may_step(self) -> bool:
         flow = self.flow
         if flow is None or time.monotonic() - self.flow_time > self.params["flow_timeout"] or self.policy is None:
             return False
-        if flow.env_steps >= flow.total_env_steps or self.grant is None:
+        if flow.env_steps >= flow.total_env_steps or self.send_limit is None:
             return False
         if not self.subscribers_ready:
             return False  # e.g. the recorder not matched yet: its bag would miss the first batches
-        last_seq, granted = self.grant
-        base = self.sent_through.get(last_seq, self.sent_steps) if last_seq >= 0 else self.sent_steps
-        return self.sent_steps + len(self._pending) < base + granted
+        return self.sent_steps + self._n < self.send_limit
 
     # --- acting ---
     def step(self) -> None:
@@ -127,10 +140,14 @@ class ActorNode(Node):
         random = flow.env_steps < flow.warmup_steps
         a_norm, a_env, log_prob = self.policy.act(self.obs, random=random)
         next_obs, reward, terminated, truncated, _ = self.env.step(a_env)
-        if not self._pending:
+        i, b = self._n, self._batch
+        if i == 0:
             self._pending_version = 0 if random else self.policy_version
-        self._pending.append((self.obs, self.policy.scale.to_env(a_norm), reward, next_obs, terminated, truncated,
-                              log_prob, self.episodes))
+        b["obs"][i], b["next_obs"][i] = self.obs, next_obs
+        b["action"][i] = self.policy.scale.to_env(a_norm)  # unclipped: PPO's log-prob is of this sample
+        b["reward"][i], b["terminated"][i], b["truncated"][i] = reward, terminated, truncated
+        b["log_prob"][i], b["episode_id"][i] = log_prob, self.episodes
+        self._n = i + 1
         self.env_steps += 1
         self.episode_return += float(reward)
         self.episode_length += 1
@@ -140,7 +157,7 @@ class ActorNode(Node):
             self.obs, _ = self.env.reset()
         else:
             self.obs = next_obs
-        if len(self._pending) >= self.params["batch_size"]:
+        if self._n >= self.batch_size:
             self.flush()
 
     def end_episode(self) -> None:
@@ -155,23 +172,23 @@ class ActorNode(Node):
         self.episode_return, self.episode_length = 0.0, 0
 
     def flush(self) -> None:
-        if not self._pending:
+        n = self._n
+        if not n:
             return
-        obs, action, reward, next_obs, term, trunc, log_prob, episode = zip(*self._pending)
-        t = Transitions(obs=np.asarray(obs, np.float32), action=np.asarray(action, np.float32),
-                        reward=np.asarray(reward, np.float32), next_obs=np.asarray(next_obs, np.float32),
-                        terminated=np.asarray(term), truncated=np.asarray(trunc),
-                        log_prob=np.asarray(log_prob, np.float32) if self._pending_version and not
-                        math.isnan(log_prob[0]) else np.zeros(0, np.float32),
-                        episode_id=np.asarray(episode, np.uint64))
+        b = self._batch
+        with_log_prob = self._pending_version and not math.isnan(b["log_prob"][0])
+        t = Transitions(obs=b["obs"][:n], action=b["action"][:n], reward=b["reward"][:n], next_obs=b["next_obs"][:n],
+                        terminated=b["terminated"][:n], truncated=b["truncated"][:n],
+                        log_prob=b["log_prob"][:n] if with_log_prob else np.zeros(0, np.float32),
+                        episode_id=b["episode_id"][:n])
         msg = transitions_to_msg(t, self.actor_id, self.sequence, self._pending_version, self.env_id,
-                                 self.get_clock().now().to_msg())
+                                 self.get_clock().now().to_msg())  # copies out of the reused arrays
         publish_with_retry(self.batch_pub, msg, self.stop_event)
-        self.sent_steps += len(t)
+        self.sent_steps += n
         self.sent_through[self.sequence] = self.sent_steps
         self.sent_through.pop(self.sequence - 1000, None)
         self.sequence += 1
-        self._pending = []
+        self._n = 0
 
     def publish_status(self) -> None:
         now = time.monotonic()
@@ -203,7 +220,7 @@ class ActorNode(Node):
     def run_once(self, executor) -> None:
         """One turn of the actor loop: a step when flow control allows one, else wait for messages."""
         now = time.monotonic()
-        if now - self._last_spin >= 0.002:  # messages and graph checks every 2 ms, not every step
+        if now - self._last_spin >= 0.01:  # messages and graph checks every 10 ms, not every step
             executor.spin_once(timeout_sec=0.0)
             self.subscribers_ready = self.batch_pub.get_subscription_count() >= self.params["min_subscribers"]
             self._last_spin = now
