@@ -52,7 +52,13 @@ def finish(proc, timeout=240) -> str:
     try:
         output, _ = proc.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
+        # Ctrl-C first: `rswa train` stops its nodes, which run in sessions of their own and would
+        # outlive a SIGKILL of the launcher, feeding later tests on a reused domain id.
+        os.killpg(proc.pid, signal.SIGINT)
+        try:
+            proc.communicate(timeout=90)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
         raise
     assert proc.returncode == 0, output[-4000:]
     return output
