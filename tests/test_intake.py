@@ -33,14 +33,75 @@ def test_ppo_rejects_other_policy_versions():
     intake.accept(msg(version=2), 2, True)
 
 
-@pytest.mark.parametrize("accepted, allowed, actors, expect_share", [(0, 100, 2, 50), (99, 100, 2, 1),
-                                                                     (100, 100, 3, 0), (0, 10, 3, 4)])
-def test_flow_budget_split(accepted, allowed, actors, expect_share):
+@pytest.mark.parametrize("accepted, allowed, actors, expect_grants", [
+    (0, 100, 2, [50, 50]), (99, 100, 2, [0, 1]), (100, 100, 3, [0, 0, 0]), (0, 10, 3, [3, 3, 4])])
+def test_flow_budget_hands_out_exactly_the_budget(accepted, allowed, actors, expect_grants):
     intake = Intake("E-v5", 3, 1, heartbeat_timeout=5.0)
     for i in range(actors):
         intake.heard_from(f"a{i}", now=0.0)
     intake.accepted_steps = accepted
     budget = flow_budget(intake, allowed, now=1.0)
     assert sorted(budget) == [f"a{i}" for i in range(actors)]
-    assert {granted for _, granted in budget.values()} == {expect_share}
+    assert sorted(granted for _, granted in budget.values()) == expect_grants
+    assert all(seq == -1 for seq, _ in budget.values())
+    assert flow_budget(intake, allowed, now=1.0) == budget, "a repeated grant hands out nothing new"
     assert flow_budget(intake, allowed, now=100.0) == {}, "silent actors get no budget"
+    intake.heard_from("a0", now=100.0)
+    assert flow_budget(intake, allowed, now=100.0) == {"a0": (-1, allowed - accepted)}, "their grants return"
+
+
+def test_rejected_batches_use_up_the_grant_and_free_the_budget():
+    intake = Intake("E-v5", 3, 1)
+    intake.heard_from("a", now=0.0)
+    assert flow_budget(intake, 8, now=0.0) == {"a": (-1, 8)}
+    with pytest.raises(BatchError, match="stale_policy"):
+        intake.accept(msg(seq=0, n=4, version=1), 2, True, now=0.0)
+    # The actor counted those 4 steps as sent; the learner counts them as used and grants 4 more.
+    assert flow_budget(intake, 8, now=0.0) == {"a": (0, 8)}
+    intake.accept(msg(seq=1, n=4, version=2), 2, True, now=0.0)
+    assert flow_budget(intake, 8, now=0.0) == {"a": (1, 4)}
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_flow_protocol_never_overshoots_with_messages_in_flight(seed):
+    """Learner (Intake + flow_budget) and actors (SendBudget) exchanging batches and grants through
+    queues with random delays: the learner accepts exactly allowed_total steps, never more."""
+    import random
+
+    from rswa_actor.flow import SendBudget
+
+    rng = random.Random(seed)
+    total, n_actors, batch = 1500, 3, 64
+    intake = Intake("E-v5", 3, 1, heartbeat_timeout=1e9)
+    actors = {f"a{i}": SendBudget() for i in range(n_actors)}
+    pending = {a: 0 for a in actors}  # steps in the actor's unsent batch
+    sequence = {a: 0 for a in actors}
+    to_learner, to_actors = [], {a: [] for a in actors}  # in-flight batches / grants
+    for a in actors:
+        intake.heard_from(a, now=0.0)
+    for _ in range(200_000):
+        if intake.accepted_steps >= total and not to_learner:
+            break
+        event = rng.random()
+        if event < 0.05:  # the learner publishes FlowControl (grants grow as it "updates")
+            allowed = min(total, intake.accepted_steps + rng.randint(0, 300))
+            for a, (seq, granted) in flow_budget(intake, allowed, now=0.0).items():
+                to_actors[a].append((seq, granted))
+        elif event < 0.25 and to_learner:  # a batch arrives, out of order between actors only
+            a = rng.choice(sorted({m.actor_id for m in to_learner}))
+            m = next(m for m in to_learner if m.actor_id == a)
+            to_learner.remove(m)
+            intake.accept(m, 1, False, now=0.0)
+        else:
+            a = rng.choice(sorted(actors))
+            budget = actors[a]
+            if to_actors[a] and rng.random() < 0.3:
+                budget.on_grant(*to_actors[a].pop(0))
+            elif budget.allows(pending[a]):
+                pending[a] += 1
+            if pending[a] and (pending[a] == batch or not budget.allows(pending[a])):
+                to_learner.append(msg(actor=a, seq=sequence[a], n=pending[a]))
+                budget.on_sent(sequence[a], pending[a])
+                sequence[a], pending[a] = sequence[a] + 1, 0
+        assert intake.accepted_steps <= total
+    assert intake.accepted_steps == total

@@ -27,6 +27,7 @@ from rswa_learner.ros.convert import Transitions, WeightsError, msg_to_weights, 
 from rswa_msgs.msg import ActorStatus, EpisodeReturn, FlowControl, PolicyWeights, TransitionBatch
 
 from .envs import make_env
+from .flow import SendBudget
 
 PARAMETERS = {
     "env": ("InvertedPendulum-v5", "Gymnasium id or dmc:DOMAIN-TASK"),
@@ -58,13 +59,11 @@ class ActorNode(Node):
         self.policy_version = 0
         self.weights_rejected, self.last_rejection = 0, ""
         self.flow: FlowControl | None = None
-        self.send_limit: int | None = None
+        self.budget = SendBudget()
         self._last_spin = 0.0
         self.subscribers_ready = False
         self.flow_time = -math.inf
         self.sequence = 0
-        self.sent_steps = 0
-        self.sent_through: dict[int, int] = {}  # sequence -> cumulative steps sent with it
         self.env_steps, self.episodes = 0, 0
         self.returns: deque[float] = deque(maxlen=10)
         self.state = ActorStatus.STATE_WARMUP
@@ -114,25 +113,22 @@ class ActorNode(Node):
         once per message, so a stale or repeated grant can never let the actor run on unbounded."""
         self.flow, self.flow_time = msg, time.monotonic()
         ids = list(msg.actor_ids)
-        if self.actor_id not in ids:  # not yet live at the learner: its heartbeat registers it
-            self.send_limit = None
-            return
-        i = ids.index(self.actor_id)
-        last_seq, granted = msg.actor_last_sequence[i], msg.actor_steps_granted[i]
-        # Steps sent up to the last batch the learner accepted; batches after it are in flight.
-        base = self.sent_through.get(last_seq, self.sent_steps) if last_seq >= 0 else self.sent_steps
-        self.send_limit = base + granted
+        if self.actor_id in ids:
+            i = ids.index(self.actor_id)
+            self.budget.on_grant(msg.actor_last_sequence[i], msg.actor_steps_granted[i])
+        else:  # not yet live at the learner: its heartbeat registers it
+            self.budget.on_grant(None, 0)
 
     # --- flow control ---
     def may_step(self) -> bool:
         flow = self.flow
         if flow is None or time.monotonic() - self.flow_time > self.params["flow_timeout"] or self.policy is None:
             return False
-        if flow.env_steps >= flow.total_env_steps or self.send_limit is None:
+        if flow.env_steps >= flow.total_env_steps:
             return False
         if not self.subscribers_ready:
             return False  # e.g. the recorder not matched yet: its bag would miss the first batches
-        return self.sent_steps + self._n < self.send_limit
+        return self.budget.allows(self._n)
 
     # --- acting ---
     def step(self) -> None:
@@ -184,9 +180,7 @@ class ActorNode(Node):
         msg = transitions_to_msg(t, self.actor_id, self.sequence, self._pending_version, self.env_id,
                                  self.get_clock().now().to_msg())  # copies out of the reused arrays
         publish_with_retry(self.batch_pub, msg, self.stop_event)
-        self.sent_steps += n
-        self.sent_through[self.sequence] = self.sent_steps
-        self.sent_through.pop(self.sequence - 1000, None)
+        self.budget.on_sent(self.sequence, n)
         self.sequence += 1
         self._n = 0
 

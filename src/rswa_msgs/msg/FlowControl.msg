@@ -10,5 +10,7 @@ uint64 env_steps_allowed      # total transitions the learner accepts before it 
 uint64 warmup_steps           # actors act uniformly at random while env_steps < warmup_steps
 uint64 total_env_steps        # the run's budget; actors stop stepping once env_steps reaches it
 string[] actor_ids            # live actors; for each, the same index in the two arrays below:
-int64[] actor_last_sequence   # the last TransitionBatch.sequence accepted from it (-1: none yet)
-uint64[] actor_steps_granted  # transitions it may send after that batch; then it pauses
+int64[] actor_last_sequence   # the newest TransitionBatch.sequence received from it, accepted or
+                              # rejected (-1: none yet)
+uint64[] actor_steps_granted  # transitions it may send after that batch; then it pauses. Grants are
+                              # never taken back, so they add up to at most env_steps_allowed

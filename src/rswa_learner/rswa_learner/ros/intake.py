@@ -17,6 +17,11 @@ class ActorRecord:
     accepted_steps: int = 0
     last_seen: float = 0.0
     policy_version: int = 0
+    # Flow control, in the actor's own frame: the newest sequence received from it (accepted or not)
+    # and how many steps it may still send after that one. Every batch it sends, rejected ones too,
+    # uses up its grant, exactly as the actor counts it.
+    received_sequence: int = -1
+    granted: int = 0
 
 
 @dataclass
@@ -37,6 +42,7 @@ class Intake:
     def accept(self, msg, current_version: int, on_policy: bool, now: float | None = None) -> Transitions:
         """Returns the decoded batch, or raises BatchError (counted under its reason)."""
         now = time.monotonic() if now is None else now
+        self._use_grant(msg)
         try:
             t = msg_to_transitions(msg, self.obs_dim, self.action_dim, self.env_id)
             record = self.actors.get(msg.actor_id)
@@ -58,6 +64,7 @@ class Intake:
             record.next_sequence = msg.sequence
         self.sequence_gaps += msg.sequence - record.next_sequence
         record.next_sequence = msg.sequence + 1
+        record.received_sequence = max(record.received_sequence, msg.sequence)
         record.accepted_steps += len(t)
         record.last_seen = now
         record.policy_version = msg.policy_version
@@ -65,6 +72,12 @@ class Intake:
         self.accepted_steps += len(t)
         self.version_lags.append(current_version - msg.policy_version)
         return t
+
+    def _use_grant(self, msg) -> None:
+        record = self.actors.get(msg.actor_id)
+        if record is not None and msg.sequence > record.received_sequence:
+            record.received_sequence = msg.sequence
+            record.granted = max(record.granted - len(msg.reward), 0)
 
     def heard_from(self, actor_id: str, now: float | None = None) -> None:
         """An actor's heartbeat: it counts as live even while paused and sending nothing."""
@@ -81,16 +94,24 @@ class Intake:
 
 
 def flow_budget(intake: Intake, allowed_total: int, now: float | None = None) -> dict[str, tuple[int, int]]:
-    """Split the learner's remaining budget (allowed_total - accepted) evenly over the live actors:
-    actor -> (last accepted sequence or -1, transitions granted after it)."""
+    """Grant the live actors the budget not yet granted: actor -> (newest sequence received from it
+    or -1, transitions it may send after that one).
+
+    Grants are never taken back from a live actor, so the steps in flight are always covered and the
+    learner accepts no more than allowed_total; a silent actor's unused grant goes back to the pool.
+    """
     live = intake.live_actors(now)
+    for a, r in intake.actors.items():
+        if a not in live:
+            r.granted = 0
     if not live:
         return {}
-    # Rounded up: a remainder smaller than the number of actors must still be granted, or the
-    # last few steps of a run would never be sent.
-    share = -(-max(allowed_total - intake.accepted_steps, 0) // len(live))
-    out = {}
-    for a in live:
-        r = intake.actors[a]
-        out[a] = (r.next_sequence - 1 if r.accepted_steps else -1, share)
-    return out
+    records = [intake.actors[a] for a in live]
+    free = allowed_total - intake.accepted_steps - sum(r.granted for r in records)
+    if free > 0:
+        # Even shares; the remainder goes one step each to the actors holding the least, so the
+        # grants add up to the budget exactly.
+        share, rest = divmod(free, len(records))
+        for i, r in enumerate(sorted(records, key=lambda r: r.granted)):
+            r.granted += share + (i < rest)
+    return {a: (r.received_sequence, r.granted) for a, r in zip(live, records)}
