@@ -1,4 +1,4 @@
-"""The `rswa` command line: train, bench."""
+"""The `rswa` command line."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-from .core.config import ConfigError, load_config, set_dotted
+from .core.config import ConfigError, merge, overrides_from_items, set_dotted
 
 
 def _overrides(args) -> dict:
@@ -18,18 +18,15 @@ def _overrides(args) -> dict:
         value = getattr(args, flag, None)
         if value is not None:
             set_dotted(over, key, value)
-    for item in getattr(args, "set", None) or []:
-        key, _, raw = item.partition("=")
-        import yaml
-
-        set_dotted(over, key, yaml.safe_load(raw))
-    return over
+    return merge(over, overrides_from_items(getattr(args, "set", None) or []))
 
 
 def cmd_train(args) -> int:
     from .launch import train
 
     overrides = [f"{key}={value}" for key, value in _flat(_overrides(args))]
+    if args.local:
+        return _train_local(args)
     try:
         return train(args.config, overrides, Path(args.out) if args.out else None, args.actors, args.resume,
                      record=not args.no_record, seed_from=args.seed_from, save_replay=args.save_replay,
@@ -37,6 +34,60 @@ def cmd_train(args) -> int:
     except ConfigError as e:
         print(f"rswa train: {e}", file=sys.stderr)
         return 2
+
+
+def _train_local(args) -> int:
+    from .core.config import load_config
+    from .local_run import run_local
+
+    try:
+        if args.resume:
+            summary = run_local(Path(args.resume), None, args.checkpoint_every)
+        else:
+            cfg = load_config(args.config, _overrides(args))
+            out = Path(args.out) if args.out else Path("runs") / (
+                f"{cfg.algo}-{cfg.ensemble.weighting}-{cfg.env.replace(':', '_')}-{time.strftime('%Y%m%d-%H%M%S')}")
+            summary = run_local(out, cfg, args.checkpoint_every)
+    except ConfigError as e:
+        print(f"rswa train: {e}", file=sys.stderr)
+        return 2
+    print(f"rswa train --local: finished after {summary['env_steps']} env steps and {summary['update_step']} "
+          f"updates; eval return {summary['eval_return']:.1f}", flush=True)
+    return 0
+
+
+def _spec_names() -> str:
+    from .experiment import SPEC_DIR
+
+    return ", ".join(sorted(p.stem for p in SPEC_DIR.glob("*.yaml")))
+
+
+def cmd_experiment(args) -> int:
+    from .experiment import run_experiment
+
+    def log(line):
+        print(line, flush=True)
+
+    try:
+        return run_experiment(args.spec, Path(args.out) if args.out else None, args.parallel, log)
+    except ConfigError as e:
+        print(f"rswa experiment: {e}", file=sys.stderr)
+        return 2
+
+
+def cmd_report(args) -> int:
+    from .report import write_report
+
+    try:
+        results = write_report(Path(args.experiment_dir), Path(args.out) if args.out else None,
+                               figure=not args.no_figure)
+    except (ValueError, FileNotFoundError) as e:
+        print(f"rswa report: {e}", file=sys.stderr)
+        return 2
+    print((Path(results["written"][0])).read_text())
+    for path in results["written"]:
+        print(f"wrote {path}", file=sys.stderr)
+    return 0
 
 
 def _flat(tree: dict, prefix: str = ""):
@@ -239,6 +290,10 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--actors", type=int, default=2, help="actor processes (default 2)")
     train.add_argument("--out", help="run directory")
     train.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its latest checkpoint")
+    train.add_argument("--local", action="store_true",
+                       help="one process, no DDS: the same updates and run directory (what experiments use)")
+    train.add_argument("--checkpoint-every", type=int, default=5000, metavar="STEPS",
+                       help="with --local: env steps between checkpoints (default 5000)")
     train.add_argument("--no-record", action="store_true", help="do not record the run to DIR/bag")
     train.add_argument("--seed-from", metavar="BAG", help="fill the replay buffer from a recorded bag first")
     train.add_argument("--save-replay", action="store_true", help="checkpoint the replay buffer too")
@@ -290,6 +345,18 @@ def build_parser() -> argparse.ArgumentParser:
     fox.add_argument("--port", type=int, default=8765)
     fox.add_argument("--duration", type=float, help="exit after this many seconds")
     fox.set_defaults(func=cmd_foxglove)
+
+    experiment = sub.add_parser("experiment", help="run a grid of training runs (env x algo x weighting x seed)")
+    experiment.add_argument("spec", help="experiment YAML, or a shipped spec name: " + _spec_names())
+    experiment.add_argument("--out", help="experiment directory (default runs/experiments/NAME)")
+    experiment.add_argument("--parallel", type=int, help="cells at a time (default: the spec's)")
+    experiment.set_defaults(func=cmd_experiment)
+
+    report = sub.add_parser("report", help="results of an experiment: Markdown table, curves, bootstrap CIs")
+    report.add_argument("experiment_dir")
+    report.add_argument("--out", help="output directory (default EXPERIMENT_DIR/report)")
+    report.add_argument("--no-figure", action="store_true", help="skip the curves")
+    report.set_defaults(func=cmd_report)
 
     bench = sub.add_parser("bench", help="benchmarks that print JSON")
     bench.add_argument("target", choices=["learner", "transport", "actor", "record"])

@@ -5,14 +5,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 
-from .core.config import load_config
+from .core.config import load_config, load_run_config, overrides_from_items
 
 
 def _ros_list(items: list[str]) -> str:
@@ -58,18 +57,9 @@ def train(config: str, overrides: list[str], out: Path | None, actors: int, resu
 
     if resume:
         out = Path(resume)
-        import yaml
-
-        from .core.config import TrainConfig, from_dict
-        cfg = from_dict(TrainConfig, yaml.safe_load((out / "config.yaml").read_text())).validate()
+        cfg = load_run_config(out)
     else:
-        over: dict = {}
-        from .core.config import set_dotted
-        import yaml
-        for item in overrides:
-            key, _, raw = item.partition("=")
-            set_dotted(over, key, yaml.safe_load(raw))
-        cfg = load_config(config, over)  # fail here, with the config error, before any process starts
+        cfg = load_config(config, overrides_from_items(overrides))  # fail here, before any process starts
         out = out or Path("runs") / f"{cfg.algo}-{cfg.ensemble.weighting}-{cfg.env.replace(':', '_')}-" \
                                     f"{time.strftime('%Y%m%d-%H%M%S')}"
     logs = out / "logs"

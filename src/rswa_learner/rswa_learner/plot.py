@@ -26,7 +26,7 @@ class Curve:
     source: str
 
 
-def _label(algo: str, weighting: str) -> str:
+def label(algo: str, weighting: str) -> str:
     return algo.upper() if weighting == "none" else f"{algo.upper()}+{weighting.upper() if weighting in ('rswa', 'rswu') else weighting.capitalize()}"
 
 
@@ -41,15 +41,24 @@ def _points(records) -> tuple[np.ndarray, np.ndarray]:
 
 def load_run(run: Path) -> Curve:
     cfg = yaml.safe_load((run / "config.yaml").read_text())
+    curve = Curve(cfg["env"], label(cfg["algo"], cfg["ensemble"]["weighting"]), int(cfg["seed"]), np.zeros(0),
+                  np.zeros(0), str(run))
+    evaluations = run / "evaluations.jsonl"
+    if evaluations.exists():  # one record per evaluation, final one included
+        from .run_files import read_jsonl
+
+        curve.steps, curve.returns = _points((r["env_steps"], r["return"]) for r in read_jsonl(evaluations))
+        return curve
+    # Older run directories: evaluations only inside the periodic stats, the final one in the summary.
     records = [json.loads(line) for line in (run / "stats.jsonl").read_text().splitlines() if line.strip()]
-    steps, returns = _points((r["eval_env_steps"], r["eval_return"]) for r in records)
+    points = [(r["eval_env_steps"], r["eval_return"]) for r in records]
     summary = run / "summary.json"
-    if summary.exists():  # the final evaluation, written at the end of the run
+    if summary.exists():
         s = json.loads(summary.read_text())
         if s.get("eval_return") is not None and not math.isnan(s["eval_return"]):
-            steps, returns = _points([*zip(steps, returns), (s["eval_env_steps"], s["eval_return"])])
-    return Curve(cfg["env"], _label(cfg["algo"], cfg["ensemble"]["weighting"]), int(cfg["seed"]), steps, returns,
-                 str(run))
+            points.append((s["eval_env_steps"], s["eval_return"]))
+    curve.steps, curve.returns = _points(points)
+    return curve
 
 
 def load_bag(bag: Path) -> Curve:
@@ -63,7 +72,7 @@ def load_bag(bag: Path) -> Curve:
     for m in read_messages(bag, {"/rswa/stats", "/rswa/transitions"}):
         if m.topic == "/rswa/stats":
             s = deserialize_message(m.data, LearnerStats)
-            label = _label(s.algorithm, s.weighting)
+            label = label(s.algorithm, s.weighting)
             points.append((s.eval_env_steps, s.eval_return))
         elif env == "?":
             env = deserialize_message(m.data, TransitionBatch).env_id
@@ -73,7 +82,7 @@ def load_bag(bag: Path) -> Curve:
 
 def load(path: Path) -> Curve:
     path = Path(path)
-    if (path / "stats.jsonl").exists():
+    if (path / "config.yaml").exists() and ((path / "evaluations.jsonl").exists() or (path / "stats.jsonl").exists()):
         return load_run(path)
     if (path / "metadata.yaml").exists() or path.suffix == ".mcap":
         return load_bag(path)

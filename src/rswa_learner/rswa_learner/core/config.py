@@ -233,3 +233,27 @@ def set_dotted(data: dict, dotted: str, value: Any) -> dict:
         node = node.setdefault(p, {})
     node[leaf] = value
     return data
+
+
+def overrides_from_items(items) -> dict:
+    """['ensemble.k=10', 'td3.tau=0.01'] -> {'ensemble': {'k': 10}, 'td3': {'tau': 0.01}}; values are YAML."""
+    over: dict = {}
+    for item in items:
+        if not item:
+            continue
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"override {item!r} is not KEY=VALUE")
+        try:
+            set_dotted(over, key, yaml.safe_load(raw))
+        except yaml.YAMLError as e:
+            raise ConfigError(f"override {item!r}: not valid YAML: {e}") from None
+    return over
+
+
+def load_run_config(run_dir: str | Path) -> TrainConfig:
+    """The config a run directory was started with (its config.yaml)."""
+    path = Path(run_dir) / "config.yaml"
+    if not path.exists():
+        raise ConfigError(f"{run_dir} is not a run directory (no config.yaml)")
+    return from_dict(TrainConfig, yaml.safe_load(path.read_text()) or {}).validate()

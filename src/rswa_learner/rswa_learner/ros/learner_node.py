@@ -26,9 +26,10 @@ from rswa_msgs.msg import ActorStatus, EpisodeReturn, FlowControl, LearnerStats,
 from ..core.acting import PolicyActor
 from ..core.buffers import ReplayBuffer, RolloutBuffer
 from ..core.checkpoint import load_checkpoint, save_checkpoint
-from ..core.config import ConfigError, TrainConfig, from_dict, load_config, set_dotted, to_dict
+from ..core.config import ConfigError, load_config, load_run_config, overrides_from_items, to_dict
 from ..core.factory import make_learner
 from ..core.loop import evaluate
+from ..run_files import EVALUATIONS, append_jsonl, keep_until
 from ..core.networks import ActionScale
 from ..tensorboard import EventWriter
 from . import topics
@@ -60,16 +61,9 @@ class LearnerNode(Node):
         resume = p["resume"]
         if resume:
             self.run_dir = Path(resume)
-            cfg = from_dict(TrainConfig, yaml.safe_load((self.run_dir / "config.yaml").read_text())).validate()
+            cfg = load_run_config(self.run_dir)
         else:
-            over: dict = {}
-            for item in p["overrides"]:
-                if item:
-                    key, sep, raw = item.partition("=")
-                    if not sep:
-                        raise ConfigError(f"override {item!r} is not KEY=VALUE")
-                    set_dotted(over, key, yaml.safe_load(raw))
-            cfg = load_config(p["config"], over)
+            cfg = load_config(p["config"], overrides_from_items(p["overrides"]))
             name = f"{cfg.algo}-{cfg.ensemble.weighting}-{cfg.env.replace(':', '_')}-{time.strftime('%Y%m%d-%H%M%S')}"
             self.run_dir = Path(p["out"] or Path("runs") / name)
         self.cfg = cfg
@@ -224,6 +218,9 @@ class LearnerNode(Node):
         actor.load_weights(self.learner.policy_state())
         self.eval_env_steps = self.intake.accepted_steps
         self.eval_return = evaluate(actor, self.eval_env, self.cfg.eval_episodes, self.cfg.seed + 10_000)
+        append_jsonl(self.run_dir / EVALUATIONS, {"env_steps": self.eval_env_steps, "return": self.eval_return,
+                                                  "episodes": self.cfg.eval_episodes,
+                                                  "update_step": self.learner.update_step})
         while self.next_eval <= self.intake.accepted_steps:
             self.next_eval += self.cfg.eval_every
         self.get_logger().info(f"eval at {self.eval_env_steps} env steps: return {self.eval_return:.1f}")
@@ -308,6 +305,7 @@ class LearnerNode(Node):
         self.policy_version = int(state["policy_version"])
         self.intake.accepted_steps = int(state["env_steps"])
         self.next_eval = int(state["next_eval"])
+        keep_until(self.run_dir / EVALUATIONS, self.intake.accepted_steps)
         if "replay" in state and not self.on_policy:
             self.replay.load_state(state["replay"])
         self.get_logger().info(f"resumed from {self.run_dir}: update {self.learner.update_step}, "
