@@ -225,3 +225,26 @@ def test_training_through_a_fast_dds_discovery_server(ros_env, tmp_path):
     finally:
         stop(actor, learner)
         server.kill()
+
+
+def test_killed_launcher_takes_its_nodes_with_it(ros_env, tmp_path):
+    """SIGKILL of `rswa train` (no chance to clean up) must not leave learner, actor or recorder running."""
+    import psutil
+
+    from test_distributed import rswa_train, wait_for
+
+    out = tmp_path / "run"
+    proc = rswa_train(ros_env, out, steps=100_000, actors=1)
+    nodes = []
+    try:
+        wait_for(lambda: (out / "stats.jsonl").exists(), 120, "the learner's first stats", proc)
+        nodes = psutil.Process(proc.pid).children()
+        assert len(nodes) == 3, [n.cmdline() for n in nodes]  # recorder, learner, actor
+        proc.kill()
+        proc.wait(timeout=10)
+        gone, alive = psutil.wait_procs(nodes, timeout=15)
+        assert not alive, f"left running: {[n.cmdline()[:4] for n in alive]}"
+    finally:
+        for n in nodes:
+            if n.is_running():
+                n.kill()

@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 from .core.config import load_config, load_run_config, overrides_from_items
+from .procs import die_with_parent
 
 
 def _ros_list(items: list[str]) -> str:
@@ -70,7 +71,10 @@ def train(config: str, overrides: list[str], out: Path | None, actors: int, resu
     for name, cmd in node_commands(config, overrides, out, actors, cfg.seed, cfg.env, bool(resume), record,
                                    seed_from, save_replay, foxglove):
         log = open(logs / f"{name}.log", "w")
-        procs[name] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        # Own session: a terminal's Ctrl-C reaches the launcher only, which stops the nodes in order.
+        # die_with_parent: a launcher killed outright takes its nodes with it.
+        procs[name] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+                                       preexec_fn=die_with_parent)
 
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("rswa_train_monitor")
