@@ -105,3 +105,24 @@ def test_flow_protocol_never_overshoots_with_messages_in_flight(seed):
                 sequence[a], pending[a] = sequence[a] + 1, 0
         assert intake.accepted_steps <= total
     assert intake.accepted_steps == total
+
+
+def test_actor_budget_counts_batches_in_flight_and_restarts_with_a_new_learner():
+    from rswa_actor.flow import SendBudget
+
+    b = SendBudget()
+    b.on_grant(None, 0)  # not yet on the learner's list
+    assert not b.allows(0)
+    b.on_grant(-1, 100)
+    assert b.allows(99) and not b.allows(100)
+    b.on_sent(0, 64)
+    b.on_grant(-1, 100)  # a grant made before batch 0 arrived: it still covers batch 0
+    assert b.limit == 100
+    b.on_grant(0, 36)
+    assert b.limit == 100
+    b.on_sent(1, 36)
+    assert not b.allows(0)
+    # A restarted learner has received nothing from us: what went to the old one is not counted.
+    b.on_grant(None, 0)
+    b.on_grant(-1, 50)
+    assert b.limit == 100 + 50

@@ -59,8 +59,14 @@ class ActorNode(Node):
         self.policy_version = 0
         self.weights_rejected, self.last_rejection = 0, ""
         self.flow: FlowControl | None = None
+        # Handed over by the executor thread, applied by the acting loop between steps (read, never
+        # cleared, so nothing the other thread writes meanwhile is lost).
+        self._flow_inbox: tuple[FlowControl, float] | None = None
+        self._policy_inbox: tuple[PolicyActor, int, str] | None = None
+        self._policy_applied = None
+        self._wake = threading.Event()
         self.budget = SendBudget()
-        self._last_spin = 0.0
+        self._last_graph_check = -math.inf
         self.subscribers_ready = False
         self.flow_time = -math.inf
         self.sequence = 0
@@ -90,28 +96,45 @@ class ActorNode(Node):
 
     # --- policy: rebuilt from the message's spec, refused when it does not fit ---
     def on_weights(self, msg: PolicyWeights) -> None:
+        """Executor thread: check and build the policy here, off the acting loop; hand it over."""
         try:
             spec = PolicySpec.from_json(msg.network_spec)
             if (spec.obs_dim, spec.action_dim) != (self.obs_dim, self.action_dim):
                 raise WeightsError(f"policy is for obs {spec.obs_dim} / action {spec.action_dim}, "
                                    f"{self.env_id} has {self.obs_dim} / {self.action_dim}")
             tensors = msg_to_weights(msg)
-            policy = self.policy if self.policy is not None and self.policy.spec == spec else \
-                PolicyActor(spec, seed=self.rng_seed)
+            policy = PolicyActor(spec, seed=self.rng_seed + msg.version)  # never the one acting now
             policy.load_weights(tensors)
         except (ValueError, TypeError, KeyError) as e:  # WeightsError, JSON and shape errors
             self.weights_rejected += 1
             self.last_rejection = f"version {msg.version}: {e}"
             self.get_logger().error(f"refused weights {self.last_rejection}; keeping version {self.policy_version}")
             return
-        if spec.kind == "gaussian" and self._n:  # PPO: a batch holds one policy version only
-            self.flush()
-        self.policy, self.policy_version = policy, msg.version
+        self._policy_inbox = (policy, msg.version, spec.kind)
+        self._wake.set()
 
     def on_flow(self, msg: FlowControl) -> None:
+        """Executor thread: hand the grant over to the acting loop."""
+        self._flow_inbox = (msg, time.monotonic())
+        self._wake.set()
+
+    def apply_messages(self) -> None:
+        """Acting loop, between steps: take the newest policy and grant."""
+        inbox = self._policy_inbox
+        if inbox is not None and inbox is not self._policy_applied:
+            self._policy_applied = inbox
+            policy, version, kind = inbox
+            if kind == "gaussian" and self._n:  # PPO: a batch holds one policy version only
+                self.flush()
+            self.policy, self.policy_version = policy, version
+        inbox = self._flow_inbox
+        if inbox is not None and inbox[0] is not self.flow:
+            self.apply_flow(*inbox)
+
+    def apply_flow(self, msg: FlowControl, received: float) -> None:
         """Turn the learner's grant into a fixed limit on this actor's sent steps. The limit is set here,
         once per message, so a stale or repeated grant can never let the actor run on unbounded."""
-        self.flow, self.flow_time = msg, time.monotonic()
+        self.flow, self.flow_time = msg, received
         ids = list(msg.actor_ids)
         if self.actor_id in ids:
             i = ids.index(self.actor_id)
@@ -140,7 +163,8 @@ class ActorNode(Node):
         if i == 0:
             self._pending_version = 0 if random else self.policy_version
         b["obs"][i], b["next_obs"][i] = self.obs, next_obs
-        b["action"][i] = self.policy.scale.to_env(a_norm)  # unclipped: PPO's log-prob is of this sample
+        # PPO's log-prob is of the unclipped sample; TD3 and SAC actions are inside the box already.
+        b["action"][i] = self.policy.scale.to_env(a_norm) if self.policy.spec.kind == "gaussian" else a_env
         b["reward"][i], b["terminated"][i], b["truncated"][i] = reward, terminated, truncated
         b["log_prob"][i], b["episode_id"][i] = log_prob, self.episodes
         self._n = i + 1
@@ -199,32 +223,48 @@ class ActorNode(Node):
         msg.weights_rejected, msg.last_rejection = self.weights_rejected, self.last_rejection
         self.status_pub.publish(msg)
 
-    def run(self) -> None:
+    def run(self, max_steps: int | None = None) -> None:
+        """The acting loop, on this thread; the executor (messages, status timer) spins on its own, so
+        the loop never stops for it. max_steps: return after that many env steps (benchmarks)."""
         from rclpy.experimental import EventsExecutor
 
         executor = EventsExecutor()
         executor.add_node(self)
+        spinner = threading.Thread(target=self._spin, args=(executor,), name="rswa-actor-executor", daemon=True)
+        spinner.start()
         self.obs, _ = self.env.reset(seed=self.rng_seed)
         self.episode_return, self.episode_length = 0.0, 0
-        while rclpy.ok() and not self.stop_event.is_set():
-            self.run_once(executor)
-        self.state = ActorStatus.STATE_STOPPING
-        self.publish_status()
+        try:
+            while rclpy.ok() and not self.stop_event.is_set():
+                if max_steps is not None and self.env_steps >= max_steps:
+                    break
+                self.run_once()
+            self.flush()
+        finally:
+            self.state = ActorStatus.STATE_STOPPING
+            self.publish_status()
+            self.stop_event.set()
+            spinner.join(timeout=2.0)
 
-    def run_once(self, executor) -> None:
-        """One turn of the actor loop: a step when flow control allows one, else wait for messages."""
+    def _spin(self, executor) -> None:
+        while rclpy.ok() and not self.stop_event.is_set():
+            executor.spin_once(timeout_sec=0.1)
+
+    def run_once(self) -> None:
+        """One turn of the acting loop: a step when flow control allows one, else wait for messages."""
+        self.apply_messages()
         now = time.monotonic()
-        if now - self._last_spin >= 0.01:  # messages and graph checks every 10 ms, not every step
-            executor.spin_once(timeout_sec=0.0)
+        if now - self._last_graph_check >= 0.1:  # a graph query, not needed every step
             self.subscribers_ready = self.batch_pub.get_subscription_count() >= self.params["min_subscribers"]
-            self._last_spin = now
+            self._last_graph_check = now
         if self.may_step():
             self.step()
         else:
             self.flush()  # a partial batch must not wait: the learner needs it to grant more
             if self.policy is not None and self.state != ActorStatus.STATE_STOPPING:
                 self.state = ActorStatus.STATE_PAUSED
-            executor.spin_once(timeout_sec=0.01)
+            self._wake.wait(0.01)
+            self._wake.clear()
 
 
 def publish_with_retry(publisher, msg, stop_event: threading.Event, timeout: float = 10.0) -> None:

@@ -192,17 +192,9 @@ def actor(env_id: str, steps: int, log) -> dict:
     sink = _spawn(["sink", str(steps + 1000)])  # a real subscriber, so every batch really goes out
     while node.batch_pub.get_subscription_count() == 0:
         time.sleep(0.05)
-    from rclpy.experimental import EventsExecutor
-
-    executor = EventsExecutor()
-    executor.add_node(node)
-    node.obs, _ = node.env.reset(seed=0)
-    node.episode_return, node.episode_length = 0.0, 0
     start = time.perf_counter()
-    while node.env_steps < steps:  # ActorNode.run's loop, as it runs in a real actor
-        node.run_once(executor)
-    node_rate = steps / (time.perf_counter() - start)
-    node.flush()
+    node.run(max_steps=steps)  # the real acting loop, executor thread included
+    node_rate = node.env_steps / (time.perf_counter() - start)
     sink.kill()
     node.destroy_node()
     rclpy.shutdown()

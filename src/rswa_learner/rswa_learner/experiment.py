@@ -19,7 +19,7 @@ from pathlib import Path
 
 import yaml
 
-from .core.config import CONFIG_DIR, ConfigError, load_config, merge, overrides_from_items, to_dict
+from .core.config import CONFIG_DIR, ConfigError, load_config, merge, overrides_from_items, resolve_shipped, to_dict
 from .procs import die_with_parent
 
 SPEC_DIR = CONFIG_DIR / "experiments"
@@ -39,14 +39,7 @@ class ExperimentSpec:
 
 
 def resolve_spec_path(name_or_path: str) -> Path:
-    path = Path(name_or_path)
-    if path.exists():
-        return path
-    shipped = SPEC_DIR / f"{name_or_path.removesuffix('.yaml')}.yaml"
-    if shipped.exists():
-        return shipped
-    names = ", ".join(sorted(p.stem for p in SPEC_DIR.glob("*.yaml")))
-    raise ConfigError(f"no experiment spec {name_or_path!r}; shipped specs: {names}")
+    return resolve_shipped(name_or_path, SPEC_DIR, "experiment spec")
 
 
 def load_spec(name_or_path: str) -> ExperimentSpec:

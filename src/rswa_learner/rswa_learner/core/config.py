@@ -192,16 +192,20 @@ def to_dict(cfg) -> dict:
     return dataclasses.asdict(cfg)
 
 
-def resolve_config_path(name_or_path: str) -> Path:
-    """A path, or the name of a shipped config (e.g. 'td3-rswa' -> configs/td3-rswa.yaml)."""
+def resolve_shipped(name_or_path: str, directory: Path, what: str) -> Path:
+    """A path, or the name of a YAML file shipped in directory (e.g. 'td3-rswa' -> configs/td3-rswa.yaml)."""
     path = Path(name_or_path)
     if path.exists():
         return path
-    shipped = CONFIG_DIR / f"{name_or_path.removesuffix('.yaml')}.yaml"
+    shipped = directory / f"{name_or_path.removesuffix('.yaml')}.yaml"
     if shipped.exists():
         return shipped
-    names = ", ".join(sorted(p.stem for p in CONFIG_DIR.glob("*.yaml")))
-    raise ConfigError(f"no config file {name_or_path!r}; shipped configs: {names}")
+    names = ", ".join(sorted(p.stem for p in directory.glob("*.yaml")))
+    raise ConfigError(f"no {what} {name_or_path!r}; shipped: {names}")
+
+
+def resolve_config_path(name_or_path: str) -> Path:
+    return resolve_shipped(name_or_path, CONFIG_DIR, "config file")
 
 
 def load_config(name_or_path: str | None = None, overrides: dict | None = None) -> TrainConfig:
