@@ -211,7 +211,8 @@ def test_training_through_a_fast_dds_discovery_server(ros_env, tmp_path):
     server_env = {**ros_env, "LD_LIBRARY_PATH": os.pathsep.join(libs),
                   "PATH": os.path.dirname(sys.executable) + os.pathsep + ros_env["PATH"]}
     server = subprocess.Popen([server_bin, "discovery", "-i", "0", "-l", "127.0.0.1", "-p", str(port)], env=server_env,
-                              stdout=open(tmp_path / "server.log", "w"), stderr=subprocess.STDOUT)
+                              stdout=open(tmp_path / "server.log", "w"), stderr=subprocess.STDOUT,
+                              start_new_session=True)  # `fastdds` runs fast-discovery-server as a child
     time.sleep(1.0)
     assert server.poll() is None, (tmp_path / "server.log").read_text()
     env = {**ros_env, "ROS_DISCOVERY_SERVER": f"127.0.0.1:{port}"}
@@ -224,7 +225,8 @@ def test_training_through_a_fast_dds_discovery_server(ros_env, tmp_path):
                  "training through the discovery server", learner)
     finally:
         stop(actor, learner)
-        server.kill()
+        os.killpg(server.pid, signal.SIGKILL)  # the tool and its fast-discovery-server child
+        server.wait()
 
 
 def test_killed_launcher_takes_its_nodes_with_it(ros_env, tmp_path):

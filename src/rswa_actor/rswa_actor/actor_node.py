@@ -29,6 +29,10 @@ from rswa_msgs.msg import ActorStatus, EpisodeReturn, FlowControl, PolicyWeights
 from .envs import make_env
 from .flow import SendBudget
 
+# rosidl constants are class properties, slow to read in the step loop.
+STATE_WARMUP, STATE_RUNNING, STATE_PAUSED, STATE_STOPPING = (
+    ActorStatus.STATE_WARMUP, ActorStatus.STATE_RUNNING, ActorStatus.STATE_PAUSED, ActorStatus.STATE_STOPPING)
+
 PARAMETERS = {
     "env": ("InvertedPendulum-v5", "Gymnasium id or dmc:DOMAIN-TASK"),
     "seed": (0, "env and exploration seed"),
@@ -65,6 +69,9 @@ class ActorNode(Node):
         self._policy_inbox: tuple[PolicyActor, int, str] | None = None
         self._policy_applied = None
         self._wake = threading.Event()
+        self._spinning = threading.Event()
+        self._can_act, self._next_refresh = False, -math.inf  # see refresh()
+        self._random, self._flow_open, self._unclipped_actions = True, False, False
         self.budget = SendBudget()
         self._last_graph_check = -math.inf
         self.subscribers_ready = False
@@ -72,7 +79,7 @@ class ActorNode(Node):
         self.sequence = 0
         self.env_steps, self.episodes = 0, 0
         self.returns: deque[float] = deque(maxlen=10)
-        self.state = ActorStatus.STATE_WARMUP
+        self.state = STATE_WARMUP
         self._status_clock = (time.monotonic(), 0)
         self.batch_size = p["batch_size"]
         self._batch = {  # one batch of steps, reused: filled by step(), sent by flush()
@@ -127,6 +134,7 @@ class ActorNode(Node):
             if kind == "gaussian" and self._n:  # PPO: a batch holds one policy version only
                 self.flush()
             self.policy, self.policy_version = policy, version
+            self._unclipped_actions = kind == "gaussian"
         inbox = self._flow_inbox
         if inbox is not None and inbox[0] is not self.flow:
             self.apply_flow(*inbox)
@@ -135,6 +143,8 @@ class ActorNode(Node):
         """Turn the learner's grant into a fixed limit on this actor's sent steps. The limit is set here,
         once per message, so a stale or repeated grant can never let the actor run on unbounded."""
         self.flow, self.flow_time = msg, received
+        self._random = msg.env_steps < msg.warmup_steps
+        self._flow_open = msg.env_steps < msg.total_env_steps
         ids = list(msg.actor_ids)
         if self.actor_id in ids:
             i = ids.index(self.actor_id)
@@ -143,20 +153,28 @@ class ActorNode(Node):
             self.budget.on_grant(None, 0)
 
     # --- flow control ---
-    def may_step(self) -> bool:
+    def refresh(self) -> None:
+        """The checks that do not change from step to step, made every 10 ms and after each message, so
+        the step loop tests one flag (a rosidl field read or rclpy.ok() costs microseconds)."""
+        self.apply_messages()
+        now = time.monotonic()
+        if now - self._last_graph_check >= 0.1:  # a graph query
+            self.subscribers_ready = self.batch_pub.get_subscription_count() >= self.params["min_subscribers"]
+            self._last_graph_check = now
         flow = self.flow
-        if flow is None or time.monotonic() - self.flow_time > self.params["flow_timeout"] or self.policy is None:
-            return False
-        if flow.env_steps >= flow.total_env_steps:
-            return False
-        if not self.subscribers_ready:
-            return False  # e.g. the recorder not matched yet: its bag would miss the first batches
-        return self.budget.allows(self._n)
+        self._next_refresh = now + 0.01
+        # subscribers_ready: e.g. the recorder matched, or its bag would miss the first batches.
+        self._can_act = (flow is not None and now - self.flow_time <= self.params["flow_timeout"]
+                         and self.policy is not None and self._flow_open and self.subscribers_ready)
+        if not rclpy.ok():  # the context was shut down under us
+            self.stop_event.set()
+
+    def may_step(self) -> bool:
+        return self._can_act and self.budget.allows(self._n)
 
     # --- acting ---
     def step(self) -> None:
-        flow = self.flow
-        random = flow.env_steps < flow.warmup_steps
+        random = self._random
         a_norm, a_env, log_prob = self.policy.act(self.obs, random=random)
         next_obs, reward, terminated, truncated, _ = self.env.step(a_env)
         i, b = self._n, self._batch
@@ -164,14 +182,14 @@ class ActorNode(Node):
             self._pending_version = 0 if random else self.policy_version
         b["obs"][i], b["next_obs"][i] = self.obs, next_obs
         # PPO's log-prob is of the unclipped sample; TD3 and SAC actions are inside the box already.
-        b["action"][i] = self.policy.scale.to_env(a_norm) if self.policy.spec.kind == "gaussian" else a_env
+        b["action"][i] = self.policy.scale.to_env(a_norm) if self._unclipped_actions else a_env
         b["reward"][i], b["terminated"][i], b["truncated"][i] = reward, terminated, truncated
         b["log_prob"][i], b["episode_id"][i] = log_prob, self.episodes
         self._n = i + 1
         self.env_steps += 1
         self.episode_return += float(reward)
         self.episode_length += 1
-        self.state = ActorStatus.STATE_WARMUP if random else ActorStatus.STATE_RUNNING
+        self.state = STATE_WARMUP if random else STATE_RUNNING
         if terminated or truncated:
             self.end_episode()
             self.obs, _ = self.env.reset()
@@ -230,41 +248,42 @@ class ActorNode(Node):
 
         executor = EventsExecutor()
         executor.add_node(self)
+        self._spinning.set()
         spinner = threading.Thread(target=self._spin, args=(executor,), name="rswa-actor-executor", daemon=True)
         spinner.start()
         self.obs, _ = self.env.reset(seed=self.rng_seed)
         self.episode_return, self.episode_length = 0.0, 0
         try:
-            while rclpy.ok() and not self.stop_event.is_set():
+            while not self.stop_event.is_set():  # rclpy.ok() is in refresh()
                 if max_steps is not None and self.env_steps >= max_steps:
                     break
                 self.run_once()
             self.flush()
         finally:
-            self.state = ActorStatus.STATE_STOPPING
-            self.publish_status()
-            self.stop_event.set()
+            self._spinning.clear()
             spinner.join(timeout=2.0)
+            executor.remove_node(self)
+            if max_steps is None:
+                self.state = STATE_STOPPING
+                self.publish_status()
 
     def _spin(self, executor) -> None:
-        while rclpy.ok() and not self.stop_event.is_set():
+        while rclpy.ok() and self._spinning.is_set():
             executor.spin_once(timeout_sec=0.1)
 
     def run_once(self) -> None:
         """One turn of the acting loop: a step when flow control allows one, else wait for messages."""
-        self.apply_messages()
-        now = time.monotonic()
-        if now - self._last_graph_check >= 0.1:  # a graph query, not needed every step
-            self.subscribers_ready = self.batch_pub.get_subscription_count() >= self.params["min_subscribers"]
-            self._last_graph_check = now
+        if time.monotonic() >= self._next_refresh:
+            self.refresh()
         if self.may_step():
             self.step()
         else:
             self.flush()  # a partial batch must not wait: the learner needs it to grant more
-            if self.policy is not None and self.state != ActorStatus.STATE_STOPPING:
-                self.state = ActorStatus.STATE_PAUSED
+            if self.policy is not None and self.state != STATE_STOPPING:
+                self.state = STATE_PAUSED
             self._wake.wait(0.01)
             self._wake.clear()
+            self.refresh()
 
 
 def publish_with_retry(publisher, msg, stop_event: threading.Event, timeout: float = 10.0) -> None:

@@ -149,8 +149,13 @@ def weights_listener_main(count: int) -> None:
     print(json.dumps(latencies[1:]))  # the first may be the latched one from before the clock started
 
 
-def actor(env_id: str, steps: int, log) -> dict:
-    """Env steps/s: the bare env loop, the env with policy inference, and the real actor node."""
+def actor(env_id: str, steps: int, log, repeats: int = 5) -> dict:
+    """Env steps/s of the real actor node against the same work without it, in two pairs that take the
+    same actions: uniform random actions (warm-up; the bare env loop) and the policy (env + numpy
+    policy). The four loops run interleaved, `repeats` times, so drift on a shared machine hits all
+    of them; the medians are compared."""
+    import statistics
+
     import rclpy
     import torch
 
@@ -165,46 +170,56 @@ def actor(env_id: str, steps: int, log) -> dict:
 
     torch.set_num_threads(1)
     env = make_env(env_id, 0)
-    obs, _ = env.reset(seed=0)
+    cfg = load_config("default")
+    learner = make_learner(cfg, env.observation_space.shape[0], env.action_space.shape[0], env.action_space.low,
+                           env.action_space.high)
+    policy = PolicyActor(learner.spec, seed=0)
+    policy.load_weights(learner.policy_state())
 
-    def loop(act):
-        nonlocal obs
+    def loop(random: bool) -> float:
+        obs, _ = env.reset(seed=0)
         start = time.perf_counter()
         for _ in range(steps):
-            obs, _, term, trunc, _ = env.step(act(obs))
+            obs, _, term, trunc, _ = env.step(policy.act(obs, random=random)[1])
             if term or trunc:
                 obs, _ = env.reset()
         return steps / (time.perf_counter() - start)
 
-    bare = loop(lambda o: env.action_space.sample())
-    cfg = load_config("default")
-    learner = make_learner(cfg, env.observation_space.shape[0], env.action_space.shape[0], env.action_space.low,
-                           env.action_space.high)
-    policy = PolicyActor(learner.spec)
-    policy.load_weights(learner.policy_state())
-    with_policy = loop(lambda o: policy.act(o)[1])
-
     rclpy.init(args=["--ros-args", "-p", f"env:={env_id}", "-p", "actor_id:=bench", "-p", "flow_timeout:=1e9"])
     node = ActorNode()
     node.on_weights(weights_to_msg(learner.policy_state(), 1, 0, "td3", "rswa", learner.spec.to_json()))
-    node.on_flow(FlowControl(env_steps=10**9, env_steps_allowed=10**12, warmup_steps=0, total_env_steps=10**12,
-                             actor_ids=["bench"], actor_last_sequence=[-1], actor_steps_granted=[10**12]))
-    sink = _spawn(["sink", str(steps + 1000)])  # a real subscriber, so every batch really goes out
+    sink = _spawn(["sink", str(10**9)])  # a real subscriber, so every batch really goes out
     while node.batch_pub.get_subscription_count() == 0:
         time.sleep(0.05)
-    start = time.perf_counter()
-    node.run(max_steps=steps)  # the real acting loop, executor thread included
-    node_rate = node.env_steps / (time.perf_counter() - start)
+
+    def node_loop(random: bool) -> float:
+        node.on_flow(FlowControl(env_steps=0, env_steps_allowed=10**12, warmup_steps=10**12 if random else 0,
+                                 total_env_steps=10**12, actor_ids=["bench"], actor_last_sequence=[-1],
+                                 actor_steps_granted=[10**12]))
+        start, before = time.perf_counter(), node.env_steps
+        node.run(max_steps=before + steps)  # the real acting loop, executor thread included
+        return (node.env_steps - before) / (time.perf_counter() - start)
+
+    runs = {"bare_env": [], "actor_node_random": [], "env_with_policy": [], "actor_node_policy": []}
+    for _ in range(repeats):
+        runs["bare_env"].append(loop(True))
+        runs["actor_node_random"].append(node_loop(True))
+        runs["env_with_policy"].append(loop(False))
+        runs["actor_node_policy"].append(node_loop(False))
     sink.kill()
     node.destroy_node()
     rclpy.shutdown()
-    loss = 1 - node_rate / with_policy
-    log(f"{env_id}: bare env {bare:,.0f} steps/s, env + policy {with_policy:,.0f}, actor node {node_rate:,.0f} "
-        f"({loss:.1%} below env + policy)")
-    return {"env": env_id, "steps": steps, "bare_env_steps_per_s": round(bare),
-            "env_with_policy_steps_per_s": round(with_policy), "actor_node_steps_per_s": round(node_rate),
-            "actor_node_loss_vs_env_with_policy": round(loss, 4), "actor_node_loss_vs_bare_env": round(1 - node_rate / bare, 4)}
-
+    med = {k: statistics.median(v) for k, v in runs.items()}
+    loss_random = 1 - med["actor_node_random"] / med["bare_env"]
+    loss_policy = 1 - med["actor_node_policy"] / med["env_with_policy"]
+    log(f"{env_id}, medians of {repeats}: bare env {med['bare_env']:,.0f} steps/s, actor node (random actions) "
+        f"{med['actor_node_random']:,.0f} ({loss_random:.1%} below); env + policy {med['env_with_policy']:,.0f}, "
+        f"actor node (policy) {med['actor_node_policy']:,.0f} ({loss_policy:.1%} below)")
+    return {"env": env_id, "steps": steps, "repeats": repeats,
+            **{f"{k}_steps_per_s": round(v) for k, v in med.items()},
+            "runs_steps_per_s": {k: [round(x) for x in v] for k, v in runs.items()},
+            "actor_node_loss_vs_bare_env": round(loss_random, 4),
+            "actor_node_loss_vs_env_with_policy": round(loss_policy, 4)}
 
 def sink_main(count: int) -> None:
     import rclpy

@@ -97,8 +97,10 @@ def summarize(runs: list[RunResult], reference: str = "rswa", resamples: int = 1
             groups[(r.env, r.algo, r.weighting)].append(r)
         else:
             unfinished.append(str(r.path))
+    order = {w: i for i, w in enumerate(("none", reference, "rswa", "rswu", "averaged", "bootstrapped"))}
     cells = []
-    for (env, algo, weighting), members in sorted(groups.items()):
+    for (env, algo, weighting), members in sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][1],
+                                                                                  order.get(kv[0][2], 99))):
         members.sort(key=lambda r: r.seed)
         final_mean, final_std = _mean_std([r.final for r in members])
         auc_mean, auc_std = _mean_std([r.auc for r in members])
@@ -108,10 +110,10 @@ def summarize(runs: list[RunResult], reference: str = "rswa", resamples: int = 1
                       "final_mean": final_mean, "final_std": final_std, "auc_mean": auc_mean, "auc_std": auc_std})
     comparisons = []
     by_key = {(c["env"], c["algo"], c["weighting"]): c for c in cells}
-    for (env, algo, weighting), ref in sorted(by_key.items()):
+    for (env, algo, weighting), ref in by_key.items():
         if weighting != reference:
             continue
-        for (e2, a2, w2), other in sorted(by_key.items()):
+        for (e2, a2, w2), other in by_key.items():
             if (e2, a2) != (env, algo) or w2 == reference:
                 continue
             row = {"env": env, "algo": algo, "reference": ref["label"], "baseline": other["label"],
