@@ -1,6 +1,6 @@
 # Hopper-v5 again, at twice the budget of small-td3-mujoco: at 15k env steps no method had learned
 # to hop (returns 150-250), so this asks whether TD3 vs TD3+RSWA changes once TD3 starts to learn.
-# Only those two methods, to fit the time left (about 15-25 min here); same settings otherwise
+# Only those two methods, to fit the time left (about 25 min of compute here); same settings otherwise
 # (K=5, 2x128, batch 128, 10 evaluation episodes every 1000 steps).
 name: small-td3-hopper-30k
 description: TD3 vs TD3+RSWA on Hopper-v5, K=5, 30k env steps
