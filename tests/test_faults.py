@@ -48,10 +48,12 @@ def test_killed_actor_is_noticed_and_replaced(ros_env, tmp_path, listener):  # n
         noticed = seen["stats"][-1].update_step
         spin_until(executor, lambda: seen["stats"][-1].update_step > noticed + 200, 60,
                    "training to go on with one actor (no flow-control deadlock)")
+        version_at_join = seen["stats"][-1].policy_version
         c = start_node("rswa_actor.actor_node", ["actor_id:=c", "seed:=2"], ros_env, tmp_path / "c.log")
-        spin_until(executor, lambda: "c" in seen["status"] and seen["status"]["c"].policy_version > 0
-                   and seen["stats"][-1].num_actors == 2, 60, "the replacement to join")
-        assert seen["status"]["c"].policy_version >= seen["stats"][-1].policy_version - 3
+        # The replacement starts from the learner's current policy (latched), not from version 1. Its
+        # status is up to status_period old, so it is compared with the version when it started.
+        spin_until(executor, lambda: "c" in seen["status"] and seen["status"]["c"].policy_version >= version_at_join
+                   and seen["stats"][-1].num_actors == 2, 60, "the replacement to join with the current policy")
     finally:
         stop(*(p for p in (a, b, c, learner) if p is not None))
 

@@ -76,7 +76,7 @@ def test_tensorboard_reads_the_learner_curves(ros_env, tmp_path):
     # One TensorBoard point per stats record with a critic loss, in the same order and at its env step.
     expected = [(r["env_steps"], r["critic_loss"]) for r in ours if r["critic_loss"] == r["critic_loss"]]
     got = [(e.step, e.value) for e in acc.Scalars("loss/critic")]
-    assert len(got) == len(expected) > 3
+    assert len(got) == len(expected) >= 2  # how many depends on the machine's speed: stats come every 1 s
     for (step, value), (want_step, want) in zip(got, expected):
         assert step == want_step and value == pytest.approx(want, rel=1e-6)
     evals = acc.Scalars("eval/return")
