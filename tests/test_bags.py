@@ -175,7 +175,9 @@ def test_replay_republishes_at_rate(ros_env, tmp_path):
     w.close()
     listener = subprocess.Popen([sys.executable, str(Path(__file__).parent / "helpers" / "count_topic.py"),
                                  "21", "30"], env=ros_env, stdout=subprocess.PIPE, text=True)
-    time.sleep(2)
+    # Its start (rclpy's re-exec, imports) took over 2 s in a cold fresh clone: wait for it, not a fixed time.
+    assert listener.stdout.readline().strip() == "ready"
+    time.sleep(0.5)
     player = subprocess.run([sys.executable, "-m", "rswa_learner.cli", "replay", str(bag), "--rate", "2"],
                             env=ros_env, capture_output=True, text=True, timeout=60)
     assert player.returncode == 0, player.stderr

@@ -1,4 +1,5 @@
-"""Count TransitionBatch messages on rswa/transitions: `count_topic.py N TIMEOUT` prints JSON."""
+"""Count TransitionBatch messages on rswa/transitions: `count_topic.py N TIMEOUT` prints "ready" once
+subscribed, then a JSON line."""
 
 import json
 import sys
@@ -15,6 +16,7 @@ node = rclpy.create_node("count_topic")
 got = []
 node.create_subscription(TransitionBatch, topics.TRANSITIONS, lambda m: got.append((time.monotonic(), m.obs[0])),
                          topics.TRANSITIONS_QOS)
+print("ready", flush=True)  # subscribed: the caller may start publishing
 deadline = time.monotonic() + timeout
 while len(got) < want and time.monotonic() < deadline:
     rclpy.spin_once(node, timeout_sec=0.05)
