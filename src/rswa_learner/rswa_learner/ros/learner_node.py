@@ -151,6 +151,10 @@ class LearnerNode(Node):
         if self.on_policy:
             return self.intake.accepted_steps + max(cfg.ppo.rollout_steps - len(self.rollout), 0)
         allowed = cfg.warmup_steps + int(self.learner.update_step / cfg.updates_per_step) + lead
+        if len(self.replay) == 0:
+            # Resumed without the replay buffer: updates wait for data, so data must not wait for
+            # updates (a run stopped with `lead` steps not yet learned from deadlocked here).
+            allowed = max(allowed, self.intake.accepted_steps + lead)
         return min(allowed, cfg.total_env_steps)
 
     def publish_flow(self) -> None:
