@@ -73,7 +73,7 @@ def test_two_hosts_survive_a_cut_link(two_hosts, ros_env, tmp_path):
                  "training across the veth", learner)
         sh("ip", "-n", H2, "link", "set", f"{NS}v2", "down")
         cut_at = time.time()
-        time.sleep(6)
+        time.sleep(8)
         sh("ip", "-n", H2, "link", "set", f"{NS}v2", "up")
         sh("ip", "-n", H2, "route", "add", "224.0.0.0/4", "dev", f"{NS}v2")
         restored_at = time.time()
@@ -82,7 +82,11 @@ def test_two_hosts_survive_a_cut_link(two_hosts, ros_env, tmp_path):
                  and stats_records(out)[-1]["num_actors"] == 1, 120, "training to continue after the cut", learner)
         assert actor.poll() is None and learner.poll() is None, "nothing crashed"
         during = [r for r in stats_records(out) if cut_at + 3 <= r["time"] <= restored_at]
-        assert during and all(r["env_steps_per_s"] == 0 for r in during), "the cut shows as no data in the stats"
+        # The first record's period may hold batches received before the cut but taken in late (a busy
+        # learner's executor); after it, the counter is flat and the rate is 0.
+        assert len(during) >= 2, during
+        assert len({r["env_steps"] for r in during}) == 1, "no data is accepted while the link is down"
+        assert all(r["env_steps_per_s"] == 0 for r in during[1:]), "the cut shows as no data in the stats"
         assert any(r["num_actors"] == 0 for r in during), "the actor counts as gone while the link is down"
     finally:
         for p in (actor, learner):

@@ -155,7 +155,7 @@ def cmd_replay(args) -> int:
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     try:
         topics = {"/" + t.lstrip("/") for t in args.topics} if args.topics else None
-        replay(args.bag, args.rate, topics, args.loop, stop)
+        replay(args.bag, args.rate, topics, args.loop, stop, wait_for_subscribers=args.wait_for_subscribers)
     except BagError as e:
         print(f"rswa replay: {e}", file=sys.stderr)
         return 2
@@ -316,6 +316,8 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--rate", type=float, default=1.0)
     replay.add_argument("--topics", nargs="+")
     replay.add_argument("--loop", action="store_true")
+    replay.add_argument("--wait-for-subscribers", type=float, default=2.0, metavar="S",
+                        help="wait up to S seconds for a subscriber on each topic before its first message")
     replay.set_defaults(func=cmd_replay)
     train.set_defaults(func=cmd_train)
 

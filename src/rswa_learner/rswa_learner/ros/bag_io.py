@@ -85,9 +85,23 @@ def bag_info(bag) -> dict:
     return info
 
 
-def replay(bag, rate: float = 1.0, topics: set[str] | None = None, loop: bool = False, stop=None, log=print) -> int:
-    """Re-publish the bag's messages on their topics with their recorded spacing divided by rate."""
+def _wait_for_match(publisher, timeout: float, stop) -> bool:
+    deadline = time.monotonic() + timeout
+    while publisher.get_subscription_count() == 0:
+        if time.monotonic() > deadline or (stop is not None and stop.is_set()):
+            return False
+        time.sleep(0.02)
+    return True
+
+
+def replay(bag, rate: float = 1.0, topics: set[str] | None = None, loop: bool = False, stop=None, log=print,
+           wait_for_subscribers: float = 2.0) -> int:
+    """Re-publish the bag's messages on their topics with their recorded spacing divided by rate.
+
+    A new topic's first message waits up to wait_for_subscribers seconds for a subscriber to match:
+    DDS drops what a volatile writer sends before matching, so a fixed pause lost messages."""
     import rclpy
+    from rclpy.duration import Duration
 
     from .recorder_node import RECORDABLE
 
@@ -104,8 +118,9 @@ def replay(bag, rate: float = 1.0, topics: set[str] | None = None, loop: bool = 
                     cls = message_class(m.msgtype)
                     qos = RECORDABLE.get(m.topic.lstrip("/"), (None, 10))[1]
                     publishers[m.topic] = node.create_publisher(cls, m.topic, qos)
-                    time.sleep(0.5)  # let subscribers discover the new publisher before the first message
-                    start_wall = None
+                    if not _wait_for_match(publishers[m.topic], wait_for_subscribers, stop):
+                        log(f"{m.topic}: no subscriber after {wait_for_subscribers:g} s; replaying anyway")
+                    start_wall = None  # the timeline starts after the wait
                 if start_wall is None:
                     start_wall, start_bag = time.monotonic(), m.log_time_ns
                 delay = (m.log_time_ns - start_bag) / 1e9 / rate - (time.monotonic() - start_wall)
@@ -117,6 +132,8 @@ def replay(bag, rate: float = 1.0, topics: set[str] | None = None, loop: bool = 
                 sent += 1
             if not loop or sent == 0:
                 break
+        for pub in publishers.values():  # reliable subscribers get the last messages before the node goes
+            pub.wait_for_all_acked(Duration(seconds=5))
         log(f"replayed {sent} messages from {bag}")
         return sent
     finally:
