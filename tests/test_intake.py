@@ -126,3 +126,21 @@ def test_actor_budget_counts_batches_in_flight_and_restarts_with_a_new_learner()
     b.on_grant(None, 0)
     b.on_grant(-1, 50)
     assert b.limit == 100 + 50
+
+
+def test_a_reused_message_carries_only_the_new_batch():
+    from rswa_learner.ros.convert import msg_to_transitions
+
+    def batch(n, value, log_prob):
+        return Transitions(obs=np.full((n, 3), value, np.float32), action=np.full((n, 1), value, np.float32),
+                           reward=np.full(n, value, np.float32), next_obs=np.full((n, 3), value, np.float32),
+                           terminated=np.ones(n, bool), truncated=np.zeros(n, bool),
+                           log_prob=np.full(n, value, np.float32) if log_prob else np.zeros(0, np.float32),
+                           episode_id=np.full(n, 7, np.uint64))
+
+    reused = transitions_to_msg(batch(5, 1.0, True), "a", 0, 2, "E-v5", stamp=None)
+    reused.header.stamp.sec = 99
+    again = transitions_to_msg(batch(2, 3.0, False), "b", 1, 0, "E-v5", msg=reused)
+    assert again is reused and again.header.stamp.sec == 0 and again.actor_id == "b" and again.num_steps == 2
+    t = msg_to_transitions(again, 3, 1, "E-v5")
+    assert len(t) == 2 and (t.obs == 3.0).all() and (t.reward == 3.0).all() and t.log_prob.size == 0

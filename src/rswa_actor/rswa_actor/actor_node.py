@@ -90,6 +90,7 @@ class ActorNode(Node):
             "truncated": np.zeros(self.batch_size, bool), "log_prob": np.zeros(self.batch_size, np.float32),
             "episode_id": np.zeros(self.batch_size, np.uint64)}
         self._n = 0  # steps pending in self._batch
+        self._batch_msg, self._clock = TransitionBatch(), self.get_clock()
         self._pending_version = 0
         self.stop_event = threading.Event()
 
@@ -219,9 +220,10 @@ class ActorNode(Node):
                         terminated=b["terminated"][:n], truncated=b["truncated"][:n],
                         log_prob=b["log_prob"][:n] if with_log_prob else np.zeros(0, np.float32),
                         episode_id=b["episode_id"][:n])
-        msg = transitions_to_msg(t, self.actor_id, self.sequence, self._pending_version, self.env_id,
-                                 self.get_clock().now().to_msg())  # copies out of the reused arrays
-        publish_with_retry(self.batch_pub, msg, self.stop_event)
+        # Copies out of the reused arrays into the reused message; publish() serialises it at once.
+        transitions_to_msg(t, self.actor_id, self.sequence, self._pending_version, self.env_id,
+                           self._clock.now().to_msg(), msg=self._batch_msg)
+        publish_with_retry(self.batch_pub, self._batch_msg, self.stop_event)
         self.budget.on_sent(self.sequence, n)
         self.sequence += 1
         self._n = 0
@@ -241,9 +243,10 @@ class ActorNode(Node):
         msg.weights_rejected, msg.last_rejection = self.weights_rejected, self.last_rejection
         self.status_pub.publish(msg)
 
-    def run(self, max_steps: int | None = None) -> None:
+    def run(self, max_steps: int | None = None) -> tuple[int, float]:
         """The acting loop, on this thread; the executor (messages, status timer) spins on its own, so
-        the loop never stops for it. max_steps: return after that many env steps (benchmarks)."""
+        the loop never stops for it. max_steps: return after that many env steps (benchmarks).
+        Returns the env steps taken and the seconds the loop ran (start and shutdown not counted)."""
         from rclpy.experimental import EventsExecutor
 
         executor = EventsExecutor()
@@ -253,12 +256,14 @@ class ActorNode(Node):
         spinner.start()
         self.obs, _ = self.env.reset(seed=self.rng_seed)
         self.episode_return, self.episode_length = 0.0, 0
+        steps_before, started = self.env_steps, time.perf_counter()
         try:
             while not self.stop_event.is_set():  # rclpy.ok() is in refresh()
                 if max_steps is not None and self.env_steps >= max_steps:
                     break
                 self.run_once()
             self.flush()
+            return self.env_steps - steps_before, time.perf_counter() - started
         finally:
             self._spinning.clear()
             spinner.join(timeout=2.0)
@@ -319,7 +324,9 @@ def main(args=None) -> int:
         rclpy.try_shutdown()
         return 2
     try:
-        node.run()
+        steps, seconds = node.run()
+        node.get_logger().info(f"{node.actor_id}: {steps} env steps in {seconds:.1f} s, "
+                               f"{steps / max(seconds, 1e-9):.0f} steps/s including pauses")
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

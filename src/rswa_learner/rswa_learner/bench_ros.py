@@ -149,7 +149,7 @@ def weights_listener_main(count: int) -> None:
     print(json.dumps(latencies[1:]))  # the first may be the latched one from before the clock started
 
 
-def actor(env_id: str, steps: int, log, repeats: int = 5) -> dict:
+def actor(env_id: str, steps: int, log, repeats: int = 9) -> dict:
     """Env steps/s of the real actor node against the same work without it, in two pairs that take the
     same actions: uniform random actions (warm-up; the bare env loop) and the policy (env + numpy
     policy). The four loops run interleaved, `repeats` times, so drift on a shared machine hits all
@@ -196,9 +196,8 @@ def actor(env_id: str, steps: int, log, repeats: int = 5) -> dict:
         node.on_flow(FlowControl(env_steps=0, env_steps_allowed=10**12, warmup_steps=10**12 if random else 0,
                                  total_env_steps=10**12, actor_ids=["bench"], actor_last_sequence=[-1],
                                  actor_steps_granted=[10**12]))
-        start, before = time.perf_counter(), node.env_steps
-        node.run(max_steps=before + steps)  # the real acting loop, executor thread included
-        return (node.env_steps - before) / (time.perf_counter() - start)
+        taken, seconds = node.run(max_steps=node.env_steps + steps)  # the real loop, executor thread included
+        return taken / seconds  # the loop alone, as loop() times it: not the thread start and join
 
     runs = {"bare_env": [], "actor_node_random": [], "env_with_policy": [], "actor_node_policy": []}
     for _ in range(repeats):
@@ -218,6 +217,7 @@ def actor(env_id: str, steps: int, log, repeats: int = 5) -> dict:
     return {"env": env_id, "steps": steps, "repeats": repeats,
             **{f"{k}_steps_per_s": round(v) for k, v in med.items()},
             "runs_steps_per_s": {k: [round(x) for x in v] for k, v in runs.items()},
+            "actor_node_overhead_us_per_step": round(1e6 / med["actor_node_random"] - 1e6 / med["bare_env"], 1),
             "actor_node_loss_vs_bare_env": round(loss_random, 4),
             "actor_node_loss_vs_env_with_policy": round(loss_policy, 4)}
 

@@ -263,7 +263,7 @@ def cmd_bench(args) -> int:
         result = bench_ros.transport([int(b) for b in args.batch_sizes.split(",")],
                                      [int(p) for p in args.publishers.split(",")], args.seconds, log)
     elif args.target == "actor":
-        result = bench_ros.actor(args.env, args.steps, log)
+        result = bench_ros.actor(args.env, args.steps, log, args.repeats)
     else:
         transport = bench_ros.transport([256], [1], args.seconds, log)
         result = bench_ros.record(args.seconds, 256, log)
@@ -370,6 +370,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--publishers", default="1,3", help="transport: publisher process counts")
     bench.add_argument("--env", default="HalfCheetah-v5", help="actor: env id")
     bench.add_argument("--steps", type=int, default=5000, help="actor: env steps per measurement")
+    bench.add_argument("--repeats", type=int, default=9, help="actor: interleaved measurements of each loop")
     bench.set_defaults(func=cmd_bench)
     return parser
 

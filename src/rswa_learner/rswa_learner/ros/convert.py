@@ -7,6 +7,7 @@ import hashlib
 from dataclasses import dataclass
 
 import numpy as np
+from builtin_interfaces.msg import Time
 
 from rswa_msgs.msg import PolicyWeights, TransitionBatch
 
@@ -37,11 +38,12 @@ class Transitions:
 
 
 def transitions_to_msg(t: Transitions, actor_id: str, sequence: int, policy_version: int, env_id: str,
-                       stamp=None) -> TransitionBatch:
+                       stamp=None, msg: TransitionBatch | None = None) -> TransitionBatch:
+    """msg: overwrite every field of this message instead of making one (a TransitionBatch()
+    costs about 17 us, a quarter of what an actor spends per batch)."""
     n, obs_dim = t.obs.shape
-    msg = TransitionBatch()
-    if stamp is not None:
-        msg.header.stamp = stamp
+    msg = TransitionBatch() if msg is None else msg
+    msg.header.stamp = stamp if stamp is not None else Time()
     msg.actor_id, msg.sequence, msg.policy_version, msg.env_id = actor_id, sequence, policy_version, env_id
     msg.obs_dim, msg.action_dim, msg.num_steps = obs_dim, t.action.shape[1], n
     msg.obs, msg.action, msg.reward, msg.next_obs = _f32(t.obs), _f32(t.action), _f32(t.reward), _f32(t.next_obs)
