@@ -91,6 +91,7 @@ class ActorNode(Node):
             "episode_id": np.zeros(self.batch_size, np.uint64)}
         self._n = 0  # steps pending in self._batch
         self._batch_msg, self._clock = TransitionBatch(), self.get_clock()
+        self._episode_msg = EpisodeReturn(actor_id=self.actor_id, env_id=self.env_id, evaluation=False)
         self._pending_version = 0
         self.stop_event = threading.Event()
 
@@ -200,11 +201,10 @@ class ActorNode(Node):
             self.flush()
 
     def end_episode(self) -> None:
-        msg = EpisodeReturn()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.actor_id, msg.env_id, msg.episode_id = self.actor_id, self.env_id, self.episodes
-        msg.policy_version, msg.episode_return, msg.length = self.policy_version, self.episode_return, self.episode_length
-        msg.actor_env_steps, msg.evaluation = self.env_steps, False
+        msg = self._episode_msg  # reused: random warm-up episodes can end every few steps
+        msg.header.stamp = self._clock.now().to_msg()
+        msg.episode_id, msg.policy_version = self.episodes, self.policy_version
+        msg.episode_return, msg.length, msg.actor_env_steps = self.episode_return, self.episode_length, self.env_steps
         self.episode_pub.publish(msg)
         self.returns.append(self.episode_return)
         self.episodes += 1
