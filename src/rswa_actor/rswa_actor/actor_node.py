@@ -286,7 +286,7 @@ class ActorNode(Node):
             self.flush()  # a partial batch must not wait: the learner needs it to grant more
             if self.policy is not None and self.state != STATE_STOPPING:
                 self.state = STATE_PAUSED
-            self._wake.wait(0.01)
+            self._wake.wait(0.1)  # messages set _wake; the timeout covers flow_timeout and the graph check
             self._wake.clear()
             self.refresh()
 
