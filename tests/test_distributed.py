@@ -244,3 +244,22 @@ def test_resume_continues_counters_and_policy(ros_env, tmp_path):
     after_resume = stats_records(out)[records_before:]
     assert after_resume and min(r["update_step"] for r in after_resume) >= stopped["update_step"]
     assert min(r["env_steps"] for r in after_resume) >= stopped["env_steps"]
+
+
+def test_node_parameters_are_described_over_ros(ros_env, tmp_path, listener):
+    """What `ros2 param describe /rswa_actor env` asks: the running node's DescribeParameters service."""
+    from rcl_interfaces.srv import DescribeParameters
+
+    from rswa_actor.actor_node import PARAMETERS
+
+    node, executor = listener
+    actor = start_node("rswa_actor.actor_node", ["batch_size:=32"], ros_env, tmp_path / "actor.log")
+    try:
+        client = node.create_client(DescribeParameters, "/rswa_actor/describe_parameters")
+        spin_until(executor, lambda: client.service_is_ready(), 60, "the actor's parameter services")
+        future = client.call_async(DescribeParameters.Request(names=["env", "batch_size"]))
+        spin_until(executor, future.done, 20, "the parameter descriptions")
+        described = {d.name: d.description for d in future.result().descriptors}
+        assert described == {"env": PARAMETERS["env"][1], "batch_size": PARAMETERS["batch_size"][1]}
+    finally:
+        stop(actor)

@@ -24,6 +24,7 @@ from rswa_learner.core.acting import PolicyActor
 from rswa_learner.core.networks import PolicySpec
 from rswa_learner.ros import topics
 from rswa_learner.ros.convert import Transitions, WeightsError, msg_to_weights, transitions_to_msg
+from rswa_learner.ros.params import declare_parameters
 from rswa_msgs.msg import ActorStatus, EpisodeReturn, FlowControl, PolicyWeights, TransitionBatch
 
 from .envs import make_env
@@ -47,9 +48,7 @@ PARAMETERS = {
 class ActorNode(Node):
     def __init__(self):
         super().__init__("rswa_actor")
-        for name, (default, description) in PARAMETERS.items():
-            self.declare_parameter(name, default)
-        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        p = declare_parameters(self, PARAMETERS)
         self.params = p
         if p["batch_size"] < 1:
             raise ValueError("batch_size must be >= 1")

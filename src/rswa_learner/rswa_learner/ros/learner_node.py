@@ -35,6 +35,7 @@ from ..tensorboard import EventWriter
 from . import topics
 from .convert import BatchError, weights_to_msg
 from .intake import Intake, flow_budget
+from .params import declare_parameters
 
 PARAMETERS = {  # name: (default, description)
     "config": ("default", "YAML file or shipped config name"),
@@ -54,9 +55,7 @@ PARAMETERS = {  # name: (default, description)
 class LearnerNode(Node):
     def __init__(self):
         super().__init__("rswa_learner")
-        for name, (default, description) in PARAMETERS.items():
-            self.declare_parameter(name, default)
-        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        p = declare_parameters(self, PARAMETERS)
         self.params = p
         resume = p["resume"]
         if resume:

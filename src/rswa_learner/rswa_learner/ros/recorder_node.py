@@ -24,6 +24,7 @@ from rswa_msgs.msg import ActorStatus, EpisodeReturn, FlowControl, LearnerStats,
 
 from ..bag import BagWriter, qos_yaml
 from . import topics
+from .params import declare_parameters
 
 RECORDABLE = {  # topic: (type, QoS)
     topics.TRANSITIONS: (TransitionBatch, topics.TRANSITIONS_QOS),
@@ -53,9 +54,7 @@ def _type_name(cls) -> str:
 class RecorderNode(Node):
     def __init__(self):
         super().__init__("rswa_recorder")
-        for name, (default, _) in PARAMETERS.items():
-            self.declare_parameter(name, default)
-        p = {name: self.get_parameter(name).value for name in PARAMETERS}
+        p = declare_parameters(self, PARAMETERS)
         if not p["bag"]:
             raise ValueError("parameter bag (the bag directory) is required")
         unknown = sorted(set(p["topics"]) - set(RECORDABLE))
