@@ -66,7 +66,6 @@ class ActorNode(Node):
         # cleared, so nothing the other thread writes meanwhile is lost).
         self._flow_inbox: tuple[FlowControl, float] | None = None
         self._policy_inbox: tuple[PolicyActor, int, str] | None = None
-        self._policy_applied = None
         self._wake = threading.Event()
         self._spinning = threading.Event()
         self._can_act, self._next_refresh = False, -math.inf  # see refresh()
@@ -129,8 +128,7 @@ class ActorNode(Node):
     def apply_messages(self) -> None:
         """Acting loop, between steps: take the newest policy and grant."""
         inbox = self._policy_inbox
-        if inbox is not None and inbox is not self._policy_applied:
-            self._policy_applied = inbox
+        if inbox is not None and inbox[0] is not self.policy:
             policy, version, kind = inbox
             if kind == "gaussian" and self._n:  # PPO: a batch holds one policy version only
                 self.flush()
