@@ -144,3 +144,21 @@ def test_a_reused_message_carries_only_the_new_batch():
     assert again is reused and again.header.stamp.sec == 0 and again.actor_id == "b" and again.num_steps == 2
     t = msg_to_transitions(again, 3, 1, "E-v5")
     assert len(t) == 2 and (t.obs == 3.0).all() and (t.reward == 3.0).all() and t.log_prob.size == 0
+
+
+def test_a_trickle_of_budget_is_shared_not_given_to_one_actor():
+    """A learner-bound run grants about one step per FlowControl: the remainder step must rotate (it
+    went to the first actor every time, and `make run` split 8000 steps 7334 / 666)."""
+    intake = Intake("E-v5", 3, 1)
+    sequences = {"a": 0, "b": 0}
+    allowed = 0
+    for _ in range(100):
+        allowed += 1  # one more update: one more step allowed
+        for actor, (_, granted) in flow_budget(intake, allowed, now=0.0).items():
+            if granted:  # the actor sends its whole grant at once
+                intake.accept(msg(actor=actor, seq=sequences[actor], n=granted), 1, False, now=0.0)
+                sequences[actor] += 1
+        for actor in sequences:
+            intake.heard_from(actor, now=0.0)
+    steps = {a: intake.actors[a].accepted_steps for a in sequences}
+    assert sum(steps.values()) == 100 and abs(steps["a"] - steps["b"]) <= 1, steps

@@ -109,9 +109,10 @@ def flow_budget(intake: Intake, allowed_total: int, now: float | None = None) ->
     records = [intake.actors[a] for a in live]
     free = allowed_total - intake.accepted_steps - sum(r.granted for r in records)
     if free > 0:
-        # Even shares; the remainder goes one step each to the actors holding the least, so the
-        # grants add up to the budget exactly.
+        # Even shares; the remainder goes one step each to the actors holding the least, and of
+        # those to the ones that sent the least, so the grants add up to the budget exactly and a
+        # budget that trickles in a step at a time (a learner-bound run) still rotates.
         share, rest = divmod(free, len(records))
-        for i, r in enumerate(sorted(records, key=lambda r: r.granted)):
+        for i, r in enumerate(sorted(records, key=lambda r: (r.granted, r.accepted_steps))):
             r.granted += share + (i < rest)
     return {a: (r.received_sequence, r.granted) for a, r in zip(live, records)}
