@@ -9,12 +9,16 @@ from rswa_learner.ros.convert import BatchError, Transitions, transitions_to_msg
 from rswa_learner.ros.intake import Intake, flow_budget
 
 
+def transitions(n=4, value=0.0, obs_dim=3, log_prob=True):
+    return Transitions(obs=np.full((n, obs_dim), value, np.float32), action=np.full((n, 1), value, np.float32),
+                       reward=np.full(n, value, np.float32), next_obs=np.full((n, obs_dim), value, np.float32),
+                       terminated=np.zeros(n, bool), truncated=np.zeros(n, bool),
+                       log_prob=np.full(n, value, np.float32) if log_prob else np.zeros(0, np.float32),
+                       episode_id=np.zeros(n, np.uint64))
+
+
 def msg(actor="a", seq=0, n=4, version=1, obs_dim=3):
-    t = Transitions(obs=np.zeros((n, obs_dim), np.float32), action=np.zeros((n, 1), np.float32),
-                    reward=np.zeros(n, np.float32), next_obs=np.zeros((n, obs_dim), np.float32),
-                    terminated=np.zeros(n, bool), truncated=np.zeros(n, bool), log_prob=np.zeros(n, np.float32),
-                    episode_id=np.zeros(n, np.uint64))
-    return transitions_to_msg(t, actor, seq, version, "E-v5")
+    return transitions_to_msg(transitions(n, obs_dim=obs_dim), actor, seq, version, "E-v5")
 
 
 def test_sequences_gaps_duplicates():
@@ -131,16 +135,9 @@ def test_actor_budget_counts_batches_in_flight_and_restarts_with_a_new_learner()
 def test_a_reused_message_carries_only_the_new_batch():
     from rswa_learner.ros.convert import msg_to_transitions
 
-    def batch(n, value, log_prob):
-        return Transitions(obs=np.full((n, 3), value, np.float32), action=np.full((n, 1), value, np.float32),
-                           reward=np.full(n, value, np.float32), next_obs=np.full((n, 3), value, np.float32),
-                           terminated=np.ones(n, bool), truncated=np.zeros(n, bool),
-                           log_prob=np.full(n, value, np.float32) if log_prob else np.zeros(0, np.float32),
-                           episode_id=np.full(n, 7, np.uint64))
-
-    reused = transitions_to_msg(batch(5, 1.0, True), "a", 0, 2, "E-v5", stamp=None)
+    reused = transitions_to_msg(transitions(5, 1.0), "a", 0, 2, "E-v5", stamp=None)
     reused.header.stamp.sec = 99
-    again = transitions_to_msg(batch(2, 3.0, False), "b", 1, 0, "E-v5", msg=reused)
+    again = transitions_to_msg(transitions(2, 3.0, log_prob=False), "b", 1, 0, "E-v5", msg=reused)
     assert again is reused and again.header.stamp.sec == 0 and again.actor_id == "b" and again.num_steps == 2
     t = msg_to_transitions(again, 3, 1, "E-v5")
     assert len(t) == 2 and (t.obs == 3.0).all() and (t.reward == 3.0).all() and t.log_prob.size == 0

@@ -230,7 +230,7 @@ class ActorNode(Node):
         t0, s0 = self._status_clock
         self._status_clock = (now, self.env_steps)
         msg = ActorStatus()
-        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.stamp = self._clock.now().to_msg()
         msg.actor_id, msg.env_id, msg.state = self.actor_id, self.env_id, self.state
         msg.policy_version, msg.env_steps, msg.episodes = self.policy_version, self.env_steps, self.episodes
         msg.last_sequence = max(self.sequence - 1, 0)

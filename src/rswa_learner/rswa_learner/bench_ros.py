@@ -5,6 +5,7 @@ Each prints human lines to stderr and one JSON object last on stdout."""
 from __future__ import annotations
 
 import json
+import math
 import os
 import statistics
 import subprocess
@@ -42,8 +43,7 @@ def publisher_main(batch: int, seconds: float, actor: str) -> None:
     rclpy.init()
     node = rclpy.create_node(f"bench_pub_{actor.replace('-', '_')}")
     pub = node.create_publisher(TransitionBatch, topics.TRANSITIONS, topics.TRANSITIONS_QOS)
-    while pub.get_subscription_count() == 0:
-        time.sleep(0.05)
+    topics.wait_for_subscriber(pub, math.inf)
     msg, stop = _batch(batch, 0, actor), threading.Event()
     end, seq = time.monotonic() + seconds, 0
     while time.monotonic() < end:
@@ -154,8 +154,6 @@ def actor(env_id: str, steps: int, log, repeats: int = 9) -> dict:
     same actions: uniform random actions (warm-up; the bare env loop) and the policy (env + numpy
     policy). The four loops run interleaved, `repeats` times, so drift on a shared machine hits all
     of them; the medians are compared."""
-    import statistics
-
     import rclpy
     import torch
 
@@ -166,6 +164,7 @@ def actor(env_id: str, steps: int, log, repeats: int = 9) -> dict:
     from .core.acting import PolicyActor
     from .core.config import load_config
     from .core.factory import make_learner
+    from .ros import topics
     from .ros.convert import weights_to_msg
 
     torch.set_num_threads(1)
@@ -189,8 +188,7 @@ def actor(env_id: str, steps: int, log, repeats: int = 9) -> dict:
     node = ActorNode()
     node.on_weights(weights_to_msg(learner.policy_state(), 1, 0, "td3", "rswa", learner.spec.to_json()))
     sink = _spawn(["sink", str(10**9)])  # a real subscriber, so every batch really goes out
-    while node.batch_pub.get_subscription_count() == 0:
-        time.sleep(0.05)
+    topics.wait_for_subscriber(node.batch_pub, math.inf)
 
     def node_loop(random: bool) -> float:
         node.on_flow(FlowControl(env_steps=0, env_steps_allowed=10**12, warmup_steps=10**12 if random else 0,

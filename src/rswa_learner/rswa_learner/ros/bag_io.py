@@ -12,6 +12,7 @@ from rclpy.serialization import deserialize_message
 
 from ..bag import BagError, ReadReport, read_messages
 from .convert import BatchError, msg_to_transitions
+from .topics import wait_for_subscriber
 
 
 def message_class(msgtype: str):
@@ -85,15 +86,6 @@ def bag_info(bag) -> dict:
     return info
 
 
-def _wait_for_match(publisher, timeout: float, stop) -> bool:
-    deadline = time.monotonic() + timeout
-    while publisher.get_subscription_count() == 0:
-        if time.monotonic() > deadline or (stop is not None and stop.is_set()):
-            return False
-        time.sleep(0.02)
-    return True
-
-
 def replay(bag, rate: float = 1.0, topics: set[str] | None = None, loop: bool = False, stop=None, log=print,
            wait_for_subscribers: float = 2.0) -> int:
     """Re-publish the bag's messages on their topics with their recorded spacing divided by rate.
@@ -118,7 +110,7 @@ def replay(bag, rate: float = 1.0, topics: set[str] | None = None, loop: bool = 
                     cls = message_class(m.msgtype)
                     qos = RECORDABLE.get(m.topic.lstrip("/"), (None, 10))[1]
                     publishers[m.topic] = node.create_publisher(cls, m.topic, qos)
-                    if not _wait_for_match(publishers[m.topic], wait_for_subscribers, stop):
+                    if not wait_for_subscriber(publishers[m.topic], wait_for_subscribers, stop):
                         log(f"{m.topic}: no subscriber after {wait_for_subscribers:g} s; replaying anyway")
                     start_wall = None  # the timeline starts after the wait
                 if start_wall is None:

@@ -1,5 +1,7 @@
 """Topic names and QoS profiles: one place, so every node and tool agrees."""
 
+import time
+
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 TRANSITIONS = "rswa/transitions"
@@ -16,3 +18,14 @@ LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durabi
                          history=HistoryPolicy.KEEP_LAST)
 # Telemetry: standard reliable depth 10, what `ros2 topic echo` uses by default.
 TELEMETRY_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+
+
+def wait_for_subscriber(publisher, timeout: float, stop=None) -> bool:
+    """Wait until the publisher has matched a subscriber: DDS gives a volatile reader nothing sent
+    before it matched. False after timeout seconds, or when stop (an Event) is set."""
+    deadline = time.monotonic() + timeout
+    while publisher.get_subscription_count() == 0:
+        if time.monotonic() > deadline or (stop is not None and stop.is_set()):
+            return False
+        time.sleep(0.02)
+    return True
