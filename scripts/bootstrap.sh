@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Idempotent setup used by `make run` and `make test`: a Python 3.11 venv with the pinned
 # dependencies (ROS 2 Kilted pip wheels included), rswa_msgs built into the venv, and the
-# learner and actor packages installed editable. Each step is skipped when its inputs are
+# rswa Python packages installed editable. Each step is skipped when its inputs are
 # unchanged, so a second run takes seconds.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -45,10 +45,12 @@ if ! up_to_date msgs "$key" || [ ! -d "$VENV/lib/python3.11/site-packages/rswa_m
   mark msgs "$key"
 fi
 
-key=$(digest src/rswa_learner/setup.py src/rswa_actor/setup.py)
+PKGS=(rswa_core rswa_ros rswa_recorder rswa_learner rswa_actor rswa_tools)
+SETUPS=(); for p in "${PKGS[@]}"; do SETUPS+=("src/$p/setup.py"); done
+key=$(digest "${SETUPS[@]}")
 if ! up_to_date pkgs "$key"; then
-  log "installing rswa_learner and rswa_actor (editable)"
-  "${PIP[@]}" install --no-deps --no-build-isolation -e src/rswa_learner -e src/rswa_actor \
+  log "installing ${PKGS[*]} (editable)"
+  "${PIP[@]}" install --no-deps --no-build-isolation "${PKGS[@]/#/-esrc/}" \
     2> >(grep -v "is ignored: it is neither a file nor a directory" >&2)
   mark pkgs "$key"
 fi

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import itertools
+import json
 import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -37,3 +40,105 @@ def run_python(script: Path, *args: str, env: dict, timeout: float = 60) -> subp
 def spawn_python(script_or_module: str, *args: str, env: dict, module: bool = False) -> subprocess.Popen:
     cmd = [sys.executable, "-m", script_or_module] if module else [sys.executable, script_or_module]
     return subprocess.Popen([*cmd, *args], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+# --- real processes: `rswa train`, single nodes, and waiting on what they write or publish ---
+SMALL = ["network.hidden=[64,64]", "ensemble.k=3", "warmup_steps=300", "eval_episodes=2", "eval_every=100000"]
+
+
+def rswa_train(env, out: Path, steps: int, actors: int, extra=(), resume: bool = False, save_replay=False,
+               no_record=False):
+    cmd = [sys.executable, "-m", "rswa_tools.cli", "train", "--actors", str(actors)]
+    if no_record:
+        cmd.append("--no-record")
+    if save_replay:
+        cmd.append("--save-replay")
+    if resume:
+        cmd += ["--resume", str(out)]
+    else:
+        cmd += ["--out", str(out), "--steps", str(steps)] + [a for kv in [*SMALL, *extra] for a in ("--set", kv)]
+    return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)
+
+
+def stats_records(out: Path) -> list[dict]:
+    path = out / "stats.jsonl"
+    return [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
+
+
+def wait_for(predicate, timeout: float, what: str, proc=None):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        if proc is not None and proc.poll() is not None:
+            raise AssertionError(f"process exited while waiting for {what}: {proc.stdout.read()[-3000:]}")
+        time.sleep(0.2)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+def finish(proc, timeout=240) -> str:
+    try:
+        output, _ = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        # Ctrl-C first: `rswa train` stops its nodes, which run in sessions of their own and would
+        # outlive a SIGKILL of the launcher, feeding later tests on a reused domain id.
+        os.killpg(proc.pid, signal.SIGINT)
+        try:
+            proc.communicate(timeout=90)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+        raise
+    assert proc.returncode == 0, output[-4000:]
+    return output
+
+
+def start_node(module: str, params: list[str], env, log: Path):
+    args = [a for p in params for a in ("-p", p)]
+    return subprocess.Popen([sys.executable, "-m", module, "--ros-args", *args], env=env,
+                            stdout=open(log, "w"), stderr=subprocess.STDOUT, start_new_session=True)
+
+
+def stop(*procs):
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    for p in procs:
+        try:
+            p.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            p.kill()
+
+
+@pytest.fixture
+def listener(ros_env, monkeypatch):
+    """An rclpy node in the test process, on the test's domain."""
+    for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
+        monkeypatch.setenv(k, ros_env[k])
+    import rclpy
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("rswa_test_listener", context=context)
+    from rclpy.executors import SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    yield node, executor
+    node.destroy_node()
+    rclpy.shutdown(context=context)
+
+
+def spin_until(executor, predicate, timeout, what):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.1)
+        if predicate():
+            return
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+def learner_params(out: Path, steps: int = 100000) -> list[str]:
+    overrides = "[" + ",".join(f"'{kv}'" for kv in [*SMALL, f"total_env_steps={steps}"]) + "]"
+    return [f"out:={out}", f"overrides:={overrides}", "publish_every:=20"]

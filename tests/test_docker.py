@@ -1,4 +1,4 @@
-"""Issue 8 (deployment): the docker/ files, validated offline. No container engine runs here, so
+"""The docker/ files, validated offline. No container engine runs here, so
 nothing is built or started: hadolint lints the Dockerfile and Debian's docker-compose parses
 the compose file."""
 

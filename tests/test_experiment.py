@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 import yaml
 
-from rswa_learner.core.config import ConfigError
-from rswa_learner.experiment import load_spec
-from rswa_learner.report import area_under_curve, bootstrap_diff_ci, write_report
+from rswa_core.config import ConfigError
+from rswa_tools.experiment import load_spec
+from rswa_tools.report import area_under_curve, bootstrap_diff_ci, write_report
 
 STEPS, CHECKPOINT_EVERY = 1000, 200
 SPEC = {
@@ -32,7 +32,7 @@ RUNS = [f"InvertedPendulum-v5/td3-{w}/seed{s}" for w in ("rswa", "averaged") for
 
 
 def experiment(spec_path, out):
-    return subprocess.Popen([sys.executable, "-m", "rswa_learner.cli", "experiment", str(spec_path), "--out", str(out)],
+    return subprocess.Popen([sys.executable, "-m", "rswa_tools.cli", "experiment", str(spec_path), "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
 
 
@@ -73,9 +73,10 @@ def test_tiny_grid_resumes_after_a_killed_cell_and_reports_its_numbers(tmp_path)
     assert "4 cells (1 already finished, 1 to continue from a checkpoint)" in output
     assert (first / "summary.json").stat().st_mtime_ns == first_summary, "a finished cell was rerun"
     assert [line.split(" ", 1)[1] for line in (first / "runner.log").read_text().splitlines()] == [
-        "started", f"finished at env step {STEPS}"]
+        "started (local)", f"finished at env step {STEPS} (local)"]
     log = [line.split(" ", 1)[1] for line in (second / "runner.log").read_text().splitlines()]
-    assert log[0] == "started" and log[1].startswith("resumed at env step ") and log[-1] == f"finished at env step {STEPS}"
+    assert log[0] == "started (local)" and log[1].startswith("resumed at env step ")
+    assert log[-1] == f"finished at env step {STEPS} (local)"
     resumed_at = int(log[1].split()[4])
     assert 0 < resumed_at <= killed_at and resumed_at % CHECKPOINT_EVERY == 0
     for run in RUNS:
@@ -135,13 +136,13 @@ def test_bad_spec_is_refused_before_anything_runs(tmp_path, change, message):
     spec_path.write_text(yaml.safe_dump({**SPEC, **change}))
     with pytest.raises(ConfigError, match=message):
         load_spec(str(spec_path))
-    run = subprocess.run([sys.executable, "-m", "rswa_learner.cli", "experiment", str(spec_path), "--out",
+    run = subprocess.run([sys.executable, "-m", "rswa_tools.cli", "experiment", str(spec_path), "--out",
                           str(tmp_path / "exp")], capture_output=True, text=True, timeout=120)
     assert run.returncode == 2 and message in run.stderr and not (tmp_path / "exp").exists()
 
 
 def test_shipped_specs_load():
-    from rswa_learner.experiment import SPEC_DIR, cells
+    from rswa_tools.experiment import SPEC_DIR, cells
 
     names = sorted(p.stem for p in SPEC_DIR.glob("*.yaml"))
     assert {"paper-fig1-td3", "small-td3-mujoco"} <= set(names)

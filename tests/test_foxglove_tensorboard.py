@@ -1,4 +1,4 @@
-"""Issue 6: Foxglove WebSocket bridge (a protocol client over `websockets`) and TensorBoard files
+"""Foxglove WebSocket bridge (a protocol client over `websockets`) and TensorBoard files
 (read back with TensorBoard's own EventAccumulator)."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import time
 
 import pytest
 
-from test_distributed import finish, learner_params, rswa_train, start_node, stop, wait_for
+from conftest import finish, learner_params, rswa_train, start_node, stop, wait_for
 
 
 def free_port() -> int:
@@ -48,9 +48,9 @@ async def first_stats_message(port: int, timeout: float) -> dict:
 
 def test_foxglove_client_receives_stats(ros_env, tmp_path):
     port = free_port()
-    bridge = subprocess.Popen([sys.executable, "-m", "rswa_learner.cli", "foxglove", "--port", str(port)],
+    bridge = subprocess.Popen([sys.executable, "-m", "rswa_tools.cli", "foxglove", "--port", str(port)],
                               env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    learner = start_node("rswa_learner.ros.learner_node", learner_params(tmp_path / "run"), ros_env,
+    learner = start_node("rswa_learner.learner_node", learner_params(tmp_path / "run"), ros_env,
                          tmp_path / "learner.log")
     try:
         wait_for(lambda: "run dir" in (tmp_path / "learner.log").read_text(), 60, "the learner", learner)

@@ -1,26 +1,25 @@
-"""Issue 6: the monitor, rswa topic echo/hz and rswa plot against real nodes and real runs."""
+"""The monitor, rswa topic echo/hz and rswa plot against real nodes and real runs."""
 
 from __future__ import annotations
 
 import re
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
 import yaml
 from rich.console import Console
 
-from test_distributed import (finish, learner_params, listener, rswa_train, spin_until, start_node,  # noqa: F401
+from conftest import (finish, learner_params, rswa_train, spin_until, start_node,
                               stop, wait_for)
 
 HELPERS = Path(__file__).parent / "helpers"
 
 
-def test_monitor_shows_the_learners_numbers(ros_env, tmp_path, listener):  # noqa: F811
-    from rswa_learner.ros import topics
-    from rswa_learner.ros.monitor import MonitorState, render
+def test_monitor_shows_the_learners_numbers(ros_env, tmp_path, listener):
+    from rswa_ros import topics
+    from rswa_tools.monitor import MonitorState, render
     from rswa_msgs.msg import ActorStatus, EpisodeReturn, LearnerStats
 
     node, executor = listener
@@ -34,7 +33,7 @@ def test_monitor_shows_the_learners_numbers(ros_env, tmp_path, listener):  # noq
                              topics.TELEMETRY_QOS)
     node.create_subscription(ActorStatus, topics.ACTOR_STATUS, state.on_status, topics.TELEMETRY_QOS)
     node.create_subscription(EpisodeReturn, topics.EPISODES, state.on_episode, topics.TELEMETRY_QOS)
-    learner = start_node("rswa_learner.ros.learner_node", learner_params(tmp_path / "run"), ros_env,
+    learner = start_node("rswa_learner.learner_node", learner_params(tmp_path / "run"), ros_env,
                          tmp_path / "learner.log")
     actor = start_node("rswa_actor.actor_node", ["actor_id:=actor-m"], ros_env, tmp_path / "actor.log")
     try:
@@ -54,11 +53,11 @@ def test_monitor_shows_the_learners_numbers(ros_env, tmp_path, listener):  # noq
 
 
 def test_topic_echo_prints_a_real_message(ros_env, tmp_path):
-    learner = start_node("rswa_learner.ros.learner_node", learner_params(tmp_path / "run"), ros_env,
+    learner = start_node("rswa_learner.learner_node", learner_params(tmp_path / "run"), ros_env,
                          tmp_path / "learner.log")
     try:
         wait_for(lambda: "run dir" in (tmp_path / "learner.log").read_text(), 60, "the learner to start", learner)
-        out = subprocess.run([sys.executable, "-m", "rswa_learner.cli", "topic", "echo", "/rswa/stats", "--once"],
+        out = subprocess.run([sys.executable, "-m", "rswa_tools.cli", "topic", "echo", "/rswa/stats", "--once"],
                              env=ros_env, capture_output=True, text=True, timeout=60)
     finally:
         stop(learner)
@@ -71,7 +70,7 @@ def test_topic_echo_prints_a_real_message(ros_env, tmp_path):
 def test_topic_hz_measures_a_known_rate(ros_env):
     pub = subprocess.Popen([sys.executable, str(HELPERS / "rate_publisher.py"), "20", "30"], env=ros_env)
     try:
-        out = subprocess.run([sys.executable, "-m", "rswa_learner.cli", "topic", "hz", "/rswa/episodes",
+        out = subprocess.run([sys.executable, "-m", "rswa_tools.cli", "topic", "hz", "/rswa/episodes",
                               "--count", "60"], env=ros_env, capture_output=True, text=True, timeout=60)
     finally:
         pub.kill()
@@ -81,7 +80,7 @@ def test_topic_hz_measures_a_known_rate(ros_env):
 
 
 def test_topic_errors_are_one_line(ros_env):
-    out = subprocess.run([sys.executable, "-m", "rswa_learner.cli", "topic", "echo", "/rswa/nothing"],
+    out = subprocess.run([sys.executable, "-m", "rswa_tools.cli", "topic", "echo", "/rswa/nothing"],
                          env=ros_env, capture_output=True, text=True, timeout=60)
     assert out.returncode == 2 and "not found" in out.stderr and "Traceback" not in out.stderr
 
@@ -95,7 +94,7 @@ def test_plot_two_configs_two_seeds(ros_env, tmp_path):
                               extra=[f"ensemble.weighting={weighting}", f"ensemble.k={k}", f"seed={seed}",
                                      "eval_every=100", "eval_episodes=1"], no_record=True))
             runs.append(out)
-    from rswa_learner.plot import make_figure, save
+    from rswa_tools.plot import make_figure, save
 
     fig, groups = make_figure(runs)
     ax = fig.axes[0]
@@ -107,6 +106,6 @@ def test_plot_two_configs_two_seeds(ros_env, tmp_path):
     written = save(fig, str(tmp_path / "fig.png"))
     assert [Path(p).suffix for p in written] == [".png", ".svg"]
     assert Path(written[0]).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and b"<svg" in Path(written[1]).read_bytes()[:500]
-    cli = subprocess.run([sys.executable, "-m", "rswa_learner.cli", "plot", *map(str, runs), "-o",
+    cli = subprocess.run([sys.executable, "-m", "rswa_tools.cli", "plot", *map(str, runs), "-o",
                           str(tmp_path / "cli.png")], env=ros_env, capture_output=True, text=True, timeout=120)
     assert cli.returncode == 0 and "TD3+RSWA" in cli.stdout, cli.stderr

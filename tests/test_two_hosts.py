@@ -1,4 +1,4 @@
-"""Issue 8: learner and actor on two 'hosts' (network namespaces joined by a veth pair), with the
+"""Learner and actor on two 'hosts' (network namespaces joined by a veth pair), with the
 link cut for a few seconds and restored. Traffic stays inside the namespaces this test makes."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import time
 
 import pytest
 
-from test_distributed import learner_params, stats_records, wait_for
+from conftest import learner_params, stats_records, wait_for
 
 NS = f"rswa{os.getpid() % 10000}"
 H1, H2 = f"{NS}a", f"{NS}b"
@@ -65,7 +65,7 @@ def test_two_hosts_survive_a_cut_link(two_hosts, ros_env, tmp_path):
     env = dict(ros_env)
     env.pop("ROS_AUTOMATIC_DISCOVERY_RANGE")  # SUBNET: find the other host over the veth
     out = tmp_path / "run"
-    learner = in_ns(H1, "rswa_learner.ros.learner_node", learner_params(out) + ["heartbeat_timeout:=2.0"], env,
+    learner = in_ns(H1, "rswa_learner.learner_node", learner_params(out) + ["heartbeat_timeout:=2.0"], env,
                     tmp_path / "learner.log")
     actor = in_ns(H2, "rswa_actor.actor_node", ["actor_id:=remote"], env, tmp_path / "actor.log")
     try:

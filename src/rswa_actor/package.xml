@@ -3,15 +3,15 @@
 <package format="3">
   <name>rswa_actor</name>
   <version>0.1.0</version>
-  <description>rswa actor node: steps MuJoCo (Gymnasium) and DeepMind Control tasks with the latest policy and publishes transition batches.</description>
+  <description>The rswa actor node: steps MuJoCo (Gymnasium) and DeepMind Control tasks with the latest policy and publishes transition batches.</description>
   <maintainer email="rswa@example.org">rswa developers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
   <exec_depend>rswa_msgs</exec_depend>
-  <exec_depend>rswa_learner</exec_depend>
-  <!-- torch, numpy, safetensors, pyyaml come from pip: rosdep keys python3-torch etc. are not on every distro. -->
+  <exec_depend>rswa_core</exec_depend>
+  <exec_depend>rswa_ros</exec_depend>
+  <!-- Python libraries from pip (requirements.txt): torch, numpy. -->
 
   <test_depend>python3-pytest</test_depend>
 

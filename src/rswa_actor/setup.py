@@ -10,12 +10,12 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
     ],
-    install_requires=["setuptools"],
+    # The rswa packages this one imports; rclpy and rswa_msgs come from ROS (package.xml).
+    install_requires=["setuptools", "rswa_core", "rswa_ros"],
     zip_safe=False,
     python_requires=">=3.10",
     entry_points={
         "console_scripts": [
-            # `ros2 run rswa_actor actor` in a colcon workspace; `rswa-actor` from pip.
             "actor = rswa_actor.actor_node:main",
             "rswa-actor = rswa_actor.actor_node:main",
         ],

@@ -3,14 +3,16 @@
 <package format="3">
   <name>rswa_learner</name>
   <version>0.1.0</version>
-  <description>RSWA ensemble-critic learner (TD3, SAC, PPO): the algorithm core in plain PyTorch, the learner and recorder nodes, and the rswa CLI.</description>
+  <description>The rswa learner node: the RSWA trainer (rswa_core) fed by transition batches over DDS; publishes policy weights, flow control and stats.</description>
   <maintainer email="rswa@example.org">rswa developers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
   <exec_depend>rswa_msgs</exec_depend>
-  <!-- torch, numpy, safetensors, pyyaml come from pip: rosdep keys python3-torch etc. are not on every distro. -->
+  <exec_depend>rswa_core</exec_depend>
+  <exec_depend>rswa_ros</exec_depend>
+  <exec_depend>rswa_recorder</exec_depend>
+  <!-- Python libraries from pip (requirements.txt): torch, numpy. -->
 
   <test_depend>python3-pytest</test_depend>
 

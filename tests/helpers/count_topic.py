@@ -7,7 +7,7 @@ import time
 
 import rclpy
 
-from rswa_learner.ros import topics
+from rswa_ros import topics
 from rswa_msgs.msg import TransitionBatch
 
 want, timeout = int(sys.argv[1]), float(sys.argv[2])
@@ -21,4 +21,5 @@ deadline = time.monotonic() + timeout
 while len(got) < want and time.monotonic() < deadline:
     rclpy.spin_once(node, timeout_sec=0.05)
 print(json.dumps({"count": len(got), "first_obs": [int(o) for _, o in got],
-                  "span_s": got[-1][0] - got[0][0] if got else None}))
+                  # From the second message: replay's timeline starts once the first is acknowledged.
+                  "span_s": got[-1][0] - got[1][0] if len(got) > 1 else None}))

@@ -8,7 +8,8 @@ import numpy as np
 import rclpy
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from rswa_learner.ros.convert import Transitions, msg_to_transitions, transitions_to_msg
+from rswa_core.transitions import Transitions
+from rswa_ros.convert import msg_to_transitions, transitions_to_msg
 from rswa_msgs.msg import TransitionBatch
 
 QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -5,7 +5,7 @@ import time
 
 import rclpy
 
-from rswa_learner.ros import topics
+from rswa_ros import topics
 from rswa_msgs.msg import EpisodeReturn
 
 hz, seconds = float(sys.argv[1]), float(sys.argv[2])

@@ -1,1 +1,1 @@
-"""rswa actor: environments and the actor node."""
+"""rswa actor: the actor node and its roles (adder, weights client, flow gate, progress)."""

@@ -1,34 +1,38 @@
 """The actor node: steps one env with the latest policy and publishes transition batches.
 
     ros2 run rswa_actor actor --ros-args -p env:=InvertedPendulum-v5 -p actor_id:=actor-0
+
+Its roles live beside it, free of ROS: the adder (batches), the weights client (policy swaps),
+the flow gate (may it step?) and its progress (what ActorStatus reports). This file turns messages
+into calls on them and back.
 """
 
 from __future__ import annotations
 
 import math
 import os
-import signal
 import socket
 import sys
 import threading
 import time
-from collections import deque
 
-import numpy as np
 import rclpy
 import torch
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 
-from rswa_learner.core.acting import PolicyActor
-from rswa_learner.core.networks import PolicySpec
-from rswa_learner.ros import topics
-from rswa_learner.ros.convert import Transitions, WeightsError, msg_to_weights, transitions_to_msg
-from rswa_learner.ros.params import declare_parameters
+from rswa_core.envs import make_env
+from rswa_core.transitions import Transitions
 from rswa_msgs.msg import ActorStatus, EpisodeReturn, FlowControl, PolicyWeights, TransitionBatch
+from rswa_ros import topics
+from rswa_ros.convert import msg_to_weights, transitions_to_msg
+from rswa_ros.node import node_main, publish_with_retry
+from rswa_ros.params import declare_parameters
 
-from .envs import make_env
-from .flow import SendBudget
+from .adder import TransitionAdder
+from .flow import FlowGate, Grant
+from .status import ActorProgress
+from .weights_client import WeightsClient
 
 # rosidl constants are class properties, slow to read in the step loop.
 STATE_WARMUP, STATE_RUNNING, STATE_PAUSED, STATE_STOPPING = (
@@ -45,53 +49,37 @@ PARAMETERS = {
 }
 
 
+def grant_from_msg(msg: FlowControl, actor_id: str) -> Grant:
+    ids = list(msg.actor_ids)
+    if actor_id in ids:  # else not yet live at the learner: its heartbeat registers it
+        i = ids.index(actor_id)
+        last_sequence, granted = msg.actor_last_sequence[i], msg.actor_steps_granted[i]
+    else:
+        last_sequence, granted = None, 0
+    return Grant(msg.env_steps, msg.warmup_steps, msg.total_env_steps, last_sequence, granted)
+
+
 class ActorNode(Node):
-    def __init__(self):
+    def __init__(self, stop: threading.Event):
         super().__init__("rswa_actor")
-        p = declare_parameters(self, PARAMETERS)
-        self.params = p
-        if p["batch_size"] < 1:
-            raise ValueError("batch_size must be >= 1")
+        p = self.params = declare_parameters(self, PARAMETERS)
+        self.stop = stop
         self.actor_id = p["actor_id"] or f"actor-{socket.gethostname()}-{os.getpid()}"
-        self.env_id = p["env"]
-        self.env = make_env(self.env_id, p["seed"])
-        self.obs_dim = self.env.observation_space.shape[0]
-        self.action_dim = self.env.action_space.shape[0]
-        self.rng_seed = p["seed"]
-        self.policy: PolicyActor | None = None
-        self.policy_version = 0
-        self.weights_rejected, self.last_rejection = 0, ""
-        self.flow: FlowControl | None = None
-        # Handed over by the executor thread, applied by the acting loop between steps (read, never
-        # cleared, so nothing the other thread writes meanwhile is lost).
-        self._flow_inbox: tuple[FlowControl, float] | None = None
-        self._policy_inbox: tuple[PolicyActor, int, str] | None = None
-        self._wake = threading.Event()
-        self._spinning = threading.Event()
-        self._can_act, self._next_refresh = False, -math.inf  # see refresh()
-        self._random, self._flow_open, self._unclipped_actions = True, False, False
-        self.budget = SendBudget()
-        self._last_graph_check = -math.inf
-        self.subscribers_ready = False
-        self.flow_time = -math.inf
+        self.env_id, self.seed = p["env"], p["seed"]
+        self.env = make_env(self.env_id, self.seed)
+        self.obs_dim, self.action_dim = self.env.observation_space.shape[0], self.env.action_space.shape[0]
+        self.adder = TransitionAdder(p["batch_size"], self.obs_dim, self.action_dim, self._send)
+        self.weights = WeightsClient(self.obs_dim, self.action_dim, self.env_id, self.seed)
+        self.gate = FlowGate(p["flow_timeout"])
+        self.progress = ActorProgress()
+        self.policy, self.policy_version, self._unclipped_actions = None, 0, False
         self.sequence = 0
-        self.env_steps, self.episodes = 0, 0
-        self.returns: deque[float] = deque(maxlen=10)
         self.state = STATE_WARMUP
-        self._status_clock = (time.monotonic(), 0)
-        self.batch_size = p["batch_size"]
-        self._batch = {  # one batch of steps, reused: filled by step(), sent by flush()
-            "obs": np.zeros((self.batch_size, self.obs_dim), np.float32),
-            "next_obs": np.zeros((self.batch_size, self.obs_dim), np.float32),
-            "action": np.zeros((self.batch_size, self.action_dim), np.float32),
-            "reward": np.zeros(self.batch_size, np.float32), "terminated": np.zeros(self.batch_size, bool),
-            "truncated": np.zeros(self.batch_size, bool), "log_prob": np.zeros(self.batch_size, np.float32),
-            "episode_id": np.zeros(self.batch_size, np.uint64)}
-        self._n = 0  # steps pending in self._batch
-        self._batch_msg, self._clock = TransitionBatch(), self.get_clock()
+        self.subscribers_ready, self._last_graph_check = False, -math.inf
+        self._can_act, self._next_refresh = False, -math.inf  # see refresh()
+        self._wake = threading.Event()  # set by every message: the paused loop wakes at once
+        self._batch_msg, self._clock = TransitionBatch(), self.get_clock()  # reused: a constructor costs ~17 us
         self._episode_msg = EpisodeReturn(actor_id=self.actor_id, env_id=self.env_id, evaluation=False)
-        self._pending_version = 0
-        self.stop_event = threading.Event()
 
         self.batch_pub = self.create_publisher(TransitionBatch, topics.TRANSITIONS, topics.TRANSITIONS_QOS)
         self.status_pub = self.create_publisher(ActorStatus, topics.ACTOR_STATUS, topics.TELEMETRY_QOS)
@@ -101,176 +89,118 @@ class ActorNode(Node):
         self.create_timer(p["status_period"], self.publish_status)
         self.get_logger().info(f"{self.actor_id} on {self.env_id} (obs {self.obs_dim}, action {self.action_dim})")
 
-    # --- policy: rebuilt from the message's spec, refused when it does not fit ---
+    # --- messages in (executor thread): checked here, applied by the acting loop between steps ---
     def on_weights(self, msg: PolicyWeights) -> None:
-        """Executor thread: check and build the policy here, off the acting loop; hand it over."""
-        try:
-            spec = PolicySpec.from_json(msg.network_spec)
-            if (spec.obs_dim, spec.action_dim) != (self.obs_dim, self.action_dim):
-                raise WeightsError(f"policy is for obs {spec.obs_dim} / action {spec.action_dim}, "
-                                   f"{self.env_id} has {self.obs_dim} / {self.action_dim}")
-            tensors = msg_to_weights(msg)
-            policy = PolicyActor(spec, seed=self.rng_seed + msg.version)  # never the one acting now
-            policy.load_weights(tensors)
-        except (ValueError, TypeError, KeyError) as e:  # WeightsError, JSON and shape errors
-            self.weights_rejected += 1
-            self.last_rejection = f"version {msg.version}: {e}"
-            self.get_logger().error(f"refused weights {self.last_rejection}; keeping version {self.policy_version}")
+        refused = self.weights.offer(msg.network_spec, lambda: msg_to_weights(msg), msg.version)
+        if refused:
+            self.get_logger().error(f"refused weights {refused}; keeping version {self.policy_version}")
             return
-        self._policy_inbox = (policy, msg.version, spec.kind)
         self._wake.set()
 
     def on_flow(self, msg: FlowControl) -> None:
-        """Executor thread: hand the grant over to the acting loop."""
-        self._flow_inbox = (msg, time.monotonic())
+        self.gate.offer(grant_from_msg(msg, self.actor_id), time.monotonic())
         self._wake.set()
 
-    def apply_messages(self) -> None:
-        """Acting loop, between steps: take the newest policy and grant."""
-        inbox = self._policy_inbox
-        if inbox is not None and inbox[0] is not self.policy:
-            policy, version, kind = inbox
-            if kind == "gaussian" and self._n:  # PPO: a batch holds one policy version only
-                self.flush()
-            self.policy, self.policy_version = policy, version
-            self._unclipped_actions = kind == "gaussian"
-        inbox = self._flow_inbox
-        if inbox is not None and inbox[0] is not self.flow:
-            self.apply_flow(*inbox)
-
-    def apply_flow(self, msg: FlowControl, received: float) -> None:
-        """Turn the learner's grant into a fixed limit on this actor's sent steps. The limit is set here,
-        once per message, so a stale or repeated grant can never let the actor run on unbounded."""
-        self.flow, self.flow_time = msg, received
-        self._random = msg.env_steps < msg.warmup_steps
-        self._flow_open = msg.env_steps < msg.total_env_steps
-        ids = list(msg.actor_ids)
-        if self.actor_id in ids:
-            i = ids.index(self.actor_id)
-            self.budget.on_grant(msg.actor_last_sequence[i], msg.actor_steps_granted[i])
-        else:  # not yet live at the learner: its heartbeat registers it
-            self.budget.on_grant(None, 0)
-
-    # --- flow control ---
     def refresh(self) -> None:
-        """The checks that do not change from step to step, made every 10 ms and after each message, so
-        the step loop tests one flag (a rosidl field read or rclpy.ok() costs microseconds)."""
-        self.apply_messages()
+        """What does not change from step to step, made every 10 ms and after each message, so the
+        step loop tests one flag (a rosidl field read or rclpy.ok() costs microseconds)."""
+        new = self.weights.take()
+        if new is not None:
+            policy, version, kind = new
+            if kind == "gaussian":  # PPO: a batch holds one policy version only
+                self.adder.flush()
+            self.policy, self.policy_version, self._unclipped_actions = policy, version, kind == "gaussian"
+        self.gate.apply()
         now = time.monotonic()
         if now - self._last_graph_check >= 0.1:  # a graph query
+            # e.g. the recorder matched, or its bag would miss the first batches.
             self.subscribers_ready = self.batch_pub.get_subscription_count() >= self.params["min_subscribers"]
             self._last_graph_check = now
-        flow = self.flow
         self._next_refresh = now + 0.01
-        # subscribers_ready: e.g. the recorder matched, or its bag would miss the first batches.
-        self._can_act = (flow is not None and now - self.flow_time <= self.params["flow_timeout"]
-                         and self.policy is not None and self._flow_open and self.subscribers_ready)
+        self._can_act = self.gate.live(now) and self.policy is not None and self.subscribers_ready
         if not rclpy.ok():  # the context was shut down under us
-            self.stop_event.set()
+            self.stop.set()
 
     def may_step(self) -> bool:
-        return self._can_act and self.budget.allows(self._n)
+        return self._can_act and self.gate.budget.allows(self.adder.pending)
 
     # --- acting ---
     def step(self) -> None:
-        random = self._random
+        random = self.gate.random
         a_norm, a_env, log_prob = self.policy.act(self.obs, random=random)
         next_obs, reward, terminated, truncated, _ = self.env.step(a_env)
-        i, b = self._n, self._batch
-        if i == 0:
-            self._pending_version = 0 if random else self.policy_version
-        b["obs"][i], b["next_obs"][i] = self.obs, next_obs
+        progress = self.progress
         # PPO's log-prob is of the unclipped sample; TD3 and SAC actions are inside the box already.
-        b["action"][i] = self.policy.scale.to_env(a_norm) if self._unclipped_actions else a_env
-        b["reward"][i], b["terminated"][i], b["truncated"][i] = reward, terminated, truncated
-        b["log_prob"][i], b["episode_id"][i] = log_prob, self.episodes
-        self._n = i + 1
-        self.env_steps += 1
-        self.episode_return += float(reward)
-        self.episode_length += 1
+        action = self.policy.scale.to_env(a_norm) if self._unclipped_actions else a_env
+        self.adder.add(self.obs, action, reward, next_obs, terminated, truncated, log_prob, progress.episodes,
+                       0 if random else self.policy_version)
+        progress.step(float(reward))
         self.state = STATE_WARMUP if random else STATE_RUNNING
         if terminated or truncated:
             self.end_episode()
             self.obs, _ = self.env.reset()
         else:
             self.obs = next_obs
-        if self._n >= self.batch_size:
-            self.flush()
 
     def end_episode(self) -> None:
+        episode_id, episode_return, length = self.progress.end_episode()
         msg = self._episode_msg  # reused: random warm-up episodes can end every few steps
         msg.header.stamp = self._clock.now().to_msg()
-        msg.episode_id, msg.policy_version = self.episodes, self.policy_version
-        msg.episode_return, msg.length, msg.actor_env_steps = self.episode_return, self.episode_length, self.env_steps
+        msg.episode_id, msg.policy_version = episode_id, self.policy_version
+        msg.episode_return, msg.length, msg.actor_env_steps = episode_return, length, self.progress.env_steps
         self.episode_pub.publish(msg)
-        self.returns.append(self.episode_return)
-        self.episodes += 1
-        self.episode_return, self.episode_length = 0.0, 0
 
-    def flush(self) -> None:
-        n = self._n
-        if not n:
-            return
-        b = self._batch
-        with_log_prob = self._pending_version and not math.isnan(b["log_prob"][0])
-        t = Transitions(obs=b["obs"][:n], action=b["action"][:n], reward=b["reward"][:n], next_obs=b["next_obs"][:n],
-                        terminated=b["terminated"][:n], truncated=b["truncated"][:n],
-                        log_prob=b["log_prob"][:n] if with_log_prob else np.zeros(0, np.float32),
-                        episode_id=b["episode_id"][:n])
-        # Copies out of the reused arrays into the reused message; publish() serialises it at once.
-        transitions_to_msg(t, self.actor_id, self.sequence, self._pending_version, self.env_id,
-                           self._clock.now().to_msg(), msg=self._batch_msg)
-        publish_with_retry(self.batch_pub, self._batch_msg, self.stop_event)
-        self.budget.on_sent(self.sequence, n)
+    def _send(self, t: Transitions, policy_version: int) -> None:
+        """The adder's sink: copies the batch into the reused message; publish() serialises it at once."""
+        transitions_to_msg(t, self.actor_id, self.sequence, policy_version, self.env_id, self._clock.now().to_msg(),
+                           msg=self._batch_msg)
+        publish_with_retry(self.batch_pub, self._batch_msg, self.stop)
+        self.gate.budget.on_sent(self.sequence, len(t))
         self.sequence += 1
-        self._n = 0
 
     def publish_status(self) -> None:
-        now = time.monotonic()
-        t0, s0 = self._status_clock
-        self._status_clock = (now, self.env_steps)
         msg = ActorStatus()
         msg.header.stamp = self._clock.now().to_msg()
         msg.actor_id, msg.env_id, msg.state = self.actor_id, self.env_id, self.state
-        msg.policy_version, msg.env_steps, msg.episodes = self.policy_version, self.env_steps, self.episodes
-        msg.last_sequence = max(self.sequence - 1, 0)
-        msg.env_steps_per_s = (self.env_steps - s0) / max(now - t0, 1e-9)
-        msg.last_episode_return = self.returns[-1] if self.returns else math.nan
-        msg.mean_episode_return = float(np.mean(self.returns)) if self.returns else math.nan
-        msg.weights_rejected, msg.last_rejection = self.weights_rejected, self.last_rejection
+        msg.policy_version, msg.last_sequence = self.policy_version, max(self.sequence - 1, 0)
+        for key, value in self.progress.snapshot().items():
+            setattr(msg, key, value)
+        msg.weights_rejected, msg.last_rejection = self.weights.rejected, self.weights.last_rejection
         self.status_pub.publish(msg)
 
+    # --- the node process (rswa_ros.node.node_main) ---
     def run(self, max_steps: int | None = None) -> tuple[int, float]:
         """The acting loop, on this thread; the executor (messages, status timer) spins on its own, so
         the loop never stops for it. max_steps: return after that many env steps (benchmarks).
         Returns the env steps taken and the seconds the loop ran (start and shutdown not counted)."""
-        from rclpy.experimental import EventsExecutor
-
         executor = EventsExecutor()
         executor.add_node(self)
-        self._spinning.set()
-        spinner = threading.Thread(target=self._spin, args=(executor,), name="rswa-actor-executor", daemon=True)
+        spinning = threading.Event()
+        spinning.set()
+        spinner = threading.Thread(target=self._spin, args=(executor, spinning), name="rswa-actor-executor",
+                                   daemon=True)
         spinner.start()
-        self.obs, _ = self.env.reset(seed=self.rng_seed)
-        self.episode_return, self.episode_length = 0.0, 0
-        steps_before, started = self.env_steps, time.perf_counter()
+        self.obs, _ = self.env.reset(seed=self.seed)
+        steps_before, started = self.progress.env_steps, time.perf_counter()
         try:
-            while not self.stop_event.is_set():  # rclpy.ok() is in refresh()
-                if max_steps is not None and self.env_steps >= max_steps:
+            while not self.stop.is_set():  # rclpy.ok() is in refresh()
+                if max_steps is not None and self.progress.env_steps - steps_before >= max_steps:
                     break
                 self.run_once()
-            self.flush()
-            return self.env_steps - steps_before, time.perf_counter() - started
+            self.adder.flush()
+            steps, seconds = self.progress.env_steps - steps_before, time.perf_counter() - started
         finally:
-            self._spinning.clear()
+            spinning.clear()
             spinner.join(timeout=2.0)
             executor.remove_node(self)
-            if max_steps is None:
-                self.state = STATE_STOPPING
-                self.publish_status()
+        if max_steps is None:
+            self.get_logger().info(f"{self.actor_id}: {steps} env steps in {seconds:.1f} s, "
+                                   f"{steps / max(seconds, 1e-9):.0f} steps/s including pauses")
+        return steps, seconds
 
-    def _spin(self, executor) -> None:
-        while rclpy.ok() and self._spinning.is_set():
+    @staticmethod
+    def _spin(executor, spinning: threading.Event) -> None:
+        while rclpy.ok() and spinning.is_set():
             executor.spin_once(timeout_sec=0.1)
 
     def run_once(self) -> None:
@@ -280,54 +210,21 @@ class ActorNode(Node):
         if self.may_step():
             self.step()
         else:
-            self.flush()  # a partial batch must not wait: the learner needs it to grant more
-            if self.policy is not None and self.state != STATE_STOPPING:
+            self.adder.flush()  # a partial batch must not wait: the learner needs it to grant more
+            if self.policy is not None:
                 self.state = STATE_PAUSED
             self._wake.wait(0.1)  # messages set _wake; the timeout covers flow_timeout and the graph check
             self._wake.clear()
             self.refresh()
 
-
-def publish_with_retry(publisher, msg, stop_event: threading.Event, timeout: float = 10.0) -> None:
-    """publish() raises RCLError when a reliable writer's history is full; wait and retry, never drop."""
-    from rclpy._rclpy_pybind11 import RCLError
-
-    deadline = time.monotonic() + timeout
-    while True:
-        try:
-            publisher.publish(msg)
-            return
-        except RCLError:
-            if stop_event.is_set() or time.monotonic() > deadline:
-                raise
-            time.sleep(0.005)
+    def close(self) -> None:
+        self.state = STATE_STOPPING
+        self.publish_status()
 
 
 def main(args=None) -> int:
     torch.set_num_threads(1)  # actors share cores with the learner; 2 threads each thrash OpenMP
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
-
-    def on_signal(signum, frame):
-        if node is not None:
-            node.stop_event.set()
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    try:
-        node = ActorNode()
-    except ValueError as e:  # EnvError included: a bad env id is one clear line
-        print(f"rswa-actor: {e}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        steps, seconds = node.run()
-        node.get_logger().info(f"{node.actor_id}: {steps} env steps in {seconds:.1f} s, "
-                               f"{steps / max(seconds, 1e-9):.0f} steps/s including pauses")
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return node_main("rswa-actor", ActorNode, args)
 
 
 if __name__ == "__main__":

@@ -1,7 +1,10 @@
-"""The actor's side of flow control: turns the learner's grants into a limit on steps sent.
+"""The actor's side of flow control (the flow gate): turns the learner's grants into a limit on steps sent.
 No rclpy here, so the protocol is tested against the learner's side without DDS."""
 
 from __future__ import annotations
+
+import math
+from dataclasses import dataclass
 
 
 class SendBudget:
@@ -44,3 +47,46 @@ class SendBudget:
     def allows(self, pending: int) -> bool:
         """May one more step be taken while `pending` steps wait unsent in the current batch?"""
         return self.limit is not None and self.sent_steps + pending < self.limit
+
+
+@dataclass(frozen=True)
+class Grant:
+    """What one FlowControl message says to one actor."""
+
+    env_steps: int  # the learner's accepted env steps
+    warmup_steps: int
+    total_env_steps: int
+    last_sequence: int | None  # None: this actor is not (yet) on the learner's list of live actors
+    steps_granted: int
+
+
+class FlowGate:
+    """Whether the actor may step now, and whether it acts randomly (warm-up).
+
+    offer() runs on the executor thread; apply() and the flags on the acting loop, which applies each
+    grant once, so a stale or repeated grant can never let it run on unbounded."""
+
+    def __init__(self, timeout: float):
+        self.timeout = timeout
+        self.budget = SendBudget()
+        self.random, self.open = True, False
+        self.received_at = -math.inf
+        self._newest: tuple[Grant, float] | None = None
+        self._applied: Grant | None = None
+
+    def offer(self, grant: Grant, now: float) -> None:
+        self._newest = (grant, now)
+
+    def apply(self) -> None:
+        newest = self._newest
+        if newest is None or newest[0] is self._applied:
+            return
+        grant, self.received_at = newest
+        self._applied = grant
+        self.random = grant.env_steps < grant.warmup_steps
+        self.open = grant.env_steps < grant.total_env_steps
+        self.budget.on_grant(grant.last_sequence, grant.steps_granted)
+
+    def live(self, now: float) -> bool:
+        """A learner that is there (heard within the timeout) and not done."""
+        return self.open and now - self.received_at <= self.timeout

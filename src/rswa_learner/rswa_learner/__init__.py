@@ -1,3 +1,1 @@
-"""rswa learner: the RSWA algorithm core (rswa_learner.core, plain PyTorch) and its ROS 2 nodes."""
-
-__version__ = "0.1.0"
+"""rswa learner: the learner node, the RSWA trainer (rswa_core) fed over DDS."""

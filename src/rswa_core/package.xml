@@ -1,0 +1,17 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>rswa_core</name>
+  <version>0.1.0</version>
+  <description>The RSWA algorithm core and trainer in plain PyTorch, no ROS: ensembles, TD3/SAC/PPO, buffers, environments, policy inference, the run directory and checkpoints.</description>
+  <maintainer email="rswa@example.org">rswa developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <!-- Python libraries from pip (requirements.txt): torch, numpy, gymnasium, mujoco, dm-control, safetensors, pyyaml. -->
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,92 @@
+"""`rswa train --local`: the trainer fed by one env stepped in this process, without DDS.
+
+The experiment runner's cells use it: on 2 cores it spends its CPU on updates rather than on
+transport. It acts with the newest policy at every step, where distributed actors act with the
+latest one broadcast.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Callable
+
+import numpy as np
+
+from .envs import make_env
+from .trainer import Trainer
+from .transitions import Transitions
+
+STREAM = "local"  # the actor id of this driver's episodes and rollout stream
+NO_LOG_PROB = np.zeros(0, np.float32)
+
+
+def run_local(trainer: Trainer, env=None, until: int | None = None, progress_every: float = 2.0,
+              log: Callable[[str], None] = print, stop: threading.Event | None = None) -> dict:
+    """Steps the env into the trainer until `until` env steps (default: the run's total) or until stop
+    is set, checkpointing on the trainer's schedule and when it stops early. Returns the summary; the
+    run is finished when it reached its total."""
+    cfg = trainer.cfg
+    env = make_env(cfg.env, cfg.seed) if env is None else env
+    until = cfg.total_env_steps if until is None else min(until, cfg.total_env_steps)
+    actor = trainer.acting_policy(seed=cfg.seed + 2)  # PPO acts with its initial policy from step 1
+    if "rng" in trainer.acting_state:
+        actor.rng.bit_generator.state = trainer.acting_state["rng"]
+    episodes = int(trainer.acting_state.get("episodes", 0))
+    log_probs = cfg.algo == "ppo"
+    transport = {"kind": "local"}
+
+    def save():
+        trainer.acting_state = {"rng": actor.rng.bit_generator.state, "episodes": episodes}
+        trainer.checkpoint(transport)
+        trainer.write_progress()
+        last = f"; eval {trainer.last_eval[1]:.1f}" if trainer.last_eval else ""
+        log(f"  {100 * trainer.env_steps / cfg.total_env_steps:5.1f}%  env steps {trainer.env_steps}  updates "
+            f"{trainer.learner.update_step}{last}")
+
+    def train_due():
+        """Every update due (one per step in a steady run; a backlog after resuming a run whose
+        updates lagged its data), then an evaluation if one is due."""
+        updated = False
+        while trainer.update():
+            updated = True
+        if updated:
+            actor.load_weights(trainer.learner.policy_state())
+        trainer.evaluate_if_due()
+
+    train_due()
+    obs, _ = env.reset(seed=cfg.seed + trainer.env_steps)  # a resumed run starts a fresh episode
+    episode_return, episode_length = 0.0, 0
+    clock = (time.monotonic(), trainer.env_steps)
+    while trainer.env_steps < until and not (stop is not None and stop.is_set()):
+        a_norm, a_env, log_prob = actor.act(obs, random=trainer.warming_up())
+        # Stored: the env-unit action of the unclipped sample, as actors send it (PPO's log-prob is of it).
+        action = actor.scale.to_env(a_norm)
+        next_obs, reward, terminated, truncated, _ = env.step(a_env)
+        trainer.add(Transitions(obs=obs[None], action=action[None], reward=np.float32([reward]),
+                                next_obs=next_obs[None], terminated=np.bool_([terminated]),
+                                truncated=np.bool_([truncated]),
+                                log_prob=np.float32([log_prob]) if log_probs else NO_LOG_PROB,
+                                episode_id=np.uint64([episodes])), STREAM)
+        episode_return += float(reward)
+        episode_length += 1
+        # obs <- next_obs, except at an episode boundary, where the env restarts.
+        if terminated or truncated:
+            trainer.record_episode(episode_return, episode_length, STREAM, episodes, trainer.policy_version)
+            episodes += 1
+            episode_return, episode_length = 0.0, 0
+            obs, _ = env.reset()
+        else:
+            obs = next_obs
+        train_due()
+        if trainer.checkpoint_due():
+            save()
+        now = time.monotonic()
+        if now - clock[0] >= progress_every:
+            trainer.write_progress((trainer.env_steps - clock[1]) / (now - clock[0]))
+            clock = (now, trainer.env_steps)
+    trainer.acting_state = {"rng": actor.rng.bit_generator.state, "episodes": episodes}
+    if trainer.env_steps >= cfg.total_env_steps:
+        return trainer.finish(transport)
+    save()
+    return trainer.summary(transport)

@@ -1,0 +1,91 @@
+"""A run directory and its files, one schema for every way of training:
+
+    config.yaml        the TrainConfig the run started with
+    evaluations.jsonl  {env_steps, return, episodes, update_step} per evaluation
+    episodes.jsonl     {env_steps, actor_id, episode_id, return, length, policy_version} per training episode
+    progress.json      {env_steps, total_env_steps, update_step, eval_return, env_steps_per_s, time}
+    summary.json       written at every checkpoint and at the end (see Trainer.summary)
+    checkpoints/latest the trainer's state (see Trainer.state)
+    runner.log         one line per start, resume and finish, with the driver (local or distributed)
+
+`rswa plot`, `rswa report` and `rswa experiment` read these files.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import yaml
+
+from .config import ConfigError, TrainConfig, from_dict, to_dict
+
+CONFIG, EVALUATIONS, EPISODES = "config.yaml", "evaluations.jsonl", "episodes.jsonl"
+PROGRESS, SUMMARY, CHECKPOINT = "progress.json", "summary.json", Path("checkpoints") / "latest"
+RUNNER_LOG = "runner.log"
+
+
+def default_run_dir(cfg: TrainConfig) -> Path:
+    """runs/<algo>-<weighting>-<env>-<time>: where a run goes when no directory is named."""
+    return Path("runs") / (f"{cfg.algo}-{cfg.ensemble.weighting}-{cfg.env.replace(':', '_').replace('/', '_')}-"
+                           f"{time.strftime('%Y%m%d-%H%M%S')}")
+
+
+def new_run_dir(run_dir: str | Path, cfg: TrainConfig) -> Path:
+    """A run directory for a run not started yet: its config, and empty record files. A directory that
+    holds a checkpoint is refused: continuing it is a resume, and overwriting it would lose it."""
+    run_dir = Path(run_dir)
+    if (run_dir / CHECKPOINT).exists():
+        raise ConfigError(f"{run_dir} already holds a run ({CHECKPOINT}); resume it, or choose another directory")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / CONFIG).write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
+    for name in (EVALUATIONS, EPISODES):
+        (run_dir / name).write_text("")
+    return run_dir
+
+
+def read_config(run_dir: str | Path) -> TrainConfig:
+    """The config a run directory was started with."""
+    path = Path(run_dir) / CONFIG
+    if not path.exists():
+        raise ConfigError(f"{run_dir} is not a run directory (no {CONFIG})")
+    return from_dict(TrainConfig, yaml.safe_load(path.read_text()) or {}).validate()
+
+
+def read_jsonl(path: Path) -> list[dict]:
+    """Records of a JSON-lines file; a torn last line (a killed writer) is skipped."""
+    path = Path(path)
+    if not path.exists():
+        return []
+    out = []
+    for line in path.read_text().splitlines():
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue
+    return out
+
+
+def append_line(path: Path, line: str) -> None:
+    with open(path, "a") as f:
+        f.write(line + "\n")
+
+
+def append_jsonl(path: Path, record: dict) -> None:
+    append_line(path, json.dumps(record))
+
+
+def keep_until(path: Path, env_steps: int, key: str = "env_steps") -> None:
+    """Drop records written after the checkpoint a resumed run continues from."""
+    path = Path(path)
+    if path.exists():
+        kept = [r for r in read_jsonl(path) if r.get(key, 0) <= env_steps]
+        path.write_text("".join(json.dumps(r) + "\n" for r in kept))
+
+
+def write_json_atomic(path: Path, record: dict) -> None:
+    """Readers (rswa experiment's progress view) never see a half-written file."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(record, indent=2))
+    tmp.replace(path)

@@ -1,0 +1,278 @@
+"""The trainer: everything about a run except where its transitions come from.
+
+It owns the learner and its replay or rollout buffer, the update schedule (update-to-data ratio,
+PPO's rollout trigger), the evaluation and checkpoint schedules, and the run directory. Two drivers
+feed it: `rswa_core.local` steps an env in this process, and the learner node takes batches from
+DDS. Either can resume the other's run, since both write one checkpoint schema.
+
+Thread-safe where the learner node needs it: add() (its executor thread) and update() (its update
+thread) share the buffer under one lock.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .acting import PolicyActor
+from .buffers import ReplayBuffer, RolloutBuffer
+from .checkpoint import load_checkpoint, save_checkpoint
+from .config import TrainConfig
+from .envs import make_env
+from .factory import make_learner
+from .networks import ActionScale
+from .run_dir import (CHECKPOINT, EPISODES, EVALUATIONS, PROGRESS, RUNNER_LOG, SUMMARY, append_jsonl, append_line,
+                      keep_until,
+                      new_run_dir, read_config, read_jsonl, write_json_atomic)
+from .transitions import Transitions
+
+EVAL_SEED_OFFSET = 10_000  # evaluation episodes use seeds no training env uses
+
+
+def evaluate(actor: PolicyActor, env, episodes: int, seed: int) -> float:
+    """Mean undiscounted return of `episodes` deterministic-policy episodes."""
+    returns = []
+    for i in range(episodes):
+        obs, _ = env.reset(seed=seed + i)
+        done, total = False, 0.0
+        while not done:
+            _, env_action, _ = actor.act(obs, deterministic=True)
+            obs, reward, terminated, truncated, _ = env.step(env_action)
+            total += float(reward)
+            done = terminated or truncated
+        returns.append(total)
+    return float(np.mean(returns))
+
+
+class Trainer:
+    """One run in one run directory. Start one with Trainer.start, continue one with Trainer.resume."""
+
+    def __init__(self, cfg: TrainConfig, run_dir: Path, runner: str, checkpoint_every: int = 5000,
+                 save_replay: bool = True, log: Callable[[str], None] = print):
+        self.cfg, self.run_dir, self.runner, self.log = cfg, Path(run_dir), runner, log
+        self.checkpoint_every, self.save_replay = checkpoint_every, save_replay
+        self.eval_env = make_env(cfg.env, cfg.seed + EVAL_SEED_OFFSET)
+        obs_space, action_space = self.eval_env.observation_space, self.eval_env.action_space
+        self.obs_dim, self.action_dim = obs_space.shape[0], action_space.shape[0]
+        self.scale = ActionScale(action_space.low, action_space.high)
+        self.learner = make_learner(cfg, self.obs_dim, self.action_dim, action_space.low, action_space.high)
+        self.on_policy = cfg.algo == "ppo"
+        if self.on_policy:
+            self.rollout = RolloutBuffer()
+        else:
+            masks = cfg.ensemble.k if cfg.ensemble.weighting == "bootstrapped" else 0
+            self.replay = ReplayBuffer(cfg.replay_size, self.obs_dim, self.action_dim, cfg.seed + 3, masks,
+                                       cfg.ensemble.bootstrap_p)
+        self.batch_size = 0 if self.on_policy else cfg.algo_params().batch_size
+        self.lock = threading.Lock()
+        # The state a checkpoint holds (see state()).
+        self.env_steps = 0
+        self.policy_version = 0  # bumped by a driver that hands the policy out (the learner node)
+        self.next_eval = cfg.eval_every
+        self.next_checkpoint = checkpoint_every
+        self.seeded = 0
+        self.acting_state: dict = {}  # the driver's own (the local loop's exploration RNG)
+        self.last_eval: tuple[int, float] | None = None  # (env_steps, return)
+        self.last_eval_update = -1  # the update step of the policy last evaluated
+        self.last_stats: dict = {}
+        self.finished = False
+
+    # --- a run directory: new or continued ---
+    @classmethod
+    def start(cls, cfg: TrainConfig, run_dir: Path, runner: str, **kw) -> "Trainer":
+        new_run_dir(run_dir, cfg)
+        return cls.resume(run_dir, runner, **kw)
+
+    @classmethod
+    def resume(cls, run_dir: Path, runner: str, **kw) -> "Trainer":
+        """Continue from checkpoints/latest; a run directory without one (an experiment cell not yet
+        run) starts from scratch with its config."""
+        trainer = cls(read_config(run_dir), run_dir, runner, **kw)
+        if (trainer.run_dir / CHECKPOINT).exists():
+            state, _ = load_checkpoint(trainer.run_dir / CHECKPOINT)
+            trainer.load_state(state)
+            for name in (EVALUATIONS, EPISODES):
+                keep_until(trainer.run_dir / name, trainer.env_steps)
+            evaluations = read_jsonl(trainer.run_dir / EVALUATIONS)
+            if evaluations:
+                trainer.last_eval = (evaluations[-1]["env_steps"], evaluations[-1]["return"])
+                trainer.last_eval_update = evaluations[-1]["update_step"]
+            message = (f"resumed at env step {trainer.env_steps} (update {trainer.learner.update_step}, "
+                       f"policy version {trainer.policy_version}"
+                       + ("" if trainer.on_policy or len(trainer.replay) else ", empty replay buffer") + ")")
+        else:
+            message = "started"
+        trainer.note(message)
+        return trainer
+
+    def note(self, event: str) -> None:
+        """A start, resume or finish: logged, and kept in runner.log (which driver did what, when)."""
+        append_line(self.run_dir / RUNNER_LOG, f"{time.strftime('%Y-%m-%dT%H:%M:%S')} {event} ({self.runner})")
+        self.log(f"{self.runner}: {self.describe()} -> {self.run_dir}: {event}")
+
+    def describe(self) -> str:
+        cfg = self.cfg
+        return (f"{cfg.algo} + {cfg.ensemble.weighting} (K={cfg.ensemble.k}) on {cfg.env}, seed {cfg.seed}, "
+                f"obs {self.obs_dim}, action {self.action_dim}, {cfg.total_env_steps} env steps")
+
+    # --- data in ---
+    def add(self, t: Transitions, stream: str) -> None:
+        """Transitions with env-unit actions, as actors send them; stream: who sent them (PPO keeps
+        each stream contiguous for GAE)."""
+        action = self.scale.to_norm(t.action)
+        with self.lock:
+            if self.on_policy:
+                self.rollout.add(stream, t.obs, action, t.reward, t.next_obs, t.terminated, t.truncated, t.log_prob)
+            else:
+                self.replay.add(t.obs, action, t.reward, t.next_obs, t.terminated.astype(np.float32))
+            self.env_steps += len(t)
+
+    def seed(self, t: Transitions) -> None:
+        """Offline data into the replay buffer (rswa train --seed-from BAG). It counts for neither
+        total_env_steps nor the update-to-data ratio."""
+        if self.on_policy:
+            raise ValueError("seed_from needs an off-policy algorithm: PPO learns from its own policy only")
+        with self.lock:
+            self.replay.add(t.obs, self.scale.to_norm(t.action), t.reward, t.next_obs,
+                            t.terminated.astype(np.float32))
+            self.seeded += len(t)
+
+    def record_episode(self, episode_return: float, length: int, actor_id: str, episode_id: int,
+                       policy_version: int) -> None:
+        append_jsonl(self.run_dir / EPISODES, {"env_steps": self.env_steps, "actor_id": actor_id,
+                                               "episode_id": int(episode_id), "return": float(episode_return),
+                                               "length": int(length), "policy_version": int(policy_version)})
+
+    # --- the update schedule ---
+    def target_updates(self) -> int:
+        """Off-policy: updates_per_step updates per env step after the warm-up."""
+        cfg = self.cfg
+        return int(max(self.env_steps - cfg.warmup_steps, 0) * cfg.updates_per_step)
+
+    def update_due(self) -> bool:
+        if self.on_policy:
+            return len(self.rollout) >= self.cfg.ppo.rollout_steps
+        return self.learner.update_step < self.target_updates() and len(self.replay) > 0
+
+    def update(self) -> bool:
+        """One update if one is due (PPO: one iteration over a full rollout). False: none was due."""
+        if not self.update_due():
+            return False
+        with self.lock:
+            if self.on_policy:
+                batch = self.rollout.concatenated()
+                self.rollout.clear()
+            else:
+                batch = self.replay.sample(self.batch_size, self.learner.device)
+        self.last_stats = self.learner.update(batch)
+        return True
+
+    def env_steps_allowed(self, lead: int) -> int:
+        """How far actors may run ahead: the flow-control budget that keeps the schedule above.
+        lead: env steps they may run ahead of the update-to-data ratio."""
+        cfg = self.cfg
+        if self.on_policy:
+            return min(self.env_steps + max(cfg.ppo.rollout_steps - len(self.rollout), 0), cfg.total_env_steps)
+        allowed = cfg.warmup_steps + int(self.learner.update_step / cfg.updates_per_step) + lead
+        if len(self.replay) == 0:
+            # Resumed without the replay buffer: updates wait for data, so data must not wait for
+            # updates (a run stopped with `lead` steps not yet learned from deadlocked here).
+            allowed = max(allowed, self.env_steps + lead)
+        return min(allowed, cfg.total_env_steps)
+
+    def warming_up(self) -> bool:
+        return not self.on_policy and self.env_steps < self.cfg.warmup_steps
+
+    def done(self) -> bool:
+        return self.env_steps >= self.cfg.total_env_steps and not self.update_due()
+
+    # --- evaluations and checkpoints, each on its own env-step schedule ---
+    def acting_policy(self, seed: int) -> PolicyActor:
+        actor = PolicyActor(self.learner.spec, seed=seed)
+        actor.load_weights(self.learner.policy_state())
+        return actor
+
+    def evaluate_if_due(self) -> bool:
+        if not self.cfg.eval_episodes or self.env_steps < self.next_eval:
+            return False
+        self.evaluate()
+        while self.next_eval <= self.env_steps:
+            self.next_eval += self.cfg.eval_every
+        return True
+
+    def evaluate(self) -> float:
+        cfg = self.cfg
+        ret = evaluate(self.acting_policy(cfg.seed), self.eval_env, cfg.eval_episodes, cfg.seed + EVAL_SEED_OFFSET)
+        self.last_eval, self.last_eval_update = (self.env_steps, ret), self.learner.update_step
+        append_jsonl(self.run_dir / EVALUATIONS, {"env_steps": self.env_steps, "return": ret,
+                                                  "episodes": cfg.eval_episodes,
+                                                  "update_step": self.learner.update_step})
+        self.log(f"eval at {self.env_steps} env steps: return {ret:.1f}")
+        return ret
+
+    def checkpoint_due(self) -> bool:
+        return self.env_steps >= self.next_checkpoint
+
+    def state(self) -> dict:
+        """The checkpoint schema, the same for every driver. PPO's partial rollout is dropped (on-policy
+        data of a policy that the resumed run may not reproduce), and so is the env's own state: a
+        resumed run starts fresh episodes."""
+        s = {"learner": self.learner.state(), "env_steps": self.env_steps, "policy_version": self.policy_version,
+             "next_eval": self.next_eval, "seeded": self.seeded, "acting": self.acting_state}
+        if self.save_replay and not self.on_policy:
+            s["replay"] = self.replay.state()
+        return s
+
+    def load_state(self, s: dict) -> None:
+        self.learner.load_state(s["learner"])
+        self.env_steps, self.policy_version = int(s["env_steps"]), int(s["policy_version"])
+        self.next_eval, self.seeded, self.acting_state = int(s["next_eval"]), int(s["seeded"]), s["acting"]
+        self.next_checkpoint = (self.env_steps // self.checkpoint_every + 1) * self.checkpoint_every
+        if "replay" in s and not self.on_policy:
+            self.replay.load_state(s["replay"])
+
+    def checkpoint(self, transport: dict | None = None) -> None:
+        with self.lock:
+            state = self.state()
+        save_checkpoint(self.run_dir / CHECKPOINT, state, {"update_step": self.learner.update_step,
+                                                           "env_steps": self.env_steps, "algo": self.cfg.algo,
+                                                           "env": self.cfg.env, "runner": self.runner})
+        while self.next_checkpoint <= self.env_steps:
+            self.next_checkpoint += self.checkpoint_every
+        self.write_summary(transport)
+
+    def finish(self, transport: dict | None = None) -> dict:
+        """The end of the run: the final policy is always evaluated, then checkpointed."""
+        if self.cfg.eval_episodes and self.last_eval_update != self.learner.update_step:
+            self.evaluate()
+        self.finished = True
+        self.checkpoint(transport)
+        self.write_progress()
+        self.note(f"finished at env step {self.env_steps}")
+        return self.summary(transport)
+
+    # --- what a run directory tells its readers ---
+    def summary(self, transport: dict | None = None) -> dict:
+        """transport: what the driver knows of where the data came from (batch counts, actors)."""
+        cfg = self.cfg
+        eval_steps, eval_return = self.last_eval or (0, math.nan)
+        return {"algo": cfg.algo, "weighting": cfg.ensemble.weighting, "k": cfg.ensemble.k, "env": cfg.env,
+                "seed": cfg.seed, "runner": self.runner, "update_step": self.learner.update_step,
+                "env_steps": self.env_steps, "policy_version": self.policy_version, "finished": self.finished,
+                "eval_return": eval_return, "eval_env_steps": eval_steps, "seeded_transitions": self.seeded,
+                "transport": transport or {}}
+
+    def write_summary(self, transport: dict | None = None) -> None:
+        write_json_atomic(self.run_dir / SUMMARY, self.summary(transport))
+
+    def write_progress(self, env_steps_per_s: float | None = None) -> None:
+        write_json_atomic(self.run_dir / PROGRESS, {
+            "env_steps": self.env_steps, "total_env_steps": self.cfg.total_env_steps,
+            "update_step": self.learner.update_step,
+            "eval_return": self.last_eval[1] if self.last_eval else None,
+            "env_steps_per_s": env_steps_per_s, "time": time.time()})

@@ -1,0 +1,120 @@
+"""Learner-side bookkeeping of incoming batches and of the flow-control budget. No rclpy here,
+so it is tested without DDS; the node calls it from its callbacks."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+
+from rswa_core.transitions import Transitions
+from rswa_ros.convert import BatchError, msg_to_transitions
+
+
+@dataclass
+class ActorRecord:
+    next_sequence: int = 0
+    accepted_steps: int = 0
+    last_seen: float = 0.0
+    policy_version: int = 0
+    # Flow control, in the actor's own frame: the newest sequence received from it (accepted or not)
+    # and how many steps it may still send after that one. Every batch it sends, rejected ones too,
+    # uses up its grant, exactly as the actor counts it.
+    received_sequence: int = -1
+    granted: int = 0
+
+
+@dataclass
+class Intake:
+    """Validates TransitionBatch messages and tracks each actor's sequence numbers and counts."""
+
+    env_id: str
+    obs_dim: int
+    action_dim: int
+    heartbeat_timeout: float = 5.0
+    actors: dict[str, ActorRecord] = field(default_factory=dict)
+    rejected: Counter = field(default_factory=Counter)
+    accepted_batches: int = 0
+    accepted_steps: int = 0
+    sequence_gaps: int = 0
+    version_lags: list[int] = field(default_factory=list)
+
+    def accept(self, msg, current_version: int, on_policy: bool, now: float | None = None) -> Transitions:
+        """Returns the decoded batch, or raises BatchError (counted under its reason)."""
+        now = time.monotonic() if now is None else now
+        self._use_grant(msg)
+        try:
+            t = msg_to_transitions(msg, self.obs_dim, self.action_dim, self.env_id)
+            record = self.actors.get(msg.actor_id)
+            if record is not None and record.accepted_steps == 0:
+                record = None  # known from heartbeats only
+            if record is not None and msg.sequence < record.next_sequence:
+                raise BatchError("duplicate_or_stale_sequence",
+                                 f"{msg.actor_id} sent sequence {msg.sequence}, expected >= {record.next_sequence}")
+            if on_policy and msg.policy_version != current_version:
+                raise BatchError("stale_policy", f"PPO batch from policy {msg.policy_version}, "
+                                                 f"current is {current_version}")
+            if on_policy and len(t.log_prob) != len(t):
+                raise BatchError("missing_log_prob", "PPO needs the behaviour log-prob of every step")
+        except BatchError as e:
+            self.rejected[e.reason] += 1
+            raise
+        if record is None:  # first batch of this actor (or of this learner process): no gap to count
+            record = self.actors.setdefault(msg.actor_id, ActorRecord())
+            record.next_sequence = msg.sequence
+        self.sequence_gaps += msg.sequence - record.next_sequence
+        record.next_sequence = msg.sequence + 1
+        record.received_sequence = max(record.received_sequence, msg.sequence)
+        record.accepted_steps += len(t)
+        record.last_seen = now
+        record.policy_version = msg.policy_version
+        self.accepted_batches += 1
+        self.accepted_steps += len(t)
+        self.version_lags.append(current_version - msg.policy_version)
+        return t
+
+    def _use_grant(self, msg) -> None:
+        record = self.actors.get(msg.actor_id)
+        if record is not None and msg.sequence > record.received_sequence:
+            record.received_sequence = msg.sequence
+            record.granted = max(record.granted - len(msg.reward), 0)
+
+    def heard_from(self, actor_id: str, now: float | None = None) -> None:
+        """An actor's heartbeat: it counts as live even while paused and sending nothing."""
+        record = self.actors.setdefault(actor_id, ActorRecord(next_sequence=0))
+        record.last_seen = time.monotonic() if now is None else now
+
+    def live_actors(self, now: float | None = None) -> list[str]:
+        now = time.monotonic() if now is None else now
+        return sorted(a for a, r in self.actors.items() if now - r.last_seen <= self.heartbeat_timeout)
+
+    def take_version_lag(self) -> float:
+        lags, self.version_lags = self.version_lags, []
+        return sum(lags) / len(lags) if lags else math.nan
+
+
+def flow_budget(intake: Intake, allowed_total: int, accepted_total: int,
+                now: float | None = None) -> dict[str, tuple[int, int]]:
+    """Grant the live actors the budget not yet granted: actor -> (newest sequence received from it
+    or -1, transitions it may send after that one).
+
+    Grants are never taken back from a live actor, so the steps in flight are always covered and the
+    learner accepts no more than allowed_total; a silent actor's unused grant goes back to the pool.
+    """
+    live = intake.live_actors(now)
+    for a, r in intake.actors.items():
+        if a not in live:
+            r.granted = 0
+    if not live:
+        return {}
+    records = [intake.actors[a] for a in live]
+    free = allowed_total - accepted_total - sum(r.granted for r in records)
+    if free > 0:
+        # Even shares; the remainder goes one step each to the actors holding the least, and of
+        # those to the ones that sent the least, so the grants add up to the budget exactly and a
+        # budget that trickles in a step at a time (a learner-bound run) still rotates.
+        share, rest = divmod(free, len(records))
+        for i, r in enumerate(sorted(records, key=lambda r: (r.granted, r.accepted_steps))):
+            r.granted += share + (i < rest)
+    return {a: (r.received_sequence, r.granted) for a, r in zip(live, records)}

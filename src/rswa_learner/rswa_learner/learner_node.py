@@ -1,0 +1,221 @@
+"""The learner node: the trainer (rswa_core.trainer) fed by transition batches from DDS.
+
+    ros2 run rswa_learner learner --ros-args -p config:=default -p out:=runs/demo
+    rswa-learner --ros-args -p config:=td3-rswa -p overrides:="['env=Hopper-v5','ensemble.k=10']"
+
+What it adds to the trainer is ROS only: batches in (validated by Intake), policy weights, flow
+control and stats out, and updates on their own thread so intake never waits behind an update.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import threading
+import time
+
+from rclpy.node import Node
+
+from rswa_core.config import load_config, overrides_from_items
+from rswa_core.run_dir import default_run_dir
+from rswa_core.tensorboard import EventWriter
+from rswa_core.trainer import Trainer
+from rswa_msgs.msg import ActorStatus, EpisodeReturn, FlowControl, LearnerStats, PolicyWeights, TransitionBatch
+from rswa_recorder.bag_io import seed_trainer_from_bag
+from rswa_ros import topics
+from rswa_ros.convert import BatchError, weights_to_msg
+from rswa_ros.node import node_main, spin_until
+from rswa_ros.params import declare_parameters
+
+from .intake import Intake, flow_budget
+
+PARAMETERS = {  # name: (default, description)
+    "config": ("default", "YAML file or shipped config name"),
+    "overrides": ([""], "config overrides as KEY=VALUE, e.g. ensemble.k=10"),
+    "out": ("", "run directory (default runs/<algo>-<weighting>-<env>-<time>)"),
+    "resume": ("", "run directory to continue from its latest checkpoint (a local or a distributed run)"),
+    "publish_every": (50, "updates between policy broadcasts"),
+    "checkpoint_every": (5000, "env steps between checkpoints (also written on shutdown)"),
+    "stats_period": (1.0, "seconds between LearnerStats messages"),
+    "max_lead_steps": (0, "env steps actors may run ahead of the update-to-data ratio (0: 4 batches per actor)"),
+    "heartbeat_timeout": (5.0, "seconds of silence after which an actor counts as gone"),
+    "save_replay": (False, "also checkpoint the replay buffer, so --resume continues with it"),
+    "seed_from": ("", "bag whose recorded transitions fill the replay buffer before training"),
+}
+STATS_RECORD = ("update_step", "env_steps", "policy_version", "updates_per_s", "env_steps_per_s",
+                "update_to_data_ratio", "replay_size", "critic_loss", "actor_loss", "alpha", "td_error_mean",
+                "num_actors", "batches_accepted", "batches_rejected", "sequence_gaps", "eval_return",
+                "eval_env_steps")
+
+
+class LearnerNode(Node):
+    def __init__(self, stop: threading.Event):
+        super().__init__("rswa_learner")
+        p = self.params = declare_parameters(self, PARAMETERS)
+        options = dict(runner="distributed", checkpoint_every=p["checkpoint_every"], save_replay=p["save_replay"],
+                       log=self.get_logger().info)
+        if p["resume"]:
+            self.trainer = Trainer.resume(p["resume"], **options)
+        else:
+            cfg = load_config(p["config"], overrides_from_items(p["overrides"]))
+            self.trainer = Trainer.start(cfg, p["out"] or default_run_dir(cfg), **options)
+        trainer, cfg = self.trainer, self.trainer.cfg
+        if p["seed_from"]:
+            seed_trainer_from_bag(trainer, p["seed_from"], self.get_logger().info)
+        self.intake = Intake(cfg.env, trainer.obs_dim, trainer.action_dim, p["heartbeat_timeout"])
+        self.stop = stop
+        self._stats_clock = (time.monotonic(), trainer.env_steps, trainer.learner.update_step)
+        self.stats_file = open(trainer.run_dir / "stats.jsonl", "a")
+        self.tensorboard = EventWriter(trainer.run_dir / "tensorboard")
+        self._logged_eval = trainer.last_eval
+
+        self.weights_pub = self.create_publisher(PolicyWeights, topics.POLICY, topics.LATCHED_QOS)
+        self.flow_pub = self.create_publisher(FlowControl, topics.FLOW, topics.LATCHED_QOS)
+        self.stats_pub = self.create_publisher(LearnerStats, topics.STATS, topics.TELEMETRY_QOS)
+        self.create_subscription(TransitionBatch, topics.TRANSITIONS, self.on_batch, topics.TRANSITIONS_QOS)
+        self.create_subscription(ActorStatus, topics.ACTOR_STATUS, self.on_status, topics.TELEMETRY_QOS)
+        self.create_subscription(EpisodeReturn, topics.EPISODES, self.on_episode, topics.TELEMETRY_QOS)
+        self.create_timer(p["stats_period"], self.publish_stats)
+        self.create_timer(0.05, self.publish_flow)
+        self.publish_weights()
+        self.update_thread = threading.Thread(target=self._update_loop, name="rswa-updates", daemon=True)
+        self.update_thread.start()
+
+    # --- intake (executor thread) ---
+    def on_batch(self, msg: TransitionBatch) -> None:
+        trainer = self.trainer
+        try:
+            t = self.intake.accept(msg, trainer.policy_version, trainer.on_policy)
+        except BatchError as e:
+            self.get_logger().warning(f"rejected batch {msg.sequence} from {msg.actor_id!r}: {e}",
+                                      throttle_duration_sec=2.0)
+            return
+        trainer.add(t, msg.actor_id)
+
+    def on_status(self, msg: ActorStatus) -> None:
+        if msg.state != ActorStatus.STATE_STOPPING:
+            self.intake.heard_from(msg.actor_id)
+
+    def on_episode(self, msg: EpisodeReturn) -> None:
+        self.trainer.record_episode(msg.episode_return, msg.length, msg.actor_id, msg.episode_id, msg.policy_version)
+
+    # --- flow control: actors may send what keeps the trainer's update-to-data ratio ---
+    def publish_flow(self) -> None:
+        trainer = self.trainer
+        msg = FlowControl()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.update_step, msg.env_steps = trainer.learner.update_step, trainer.env_steps
+        lead = self.params["max_lead_steps"] or 4 * 64 * max(len(self.intake.live_actors()), 1)
+        msg.env_steps_allowed = trainer.env_steps_allowed(lead)
+        msg.warmup_steps = 0 if trainer.on_policy else trainer.cfg.warmup_steps
+        msg.total_env_steps = trainer.cfg.total_env_steps
+        budget = flow_budget(self.intake, msg.env_steps_allowed, trainer.env_steps)
+        msg.actor_ids = list(budget)
+        msg.actor_last_sequence = [seq for seq, _ in budget.values()]
+        msg.actor_steps_granted = [granted for _, granted in budget.values()]
+        self.flow_pub.publish(msg)
+
+    # --- updates (own thread: a K=100 update takes 100 ms) ---
+    def _update_loop(self) -> None:
+        trainer = self.trainer
+        try:
+            while not self.stop.is_set():
+                if trainer.update():
+                    if trainer.on_policy or trainer.learner.update_step % self.params["publish_every"] == 0:
+                        self.publish_weights()  # PPO: a new policy version after every iteration
+                    trainer.evaluate_if_due()
+                    if trainer.checkpoint_due():
+                        trainer.checkpoint(self.transport())
+                elif trainer.done():
+                    self.publish_weights()
+                    trainer.finish(self.transport())
+                    self.get_logger().info(f"done: {trainer.learner.update_step} updates, {trainer.env_steps} env steps")
+                    self.stop.set()
+                else:
+                    time.sleep(0.001)
+        except Exception as e:  # surface it: a dead update thread must not leave a silent learner
+            self.get_logger().fatal(f"update thread failed: {type(e).__name__}: {e}")
+            self.stop.set()
+            raise
+
+    # --- outputs ---
+    def publish_weights(self) -> None:
+        trainer = self.trainer
+        trainer.policy_version += 1
+        cfg = trainer.cfg
+        self.weights_pub.publish(weights_to_msg(trainer.learner.policy_state(), trainer.policy_version,
+                                                trainer.learner.update_step, cfg.algo, cfg.ensemble.weighting,
+                                                trainer.learner.spec.to_json(), self.get_clock().now().to_msg()))
+
+    def transport(self) -> dict:
+        """The summary's view of where the data came from."""
+        intake = self.intake
+        return {"kind": "dds", "batches_accepted": intake.accepted_batches, "batches_rejected": dict(intake.rejected),
+                "sequence_gaps": intake.sequence_gaps,
+                "actors": {a: r.accepted_steps for a, r in intake.actors.items()}}
+
+    def publish_stats(self) -> None:
+        trainer, intake = self.trainer, self.intake
+        now, steps, updates = time.monotonic(), trainer.env_steps, trainer.learner.update_step
+        t0, s0, u0 = self._stats_clock
+        self._stats_clock = (now, steps, updates)
+        s, msg, cfg = trainer.last_stats, LearnerStats(), trainer.cfg
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.algorithm, msg.weighting, msg.ensemble_size = cfg.algo, cfg.ensemble.weighting, cfg.ensemble.k
+        msg.update_step, msg.env_steps, msg.policy_version = updates, steps, trainer.policy_version
+        msg.updates_per_s = (updates - u0) / max(now - t0, 1e-9)
+        msg.env_steps_per_s = (steps - s0) / max(now - t0, 1e-9)
+        learning_steps = steps - (0 if trainer.on_policy else cfg.warmup_steps)
+        msg.update_to_data_ratio = updates / learning_steps if learning_steps > 0 and not trainer.on_policy else math.nan
+        msg.replay_size = len(trainer.rollout) if trainer.on_policy else len(trainer.replay)
+        for key in ("critic_loss", "actor_loss", "alpha", "q_mean", "td_error_mean", "td_error_std",
+                    "td_error_min", "td_error_max"):
+            setattr(msg, key, float(s.get(key, math.nan)))
+        if "weights" in s:
+            msg.critic_weights = s["weights"].float().numpy().tolist()
+            msg.critic_td_errors = s["td_errors"].float().numpy().tolist()
+        msg.version_lag_mean = intake.take_version_lag()
+        msg.num_actors = len(intake.live_actors())
+        msg.batches_accepted = intake.accepted_batches
+        msg.batches_rejected = sum(intake.rejected.values())
+        msg.sequence_gaps = intake.sequence_gaps
+        msg.eval_env_steps, msg.eval_return = trainer.last_eval or (0, math.nan)
+        self.stats_pub.publish(msg)
+        record = {k: getattr(msg, k) for k in STATS_RECORD}
+        record["time"] = time.time()
+        record["rejected"] = dict(intake.rejected)
+        self.stats_file.write(json.dumps(record) + "\n")
+        self.stats_file.flush()
+        trainer.write_progress(msg.env_steps_per_s)
+        self.tensorboard.scalars(steps, {
+            "train/updates_per_s": msg.updates_per_s, "train/env_steps_per_s": msg.env_steps_per_s,
+            "train/update_to_data_ratio": msg.update_to_data_ratio, "loss/critic": msg.critic_loss,
+            "loss/actor": msg.actor_loss, "sac/alpha": msg.alpha, "critics/q_mean": msg.q_mean,
+            "critics/td_error_mean": msg.td_error_mean, "critics/td_error_std": msg.td_error_std,
+            "critics/weight_max": max(msg.critic_weights) if len(msg.critic_weights) else math.nan,
+            "data/version_lag": msg.version_lag_mean, "data/batches_rejected": msg.batches_rejected})
+        if trainer.last_eval != self._logged_eval:  # each evaluation once, at its own env step
+            self._logged_eval = trainer.last_eval
+            self.tensorboard.scalars(trainer.last_eval[0], {"eval/return": trainer.last_eval[1]})
+
+    # --- the node process (rswa_ros.node.node_main) ---
+    def run(self) -> None:
+        spin_until(self, self.stop)
+
+    def close(self) -> None:
+        """Clean stop (Ctrl-C, SIGTERM, or done): stop updates, then checkpoint and summary."""
+        self.stop.set()
+        self.update_thread.join(timeout=30)
+        if not self.trainer.finished:
+            self.trainer.checkpoint(self.transport())
+        self.stats_file.close()
+        self.tensorboard.close()
+
+
+def main(args=None) -> int:
+    return node_main("rswa-learner", LearnerNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

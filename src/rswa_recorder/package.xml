@@ -1,0 +1,20 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>rswa_recorder</name>
+  <version>0.1.0</version>
+  <description>Records the rswa topics to rosbag2 MCAP bags, replays them, and reads them (bag info, reindex, seeding a replay buffer).</description>
+  <maintainer email="rswa@example.org">rswa developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>rswa_msgs</exec_depend>
+  <exec_depend>rswa_ros</exec_depend>
+  <!-- Python libraries from pip (requirements.txt): mcap, pyyaml, numpy. -->
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

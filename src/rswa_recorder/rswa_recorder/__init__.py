@@ -1,0 +1,1 @@
+"""rswa recorder: rosbag2 MCAP bags of the rswa topics: the recorder node, replay, bag reading and repair."""

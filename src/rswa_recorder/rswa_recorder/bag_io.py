@@ -1,0 +1,103 @@
+"""Bags and ROS messages: decoding recorded transitions (for `--seed-from`) and `rswa bag info`."""
+
+from __future__ import annotations
+
+import importlib
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+from rclpy.serialization import deserialize_message
+
+from .bag import BagError, ReadReport, read_messages
+from rswa_ros.convert import BatchError, msg_to_transitions
+
+
+def message_class(msgtype: str):
+    """rswa_msgs/msg/TransitionBatch -> the class; only rswa types (a bag names its own types)."""
+    package, _, name = msgtype.partition("/msg/")
+    if package != "rswa_msgs" or not name.isidentifier():
+        raise BagError(f"topic type {msgtype!r} is not an rswa type")
+    try:
+        return getattr(importlib.import_module("rswa_msgs.msg"), name)
+    except AttributeError:
+        raise BagError(f"rswa_msgs has no message {name} (bag from a newer rswa?)") from None
+
+
+@dataclass
+class LoadReport:
+    batches: int = 0
+    transitions: int = 0
+    skipped: Counter = field(default_factory=Counter)
+    read: ReadReport = field(default_factory=ReadReport)
+
+
+def transitions_from_bag(bag, env_id: str, obs_dim: int, action_dim: int, report: LoadReport,
+                         topic: str = "/rswa/transitions"):
+    """Yield (msg, Transitions) for every batch of the bag that fits env_id and the dims; count the rest."""
+    for m in read_messages(bag, {topic}, report.read):
+        cls = message_class(m.msgtype)
+        try:
+            msg = deserialize_message(m.data, cls)
+            t = msg_to_transitions(msg, obs_dim, action_dim, env_id)
+        except BatchError as e:
+            report.skipped[e.reason] += 1
+            continue
+        except Exception as e:  # bytes that are not a valid CDR TransitionBatch
+            report.skipped[f"undecodable ({type(e).__name__})"] += 1
+            continue
+        report.batches += 1
+        report.transitions += len(t)
+        yield msg, t
+
+
+def seed_trainer_from_bag(trainer, bag, log=print) -> LoadReport:
+    """Fill a trainer's replay buffer with the bag's transitions that fit its env; a bag that gives
+    none is an error (a missing path, a file that is no bag, a bag of another env)."""
+    if trainer.on_policy:
+        raise ValueError("seed_from needs an off-policy algorithm: PPO learns from its own policy only")
+    report = LoadReport()
+    try:
+        for _, t in transitions_from_bag(bag, trainer.cfg.env, trainer.obs_dim, trainer.action_dim, report):
+            trainer.seed(t)
+    except BagError as e:
+        raise BagError(f"seed_from {bag}: {e}") from None
+    if report.transitions == 0:
+        raise BagError(f"seed_from {bag}: no transitions for {trainer.cfg.env} (obs {trainer.obs_dim}, action "
+                       f"{trainer.action_dim}); skipped {dict(report.skipped)}")
+    log(f"seeded the replay buffer from {bag}: {report.transitions} transitions in {report.batches} batches; "
+        f"skipped {dict(report.skipped) or 'none'}" + (f"; truncated: {report.read.truncated}" if report.read.truncated else ""))
+    return report
+
+
+def bag_info(bag) -> dict:
+    read = ReadReport()
+    topics: dict[str, dict] = {}
+    envs, actors, versions, returns = Counter(), Counter(), [], []
+    first = last = None
+    for m in read_messages(bag, report=read):
+        entry = topics.setdefault(m.topic, {"type": m.msgtype, "count": 0})
+        entry["count"] += 1
+        first = m.log_time_ns if first is None else min(first, m.log_time_ns)
+        last = m.log_time_ns if last is None else max(last, m.log_time_ns)
+        if m.msgtype.endswith("/TransitionBatch"):
+            msg = deserialize_message(m.data, message_class(m.msgtype))
+            envs[msg.env_id] += msg.num_steps
+            actors[msg.actor_id] += msg.num_steps
+            versions.append(msg.policy_version)
+        elif m.msgtype.endswith("/EpisodeReturn"):
+            msg = deserialize_message(m.data, message_class(m.msgtype))
+            if not msg.evaluation:
+                returns.append(msg.episode_return)
+    if not topics:
+        raise BagError(f"{bag}: no readable messages" + (f" ({'; '.join(read.truncated)})" if read.truncated else ""))
+    info = {"bag": str(bag), "files": read.files, "duration_s": round((last - first) / 1e9, 3),
+            "messages": read.messages, "topics": topics, "env_ids": dict(envs), "actors": dict(actors),
+            "policy_versions": [min(versions), max(versions)] if versions else None,
+            "episodes": len(returns)}
+    if returns:
+        info["episode_return"] = {"mean": float(np.mean(returns)), "min": float(np.min(returns)),
+                                  "max": float(np.max(returns)), "last10_mean": float(np.mean(returns[-10:]))}
+    if read.truncated:
+        info["truncated"] = read.truncated
+    return info

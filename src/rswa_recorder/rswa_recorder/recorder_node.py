@@ -1,0 +1,114 @@
+"""The recorder node: raw (still serialised) messages of the rswa topics into a rosbag2 MCAP bag.
+
+    ros2 run rswa_recorder recorder --ros-args -p bag:=runs/demo/bag
+    rswa record runs/demo/bag
+
+Messages are written exactly as received (`raw=True`: nothing is re-encoded). A writer thread takes
+them from a bounded queue, so a slow disk makes the recorder drop (counted, logged), never the
+learner wait: the recorder is its own process with its own subscriptions.
+"""
+
+from __future__ import annotations
+
+import queue
+import sys
+import threading
+import time
+
+from rclpy.node import Node
+
+from rswa_ros import topics
+from rswa_ros.topics import RECORDABLE
+from rswa_ros.node import node_main, spin_until
+from rswa_ros.params import declare_parameters
+
+from .bag import BagWriter, qos_yaml
+
+DEFAULT_TOPICS = [topics.TRANSITIONS, topics.POLICY, topics.STATS, topics.ACTOR_STATUS, topics.EPISODES]
+
+PARAMETERS = {
+    "bag": ("", "bag directory to create (must not exist or be empty)"),
+    "topics": (DEFAULT_TOPICS, f"topics to record, of {sorted(RECORDABLE)}"),
+    "weights_every": (10, "record every Nth PolicyWeights message (the first always)"),
+    "compression": ("zstd", "chunk compression: zstd, lz4 or none"),
+    "split_megabytes": (0, "start a new .mcap file after this many MB (0: never)"),
+    "split_seconds": (0.0, "start a new .mcap file after this many seconds (0: never)"),
+    "queue_megabytes": (256, "bytes held for the writer before the recorder drops"),
+}
+
+
+def _type_name(cls) -> str:
+    return f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}"
+
+
+class RecorderNode(Node):
+    def __init__(self, stop: threading.Event):
+        super().__init__("rswa_recorder")
+        self.stop = stop
+        p = declare_parameters(self, PARAMETERS)
+        if not p["bag"]:
+            raise ValueError("parameter bag (the bag directory) is required")
+        unknown = sorted(set(p["topics"]) - set(RECORDABLE))
+        if unknown:
+            raise ValueError(f"cannot record {unknown}: recordable topics are {sorted(RECORDABLE)}")
+        if p["weights_every"] < 1:
+            raise ValueError("weights_every must be >= 1")
+        self.writer = BagWriter(p["bag"], p["compression"], split_bytes=p["split_megabytes"] * 2**20,
+                                split_seconds=p["split_seconds"])
+        self.queue: queue.Queue = queue.Queue()
+        self.queued_bytes, self.limit = 0, p["queue_megabytes"] * 2**20
+        self.dropped = 0
+        self.weights_seen, self.weights_every = 0, p["weights_every"]
+        self.lock = threading.Lock()
+        for topic in p["topics"]:
+            cls, qos = RECORDABLE[topic]
+            durability = qos.durability.name.lower() == "transient_local"
+            self.writer.add_topic("/" + topic, _type_name(cls),
+                                  qos_yaml(True, durability, qos.depth))
+            self.create_subscription(cls, topic, lambda data, t="/" + topic: self.on_message(t, data), qos, raw=True)
+        self.thread = threading.Thread(target=self._write_loop, name="rswa-bag-writer", daemon=True)
+        self.thread.start()
+        self.get_logger().info(f"recording {', '.join(p['topics'])} to {self.writer.dir}")
+
+    def on_message(self, topic: str, data: bytes) -> None:
+        if topic == "/" + topics.POLICY:
+            self.weights_seen += 1
+            if (self.weights_seen - 1) % self.weights_every:
+                return
+        with self.lock:
+            if self.queued_bytes + len(data) > self.limit:
+                self.dropped += 1
+                self.get_logger().warning(f"disk too slow: dropped {self.dropped} messages so far",
+                                          throttle_duration_sec=5.0)
+                return
+            self.queued_bytes += len(data)
+        self.queue.put((topic, data, time.time_ns()))
+
+    def _write_loop(self) -> None:
+        while True:
+            item = self.queue.get()
+            if item is None:
+                return
+            topic, data, stamp = item
+            self.writer.write(topic, data, stamp)
+            with self.lock:
+                self.queued_bytes -= len(data)
+
+    def run(self) -> None:
+        print("rswa-recorder: ready", flush=True)
+        spin_until(self, self.stop)
+
+    def close(self) -> None:
+        self.queue.put(None)
+        self.thread.join()
+        self.writer.close()
+        counts = {t.name: t.count for t in self.writer.topics.values()}
+        self.get_logger().info(f"bag closed: {counts}; dropped {self.dropped}")
+
+
+def main(args=None) -> int:
+    return node_main("rswa-recorder", RecorderNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,92 @@
+"""`rswa replay`: a bag's messages re-published on their topics with their recorded timing.
+
+Every message reaches a reliable subscriber that is up when the replay starts:
+- each topic's publisher offers the QoS the bag recorded (as `ros2 bag play` does), so a
+  transient-local topic stays latched;
+- a topic's first message waits for a matched subscriber: a volatile writer gives nothing to a
+  reader it does not know yet;
+- and that first message must be acknowledged before the topic's timeline starts. Matching is
+  asymmetric: the writer can see its reader before the reader sees the writer, and a reader only
+  acknowledges what it holds, so the acknowledgement is the sign that both sides are matched;
+- at the end the replay waits for every message to be acknowledged before its node goes.
+"""
+
+from __future__ import annotations
+
+import time
+
+import yaml
+from rclpy.duration import Duration
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from rswa_ros.topics import RECORDABLE, TELEMETRY_QOS, wait_for_subscriber
+
+from .bag import BagError, read_messages
+from .bag_io import message_class
+
+
+def recorded_qos(offered: str, topic: str) -> QoSProfile:
+    """The first offered profile of a bag channel; rswa's own QoS for the topic when there is none."""
+    fallback = RECORDABLE.get(topic.lstrip("/"), (None, TELEMETRY_QOS))[1]
+    try:
+        profile = (yaml.safe_load(offered) or [None])[0]
+        reliable = profile["reliability"] == "reliable"
+        latched = profile["durability"] == "transient_local"
+        depth = int(profile.get("depth") or fallback.depth)
+    except (yaml.YAMLError, TypeError, KeyError, IndexError, ValueError):
+        return fallback
+    return QoSProfile(depth=max(depth, 1), history=HistoryPolicy.KEEP_LAST,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+def replay(bag, rate: float = 1.0, topics: set[str] | None = None, loop: bool = False, stop=None, log=print,
+           wait_for_subscribers: float = 10.0, ack_timeout: float = 30.0) -> int:
+    """Re-publish the bag's messages with their recorded spacing divided by rate; returns how many.
+
+    wait_for_subscribers: seconds a topic's first message waits for a subscriber to match (then the
+    replay says so and goes on). ack_timeout: seconds to wait for acknowledgements, of each topic's
+    first message and of everything at the end."""
+    import rclpy
+
+    if rate <= 0:
+        raise BagError("rate must be > 0")
+    node = rclpy.create_node("rswa_replay")
+    publishers: dict[str, object] = {}
+    unacknowledged: list[str] = []
+    sent = 0
+    try:
+        while True:
+            start_wall, start_bag = None, None
+            for m in read_messages(bag, topics):
+                first = m.topic not in publishers
+                if first:
+                    qos = recorded_qos(m.qos, m.topic)
+                    publishers[m.topic] = node.create_publisher(message_class(m.msgtype), m.topic, qos)
+                    if not wait_for_subscriber(publishers[m.topic], wait_for_subscribers, stop):
+                        log(f"{m.topic}: no subscriber after {wait_for_subscribers:g} s; replaying anyway")
+                        first = False
+                    first = first and qos.reliability == ReliabilityPolicy.RELIABLE
+                if start_wall is None:
+                    start_wall, start_bag = time.monotonic(), m.log_time_ns
+                delay = (m.log_time_ns - start_bag) / 1e9 / rate - (time.monotonic() - start_wall)
+                if delay > 0:
+                    time.sleep(delay)
+                if stop is not None and stop.is_set():
+                    return sent
+                publishers[m.topic].publish(m.data)  # serialised bytes go out as they were recorded
+                sent += 1
+                if first:
+                    if not publishers[m.topic].wait_for_all_acked(Duration(seconds=ack_timeout)):
+                        unacknowledged.append(m.topic)
+                    start_wall, start_bag = time.monotonic(), m.log_time_ns  # the timeline resumes after the handshake
+            if not loop or sent == 0:
+                break
+        for topic, pub in publishers.items():
+            if not pub.wait_for_all_acked(Duration(seconds=ack_timeout)) and topic not in unacknowledged:
+                unacknowledged.append(topic)
+        log(f"replayed {sent} messages from {bag}" + (
+            f"; not acknowledged within {ack_timeout:g} s on {', '.join(unacknowledged)}" if unacknowledged else ""))
+        return sent
+    finally:
+        node.destroy_node()

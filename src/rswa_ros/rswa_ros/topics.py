@@ -1,0 +1,43 @@
+"""Topic names and QoS profiles: one place, so every node and tool agrees."""
+
+import time
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from rswa_msgs.msg import ActorStatus, EpisodeReturn, FlowControl, LearnerStats, PolicyWeights, TransitionBatch
+
+TRANSITIONS = "rswa/transitions"
+POLICY = "rswa/policy"
+STATS = "rswa/stats"
+ACTOR_STATUS = "rswa/actor_status"
+EPISODES = "rswa/episodes"
+FLOW = "rswa/flow"
+
+# Data: reliable, so nothing is dropped on the wire; the learner's flow control bounds the queue.
+TRANSITIONS_QOS = QoSProfile(depth=64, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+# Latched: a late subscriber gets the latest message at once.
+LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                         history=HistoryPolicy.KEEP_LAST)
+# Telemetry: standard reliable depth 10, what `ros2 topic echo` uses by default.
+TELEMETRY_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+
+
+RECORDABLE = {  # topic: (type, QoS), what the recorder, replay and the topic tools agree on
+    TRANSITIONS: (TransitionBatch, TRANSITIONS_QOS),
+    POLICY: (PolicyWeights, LATCHED_QOS),
+    STATS: (LearnerStats, TELEMETRY_QOS),
+    ACTOR_STATUS: (ActorStatus, TELEMETRY_QOS),
+    EPISODES: (EpisodeReturn, TELEMETRY_QOS),
+    FLOW: (FlowControl, LATCHED_QOS),
+}
+
+
+def wait_for_subscriber(publisher, timeout: float, stop=None) -> bool:
+    """Wait until the publisher has matched a subscriber: DDS gives a volatile reader nothing sent
+    before it matched. False after timeout seconds, or when stop (an Event) is set."""
+    deadline = time.monotonic() + timeout
+    while publisher.get_subscription_count() == 0:
+        if time.monotonic() > deadline or (stop is not None and stop.is_set()):
+            return False
+        time.sleep(0.02)
+    return True

@@ -1,0 +1,17 @@
+from setuptools import find_packages, setup
+
+PACKAGE = "rswa_ros"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+    ],
+    # The rswa packages this one imports; rclpy and rswa_msgs come from ROS (package.xml).
+    install_requires=["setuptools", "rswa_core"],
+    zip_safe=False,
+    python_requires=">=3.10",
+)

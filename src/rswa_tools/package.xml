@@ -1,0 +1,24 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>rswa_tools</name>
+  <version>0.1.0</version>
+  <description>The rswa command line and operator tools: train (launch), experiment, report, plot, bench, monitor, topic tools, Foxglove bridge.</description>
+  <maintainer email="rswa@example.org">rswa developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>rswa_msgs</exec_depend>
+  <exec_depend>rswa_core</exec_depend>
+  <exec_depend>rswa_ros</exec_depend>
+  <exec_depend>rswa_recorder</exec_depend>
+  <exec_depend>rswa_learner</exec_depend>
+  <exec_depend>rswa_actor</exec_depend>
+  <!-- Python libraries from pip (requirements.txt): matplotlib, rich, foxglove-sdk, numpy, pyyaml. -->
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,44 @@
+"""rswa bench learner | transport | actor | record: benchmarks that print JSON as their last line."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+
+def add_parser(sub):
+    p = sub.add_parser("bench", help="benchmarks that print JSON")
+    p.add_argument("target", choices=["learner", "transport", "actor", "record"])
+    p.add_argument("--json", action="store_true", help="print only the JSON result line")
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--ks", default="2,10,100")
+    p.add_argument("--seconds", type=float, default=3.0, help="timed seconds per measurement")
+    p.add_argument("--batch-sizes", default="64,256,1024", help="transport: transitions per message")
+    p.add_argument("--publishers", default="1,3", help="transport: publisher process counts")
+    p.add_argument("--env", default="HalfCheetah-v5", help="actor: env id")
+    p.add_argument("--steps", type=int, default=5000, help="actor: env steps per measurement")
+    p.add_argument("--repeats", type=int, default=9, help="actor: interleaved measurements of each loop")
+    return p
+
+
+def run(args) -> int:
+    log = (lambda *_: None) if args.json else (lambda msg: print(msg, file=sys.stderr, flush=True))
+    if args.target == "learner":
+        from rswa_tools.bench import learner
+
+        return learner.main(args)
+    from rswa_tools.bench import ros
+
+    if args.target == "transport":
+        result = ros.transport([int(b) for b in args.batch_sizes.split(",")],
+                               [int(p) for p in args.publishers.split(",")], args.seconds, log)
+    elif args.target == "actor":
+        result = ros.actor(args.env, args.steps, log, args.repeats)
+    else:
+        transport = ros.transport([256], [1], args.seconds, log)
+        result = ros.record(args.seconds, 256, log)
+        result["transport_transitions_per_s"] = transport["transitions_per_s"]
+        result["record_vs_transport"] = round(result["record_transitions_per_s"] /
+                                              max(transport["transitions_per_s"], 1), 3)
+    print(json.dumps(result), flush=True)
+    return 0

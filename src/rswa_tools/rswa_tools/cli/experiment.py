@@ -1,0 +1,27 @@
+"""rswa experiment: a resumable grid of `rswa train --local` runs (rswa_tools.experiment)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from rswa_core.config import ConfigError
+from rswa_tools.experiment import SPEC_DIR, run_experiment
+
+
+def add_parser(sub):
+    names = ", ".join(sorted(p.stem for p in SPEC_DIR.glob("*.yaml")))
+    p = sub.add_parser("experiment", help="run a grid of training runs (env x algo x weighting x seed)")
+    p.add_argument("spec", help="experiment YAML, or a shipped spec name: " + names)
+    p.add_argument("--out", help="experiment directory (default runs/experiments/NAME)")
+    p.add_argument("--parallel", type=int, help="cells at a time (default: the spec's)")
+    return p
+
+
+def run(args) -> int:
+    try:
+        return run_experiment(args.spec, Path(args.out) if args.out else None, args.parallel,
+                              lambda line: print(line, flush=True))
+    except ConfigError as e:
+        print(f"rswa experiment: {e}", file=sys.stderr)
+        return 2

@@ -1,0 +1,44 @@
+"""rswa replay: a bag's messages re-published with their recorded timing (rswa_recorder.replay)."""
+
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+
+
+def add_parser(sub):
+    p = sub.add_parser("replay", help="re-publish a bag's messages with their recorded timing")
+    p.add_argument("bag")
+    p.add_argument("--rate", type=float, default=1.0)
+    p.add_argument("--topics", nargs="+")
+    p.add_argument("--loop", action="store_true")
+    p.add_argument("--wait-for-subscribers", type=float, default=10.0, metavar="S",
+                   help="wait up to S seconds for a subscriber on each topic before its first message (default 10)")
+    p.add_argument("--ack-timeout", type=float, default=30.0, metavar="S",
+                   help="wait up to S seconds for reliable subscribers to acknowledge (default 30)")
+    return p
+
+
+def run(args) -> int:
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    from rswa_recorder.bag import BagError
+    from rswa_recorder.replay import replay
+
+    rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    try:
+        topics = {"/" + t.lstrip("/") for t in args.topics} if args.topics else None
+        if args.rate <= 0 or args.wait_for_subscribers < 0 or args.ack_timeout <= 0:
+            raise BagError("--rate and --ack-timeout must be > 0, --wait-for-subscribers >= 0")
+        replay(args.bag, args.rate, topics, args.loop, stop, wait_for_subscribers=args.wait_for_subscribers,
+               ack_timeout=args.ack_timeout)
+    except BagError as e:
+        print(f"rswa replay: {e}", file=sys.stderr)
+        return 2
+    finally:
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,29 @@
+"""rswa report: an experiment's table, curves and bootstrap intervals (rswa_tools.report)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from rswa_tools.report import write_report
+
+
+def add_parser(sub):
+    p = sub.add_parser("report", help="results of an experiment: Markdown table, curves, bootstrap CIs")
+    p.add_argument("experiment_dir")
+    p.add_argument("--out", help="output directory (default EXPERIMENT_DIR/report)")
+    p.add_argument("--no-figure", action="store_true", help="skip the curves")
+    return p
+
+
+def run(args) -> int:
+    try:
+        results = write_report(Path(args.experiment_dir), Path(args.out) if args.out else None,
+                               figure=not args.no_figure)
+    except (ValueError, FileNotFoundError) as e:
+        print(f"rswa report: {e}", file=sys.stderr)
+        return 2
+    print(Path(results["written"][0]).read_text())
+    for path in results["written"]:
+        print(f"wrote {path}", file=sys.stderr)
+    return 0

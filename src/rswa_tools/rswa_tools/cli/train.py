@@ -1,0 +1,113 @@
+"""rswa train: one run, distributed over DDS on this machine (default) or in one process (--local)."""
+
+from __future__ import annotations
+
+import signal
+import sys
+import threading
+from pathlib import Path
+
+from rswa_core.config import ALGORITHMS, ConfigError, load_config, merge, overrides_from_items, set_dotted
+from rswa_core.run_dir import default_run_dir, new_run_dir
+from rswa_core.weighting import WEIGHTINGS
+
+FLAG_KEYS = (("env", "env"), ("algo", "algo"), ("weighting", "ensemble.weighting"), ("k", "ensemble.k"),
+             ("steps", "total_env_steps"), ("seed", "seed"))
+
+
+def add_parser(sub):
+    p = sub.add_parser("train", help="train a policy")
+    p.add_argument("--config", default="default", help="YAML file or shipped config name (default: default)")
+    p.add_argument("--env", help="Gymnasium id or dmc:DOMAIN-TASK")
+    p.add_argument("--algo", choices=ALGORITHMS)
+    p.add_argument("--weighting", choices=WEIGHTINGS)
+    p.add_argument("--k", type=int, help="critics per ensemble")
+    p.add_argument("--steps", type=int, help="total env steps")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="any config key, e.g. td3.tau=0.01")
+    p.add_argument("--actors", type=int, default=2, help="actor processes (default 2)")
+    p.add_argument("--out", help="run directory")
+    p.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its latest checkpoint "
+                                                   "(one started --local or distributed)")
+    p.add_argument("--local", action="store_true",
+                   help="one process, no DDS: the same trainer and run directory (what experiments use)")
+    p.add_argument("--checkpoint-every", type=int, default=5000, metavar="STEPS",
+                   help="env steps between checkpoints (default 5000)")
+    p.add_argument("--no-record", action="store_true", help="do not record the run to DIR/bag")
+    p.add_argument("--seed-from", metavar="BAG", help="fill the replay buffer from a recorded bag first")
+    p.add_argument("--save-replay", action="store_true",
+                   help="checkpoint the replay buffer too (always on with --local)")
+    p.add_argument("--foxglove", action="store_true", help="also serve the topics to Foxglove on ws://127.0.0.1:8765")
+    return p
+
+
+def refuse_ignored_flags(args) -> None:
+    """A flag that would do nothing is an error, not a silent no-op."""
+    given = [f"--{flag}" for flag, _ in FLAG_KEYS if getattr(args, flag) is not None]
+    given += ["--set"] * bool(args.set) + ["--out"] * bool(args.out) + ["--config"] * (args.config != "default")
+    if args.resume and given:
+        raise ConfigError(f"{', '.join(given)} cannot change a resumed run: it continues with the config in "
+                          f"{args.resume}/config.yaml")
+    if args.local:
+        ignored = ["--no-record"] * args.no_record + ["--foxglove"] * args.foxglove + \
+                  ["--actors"] * (args.actors != 2) + ["--save-replay"] * args.save_replay
+        if ignored:
+            raise ConfigError(f"{', '.join(ignored)} apply to distributed runs only (--local has no actors, "
+                              f"no DDS, and always checkpoints its replay buffer)")
+    elif args.actors < 1:
+        raise ConfigError("--actors must be >= 1")
+    if args.checkpoint_every < 1:
+        raise ConfigError("--checkpoint-every must be >= 1")
+
+
+def run(args) -> int:
+    try:
+        refuse_ignored_flags(args)
+        if args.seed_from and not Path(args.seed_from).exists():
+            raise ConfigError(f"--seed-from {args.seed_from}: no such bag")
+        if args.resume:
+            run_dir = Path(args.resume)
+        else:
+            over: dict = {}
+            for flag, key in FLAG_KEYS:
+                if getattr(args, flag) is not None:
+                    set_dotted(over, key, getattr(args, flag))
+            cfg = load_config(args.config, merge(over, overrides_from_items(args.set)))
+            run_dir = new_run_dir(args.out or default_run_dir(cfg), cfg)
+        return train_local(run_dir, args) if args.local else train_distributed(run_dir, args)
+    except ValueError as e:  # ConfigError, EnvError, BagError: one line
+        print(f"rswa train: {e}", file=sys.stderr)
+        return 2
+
+
+def train_distributed(run_dir: Path, args) -> int:
+    from rswa_tools.launch import train
+
+    return train(run_dir, args.actors, record=not args.no_record, seed_from=args.seed_from,
+                 save_replay=args.save_replay, foxglove=args.foxglove, checkpoint_every=args.checkpoint_every)
+
+
+def train_local(run_dir: Path, args) -> int:
+    import torch
+
+    from rswa_core.local import run_local
+    from rswa_core.trainer import Trainer
+
+    def log(line):
+        print(line, flush=True)
+
+    trainer = Trainer.resume(run_dir, "local", checkpoint_every=args.checkpoint_every, log=log)
+    if trainer.cfg.threads:
+        torch.set_num_threads(trainer.cfg.threads)
+    if args.seed_from:
+        from rswa_recorder.bag_io import seed_trainer_from_bag
+
+        seed_trainer_from_bag(trainer, args.seed_from, log)
+    stop = threading.Event()  # Ctrl-C (or rswa experiment stopping a cell): checkpoint, then exit
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    summary = run_local(trainer, log=log, stop=stop)
+    print(f"rswa train --local: {'finished' if summary['finished'] else 'stopped'} after {summary['env_steps']} "
+          f"env steps and {summary['update_step']} updates; eval return {summary['eval_return']:.1f}"
+          + ("" if summary["finished"] else f"; continue with: rswa train --local --resume {run_dir}"), flush=True)
+    return 0 if summary["finished"] else 130

@@ -1,0 +1,223 @@
+"""`rswa experiment SPEC.yaml`: a grid of training runs (env x algo x weighting x seed), N at a time,
+resumable, with one progress view over the whole grid.
+
+Each cell is a `rswa train --local` run in its own process and run directory. A finished cell
+(summary.json says finished) is never rerun; an unfinished one continues from its checkpoint.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from rswa_core.config import ConfigError, load_config, merge, overrides_from_items, resolve_shipped
+from rswa_core.run_dir import CHECKPOINT, PROGRESS, SUMMARY, new_run_dir
+from rswa_tools.supervise import spawn, stop_in_order
+
+SPEC_DIR = Path(__file__).resolve().parent / "experiments"
+GRID_KEYS = ("env", "algo", "weighting", "seed")
+
+
+@dataclass
+class ExperimentSpec:
+    name: str
+    description: str
+    config: str  # base run config: a shipped name or a path, may use {env} {algo} {weighting} {seed}
+    overrides: dict  # applied to every cell (nested, from the spec's `set:`)
+    grid: dict[str, list]  # env, algo, weighting, seed
+    parallel: int = 1
+    checkpoint_every: int = 5000
+    reference: str = "rswa"  # the weighting the report compares with each other one
+
+
+def resolve_spec_path(name_or_path: str) -> Path:
+    return resolve_shipped(name_or_path, SPEC_DIR, "experiment spec")
+
+
+def load_spec(name_or_path: str) -> ExperimentSpec:
+    path = resolve_spec_path(name_or_path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as e:
+        raise ConfigError(f"{path}: not valid YAML: {e}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: the top level must be a mapping")
+    unknown = set(data) - {"name", "description", "config", "set", "grid", "parallel", "checkpoint_every",
+                           "reference"}
+    if unknown:
+        raise ConfigError(f"{path}: unknown keys {sorted(unknown)}")
+    grid = data.get("grid") or {}
+    if set(grid) != set(GRID_KEYS):
+        raise ConfigError(f"{path}: grid needs exactly the keys {list(GRID_KEYS)}, has {sorted(grid)}")
+    for key, values in grid.items():
+        if not isinstance(values, list) or not values:
+            raise ConfigError(f"{path}: grid.{key} must be a non-empty list")
+    settings = data.get("set") or {}
+    if not isinstance(settings, dict):
+        raise ConfigError(f"{path}: set must be a mapping of config keys (dotted keys allowed)")
+    overrides = overrides_from_items(f"{k}={json.dumps(v)}" for k, v in settings.items())
+    spec = ExperimentSpec(name=str(data.get("name") or path.stem), description=str(data.get("description", "")),
+                          config=str(data.get("config", "default")), overrides=overrides, grid=grid,
+                          parallel=int(data.get("parallel", 1)), checkpoint_every=int(data.get("checkpoint_every", 5000)),
+                          reference=str(data.get("reference", "rswa")))
+    if spec.parallel < 1 or spec.checkpoint_every < 1:
+        raise ConfigError(f"{path}: parallel and checkpoint_every must be >= 1")
+    for cell in cells(spec):  # every cell's config is checked before anything runs
+        cell_config(spec, cell)
+    return spec
+
+
+@dataclass(frozen=True)
+class Cell:
+    env: str
+    algo: str
+    weighting: str
+    seed: int
+
+    @property
+    def path(self) -> Path:
+        return Path(self.env.replace(":", "_").replace("/", "_")) / f"{self.algo}-{self.weighting}" / f"seed{self.seed}"
+
+    def __str__(self) -> str:
+        return f"{self.env} {self.algo}+{self.weighting} seed {self.seed}"
+
+
+def cells(spec: ExperimentSpec) -> list[Cell]:
+    g = spec.grid
+    return [Cell(str(e), str(a), str(w), int(s))
+            for e, a, w, s in itertools.product(g["env"], g["algo"], g["weighting"], g["seed"])]
+
+
+def cell_config(spec: ExperimentSpec, cell: Cell):
+    over = merge(spec.overrides, {"env": cell.env, "algo": cell.algo, "seed": cell.seed,
+                                  "ensemble": {"weighting": cell.weighting}})
+    if cell.weighting == "none":  # the plain algorithm has no ensemble
+        over = merge(over, {"ensemble": {"k": 1}})
+    try:  # config may name the cell's fields, e.g. "{algo}-{weighting}" for the paper-scale configs
+        return load_config(spec.config.format(env=cell.env, algo=cell.algo, weighting=cell.weighting,
+                                              seed=cell.seed), over)
+    except ConfigError as e:
+        raise ConfigError(f"cell {cell}: {e}") from None
+
+
+def cell_state(run_dir: Path) -> str:
+    """done | partial (a checkpoint to continue from) | new."""
+    summary = run_dir / SUMMARY
+    if summary.exists():
+        try:
+            if json.loads(summary.read_text()).get("finished"):
+                return "done"
+        except json.JSONDecodeError:
+            pass
+    return "partial" if (run_dir / CHECKPOINT).exists() else "new"
+
+
+def _progress_of(run_dir: Path) -> float:
+    try:
+        p = json.loads((run_dir / PROGRESS).read_text())
+        return p["env_steps"] / max(p["total_env_steps"], 1)
+    except (FileNotFoundError, json.JSONDecodeError, KeyError):
+        return 0.0
+
+
+def run_experiment(spec_name: str, out: Path | None = None, parallel: int | None = None,
+                   log=print, progress_every: float = 10.0) -> int:
+    """Runs the grid; returns 0 when every cell finished, 1 when some failed, 130 on Ctrl-C."""
+    spec = load_spec(spec_name)
+    out = Path(out) if out else Path("runs") / "experiments" / spec.name
+    out.mkdir(parents=True, exist_ok=True)
+    spec_copy = out / "experiment.yaml"
+    text = resolve_spec_path(spec_name).read_text()
+    if spec_copy.exists():  # the grid may grow (more seeds, envs); the runs' settings may not change
+        before, now = yaml.safe_load(spec_copy.read_text()) or {}, yaml.safe_load(text) or {}
+        if any(before.get(k) != now.get(k) for k in ("config", "set")):
+            raise ConfigError(f"{out} holds runs made with other settings (config/set in {spec_copy}); "
+                              f"use another --out, or delete it to start over")
+    spec_copy.write_text(text)
+    parallel = parallel or spec.parallel
+    grid = cells(spec)
+    todo: list[Cell] = []
+    for cell in grid:
+        run_dir = out / cell.path
+        state = cell_state(run_dir)
+        if state == "new":  # written here, so that a bad spec fails before any cell runs
+            run_dir.mkdir(parents=True, exist_ok=True)
+            new_run_dir(run_dir, cell_config(spec, cell))
+        if state != "done":
+            todo.append(cell)
+    done_before = len(grid) - len(todo)
+    log(f"rswa experiment {spec.name}: {len(grid)} cells ({done_before} already finished, "
+        f"{sum(cell_state(out / c.path) == 'partial' for c in todo)} to continue from a checkpoint), "
+        f"{parallel} at a time -> {out}")
+
+    running: dict[Cell, tuple[subprocess.Popen, float]] = {}
+    failed: list[tuple[Cell, int]] = []
+    finished_times: list[float] = []
+    interrupted = False
+
+    def on_signal(signum, frame):
+        nonlocal interrupted
+        interrupted = True
+
+    old_handlers = [signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)]
+    start, printed = time.monotonic(), 0.0
+    try:
+        while (todo or running) and not interrupted:
+            while todo and len(running) < parallel:
+                cell = todo.pop(0)
+                run_dir = out / cell.path
+                cmd = [sys.executable, "-m", "rswa_tools.cli", "train", "--local", "--resume", str(run_dir),
+                       "--checkpoint-every", str(spec.checkpoint_every)]
+                running[cell] = (spawn(cmd, run_dir / "train.log", dict(os.environ, PYTHONUNBUFFERED="1"),
+                                       append=True), time.monotonic())
+            for cell, (proc, t0) in list(running.items()):
+                code = proc.poll()
+                if code is None:
+                    continue
+                del running[cell]
+                if code == 0 and cell_state(out / cell.path) == "done":
+                    finished_times.append(time.monotonic() - t0)
+                else:
+                    failed.append((cell, code))
+                    log(f"  cell {cell} failed (exit {code}); its log: {out / cell.path / 'train.log'}")
+            now = time.monotonic()
+            if now - printed >= progress_every or not (todo or running):
+                printed = now
+                log(_progress_line(out, len(grid), done_before + len(finished_times), running, failed, todo,
+                                   finished_times, parallel, now - start))
+            time.sleep(0.2)
+    finally:
+        stop_in_order([proc for proc, _ in running.values()], timeout=30)  # each checkpoints; a rerun continues
+        for s, h in zip((signal.SIGINT, signal.SIGTERM), old_handlers):
+            signal.signal(s, h)
+    if interrupted:
+        log(f"rswa experiment: interrupted; run it again to continue ({out})")
+        return 130
+    log(f"rswa experiment {spec.name}: {len(grid) - len(failed)}/{len(grid)} cells finished in "
+        f"{(time.monotonic() - start) / 60:.1f} min; report: rswa report {out}")
+    return 1 if failed else 0
+
+
+def _progress_line(out, total, done, running, failed, todo, finished_times, parallel, elapsed) -> str:
+    parts = [f"[{time.strftime('%H:%M:%S')}] {done}/{total} done"]
+    if failed:
+        parts.append(f"{len(failed)} failed")
+    cells_now = ", ".join(f"{c.env} {c.algo}+{c.weighting} s{c.seed} {100 * _progress_of(out / c.path):.0f}%"
+                          for c in running)
+    if cells_now:
+        parts.append(f"running: {cells_now}")
+    if finished_times:
+        per_cell = sum(finished_times) / len(finished_times)
+        left = len(todo) + sum(1 - _progress_of(out / c.path) for c in running)
+        parts.append(f"ETA {left * per_cell / parallel / 60:.0f} min")
+    parts.append(f"elapsed {elapsed / 60:.1f} min")
+    return " | ".join(parts)

@@ -1,0 +1,110 @@
+"""`rswa train`: one learner and N actor processes on this machine, with a progress line from the
+learner's stats topic, and a clean shutdown of all of them on completion or Ctrl-C."""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import sys
+import time
+from pathlib import Path
+
+from rswa_core.config import TrainConfig
+from rswa_core.run_dir import CHECKPOINT, SUMMARY, read_config
+from rswa_tools.supervise import spawn, stop_in_order
+
+
+def node_commands(run_dir: Path, actors: int, cfg: TrainConfig, record: bool, bag: Path, seed_from: str | None,
+                  save_replay: bool, foxglove: bool, checkpoint_every: int) -> list[tuple[str, list[str]]]:
+    """The nodes of a run on this machine, in start order. The learner continues run_dir, which holds
+    the run's config (a new run) or its checkpoint too (--resume)."""
+    py = sys.executable
+    learner = [py, "-m", "rswa_learner.learner_node", "--ros-args", "-p", f"resume:={run_dir}",
+               "-p", f"checkpoint_every:={checkpoint_every}"]
+    if seed_from:
+        learner += ["-p", f"seed_from:={seed_from}"]
+    if save_replay:
+        learner += ["-p", "save_replay:=true"]
+    cmds = []
+    if record:  # first, so that it is subscribed before any transition is sent
+        cmds.append(("recorder", [py, "-m", "rswa_recorder.recorder_node", "--ros-args", "-p", f"bag:={bag}"]))
+    cmds.append(("learner", learner))
+    if foxglove:
+        cmds.append(("foxglove", [py, "-m", "rswa_tools.cli", "foxglove"]))
+    for i in range(actors):
+        cmds.append((f"actor-{i}", [py, "-m", "rswa_actor.actor_node", "--ros-args", "-p", f"env:={cfg.env}",
+                                    "-p", f"seed:={cfg.seed + 1000 * (i + 1)}", "-p", f"actor_id:=actor-{i}",
+                                    "-p", f"min_subscribers:={2 if record else 1}"]))
+    return cmds
+
+
+def train(run_dir: Path, actors: int, record: bool = True, seed_from: str | None = None,
+          save_replay: bool = False, foxglove: bool = False, checkpoint_every: int = 5000) -> int:
+    """Runs the nodes of the run in run_dir (see node_commands) until the learner is done or Ctrl-C."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+
+    from rswa_msgs.msg import LearnerStats
+    from rswa_ros import topics
+
+    cfg = read_config(run_dir)
+    resumed = (run_dir / CHECKPOINT).exists()
+    bag = run_dir / (f"bag-resumed-{time.strftime('%Y%m%d-%H%M%S')}" if resumed else "bag")
+    logs = run_dir / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    print(f"rswa train: {cfg.algo} + {cfg.ensemble.weighting} (K={cfg.ensemble.k}) on {cfg.env}, "
+          f"{actors} actors, {cfg.total_env_steps} env steps -> {run_dir}", flush=True)
+    procs = {name: spawn(cmd, logs / f"{name}.log", own_session=True)
+             for name, cmd in node_commands(run_dir, actors, cfg, record, bag, seed_from, save_replay, foxglove,
+                                                 checkpoint_every)}
+
+    rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node("rswa_train_monitor")
+    last: list[LearnerStats] = []
+    node.create_subscription(LearnerStats, topics.STATS, lambda m: last.append(m), topics.TELEMETRY_QOS)
+    interrupted = False
+
+    def on_sigint(signum, frame):
+        nonlocal interrupted
+        interrupted = True
+
+    signal.signal(signal.SIGINT, on_sigint)
+    signal.signal(signal.SIGTERM, on_sigint)
+    printed = 0.0
+    try:
+        while not interrupted and procs["learner"].poll() is None:
+            rclpy.spin_once(node, timeout_sec=0.2)
+            if last and time.monotonic() - printed > 5.0:
+                printed = time.monotonic()
+                print(progress_line(last[-1], cfg.total_env_steps), flush=True)
+                del last[:-1]
+            dead = [n for n, p in procs.items() if n.startswith("actor") and p.poll() is not None]
+            if dead and len(dead) == actors:
+                print(f"rswa train: all actors exited (see {logs}); stopping", file=sys.stderr)
+                break
+    finally:
+        # Learner first (it checkpoints and writes the summary), then the actors, the recorder last.
+        order = ["learner", *[n for n in procs if n.startswith("actor")], "foxglove", "recorder"]
+        stop_in_order([procs[name] for name in order if name in procs], timeout=60)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    summary_path = run_dir / SUMMARY
+    if summary_path.exists():
+        summary = json.loads(summary_path.read_text())
+        print(f"rswa train: {'finished' if summary['finished'] else 'stopped'} after {summary['env_steps']} env "
+              f"steps and {summary['update_step']} updates; eval return {summary['eval_return']:.1f}; "
+              f"run dir {run_dir}", flush=True)
+    code = procs["learner"].returncode
+    if code not in (0, None) and not interrupted:
+        print(f"rswa train: the learner exited with {code}; its log: {logs / 'learner.log'}", file=sys.stderr)
+        return 1
+    return 130 if interrupted else 0
+
+
+def progress_line(s, total: int) -> str:
+    pct = 100.0 * s.env_steps / max(total, 1)
+    ev = f"{s.eval_return:8.1f}" if not math.isnan(s.eval_return) else "       -"
+    return (f"  {pct:5.1f}%  env steps {s.env_steps:>8}  updates {s.update_step:>8}  "
+            f"{s.env_steps_per_s:6.0f} steps/s  {s.updates_per_s:6.0f} upd/s  ratio {s.update_to_data_ratio:5.2f}  "
+            f"actors {s.num_actors}  critic loss {s.critic_loss:8.3f}  eval {ev}  policy v{s.policy_version}")

@@ -1,0 +1,255 @@
+"""Failures with real processes: SIGKILLed actors and learners, crafted weights, floods."""
+
+from __future__ import annotations
+
+import array
+import json
+import os
+import pickle
+import signal
+import time
+
+import numpy as np
+
+from conftest import learner_params, spin_until, start_node, stop
+
+
+def rss_bytes(pid: int) -> int:
+    for line in open(f"/proc/{pid}/status"):
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) * 1024
+    raise RuntimeError("no VmRSS")
+
+
+def subscribe_all(node):
+    from rswa_ros import topics
+    from rswa_msgs.msg import ActorStatus, LearnerStats
+
+    seen = {"stats": [], "status": {}}
+    node.create_subscription(LearnerStats, topics.STATS, seen["stats"].append, topics.TELEMETRY_QOS)
+    node.create_subscription(ActorStatus, topics.ACTOR_STATUS, lambda m: seen["status"].__setitem__(m.actor_id, m),
+                             topics.TELEMETRY_QOS)
+    return seen
+
+
+def test_killed_actor_is_noticed_and_replaced(ros_env, tmp_path, listener):
+    node, executor = listener
+    seen = subscribe_all(node)
+    params = learner_params(tmp_path / "run") + ["heartbeat_timeout:=3.0"]
+    learner = start_node("rswa_learner.learner_node", params, ros_env, tmp_path / "learner.log")
+    a = start_node("rswa_actor.actor_node", ["actor_id:=a"], ros_env, tmp_path / "a.log")
+    b = start_node("rswa_actor.actor_node", ["actor_id:=b", "seed:=1"], ros_env, tmp_path / "b.log")
+    c = None
+    try:
+        spin_until(executor, lambda: seen["stats"] and seen["stats"][-1].num_actors == 2
+                   and seen["stats"][-1].update_step > 200, 90, "two actors training")
+        os.killpg(a.pid, signal.SIGKILL)
+        spin_until(executor, lambda: seen["stats"][-1].num_actors == 1, 20, "the learner to notice the dead actor")
+        noticed = seen["stats"][-1].update_step
+        spin_until(executor, lambda: seen["stats"][-1].update_step > noticed + 200, 60,
+                   "training to go on with one actor (no flow-control deadlock)")
+        version_at_join = seen["stats"][-1].policy_version
+        c = start_node("rswa_actor.actor_node", ["actor_id:=c", "seed:=2"], ros_env, tmp_path / "c.log")
+        # The replacement starts from the learner's current policy (latched), not from version 1. Its
+        # status is up to status_period old, so it is compared with the version when it started.
+        spin_until(executor, lambda: "c" in seen["status"] and seen["status"]["c"].policy_version >= version_at_join
+                   and seen["stats"][-1].num_actors == 2, 60, "the replacement to join with the current policy")
+    finally:
+        stop(*(p for p in (a, b, c, learner) if p is not None))
+
+
+def test_killed_learner_pauses_actors_and_resumes(ros_env, tmp_path, listener):
+    from rswa_msgs.msg import ActorStatus
+
+    node, executor = listener
+    seen = subscribe_all(node)
+    out = tmp_path / "run"
+    learner = start_node("rswa_learner.learner_node", learner_params(out) + ["checkpoint_every:=100"], ros_env,
+                         tmp_path / "learner.log")
+    actor = start_node("rswa_actor.actor_node", ["actor_id:=a", "flow_timeout:=2.0"], ros_env, tmp_path / "a.log")
+    restarted = None
+    try:
+        spin_until(executor, lambda: seen["stats"] and seen["stats"][-1].update_step >= 350, 90, "350 updates")
+        os.killpg(learner.pid, signal.SIGKILL)
+        learner.wait()
+        def spin_for(seconds):
+            until = time.monotonic() + seconds
+            while time.monotonic() < until:
+                executor.spin_once(timeout_sec=0.1)
+
+        spin_for(2.0 + 1.5)  # flow_timeout, then one more heartbeat
+        assert seen["status"]["a"].state == ActorStatus.STATE_PAUSED, "no learner: the actor pauses"
+        steps_paused, kept_version = seen["status"]["a"].env_steps, seen["status"]["a"].policy_version
+        spin_for(3.0)
+        assert seen["status"]["a"].env_steps == steps_paused, "a paused actor takes no steps, so queues nothing"
+        assert seen["status"]["a"].policy_version == kept_version > 1, "it keeps its last policy"
+        meta = json.loads((out / "checkpoints" / "latest" / "state.json").read_text())["meta"]
+        assert meta["update_step"] >= 300 and meta["update_step"] % 100 == 0
+
+        restarted = start_node("rswa_learner.learner_node", [f"resume:={out}"], ros_env,
+                               tmp_path / "learner2.log")
+        before = len(seen["stats"])
+        # Its state flips between running and paused by flow control; its step count is what tells.
+        try:
+            spin_until(executor, lambda: len(seen["stats"]) > before + 2
+                       and seen["status"]["a"].env_steps > steps_paused + 100, 90,
+                       "the actor to feed the resumed learner")
+        except AssertionError as e:
+            raise AssertionError(f"{e}: stats {len(seen['stats'])} (before {before}), actor steps "
+                                 f"{seen['status']['a'].env_steps} (paused at {steps_paused}), "
+                                 f"state {seen['status']['a'].state}") from None
+        resumed = seen["stats"][before:]
+        assert min(s.update_step for s in resumed) >= meta["update_step"], "no counter went back"
+        spin_until(executor, lambda: seen["stats"][-1].update_step > meta["update_step"] + 100, 60,
+                   "updates to continue after the resume")
+    finally:
+        stop(*(p for p in (actor, restarted, learner) if p is not None))
+
+
+def test_actor_refuses_crafted_weights(ros_env, tmp_path, listener):
+    from rswa_core.config import load_config
+    from rswa_core.factory import make_learner
+    from rswa_ros import topics
+    from rswa_ros.convert import weights_checksum, weights_to_msg
+    from rswa_msgs.msg import PolicyWeights
+
+    node, executor = listener
+    seen = subscribe_all(node)
+    pub = node.create_publisher(PolicyWeights, topics.POLICY, topics.LATCHED_QOS)
+    actor = start_node("rswa_actor.actor_node", ["actor_id:=a"], ros_env, tmp_path / "a.log")
+    try:
+        spin_until(executor, lambda: "a" in seen["status"], 60, "the actor's heartbeat")
+        cfg = load_config("default", {"network": {"hidden": [16]}})
+        good = make_learner(cfg, 4, 1, [-3.0], [3.0])
+        foreign = make_learner(cfg, 9, 2, [-1.0, -1.0], [1.0, 1.0])
+
+        bad_checksum = weights_to_msg(good.policy_state(), 1, 0, "td3", "rswa", good.spec.to_json())
+        bad_checksum.checksum = "sha256:" + "0" * 64
+        wrong_spec = weights_to_msg(foreign.policy_state(), 2, 0, "td3", "rswa", foreign.spec.to_json())
+
+        class Exploit:
+            def __reduce__(self):
+                return (os.system, (f"touch {tmp_path / 'pwned'}",))
+
+        payload = pickle.dumps({"net.0.weight": Exploit()})
+        pickled = weights_to_msg(good.policy_state(), 3, 0, "td3", "rswa", good.spec.to_json())
+        pickled.safetensors = array.array("B", payload)
+        pickled.checksum = weights_checksum(payload)  # a valid checksum: only the format check can stop it
+        for i, msg in enumerate((bad_checksum, wrong_spec, pickled)):
+            pub.publish(msg)
+            spin_until(executor, lambda: seen["status"]["a"].weights_rejected >= i + 1, 20, f"rejection {i + 1}")
+        status = seen["status"]["a"]
+        assert status.weights_rejected == 3 and status.policy_version == 0
+        assert "not valid safetensors" in status.last_rejection
+        assert not (tmp_path / "pwned").exists(), "the pickle was never loaded"
+        log = (tmp_path / "a.log").read_text()
+        assert "checksum mismatch" in log and "obs 9 / action 2" in log
+    finally:
+        stop(actor)
+
+
+def test_flood_cannot_stop_training(ros_env, tmp_path, listener):
+    from rswa_ros import topics
+    from rswa_core.transitions import Transitions
+    from rswa_ros.convert import transitions_to_msg
+    from rswa_msgs.msg import TransitionBatch
+
+    node, executor = listener
+    seen = subscribe_all(node)
+    params = learner_params(tmp_path / "run") + ["overrides:=['replay_size=20000','network.hidden=[64,64]',"
+                                                 "'ensemble.k=3','warmup_steps=300','total_env_steps=1000000']"]
+    learner = start_node("rswa_learner.learner_node", params, ros_env, tmp_path / "learner.log")
+    actor = start_node("rswa_actor.actor_node", ["actor_id:=a"], ros_env, tmp_path / "a.log")
+    pub = node.create_publisher(TransitionBatch, topics.TRANSITIONS, topics.TRANSITIONS_QOS)
+    try:
+        spin_until(executor, lambda: seen["stats"] and seen["stats"][-1].update_step > 100, 90, "training")
+        rss_before = rss_bytes(learner.pid)
+        n = 256
+        rng = np.random.default_rng(0)
+        valid = Transitions(obs=rng.standard_normal((n, 4), np.float32), action=np.zeros((n, 1), np.float32),
+                            reward=np.zeros(n, np.float32), next_obs=rng.standard_normal((n, 4), np.float32),
+                            terminated=np.zeros(n, bool), truncated=np.zeros(n, bool),
+                            log_prob=np.zeros(0, np.float32), episode_id=np.zeros(n, np.uint64))
+        start_update = seen["stats"][-1].update_step
+        end = time.monotonic() + 10
+        seq = 0
+        while time.monotonic() < end:
+            msg = transitions_to_msg(valid, "intruder", seq, 1, "InvertedPendulum-v5")
+            if seq % 2:
+                msg.reward = array.array("f", [float("nan")] * n)  # malformed half of the flood
+            pub.publish(msg)
+            seq += 1
+            executor.spin_once(timeout_sec=0.0)
+        spin_until(executor, lambda: seen["stats"][-1].update_step > start_update + 300, 60,
+                   "updates to continue after the flood")
+        rss_after = rss_bytes(learner.pid)
+        # A flooder outruns the reliable KEEP_LAST history, so DDS drops part of its flood (seen as
+        # sequence gaps); of what arrives, the malformed half is rejected and counted.
+        last = seen["stats"][-1]
+        assert last.batches_rejected >= 500 and last.sequence_gaps > 0, last
+        assert seen["stats"][-1].replay_size <= 20000, "the replay buffer's capacity bounds the memory"
+        assert rss_after - rss_before < 400 * 2**20, (rss_before, rss_after)
+        assert learner.poll() is None
+    finally:
+        stop(actor, learner)
+
+
+def test_training_through_a_fast_dds_discovery_server(ros_env, tmp_path):
+    """Networks without multicast: every node finds the others through the discovery server."""
+    import shutil
+    import subprocess
+    import sys
+
+    from conftest import stats_records, wait_for
+
+    server_bin = shutil.which("fastdds", path=os.path.dirname(sys.executable))
+    assert server_bin, "the ros-fastdds wheel ships the fastdds tool"
+    port = 11811 + int(ros_env["ROS_DOMAIN_ID"])
+    # The wheel's binary finds its libraries only through LD_LIBRARY_PATH (rclpy sets it for itself):
+    # the venv's lib/ and the wheels' vendored *.libs folders.
+    import glob
+    import sysconfig
+
+    libs = [os.path.join(sys.prefix, "lib"), *glob.glob(os.path.join(sysconfig.get_paths()["purelib"], "*.libs"))]
+    server_env = {**ros_env, "LD_LIBRARY_PATH": os.pathsep.join(libs),
+                  "PATH": os.path.dirname(sys.executable) + os.pathsep + ros_env["PATH"]}
+    server = subprocess.Popen([server_bin, "discovery", "-i", "0", "-l", "127.0.0.1", "-p", str(port)], env=server_env,
+                              stdout=open(tmp_path / "server.log", "w"), stderr=subprocess.STDOUT,
+                              start_new_session=True)  # `fastdds` runs fast-discovery-server as a child
+    time.sleep(1.0)
+    assert server.poll() is None, (tmp_path / "server.log").read_text()
+    env = {**ros_env, "ROS_DISCOVERY_SERVER": f"127.0.0.1:{port}"}
+    env.pop("ROS_AUTOMATIC_DISCOVERY_RANGE")
+    out = tmp_path / "run"
+    learner = start_node("rswa_learner.learner_node", learner_params(out), env, tmp_path / "learner.log")
+    actor = start_node("rswa_actor.actor_node", ["actor_id:=a"], env, tmp_path / "a.log")
+    try:
+        wait_for(lambda: any(r["update_step"] > 200 and r["num_actors"] == 1 for r in stats_records(out)), 90,
+                 "training through the discovery server", learner)
+    finally:
+        stop(actor, learner)
+        os.killpg(server.pid, signal.SIGKILL)  # the tool and its fast-discovery-server child
+        server.wait()
+
+
+def test_killed_launcher_takes_its_nodes_with_it(ros_env, tmp_path):
+    """SIGKILL of `rswa train` (no chance to clean up) must not leave learner, actor or recorder running."""
+    import psutil
+
+    from conftest import rswa_train, wait_for
+
+    out = tmp_path / "run"
+    proc = rswa_train(ros_env, out, steps=100_000, actors=1)
+    nodes = []
+    try:
+        wait_for(lambda: (out / "stats.jsonl").exists(), 120, "the learner's first stats", proc)
+        nodes = psutil.Process(proc.pid).children()
+        assert len(nodes) == 3, [n.cmdline() for n in nodes]  # recorder, learner, actor
+        proc.kill()
+        proc.wait(timeout=10)
+        gone, alive = psutil.wait_procs(nodes, timeout=15)
+        assert not alive, f"left running: {[n.cmdline()[:4] for n in alive]}"
+    finally:
+        for n in nodes:
+            if n.is_running():
+                n.kill()

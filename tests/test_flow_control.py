@@ -1,0 +1,162 @@
+"""The learner's intake and flow-control bookkeeping, without DDS (table-driven)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rswa_core.transitions import Transitions
+from rswa_ros.convert import BatchError, transitions_to_msg
+from rswa_learner.intake import Intake, flow_budget
+
+
+def transitions(n=4, value=0.0, obs_dim=3, log_prob=True):
+    return Transitions(obs=np.full((n, obs_dim), value, np.float32), action=np.full((n, 1), value, np.float32),
+                       reward=np.full(n, value, np.float32), next_obs=np.full((n, obs_dim), value, np.float32),
+                       terminated=np.zeros(n, bool), truncated=np.zeros(n, bool),
+                       log_prob=np.full(n, value, np.float32) if log_prob else np.zeros(0, np.float32),
+                       episode_id=np.zeros(n, np.uint64))
+
+
+def msg(actor="a", seq=0, n=4, version=1, obs_dim=3):
+    return transitions_to_msg(transitions(n, obs_dim=obs_dim), actor, seq, version, "E-v5")
+
+
+def test_sequences_gaps_duplicates():
+    intake = Intake("E-v5", 3, 1)
+    intake.accept(msg(seq=10), 1, False, now=0.0)  # first batch: no gap, whatever its number
+    intake.accept(msg(seq=13), 1, False, now=0.0)  # 11 and 12 missing
+    with pytest.raises(BatchError, match="duplicate"):
+        intake.accept(msg(seq=13), 1, False, now=0.0)
+    assert intake.sequence_gaps == 2 and intake.accepted_steps == 8 and intake.rejected["duplicate_or_stale_sequence"] == 1
+
+
+def test_ppo_rejects_other_policy_versions():
+    intake = Intake("E-v5", 3, 1)
+    with pytest.raises(BatchError, match="stale_policy"):
+        intake.accept(msg(version=1), 2, True)
+    intake.accept(msg(version=2), 2, True)
+
+
+@pytest.mark.parametrize("accepted, allowed, actors, expect_grants", [
+    (0, 100, 2, [50, 50]), (99, 100, 2, [0, 1]), (100, 100, 3, [0, 0, 0]), (0, 10, 3, [3, 3, 4])])
+def test_flow_budget_hands_out_exactly_the_budget(accepted, allowed, actors, expect_grants):
+    intake = Intake("E-v5", 3, 1, heartbeat_timeout=5.0)
+    for i in range(actors):
+        intake.heard_from(f"a{i}", now=0.0)
+    intake.accepted_steps = accepted
+    budget = flow_budget(intake, allowed, intake.accepted_steps, now=1.0)
+    assert sorted(budget) == [f"a{i}" for i in range(actors)]
+    assert sorted(granted for _, granted in budget.values()) == expect_grants
+    assert all(seq == -1 for seq, _ in budget.values())
+    assert flow_budget(intake, allowed, intake.accepted_steps, now=1.0) == budget, "a repeated grant hands out nothing new"
+    assert flow_budget(intake, allowed, intake.accepted_steps, now=100.0) == {}, "silent actors get no budget"
+    intake.heard_from("a0", now=100.0)
+    assert flow_budget(intake, allowed, intake.accepted_steps, now=100.0) == {"a0": (-1, allowed - accepted)}, "their grants return"
+
+
+def test_rejected_batches_use_up_the_grant_and_free_the_budget():
+    intake = Intake("E-v5", 3, 1)
+    intake.heard_from("a", now=0.0)
+    assert flow_budget(intake, 8, intake.accepted_steps, now=0.0) == {"a": (-1, 8)}
+    with pytest.raises(BatchError, match="stale_policy"):
+        intake.accept(msg(seq=0, n=4, version=1), 2, True, now=0.0)
+    # The actor counted those 4 steps as sent; the learner counts them as used and grants 4 more.
+    assert flow_budget(intake, 8, intake.accepted_steps, now=0.0) == {"a": (0, 8)}
+    intake.accept(msg(seq=1, n=4, version=2), 2, True, now=0.0)
+    assert flow_budget(intake, 8, intake.accepted_steps, now=0.0) == {"a": (1, 4)}
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_flow_protocol_never_overshoots_with_messages_in_flight(seed):
+    """Learner (Intake + flow_budget) and actors (SendBudget) exchanging batches and grants through
+    queues with random delays: the learner accepts exactly allowed_total steps, never more."""
+    import random
+
+    from rswa_actor.flow import SendBudget
+
+    rng = random.Random(seed)
+    total, n_actors, batch = 1500, 3, 64
+    intake = Intake("E-v5", 3, 1, heartbeat_timeout=1e9)
+    actors = {f"a{i}": SendBudget() for i in range(n_actors)}
+    pending = {a: 0 for a in actors}  # steps in the actor's unsent batch
+    sequence = {a: 0 for a in actors}
+    to_learner, to_actors = [], {a: [] for a in actors}  # in-flight batches / grants
+    for a in actors:
+        intake.heard_from(a, now=0.0)
+    for _ in range(200_000):
+        if intake.accepted_steps >= total and not to_learner:
+            break
+        event = rng.random()
+        if event < 0.05:  # the learner publishes FlowControl (grants grow as it "updates")
+            allowed = min(total, intake.accepted_steps + rng.randint(0, 300))
+            for a, (seq, granted) in flow_budget(intake, allowed, intake.accepted_steps, now=0.0).items():
+                to_actors[a].append((seq, granted))
+        elif event < 0.25 and to_learner:  # a batch arrives, out of order between actors only
+            a = rng.choice(sorted({m.actor_id for m in to_learner}))
+            m = next(m for m in to_learner if m.actor_id == a)
+            to_learner.remove(m)
+            intake.accept(m, 1, False, now=0.0)
+        else:
+            a = rng.choice(sorted(actors))
+            budget = actors[a]
+            if to_actors[a] and rng.random() < 0.3:
+                budget.on_grant(*to_actors[a].pop(0))
+            elif budget.allows(pending[a]):
+                pending[a] += 1
+            if pending[a] and (pending[a] == batch or not budget.allows(pending[a])):
+                to_learner.append(msg(actor=a, seq=sequence[a], n=pending[a]))
+                budget.on_sent(sequence[a], pending[a])
+                sequence[a], pending[a] = sequence[a] + 1, 0
+        assert intake.accepted_steps <= total
+    assert intake.accepted_steps == total
+
+
+def test_actor_budget_counts_batches_in_flight_and_restarts_with_a_new_learner():
+    from rswa_actor.flow import SendBudget
+
+    b = SendBudget()
+    b.on_grant(None, 0)  # not yet on the learner's list
+    assert not b.allows(0)
+    b.on_grant(-1, 100)
+    assert b.allows(99) and not b.allows(100)
+    b.on_sent(0, 64)
+    b.on_grant(-1, 100)  # a grant made before batch 0 arrived: it still covers batch 0
+    assert b.limit == 100
+    b.on_grant(0, 36)
+    assert b.limit == 100
+    b.on_sent(1, 36)
+    assert not b.allows(0)
+    # A restarted learner has received nothing from us: what went to the old one is not counted.
+    b.on_grant(None, 0)
+    b.on_grant(-1, 50)
+    assert b.limit == 100 + 50
+
+
+def test_a_reused_message_carries_only_the_new_batch():
+    from rswa_ros.convert import msg_to_transitions
+
+    reused = transitions_to_msg(transitions(5, 1.0), "a", 0, 2, "E-v5", stamp=None)
+    reused.header.stamp.sec = 99
+    again = transitions_to_msg(transitions(2, 3.0, log_prob=False), "b", 1, 0, "E-v5", msg=reused)
+    assert again is reused and again.header.stamp.sec == 0 and again.actor_id == "b" and again.num_steps == 2
+    t = msg_to_transitions(again, 3, 1, "E-v5")
+    assert len(t) == 2 and (t.obs == 3.0).all() and (t.reward == 3.0).all() and t.log_prob.size == 0
+
+
+def test_a_trickle_of_budget_is_shared_not_given_to_one_actor():
+    """A learner-bound run grants about one step per FlowControl: the remainder step must rotate (it
+    went to the first actor every time, and `make run` split 8000 steps 7334 / 666)."""
+    intake = Intake("E-v5", 3, 1)
+    sequences = {"a": 0, "b": 0}
+    allowed = 0
+    for _ in range(100):
+        allowed += 1  # one more update: one more step allowed
+        for actor, (_, granted) in flow_budget(intake, allowed, intake.accepted_steps, now=0.0).items():
+            if granted:  # the actor sends its whole grant at once
+                intake.accept(msg(actor=actor, seq=sequences[actor], n=granted), 1, False, now=0.0)
+                sequences[actor] += 1
+        for actor in sequences:
+            intake.heard_from(actor, now=0.0)
+    steps = {a: intake.actors[a].accepted_steps for a in sequences}
+    assert sum(steps.values()) == 100 and abs(steps["a"] - steps["b"]) <= 1, steps

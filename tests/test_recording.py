@@ -1,0 +1,232 @@
+"""Runs recorded to rosbag2 MCAP bags, read back with the independent rosbags library,
+replayed, repaired after a SIGKILL, and bad bags refused with one clear line."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from conftest import finish, rswa_train, start_node, stop, wait_for
+
+TRANSITIONS = "/rswa/transitions"
+
+
+def row_multiset(obs, action, reward, next_obs, terminated) -> Counter:
+    """Transitions as a multiset of exact byte rows: two actors' batches may interleave differently
+    at the learner and at the recorder, but every transition must be there, bit for bit."""
+    table = np.concatenate([obs, action, reward[:, None], next_obs, terminated[:, None]], 1).astype(np.float32)
+    return Counter(row.tobytes() for row in table)
+
+
+def rosbags_transitions(bag: Path):
+    """Read with rosbags: its rosbag2 reader, its CDR deserialiser, types from the bag's own schemas."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    store = get_typestore(Stores.EMPTY)
+    with Reader(bag) as reader:
+        types = {}
+        for conn in reader.connections:
+            types.update(get_types_from_msg(conn.msgdef.data, conn.msgtype))
+        store.register(types)
+        conns = [c for c in reader.connections if c.topic == TRANSITIONS]
+        assert conns, [c.topic for c in reader.connections]
+        parts = {k: [] for k in ("obs", "action", "reward", "next_obs", "terminated")}
+        count = 0
+        for conn, _, raw in reader.messages(connections=conns):
+            msg = store.deserialize_cdr(raw, conn.msgtype)
+            n, od, ad = msg.num_steps, msg.obs_dim, msg.action_dim
+            parts["obs"].append(np.asarray(msg.obs).reshape(n, od))
+            parts["action"].append(np.asarray(msg.action).reshape(n, ad))
+            parts["reward"].append(np.asarray(msg.reward))
+            parts["next_obs"].append(np.asarray(msg.next_obs).reshape(n, od))
+            parts["terminated"].append(np.asarray(msg.terminated, np.float32))
+            count += 1
+        return count, {k: np.concatenate(v) for k, v in parts.items()}
+
+
+def test_recorded_run_matches_what_the_learner_received(ros_env, tmp_path):
+    out = tmp_path / "run"
+    finish(rswa_train(ros_env, out, steps=1500, actors=2, extra=["warmup_steps=1500"], save_replay=True))
+    bag = out / "bag"
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["version"] >= 5 and meta["storage_identifier"] == "mcap"
+    assert meta["relative_file_paths"] == ["bag_0.mcap"] and meta["files"][0]["path"] == "bag_0.mcap"
+    topics = {t["topic_metadata"]["name"]: t for t in meta["topics_with_message_count"]}
+    for t in topics.values():
+        assert t["topic_metadata"]["serialization_format"] == "cdr"
+        assert t["topic_metadata"]["type"].startswith("rswa_msgs/msg/")
+        assert yaml.safe_load(t["topic_metadata"]["offered_qos_profiles"])[0]["reliability"] == "reliable"
+    assert meta["message_count"] == sum(t["message_count"] for t in topics.values())
+
+    batches, bag_data = rosbags_transitions(bag)
+    assert batches == topics[TRANSITIONS]["message_count"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert batches == summary["transport"]["batches_accepted"] and len(bag_data["reward"]) == summary["env_steps"] == 1500
+
+    # What the learner received is what its replay buffer holds (all warm-up: nothing overwritten).
+    from rswa_core.envs import make_env
+    from rswa_core.checkpoint import load_checkpoint
+    from rswa_core.networks import ActionScale
+
+    state, _ = load_checkpoint(out / "checkpoints" / "latest")
+    replay = state["replay"]["arrays"]
+    space = make_env("InvertedPendulum-v5").action_space
+    # The learner stores actions normalised; map back to the env units the bag holds.
+    action_env = ActionScale(space.low, space.high).to_env(replay["action"])
+    np.testing.assert_allclose(np.sort(action_env[:, 0]), np.sort(bag_data["action"][:, 0]), rtol=0, atol=1e-6)
+    learner_rows = row_multiset(replay["obs"], bag_data["action"] * 0, replay["reward"], replay["next_obs"],
+                                replay["terminated"])
+    bag_rows = row_multiset(bag_data["obs"], bag_data["action"] * 0, bag_data["reward"], bag_data["next_obs"],
+                            bag_data["terminated"])
+    assert learner_rows == bag_rows
+
+
+def test_learner_seeded_from_bag_holds_the_recorded_transitions(ros_env, tmp_path):
+    out = tmp_path / "run"
+    finish(rswa_train(ros_env, out, steps=1000, actors=2, extra=["warmup_steps=1000"]))
+    _, bag_data = rosbags_transitions(out / "bag")
+
+    seeded = tmp_path / "seeded"
+    learner = start_node("rswa_learner.learner_node",
+                         [f"out:={seeded}", f"seed_from:={out / 'bag'}", "save_replay:=true",
+                          "overrides:=['total_env_steps=10','warmup_steps=10','network.hidden=[16]','ensemble.k=2']"],
+                         ros_env, tmp_path / "learner.log")
+    wait_for(lambda: "seeded the replay buffer" in (tmp_path / "learner.log").read_text(), 60, "seeding", learner)
+    stop(learner)
+    from rswa_core.checkpoint import load_checkpoint
+    from rswa_core.networks import ActionScale
+    from rswa_core.envs import make_env
+
+    state, _ = load_checkpoint(seeded / "checkpoints" / "latest")
+    replay = state["replay"]["arrays"]
+    space = make_env("InvertedPendulum-v5").action_space
+    action_env = ActionScale(space.low, space.high).to_env(replay["action"])
+    assert len(replay["reward"]) == len(bag_data["reward"]) == 1000
+    np.testing.assert_array_equal(replay["obs"], bag_data["obs"])
+    np.testing.assert_array_equal(replay["next_obs"], bag_data["next_obs"])
+    np.testing.assert_array_equal(replay["reward"], bag_data["reward"])
+    np.testing.assert_array_equal(replay["terminated"], bag_data["terminated"])
+    np.testing.assert_allclose(action_env, bag_data["action"], rtol=0, atol=1e-6)
+    assert "1000 transitions" in (tmp_path / "learner.log").read_text()
+
+
+def test_sigkill_recorder_then_reindex(ros_env, tmp_path):
+    from rswa_recorder.bag import ReadReport, read_messages
+
+    bag = tmp_path / "bag"
+    learner = start_node("rswa_learner.learner_node",
+                         [f"out:={tmp_path / 'run'}", "overrides:=['warmup_steps=100000','total_env_steps=100000']"],
+                         ros_env, tmp_path / "learner.log")
+    recorder = start_node("rswa_recorder.recorder_node", [f"bag:={bag}"], ros_env, tmp_path / "recorder.log")
+    actor = start_node("rswa_actor.actor_node", ["min_subscribers:=2", "batch_size:=32"], ros_env,
+                       tmp_path / "actor.log")
+    try:
+        wait_for(lambda: (bag / "bag_0.mcap").exists() and (bag / "bag_0.mcap").stat().st_size > 600_000, 120,
+                 "600 kB in the bag", recorder)
+        os.killpg(recorder.pid, signal.SIGKILL)
+        recorder.wait()
+    finally:
+        stop(actor, learner)
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["message_count"] == 0, "a killed writer leaves the metadata of its start"
+    report = ReadReport()
+    recovered = list(read_messages(bag, report=report))
+    assert report.truncated and len(recovered) > 50
+    sequences = [m for m in recovered if m.topic == TRANSITIONS]
+    assert sequences, "complete chunks hold transitions"
+
+    result = subprocess.run([sys.executable, "-m", "rswa_tools.cli", "bag", "reindex", str(bag)], env=ros_env,
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0 and "repaired" in result.stdout, result.stdout + result.stderr
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["message_count"] == len(recovered)
+    batches, data = rosbags_transitions(bag)  # the independent reader accepts the repaired bag
+    assert batches == len(sequences)
+
+
+def test_replay_republishes_at_rate(ros_env, tmp_path):
+    from rswa_recorder.bag import BagWriter, qos_yaml
+    from rswa_core.transitions import Transitions
+    from rswa_ros.convert import transitions_to_msg
+    from rclpy.serialization import serialize_message
+
+    bag = tmp_path / "bag"
+    w = BagWriter(bag)
+    w.add_topic(TRANSITIONS, "rswa_msgs/msg/TransitionBatch", qos_yaml(True, False, 64))
+    t0 = time.time_ns()
+    for i in range(21):  # 20 intervals of 0.1 s: 2 s recorded
+        n = 2
+        t = Transitions(obs=np.full((n, 4), i, np.float32), action=np.zeros((n, 1), np.float32),
+                        reward=np.zeros(n, np.float32), next_obs=np.zeros((n, 4), np.float32),
+                        terminated=np.zeros(n, bool), truncated=np.zeros(n, bool),
+                        log_prob=np.zeros(0, np.float32), episode_id=np.zeros(n, np.uint64))
+        w.write(TRANSITIONS, serialize_message(transitions_to_msg(t, "a", i, 1, "InvertedPendulum-v5")),
+                t0 + i * 100_000_000)
+    w.close()
+    listener = subprocess.Popen([sys.executable, str(Path(__file__).parent / "helpers" / "count_topic.py"),
+                                 "21", "30"], env=ros_env, stdout=subprocess.PIPE, text=True)
+    # Its start (rclpy's re-exec, imports) took over 2 s in a cold fresh clone: wait for it, not a fixed time.
+    assert listener.stdout.readline().strip() == "ready"
+    # No pause here: replay itself waits for the subscriber and for its first acknowledgement.
+    player = subprocess.run([sys.executable, "-m", "rswa_tools.cli", "replay", str(bag), "--rate", "2"],
+                            env=ros_env, capture_output=True, text=True, timeout=120)
+    assert player.returncode == 0, player.stderr
+    assert f"replayed 21 messages from {bag}\n" in player.stdout, player.stdout  # all acknowledged, none waited out
+    out, _ = listener.communicate(timeout=40)
+    result = json.loads(out)
+    assert result["count"] == 21 and result["first_obs"] == list(range(21))
+    # 2 s of bag at rate 2: 19 intervals of 0.05 s from the second message to the last.
+    assert result["span_s"] == pytest.approx(0.95, abs=0.25)
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda d: (d / "x.mcap").write_bytes(b"not an mcap file at all"), "not an MCAP file"),
+    (lambda d: None, "no metadata.yaml and no .mcap files"),
+])
+def test_bad_bags_give_one_line(tmp_path, make, message, ros_env):
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    make(bag)
+    result = subprocess.run([sys.executable, "-m", "rswa_tools.cli", "bag", "info", str(bag)], env=ros_env,
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2 and message in result.stderr
+    assert "Traceback" not in result.stderr and len(result.stderr.strip().splitlines()) == 1
+
+
+def test_foreign_schema_and_other_env_are_refused(tmp_path, ros_env):
+    from rswa_recorder.bag import BagWriter, qos_yaml
+    from rswa_core.transitions import Transitions
+    from rswa_ros.convert import transitions_to_msg
+    from rclpy.serialization import serialize_message
+
+    bag = tmp_path / "bag"
+    w = BagWriter(bag)
+    w.add_topic(TRANSITIONS, "rswa_msgs/msg/TransitionBatch", qos_yaml(True, False, 64))
+    t = Transitions(obs=np.zeros((3, 17), np.float32), action=np.zeros((3, 6), np.float32),
+                    reward=np.zeros(3, np.float32), next_obs=np.zeros((3, 17), np.float32),
+                    terminated=np.zeros(3, bool), truncated=np.zeros(3, bool), log_prob=np.zeros(0, np.float32),
+                    episode_id=np.zeros(3, np.uint64))
+    w.write(TRANSITIONS, serialize_message(transitions_to_msg(t, "a", 0, 1, "HalfCheetah-v5")), time.time_ns())
+    w.close()
+    learner = subprocess.run([sys.executable, "-m", "rswa_learner.learner_node", "--ros-args",
+                              "-p", f"out:={tmp_path / 'run'}", "-p", f"seed_from:={bag}"],
+                             env=ros_env, capture_output=True, text=True, timeout=60)
+    assert learner.returncode == 2
+    assert "no transitions for InvertedPendulum-v5" in learner.stderr and "env_mismatch" in learner.stderr
+
+    from rswa_recorder.bag import BagError
+    from rswa_recorder.bag_io import message_class
+
+    with pytest.raises(BagError, match="not an rswa type"):
+        message_class("sensor_msgs/msg/Image")
