@@ -3,7 +3,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 export MUJOCO_GL ?= egl
 
-.PHONY: run test bootstrap bench clean
+.PHONY: run test test-fast bootstrap bench clean
 
 bootstrap:
 	@bash scripts/bootstrap.sh
@@ -13,6 +13,10 @@ run: bootstrap
 
 test: bootstrap
 	$(PY) -m pytest tests
+
+# The edit loop: everything that runs in this process (no DDS, no child processes), in under 2 minutes.
+test-fast: bootstrap
+	$(PY) -m pytest tests -m "not process"
 
 bench: bootstrap
 	$(VENV)/bin/rswa bench learner --json

@@ -1,6 +1,8 @@
 # One learner, N actors and a recorder on one network:
 #   docker compose -p rswa -f docker/compose.yaml up --scale actor=4
 # Settings come from the environment: RSWA_CONFIG, RSWA_ENV, ROS_DOMAIN_ID.
+# The run lives in the `runs` volume. A second `up` does not overwrite it: the learner refuses a run
+# directory that holds a checkpoint; continue it with `-p resume:=/runs/run` as the learner command.
 
 x-node: &node
   image: rswa:latest

@@ -10,8 +10,10 @@ import signal
 import time
 
 import numpy as np
+import pytest
+from conftest import learner_params, rswa_train, spin_until, start_node, stats_records, stop, wait_for
 
-from conftest import learner_params, spin_until, start_node, stop
+pytestmark = pytest.mark.process  # real processes over real DDS
 
 
 def rss_bytes(pid: int) -> int:
@@ -72,6 +74,7 @@ def test_killed_learner_pauses_actors_and_resumes(ros_env, tmp_path, listener):
         spin_until(executor, lambda: seen["stats"] and seen["stats"][-1].update_step >= 350, 90, "350 updates")
         os.killpg(learner.pid, signal.SIGKILL)
         learner.wait()
+
         def spin_for(seconds):
             until = time.monotonic() + seconds
             while time.monotonic() < until:
@@ -83,8 +86,9 @@ def test_killed_learner_pauses_actors_and_resumes(ros_env, tmp_path, listener):
         spin_for(3.0)
         assert seen["status"]["a"].env_steps == steps_paused, "a paused actor takes no steps, so queues nothing"
         assert seen["status"]["a"].policy_version == kept_version > 1, "it keeps its last policy"
+        # SIGKILL left no chance for a checkpoint on the way out: this one is periodic (every 100 env steps).
         meta = json.loads((out / "checkpoints" / "latest" / "state.json").read_text())["meta"]
-        assert meta["update_step"] >= 300 and meta["update_step"] % 100 == 0
+        assert meta["update_step"] >= 300 and meta["env_steps"] >= meta["update_step"] + 300
 
         restarted = start_node("rswa_learner.learner_node", [f"resume:={out}"], ros_env,
                                tmp_path / "learner2.log")
@@ -200,7 +204,6 @@ def test_training_through_a_fast_dds_discovery_server(ros_env, tmp_path):
     import subprocess
     import sys
 
-    from conftest import stats_records, wait_for
 
     server_bin = shutil.which("fastdds", path=os.path.dirname(sys.executable))
     assert server_bin, "the ros-fastdds wheel ships the fastdds tool"
@@ -236,7 +239,6 @@ def test_killed_launcher_takes_its_nodes_with_it(ros_env, tmp_path):
     """SIGKILL of `rswa train` (no chance to clean up) must not leave learner, actor or recorder running."""
     import psutil
 
-    from conftest import rswa_train, wait_for
 
     out = tmp_path / "run"
     proc = rswa_train(ros_env, out, steps=100_000, actors=1)

@@ -11,7 +11,8 @@ import time
 import pytest
 from conftest import finish, learner_params, rswa_train, spin_until, start_node, stats_records, stop, wait_for
 
-pytestmark = pytest.mark.process
+
+pytestmark = pytest.mark.process  # real processes over real DDS
 
 def test_learner_and_two_actors_train(ros_env, tmp_path):
     out = tmp_path / "run"

@@ -6,12 +6,12 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
+from conftest import wait_for
 
 from rswa_core.config import ConfigError
 from rswa_tools.experiment import load_spec
@@ -36,15 +36,7 @@ def experiment(spec_path, out):
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
 
 
-def wait_for(predicate, timeout, what):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
-
-
+@pytest.mark.process  # a grid of real training processes
 def test_tiny_grid_resumes_after_a_killed_cell_and_reports_its_numbers(tmp_path):
     spec_path, out = tmp_path / "tiny.yaml", tmp_path / "exp"
     spec_path.write_text(yaml.safe_dump(SPEC))
@@ -54,7 +46,9 @@ def test_tiny_grid_resumes_after_a_killed_cell_and_reports_its_numbers(tmp_path)
     try:
         # Kill the whole experiment while its second run is between two checkpoints.
         wait_for(lambda: (second / "checkpoints" / "latest").exists(), 300, "the second run's first checkpoint")
-        assert not (second / "summary.json").exists(), "the second run finished before it could be killed"
+        summary = second / "summary.json"  # written with each checkpoint, finished at the end
+        assert not (summary.exists() and json.loads(summary.read_text())["finished"]), \
+            "the second run finished before it could be killed"
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(timeout=10)
     finally:
@@ -131,6 +125,7 @@ def test_area_under_curve_is_the_trapezoidal_mean():
     ({"sett": {}}, "unknown keys"),
     ({"set": {"total_env_steps": -5}}, "total_env_steps"),
 ])
+@pytest.mark.process  # the CLI in its own process
 def test_bad_spec_is_refused_before_anything_runs(tmp_path, change, message):
     spec_path = tmp_path / "bad.yaml"
     spec_path.write_text(yaml.safe_dump({**SPEC, **change}))

@@ -15,6 +15,8 @@ import pytest
 
 from conftest import finish, learner_params, rswa_train, start_node, stop, wait_for
 
+pytestmark = pytest.mark.process  # real processes over real DDS
+
 
 def free_port() -> int:
     with socket.socket() as s:

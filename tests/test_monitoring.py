@@ -14,6 +14,8 @@ from rich.console import Console
 from conftest import (finish, learner_params, rswa_train, spin_until, start_node,
                               stop, wait_for)
 
+pytestmark = pytest.mark.process  # real processes over real DDS
+
 HELPERS = Path(__file__).parent / "helpers"
 
 

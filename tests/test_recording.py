@@ -18,6 +18,8 @@ import yaml
 
 from conftest import finish, rswa_train, start_node, stop, wait_for
 
+pytestmark = pytest.mark.process  # real processes over real DDS
+
 TRANSITIONS = "/rswa/transitions"
 
 

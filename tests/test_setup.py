@@ -24,6 +24,7 @@ def test_messages_import_with_rclpy():
         assert "header" in cls.get_fields_and_field_types()
 
 
+@pytest.mark.process  # two processes over DDS
 def test_transition_batch_crosses_processes_bit_exact(ros_env, tmp_path):
     sent, received = tmp_path / "sent.npz", tmp_path / "received.npz"
     pub = spawn_python(str(HELPERS / "dds_peer.py"), "pub", str(sent), env=ros_env)
@@ -59,7 +60,9 @@ def colcon_install(tmp_path_factory):
     return base / "install"
 
 
-@pytest.mark.parametrize("package, executable", [("rswa_learner", "learner"), ("rswa_actor", "actor")])
+@pytest.mark.process  # a colcon build of the workspace
+@pytest.mark.parametrize("package, executable", [("rswa_learner", "learner"), ("rswa_actor", "actor"),
+                                                 ("rswa_recorder", "recorder")])
 def test_ros2_run_finds_executables(colcon_install, package, executable, monkeypatch):
     from ament_index_python.packages import get_package_prefix
 

@@ -13,6 +13,8 @@ import pytest
 
 from conftest import learner_params, stats_records, wait_for
 
+pytestmark = pytest.mark.process  # real processes over real DDS
+
 NS = f"rswa{os.getpid() % 10000}"
 H1, H2 = f"{NS}a", f"{NS}b"
 

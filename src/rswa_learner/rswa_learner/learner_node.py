@@ -81,6 +81,8 @@ class LearnerNode(Node):
         self.publish_weights()
         self.update_thread = threading.Thread(target=self._update_loop, name="rswa-updates", daemon=True)
         self.update_thread.start()
+        self.get_logger().info(f"up: policy version {trainer.policy_version} published, waiting for actors; "
+                               f"run dir {trainer.run_dir}")
 
     # --- intake (executor thread) ---
     def on_batch(self, msg: TransitionBatch) -> None:

@@ -7,7 +7,6 @@ and the same one-line error for a bad parameter.
 
 from __future__ import annotations
 
-import signal
 import sys
 import threading
 import time
@@ -19,15 +18,15 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
 
+from rswa_core.signals import stop_on_signals
+
 
 def node_main(program: str, make_node: Callable[[threading.Event], object], args=None) -> int:
     """rclpy without its own signal handlers: SIGINT and SIGTERM set the stop event, so run() ends
     and close() still runs (a checkpoint, a closed bag). A bad parameter, config or env is one line
     on stderr and exit code 2."""
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    stop = stop_on_signals()
     try:
         node = make_node(stop)
     except (ValueError, OSError) as e:  # ConfigError, EnvError, BagError, bad parameters; an unwritable path

@@ -10,7 +10,6 @@ from __future__ import annotations
 import itertools
 import json
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -21,6 +20,7 @@ import yaml
 
 from rswa_core.config import ConfigError, load_config, merge, overrides_from_items, resolve_shipped
 from rswa_core.run_dir import CHECKPOINT, PROGRESS, SUMMARY, new_run_dir
+from rswa_core.signals import stop_on_signals
 from rswa_tools.supervise import spawn, stop_in_order
 
 SPEC_DIR = Path(__file__).resolve().parent / "experiments"
@@ -162,16 +162,10 @@ def run_experiment(spec_name: str, out: Path | None = None, parallel: int | None
     running: dict[Cell, tuple[subprocess.Popen, float]] = {}
     failed: list[tuple[Cell, int]] = []
     finished_times: list[float] = []
-    interrupted = False
-
-    def on_signal(signum, frame):
-        nonlocal interrupted
-        interrupted = True
-
-    old_handlers = [signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)]
+    interrupted = stop_on_signals()
     start, printed = time.monotonic(), 0.0
     try:
-        while (todo or running) and not interrupted:
+        while (todo or running) and not interrupted.is_set():
             while todo and len(running) < parallel:
                 cell = todo.pop(0)
                 run_dir = out / cell.path
@@ -197,9 +191,7 @@ def run_experiment(spec_name: str, out: Path | None = None, parallel: int | None
             time.sleep(0.2)
     finally:
         stop_in_order([proc for proc, _ in running.values()], timeout=30)  # each checkpoints; a rerun continues
-        for s, h in zip((signal.SIGINT, signal.SIGTERM), old_handlers):
-            signal.signal(s, h)
-    if interrupted:
+    if interrupted.is_set():
         log(f"rswa experiment: interrupted; run it again to continue ({out})")
         return 130
     log(f"rswa experiment {spec.name}: {len(grid) - len(failed)}/{len(grid)} cells finished in "

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import math
-import signal
 import sys
 import time
 from pathlib import Path
@@ -47,6 +46,7 @@ def train(run_dir: Path, actors: int, record: bool = True, seed_from: str | None
 
     from rswa_msgs.msg import LearnerStats
     from rswa_ros import topics
+    from rswa_core.signals import stop_on_signals
 
     cfg = read_config(run_dir)
     resumed = (run_dir / CHECKPOINT).exists()
@@ -63,17 +63,10 @@ def train(run_dir: Path, actors: int, record: bool = True, seed_from: str | None
     node = rclpy.create_node("rswa_train_monitor")
     last: list[LearnerStats] = []
     node.create_subscription(LearnerStats, topics.STATS, lambda m: last.append(m), topics.TELEMETRY_QOS)
-    interrupted = False
-
-    def on_sigint(signum, frame):
-        nonlocal interrupted
-        interrupted = True
-
-    signal.signal(signal.SIGINT, on_sigint)
-    signal.signal(signal.SIGTERM, on_sigint)
+    interrupted = stop_on_signals()
     printed = 0.0
     try:
-        while not interrupted and procs["learner"].poll() is None:
+        while not interrupted.is_set() and procs["learner"].poll() is None:
             rclpy.spin_once(node, timeout_sec=0.2)
             if last and time.monotonic() - printed > 5.0:
                 printed = time.monotonic()
@@ -96,10 +89,10 @@ def train(run_dir: Path, actors: int, record: bool = True, seed_from: str | None
               f"steps and {summary['update_step']} updates; eval return {summary['eval_return']:.1f}; "
               f"run dir {run_dir}", flush=True)
     code = procs["learner"].returncode
-    if code not in (0, None) and not interrupted:
+    if code not in (0, None) and not interrupted.is_set():
         print(f"rswa train: the learner exited with {code}; its log: {logs / 'learner.log'}", file=sys.stderr)
         return 1
-    return 130 if interrupted else 0
+    return 130 if interrupted.is_set() else 0
 
 
 def progress_line(s, total: int) -> str:

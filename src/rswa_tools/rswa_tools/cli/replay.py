@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import signal
 import sys
-import threading
 
 
 def add_parser(sub):
@@ -26,10 +24,10 @@ def run(args) -> int:
 
     from rswa_recorder.bag import BagError
     from rswa_recorder.replay import replay
+    from rswa_core.signals import stop_on_signals
 
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    stop = stop_on_signals()
     try:
         topics = {"/" + t.lstrip("/") for t in args.topics} if args.topics else None
         if args.rate <= 0 or args.wait_for_subscribers < 0 or args.ack_timeout <= 0:

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import signal
 import sys
-import threading
 from pathlib import Path
 
 from rswa_core.config import ALGORITHMS, ConfigError, load_config, merge, overrides_from_items, set_dotted
-from rswa_core.run_dir import default_run_dir, new_run_dir
+from rswa_core.envs import make_env
+from rswa_core.run_dir import default_run_dir, new_run_dir, read_config
 from rswa_core.weighting import WEIGHTINGS
 
 FLAG_KEYS = (("env", "env"), ("algo", "algo"), ("weighting", "ensemble.weighting"), ("k", "ensemble.k"),
@@ -67,12 +66,14 @@ def run(args) -> int:
             raise ConfigError(f"--seed-from {args.seed_from}: no such bag")
         if args.resume:
             run_dir = Path(args.resume)
+            make_env(read_config(run_dir).env).close()
         else:
             over: dict = {}
             for flag, key in FLAG_KEYS:
                 if getattr(args, flag) is not None:
                     set_dotted(over, key, getattr(args, flag))
             cfg = load_config(args.config, merge(over, overrides_from_items(args.set)))
+            make_env(cfg.env).close()  # a bad env fails here, before a run directory or a process exists
             run_dir = new_run_dir(args.out or default_run_dir(cfg), cfg)
         return train_local(run_dir, args) if args.local else train_distributed(run_dir, args)
     except ValueError as e:  # ConfigError, EnvError, BagError: one line
@@ -92,6 +93,7 @@ def train_local(run_dir: Path, args) -> int:
 
     from rswa_core.local import run_local
     from rswa_core.trainer import Trainer
+    from rswa_core.signals import stop_on_signals
 
     def log(line):
         print(line, flush=True)
@@ -103,10 +105,7 @@ def train_local(run_dir: Path, args) -> int:
         from rswa_recorder.bag_io import seed_trainer_from_bag
 
         seed_trainer_from_bag(trainer, args.seed_from, log)
-    stop = threading.Event()  # Ctrl-C (or rswa experiment stopping a cell): checkpoint, then exit
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    summary = run_local(trainer, log=log, stop=stop)
+    summary = run_local(trainer, log=log, stop=stop_on_signals())  # Ctrl-C: checkpoint, then exit
     print(f"rswa train --local: {'finished' if summary['finished'] else 'stopped'} after {summary['env_steps']} "
           f"env steps and {summary['update_step']} updates; eval return {summary['eval_return']:.1f}"
           + ("" if summary["finished"] else f"; continue with: rswa train --local --resume {run_dir}"), flush=True)

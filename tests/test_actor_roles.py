@@ -1,0 +1,133 @@
+"""The actor's roles without DDS: the adder, the weights client, the flow gate and its progress."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from rswa_actor.adder import TransitionAdder
+from rswa_actor.flow import FlowGate, Grant
+from rswa_actor.status import ActorProgress
+from rswa_actor.weights_client import WeightsClient
+from rswa_core.config import load_config
+from rswa_core.factory import make_learner
+
+
+def step_values(i: int, obs_dim=3, action_dim=2):
+    return (np.full(obs_dim, i, np.float32), np.full(action_dim, -i, np.float32), float(i),
+            np.full(obs_dim, i + 0.5, np.float32), i % 5 == 4, False)
+
+
+@pytest.mark.parametrize("batch_size, steps, flush_at, expect_sizes", [
+    (4, 10, None, [4, 4]),  # two full batches, 2 steps pending
+    (4, 10, 6, [4, 2, 4]),  # a flush sends the partial batch, the next one starts empty
+    (1, 3, None, [1, 1, 1]),
+    (64, 5, 4, [4]),  # a flush mid-way; one step still pending
+])
+def test_adder_batches(batch_size, steps, flush_at, expect_sizes):
+    sent = []
+    adder = TransitionAdder(batch_size, 3, 2, lambda t, v: sent.append((
+        {k: np.array(getattr(t, k)) for k in ("obs", "action", "reward", "next_obs", "terminated", "episode_id")},
+        v)))
+    for i in range(steps):
+        if i == flush_at:
+            adder.flush()
+        obs, action, reward, next_obs, terminated, truncated = step_values(i)
+        adder.add(obs, action, reward, next_obs, terminated, truncated, math.nan, i // 5, 7)
+    assert [len(b["reward"]) for b, _ in sent] == expect_sizes
+    assert adder.pending == steps - sum(expect_sizes)
+    rewards = np.concatenate([b["reward"] for b, _ in sent])
+    np.testing.assert_array_equal(rewards, np.arange(len(rewards), dtype=np.float32))
+    for b, version in sent:  # every field of every step, copied out before the arrays were reused
+        i = b["reward"].astype(int)
+        np.testing.assert_array_equal(b["obs"][:, 0], i)
+        np.testing.assert_array_equal(b["action"][:, 0], -i)
+        np.testing.assert_array_equal(b["next_obs"][:, 0], i + 0.5)
+        np.testing.assert_array_equal(b["terminated"], i % 5 == 4)
+        np.testing.assert_array_equal(b["episode_id"], i // 5)
+        assert version == 7
+
+
+def test_adder_batch_keeps_the_version_of_its_first_step_and_log_probs_of_a_policy():
+    sent = []
+    adder = TransitionAdder(4, 3, 2, lambda t, v: sent.append((v, np.array(t.log_prob))))
+    for i, version in enumerate([0, 3, 3, 3, 3, 3]):  # warm-up step first: the batch is version 0
+        adder.add(*step_values(i), -1.5, 0, version)
+    adder.flush()
+    assert sent[0][0] == 0 and len(sent[0][1]) == 0, "a batch started at random carries no log-probs"
+    assert sent[1][0] == 3 and sent[1][1].tolist() == [-1.5, -1.5]
+    with pytest.raises(ValueError, match="batch_size"):
+        TransitionAdder(0, 3, 2, lambda t, v: None)
+
+
+@pytest.fixture(scope="module")
+def policy_message():
+    cfg = load_config(None, {"network": {"hidden": [8]}, "ensemble": {"k": 2}})
+    learner = make_learner(cfg, 3, 2, [-1.0, -1.0], [1.0, 1.0])
+    return learner.spec.to_json(), learner.policy_state()
+
+
+def test_weights_client_swaps_only_validated_policies(policy_message):
+    spec, tensors = policy_message
+    client = WeightsClient(3, 2, "E-v5", seed=0)
+    assert client.take() is None
+    assert client.offer(spec, lambda: tensors, version=1) is None
+    policy, version, kind = client.take()
+    assert version == 1 and kind == "deterministic" and policy.has_weights
+    assert client.take() is None, "a policy is handed over once"
+
+    wrong = WeightsClient(4, 2, "Other-v5", seed=0)
+    assert "obs 3 / action 2, Other-v5 has 4 / 2" in wrong.offer(spec, lambda: tensors, version=2)
+    nan = {k: v.clone().fill_(float("nan")) for k, v in tensors.items()}
+    assert "non-finite" in client.offer(spec, lambda: nan, version=3)
+    missing = dict(list(tensors.items())[1:])
+    assert "weights have tensors" in client.offer(spec, lambda: missing, version=4)
+
+    def corrupt():
+        raise ValueError("checksum mismatch")
+
+    assert "checksum mismatch" in client.offer(spec, corrupt, version=5)
+    assert "version 5" in client.offer("{not json", lambda: tensors, version=5)
+    assert client.rejected == 4 and client.last_rejection.startswith("version 5")
+    assert client.take() is None, "nothing refused is handed over; version 1 keeps acting"
+
+
+def test_flow_gate_applies_each_grant_once():
+    gate = FlowGate(timeout=3.0)
+    gate.apply()
+    assert not gate.live(0.0) and not gate.budget.allows(0), "no grant: no stepping"
+    grant = Grant(env_steps=0, warmup_steps=100, total_env_steps=1000, last_sequence=-1, steps_granted=10)
+    gate.offer(grant, now=1.0)
+    gate.apply()
+    assert gate.live(1.0) and gate.random and gate.budget.allows(9) and not gate.budget.allows(10)
+    gate.budget.on_sent(0, 10)
+    gate.apply()  # the same grant again gives nothing new
+    assert not gate.budget.allows(0)
+    assert not gate.live(4.5), "a learner silent for longer than the timeout pauses the actor"
+    gate.offer(Grant(500, 100, 1000, 0, 20), now=5.0)
+    gate.apply()
+    assert gate.live(5.0) and not gate.random and gate.budget.allows(19)
+    gate.offer(Grant(1000, 100, 1000, 0, 20), now=6.0)
+    gate.apply()
+    assert not gate.live(6.0), "the run is done"
+    gate.offer(Grant(0, 100, 1000, None, 0), now=7.0)  # a new learner that has not heard from us yet
+    gate.apply()
+    assert not gate.budget.allows(0)
+
+
+def test_progress_counts_steps_episodes_and_rates():
+    progress = ActorProgress(recent=2)
+    first = progress.snapshot(now=0.0)
+    assert first["env_steps"] == 0 and math.isnan(first["last_episode_return"])
+    for reward in (1.0, 2.0, 3.0):
+        progress.step(reward)
+    assert progress.end_episode() == (0, 6.0, 3)
+    progress.step(4.0)
+    assert progress.end_episode() == (1, 4.0, 1)
+    progress.step(5.0)
+    assert progress.end_episode() == (2, 5.0, 1)
+    snap = progress.snapshot(now=2.0)
+    assert snap["env_steps"] == 5 and snap["episodes"] == 3 and snap["env_steps_per_s"] == 2.5
+    assert snap["last_episode_return"] == 5.0 and snap["mean_episode_return"] == 4.5  # the last 2

@@ -1,0 +1,201 @@
+"""The one trainer behind both transports: its schedules and checkpoints in process, then runs that
+start in one transport and finish in the other, and the run directories the two write."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+from conftest import SMALL, finish, rswa_train, stats_records, wait_for
+
+from rswa_core.checkpoint import load_checkpoint
+from rswa_core.config import ConfigError, load_config, overrides_from_items
+from rswa_core.local import run_local
+from rswa_core.run_dir import new_run_dir, read_jsonl
+from rswa_core.trainer import Trainer
+from rswa_core.transitions import Transitions
+
+WARMUP = 300
+OVERRIDES = [*SMALL, "eval_every=400"]  # SMALL: 64x64, K=3, warm-up 300, 2 eval episodes
+
+
+def small(steps: int, **over):
+    return load_config(None, {**overrides_from_items(OVERRIDES), "total_env_steps": steps, **over})
+
+
+def quiet_start(cfg, run_dir, **kw) -> Trainer:
+    return Trainer.start(cfg, run_dir, "local", log=lambda _: None, **kw)
+
+
+def random_transitions(n: int, seed: int = 0) -> Transitions:
+    rng = np.random.default_rng(seed)
+    return Transitions(obs=rng.standard_normal((n, 4), np.float32), action=rng.uniform(-3, 3, (n, 1)).astype(np.float32),
+                       reward=rng.standard_normal(n).astype(np.float32), next_obs=rng.standard_normal((n, 4), np.float32),
+                       terminated=np.zeros(n, bool), truncated=np.zeros(n, bool), log_prob=np.zeros(0, np.float32),
+                       episode_id=np.zeros(n, np.uint64))
+
+
+def test_update_schedule_and_flow_budget(tmp_path):
+    trainer = quiet_start(small(2000, updates_per_step=0.5), tmp_path / "run")
+    assert trainer.warming_up() and not trainer.update_due() and trainer.env_steps_allowed(lead=10) == WARMUP + 10
+    trainer.add(random_transitions(WARMUP + 100), "a")
+    assert trainer.target_updates() == 50 and not trainer.warming_up()
+    updates = 0
+    while trainer.update():
+        updates += 1
+    assert updates == 50 and trainer.learner.update_step == 50
+    assert trainer.env_steps_allowed(lead=10) == WARMUP + 100 + 10, "the budget keeps the ratio"
+    trainer.add(random_transitions(1600, 1), "a")
+    while trainer.update():
+        pass
+    assert trainer.done() and trainer.env_steps_allowed(lead=10) == 2000, "never past the total"
+
+
+def test_checkpoint_holds_one_schema_and_resumes_exactly(tmp_path):
+    run = tmp_path / "run"
+    trainer = quiet_start(small(1000), run, checkpoint_every=400)
+    summary = run_local(trainer, until=600, log=lambda _: None)
+    assert not summary["finished"] and summary["env_steps"] == 600 and summary["update_step"] == 300
+    state, meta = load_checkpoint(run / "checkpoints" / "latest")
+    assert set(state) == {"learner", "env_steps", "policy_version", "next_eval", "seeded", "acting", "replay"}
+    assert meta == {"update_step": 300, "env_steps": 600, "algo": "td3", "env": "InvertedPendulum-v5",
+                    "runner": "local"}
+    resumed = Trainer.resume(run, "local", log=lambda _: None)
+    assert (resumed.env_steps, resumed.learner.update_step, resumed.next_eval) == (600, 300, 800)
+    assert resumed.last_eval == trainer.last_eval and len(resumed.replay) == 600
+    for (name, a), b in zip(trainer.learner.policy_state().items(), resumed.learner.policy_state().values()):
+        assert torch.equal(a, b), name
+    with pytest.raises(ConfigError, match="already holds a run"):
+        new_run_dir(run, small(1000))
+
+
+def test_the_final_policy_is_always_evaluated(tmp_path):
+    trainer = quiet_start(small(700, eval_every=350), tmp_path / "run")
+    run_local(trainer, log=lambda _: None)
+    evaluations = read_jsonl(tmp_path / "run" / "evaluations.jsonl")
+    assert [e["env_steps"] for e in evaluations] == [350, 700]
+    assert evaluations[-1]["update_step"] == trainer.learner.update_step == 400
+    # An evaluation at the last env step, made before the last updates (a distributed learner whose
+    # updates lag its data), is not the final policy's: finish evaluates again.
+    trainer.learner.update_step += 1
+    trainer.finish()
+    assert read_jsonl(tmp_path / "run" / "evaluations.jsonl")[-1]["update_step"] == 401
+
+
+def records(run) -> dict:
+    """What a reader of the run directory sees: files, and the fields of each kind of record."""
+    files = sorted(str(p.relative_to(run)) for p in run.rglob("*") if p.is_file()
+                   and p.parts[len(run.parts)] not in ("bag", "logs", "tensorboard"))
+    state = json.loads((run / "checkpoints" / "latest" / "state.json").read_text())
+    fields = {name: sorted({k for r in read_jsonl(run / name) for k in r})
+              for name in ("evaluations.jsonl", "episodes.jsonl")}
+    fields["progress.json"] = sorted(json.loads((run / "progress.json").read_text()))
+    fields["summary.json"] = sorted(json.loads((run / "summary.json").read_text()))
+    fields["checkpoint"] = sorted(k for k, _ in state["state"]["__dict__"])
+    fields["checkpoint meta"] = sorted(state["meta"])
+    return {"files": files, **fields}
+
+
+@pytest.mark.process
+def test_both_transports_write_the_same_run_directory(ros_env, tmp_path):
+    local = tmp_path / "local"
+    run_local(quiet_start(small(900), local), log=lambda _: None)
+    distributed = tmp_path / "distributed"
+    finish(rswa_train(ros_env, distributed, steps=900, actors=1, extra=["eval_every=400"], save_replay=True))
+    a, b = records(local), records(distributed)
+    assert a["files"] == ["checkpoints/latest/state.json", "checkpoints/latest/tensors.safetensors", "config.yaml",
+                          "episodes.jsonl", "evaluations.jsonl", "progress.json", "runner.log", "summary.json"]
+    assert b["files"] == sorted(a["files"] + ["stats.jsonl"]), "the learner node adds its stats only"
+    for kind in a:
+        if kind != "files":
+            assert a[kind] == b[kind], kind
+    for run in (local, distributed):
+        summary = json.loads((run / "summary.json").read_text())
+        assert summary["finished"] and summary["update_step"] == summary["env_steps"] - WARMUP
+
+
+@pytest.mark.process
+def test_a_local_run_continues_distributed(ros_env, tmp_path, listener):
+    """Counters, policy and evaluations carry over: the resumed learner's first broadcast is the
+    local checkpoint's policy, at its update step."""
+    from rswa_msgs.msg import PolicyWeights
+    from rswa_ros import topics
+    from rswa_ros.convert import msg_to_weights
+
+    run = tmp_path / "run"
+    run_local(quiet_start(small(1200), run, checkpoint_every=600), until=600, log=lambda _: None)
+    state, _ = load_checkpoint(run / "checkpoints" / "latest")
+    node, executor = listener
+    policies = []
+    node.create_subscription(PolicyWeights, topics.POLICY, policies.append, topics.LATCHED_QOS)
+    proc = rswa_train(ros_env, run, steps=0, actors=2, resume=True)
+    wait_for(lambda: executor.spin_once(timeout_sec=0.1) or policies, 120, "the resumed learner's policy", proc)
+    finish(proc)
+    first = policies[0]
+    assert first.version == 1 and first.update_step == 300
+    for name, tensor in msg_to_weights(first).items():
+        assert torch.equal(tensor, state["learner"]["actor"][name]), name
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["finished"] and summary["runner"] == "distributed"
+    assert 1200 <= summary["env_steps"] < 1202 and summary["update_step"] == summary["env_steps"] - WARMUP
+    runs = [line.split(" ", 1)[1] for line in (run / "runner.log").read_text().splitlines()]
+    assert runs[0] == "started (local)" and runs[1].startswith("resumed at env step 600 (update 300,")
+    assert runs[1].endswith("(distributed)") and runs[-1].startswith("finished at env step 12")
+    evaluations = read_jsonl(run / "evaluations.jsonl")
+    steps = [e["env_steps"] for e in evaluations]
+    assert steps[0] == 400 and steps == sorted(steps) and steps[-1] >= 1200, steps
+    assert min(r["update_step"] for r in stats_records(run)) >= 300, "no counter went back"
+    episodes = read_jsonl(run / "episodes.jsonl")
+    assert {e["actor_id"] for e in episodes} == {"local", "actor-0", "actor-1"}
+
+
+@pytest.mark.process
+def test_a_distributed_run_continues_local(ros_env, tmp_path):
+    run = tmp_path / "run"
+    proc = rswa_train(ros_env, run, steps=1500, actors=1, extra=["eval_every=400"], save_replay=True)
+    wait_for(lambda: any(r["update_step"] >= 300 for r in stats_records(run)), 120, "300 updates", proc)
+    os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C: the learner checkpoints on its way out
+    proc.communicate(timeout=90)
+    stopped = json.loads((run / "summary.json").read_text())
+    assert not stopped["finished"] and stopped["update_step"] >= 300
+    state, _ = load_checkpoint(run / "checkpoints" / "latest")
+    assert len(state["replay"]["arrays"]["reward"]) == stopped["env_steps"]
+
+    local = subprocess.run([sys.executable, "-m", "rswa_tools.cli", "train", "--local", "--resume", str(run)],
+                           env=ros_env, capture_output=True, text=True, timeout=300)
+    assert local.returncode == 0, local.stdout[-2000:] + local.stderr[-2000:]
+    assert f"resumed at env step {stopped['env_steps']} (update {stopped['update_step']}," in local.stdout
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["finished"] and summary["runner"] == "local" and summary["env_steps"] == 1500
+    assert summary["update_step"] == 1500 - WARMUP and summary["policy_version"] == stopped["policy_version"]
+    evaluations = read_jsonl(run / "evaluations.jsonl")
+    steps = [e["env_steps"] for e in evaluations]
+    assert steps == sorted(steps) and steps[-1] == 1500 and any(s <= stopped["env_steps"] for s in steps)
+    assert all(e["update_step"] >= stopped["update_step"] for e in evaluations if e["env_steps"] > stopped["env_steps"])
+
+
+@pytest.mark.process
+@pytest.mark.parametrize("flags, message", [
+    (["--local", "--seed-from", "/nonexistent/bag"], "--seed-from /nonexistent/bag: no such bag"),
+    (["--local", "--seed-from", "GARBAGE"], "not an MCAP file"),
+    (["--local", "--env", "Nope-v0"], "cannot make Gymnasium env 'Nope-v0'"),
+    (["--env", "Nope-v0"], "cannot make Gymnasium env 'Nope-v0'"),
+    (["--local", "--actors", "3"], "--actors apply to distributed runs only"),
+    (["--local", "--set", "ensemble.k=0"], "ensemble.k must be >= 1"),
+])
+def test_both_transports_refuse_bad_input_with_one_line(ros_env, tmp_path, flags, message):
+    garbage = tmp_path / "garbage.mcap"
+    garbage.write_bytes(b"not a bag")
+    flags = [str(garbage) if f == "GARBAGE" else f for f in flags]
+    result = subprocess.run([sys.executable, "-m", "rswa_tools.cli", "train", "--steps", "50",
+                             "--out", str(tmp_path / "run"), *flags],
+                            env=ros_env, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert message in result.stderr and "Traceback" not in result.stderr + result.stdout, result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1, result.stderr
