@@ -14,9 +14,9 @@ run: bootstrap
 test: bootstrap
 	$(PY) -m pytest tests
 
-# The edit loop: everything that runs in this process (no DDS, no child processes), in under 2 minutes.
+# The edit loop: what runs in this process in seconds (no DDS, no child processes, no long training).
 test-fast: bootstrap
-	$(PY) -m pytest tests -m "not process"
+	$(PY) -m pytest tests -m "not process and not slow"
 
 bench: bootstrap
 	$(VENV)/bin/rswa bench learner --json

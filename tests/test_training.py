@@ -72,6 +72,7 @@ def random_policy_return(episodes=20):
     return float(np.mean(returns))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algo", ["td3", "sac"])
 def test_rswa_learns_inverted_pendulum(algo, tmp_path):
     cfg = small_config(algo, "rswa", steps=3000, warmup_steps=500, ensemble={"k": 5},
