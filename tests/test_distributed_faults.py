@@ -10,6 +10,7 @@ import signal
 import time
 
 import numpy as np
+import psutil
 import pytest
 from conftest import learner_params, rswa_train, spin_until, start_node, stats_records, stop, wait_for
 
@@ -27,10 +28,14 @@ def subscribe_all(node):
     from rswa_ros import topics
     from rswa_msgs.msg import ActorStatus, LearnerStats
 
-    seen = {"stats": [], "status": {}}
+    seen = {"stats": [], "status": {}, "heartbeats": []}
+
+    def on_status(msg):
+        seen["status"][msg.actor_id] = msg
+        seen["heartbeats"].append(msg)
+
     node.create_subscription(LearnerStats, topics.STATS, seen["stats"].append, topics.TELEMETRY_QOS)
-    node.create_subscription(ActorStatus, topics.ACTOR_STATUS, lambda m: seen["status"].__setitem__(m.actor_id, m),
-                             topics.TELEMETRY_QOS)
+    node.create_subscription(ActorStatus, topics.ACTOR_STATUS, on_status, topics.TELEMETRY_QOS)
     return seen
 
 
@@ -74,17 +79,13 @@ def test_killed_learner_pauses_actors_and_resumes(ros_env, tmp_path, listener):
         spin_until(executor, lambda: seen["stats"] and seen["stats"][-1].update_step >= 350, 90, "350 updates")
         os.killpg(learner.pid, signal.SIGKILL)
         learner.wait()
-
-        def spin_for(seconds):
-            until = time.monotonic() + seconds
-            while time.monotonic() < until:
-                executor.spin_once(timeout_sec=0.1)
-
-        spin_for(2.0 + 1.5)  # flow_timeout, then one more heartbeat
-        assert seen["status"]["a"].state == ActorStatus.STATE_PAUSED, "no learner: the actor pauses"
+        # No learner: once flow_timeout (2 s) has passed, the actor's heartbeats say paused.
+        spin_until(executor, lambda: seen["status"]["a"].state == ActorStatus.STATE_PAUSED, 20, "the actor to pause")
         steps_paused, kept_version = seen["status"]["a"].env_steps, seen["status"]["a"].policy_version
-        spin_for(3.0)
-        assert seen["status"]["a"].env_steps == steps_paused, "a paused actor takes no steps, so queues nothing"
+        heard = len(seen["heartbeats"])
+        spin_until(executor, lambda: len(seen["heartbeats"]) >= heard + 3, 20, "3 more heartbeats")
+        assert [h.env_steps for h in seen["heartbeats"][heard:]] == [steps_paused] * (len(seen["heartbeats"]) - heard), \
+            "a paused actor takes no steps, so queues nothing"
         assert seen["status"]["a"].policy_version == kept_version > 1, "it keeps its last policy"
         # SIGKILL left no chance for a checkpoint on the way out: this one is periodic (every 100 env steps).
         meta = json.loads((out / "checkpoints" / "latest" / "state.json").read_text())["meta"]
@@ -219,7 +220,9 @@ def test_training_through_a_fast_dds_discovery_server(ros_env, tmp_path):
     server = subprocess.Popen([server_bin, "discovery", "-i", "0", "-l", "127.0.0.1", "-p", str(port)], env=server_env,
                               stdout=open(tmp_path / "server.log", "w"), stderr=subprocess.STDOUT,
                               start_new_session=True)  # `fastdds` runs fast-discovery-server as a child
-    time.sleep(1.0)
+    # Up when it listens on its port (it binds it after it started).
+    wait_for(lambda: server.poll() is not None or any(
+        c.laddr and c.laddr.port == port for c in psutil.net_connections("udp")), 30, "the discovery server")
     assert server.poll() is None, (tmp_path / "server.log").read_text()
     env = {**ros_env, "ROS_DISCOVERY_SERVER": f"127.0.0.1:{port}"}
     env.pop("ROS_AUTOMATIC_DISCOVERY_RANGE")

@@ -75,7 +75,10 @@ def test_two_hosts_survive_a_cut_link(two_hosts, ros_env, tmp_path):
                  "training across the veth", learner)
         sh("ip", "-n", H2, "link", "set", f"{NS}v2", "down")
         cut_at = time.time()
-        time.sleep(8)
+        # The cut lasts until the learner has noticed it (heartbeat_timeout 2 s), in 3 stats records.
+        wait_for(lambda: len([r for r in stats_records(out) if r["time"] >= cut_at + 3]) >= 3
+                 and any(r["num_actors"] == 0 for r in stats_records(out) if r["time"] >= cut_at + 3), 60,
+                 "the learner to see the actor gone", learner)
         sh("ip", "-n", H2, "link", "set", f"{NS}v2", "up")
         sh("ip", "-n", H2, "route", "add", "224.0.0.0/4", "dev", f"{NS}v2")
         restored_at = time.time()
