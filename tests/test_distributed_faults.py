@@ -79,12 +79,19 @@ def test_killed_learner_pauses_actors_and_resumes(ros_env, tmp_path, listener):
         spin_until(executor, lambda: seen["stats"] and seen["stats"][-1].update_step >= 350, 90, "350 updates")
         os.killpg(learner.pid, signal.SIGKILL)
         learner.wait()
-        # No learner: once flow_timeout (2 s) has passed, the actor's heartbeats say paused.
-        spin_until(executor, lambda: seen["status"]["a"].state == ActorStatus.STATE_PAUSED, 20, "the actor to pause")
-        steps_paused, kept_version = seen["status"]["a"].env_steps, seen["status"]["a"].policy_version
-        heard = len(seen["heartbeats"])
-        spin_until(executor, lambda: len(seen["heartbeats"]) >= heard + 3, 20, "3 more heartbeats")
-        assert [h.env_steps for h in seen["heartbeats"][heard:]] == [steps_paused] * (len(seen["heartbeats"]) - heard), \
+        # Under flow control the actor pauses now and then anyway; what counts is the heartbeats sent
+        # after its flow_timeout (2 s, plus 0.5 s for the step in hand) ran out since the kill.
+        killed_at = time.time()
+
+        def after_timeout():
+            return [h for h in seen["heartbeats"] if h.actor_id == "a"
+                    and h.header.stamp.sec + h.header.stamp.nanosec * 1e-9 >= killed_at + 2.5]
+
+        spin_until(executor, lambda: len(after_timeout()) >= 4, 30, "4 heartbeats after the flow timeout")
+        late = after_timeout()
+        assert all(h.state == ActorStatus.STATE_PAUSED for h in late), "no learner: the actor pauses"
+        steps_paused, kept_version = late[0].env_steps, late[0].policy_version
+        assert [h.env_steps for h in late] == [steps_paused] * len(late), \
             "a paused actor takes no steps, so queues nothing"
         assert seen["status"]["a"].policy_version == kept_version > 1, "it keeps its last policy"
         # SIGKILL left no chance for a checkpoint on the way out: this one is periodic (every 100 env steps).
