@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -32,6 +33,18 @@ from .run_dir import (CHECKPOINT, EPISODES, EVALUATIONS, PROGRESS, RUNNER_LOG, S
 from .transitions import Transitions
 
 EVAL_SEED_OFFSET = 10_000  # evaluation episodes use seeds no training env uses
+
+
+@dataclass
+class Episode:
+    """A training episode, ended by a terminated or truncated transition."""
+
+    stream: str  # the actor that ran it
+    episode_id: int
+    episode_return: float
+    length: int
+    policy_version: int  # of the batch it ended in
+    env_steps: int  # the trainer's env steps at its end
 
 
 def evaluate(actor: PolicyActor, env, episodes: int, seed: int) -> float:
@@ -77,10 +90,13 @@ class Trainer:
         self.next_checkpoint = checkpoint_every
         self.seeded = 0
         self.acting_state: dict = {}  # the driver's own (the local loop's exploration RNG)
+        self.open_episodes: dict[str, Episode | None] = {}  # per stream, the episode its last batch left open
         self.last_eval: tuple[int, float] | None = None  # (env_steps, return)
         self.last_eval_update = -1  # the update step of the policy last evaluated
         self.last_stats: dict = {}
         self.finished = False
+        self._update_clock: tuple[int, float, float] | None = None  # (update, wall, process CPU) of the first update
+        self.update_timing: dict = {}  # this process's pace (see _time_update)
 
     # --- a run directory: new or continued ---
     @classmethod
@@ -121,16 +137,46 @@ class Trainer:
                 f"obs {self.obs_dim}, action {self.action_dim}, {cfg.total_env_steps} env steps")
 
     # --- data in ---
-    def add(self, t: Transitions, stream: str) -> None:
+    def add(self, t: Transitions, stream: str, policy_version: int = 0) -> list[Episode]:
         """Transitions with env-unit actions, as actors send them; stream: who sent them (PPO keeps
-        each stream contiguous for GAE)."""
+        each stream contiguous for GAE); policy_version: the policy that acted. Returns the episodes
+        that these transitions ended, as written to episodes.jsonl."""
         action = self.scale.to_norm(t.action)
         with self.lock:
             if self.on_policy:
                 self.rollout.add(stream, t.obs, action, t.reward, t.next_obs, t.terminated, t.truncated, t.log_prob)
             else:
                 self.replay.add(t.obs, action, t.reward, t.next_obs, t.terminated.astype(np.float32))
+            steps_before = self.env_steps
             self.env_steps += len(t)
+        return self._end_episodes(t, stream, policy_version, steps_before)
+
+    def _end_episodes(self, t: Transitions, stream: str, policy_version: int, steps_before: int) -> list[Episode]:
+        """Episode returns from the transitions themselves, so actors send nothing but transitions.
+        An episode spans batches: its open part is kept per stream, by episode id."""
+        open_episode = self.open_episodes.get(stream)
+        ended, start = [], 0
+        for end in [*map(int, np.flatnonzero(t.terminated | t.truncated)), None]:
+            stop = len(t) if end is None else end + 1
+            if stop == start:
+                break
+            episode_id = int(t.episode_id[stop - 1])
+            episode = Episode(stream, episode_id, float(t.reward[start:stop].sum(dtype=np.float64)), stop - start,
+                              policy_version, 0)
+            if open_episode is not None and open_episode.episode_id == episode_id:
+                episode.episode_return += open_episode.episode_return
+                episode.length += open_episode.length
+            open_episode, start = episode, stop
+            if end is not None:
+                episode.env_steps = steps_before + stop
+                ended.append(episode)
+                open_episode = None
+        self.open_episodes[stream] = open_episode
+        for e in ended:
+            append_jsonl(self.run_dir / EPISODES, {"env_steps": e.env_steps, "actor_id": e.stream,
+                                                   "episode_id": e.episode_id, "return": e.episode_return,
+                                                   "length": e.length, "policy_version": e.policy_version})
+        return ended
 
     def seed(self, t: Transitions) -> None:
         """Offline data into the replay buffer (rswa train --seed-from BAG). It counts for neither
@@ -141,12 +187,6 @@ class Trainer:
             self.replay.add(t.obs, self.scale.to_norm(t.action), t.reward, t.next_obs,
                             t.terminated.astype(np.float32))
             self.seeded += len(t)
-
-    def record_episode(self, episode_return: float, length: int, actor_id: str, episode_id: int,
-                       policy_version: int) -> None:
-        append_jsonl(self.run_dir / EPISODES, {"env_steps": self.env_steps, "actor_id": actor_id,
-                                               "episode_id": int(episode_id), "return": float(episode_return),
-                                               "length": int(length), "policy_version": int(policy_version)})
 
     # --- the update schedule ---
     def target_updates(self) -> int:
@@ -170,7 +210,21 @@ class Trainer:
             else:
                 batch = self.replay.sample(self.batch_size, self.learner.device)
         self.last_stats = self.learner.update(batch)
+        self._time_update()
         return True
+
+    def _time_update(self) -> None:
+        """Updates per wall second and CPU seconds (all of this process's threads) per update, from
+        the first update this process made to the newest: what `rswa bench tax` compares."""
+        now, cpu, step = time.monotonic(), time.process_time(), self.learner.update_step
+        if self._update_clock is None:
+            self._update_clock = (step, now, cpu)
+            return
+        step0, now0, cpu0 = self._update_clock
+        n = step - step0
+        self.update_timing = {"updates": n, "seconds": round(now - now0, 3),
+                              "updates_per_s": round(n / max(now - now0, 1e-9), 2),
+                              "cpu_s_per_update": round((cpu - cpu0) / n, 6)}
 
     def env_steps_allowed(self, lead: int) -> int:
         """How far actors may run ahead: the flow-control budget that keeps the schedule above.
@@ -265,7 +319,7 @@ class Trainer:
                 "seed": cfg.seed, "runner": self.runner, "update_step": self.learner.update_step,
                 "env_steps": self.env_steps, "policy_version": self.policy_version, "finished": self.finished,
                 "eval_return": eval_return, "eval_env_steps": eval_steps, "seeded_transitions": self.seeded,
-                "transport": transport or {}}
+                "transport": transport or {}, "update_timing": self.update_timing}
 
     def write_summary(self, transport: dict | None = None) -> None:
         write_json_atomic(self.run_dir / SUMMARY, self.summary(transport))
