@@ -160,3 +160,63 @@ def test_a_trickle_of_budget_is_shared_not_given_to_one_actor():
             intake.heard_from(actor, now=0.0)
     steps = {a: intake.actors[a].accepted_steps for a in sequences}
     assert sum(steps.values()) == 100 and abs(steps["a"] - steps["b"]) <= 1, steps
+
+
+def test_grants_come_in_whole_batches_unless_exact():
+    intake = Intake("E-v5", 3, 1)
+    for a in ("a", "b"):
+        intake.heard_from(a, now=0.0, batch_size=64)
+    assert flow_budget(intake, 300, 0, now=0.0) == {"a": (-1, 128), "b": (-1, 128)}, "44 steps wait for a batch"
+    assert flow_budget(intake, 319, 0, now=0.0) == {"a": (-1, 128), "b": (-1, 128)}
+    assert flow_budget(intake, 320, 0, now=0.0) == {"a": (-1, 192), "b": (-1, 128)}
+    assert flow_budget(intake, 330, 0, exact=True, now=0.0) == {"a": (-1, 197), "b": (-1, 133)}
+
+
+@pytest.mark.parametrize("seed, lead", [(0, 512), (1, 512), (2, 512), (0, 32)])
+def test_a_learner_bound_run_sends_full_batches_and_exactly_its_total(seed, lead):
+    """Learner and actors as in a learner-bound run: the budget grows by one step per update, grants
+    travel with random delays, and the last steps go out exactly. At least 90% of transitions
+    travel in full batches (about half here without quanta), and the learner accepts exactly the
+    total, also with a lead below one batch (no deadlock: exact grants once it waits on data)."""
+    import random
+
+    from rswa_actor.flow import SendBudget
+
+    rng = random.Random(seed)
+    total, warmup, batch = 3000, 500, 64
+    intake = Intake("E-v5", 3, 1, heartbeat_timeout=1e9)
+    actors = {f"a{i}": SendBudget() for i in range(2)}
+    pending, sequence, sizes = dict.fromkeys(actors, 0), dict.fromkeys(actors, 0), []
+    to_learner, to_actors = [], {a: [] for a in actors}
+    for a in actors:
+        intake.heard_from(a, now=0.0, batch_size=batch)
+    updates = 0
+    for _ in range(400_000):
+        if intake.accepted_steps >= total and not to_learner:
+            break
+        if updates < intake.accepted_steps - warmup and rng.random() < 0.5:
+            updates += 1  # the learner is the bottleneck: one update at a time, whenever one is due
+        if rng.random() < 0.02:  # FlowControl
+            allowed = min(warmup + updates + lead, total)
+            waiting = updates >= intake.accepted_steps - warmup and not any(r.granted for r in intake.actors.values())
+            exact = allowed >= total or waiting  # as the learner node decides
+            for a, grant in flow_budget(intake, allowed, intake.accepted_steps, exact, now=0.0).items():
+                to_actors[a].append(grant)
+        if to_learner and rng.random() < 0.3:
+            m = to_learner.pop(0)
+            sizes.append(len(m.reward))
+            intake.accept(m, 1, False, now=0.0)
+        a = rng.choice(sorted(actors))
+        budget = actors[a]
+        if to_actors[a] and rng.random() < 0.3:
+            budget.on_grant(*to_actors[a].pop(0))
+        if budget.allows(pending[a]):
+            pending[a] += 1
+        if pending[a] and (pending[a] == batch or not budget.allows(pending[a])):  # as the actor node flushes
+            to_learner.append(msg(actor=a, seq=sequence[a], n=pending[a]))
+            budget.on_sent(sequence[a], pending[a])
+            sequence[a], pending[a] = sequence[a] + 1, 0
+        assert intake.accepted_steps <= total
+    assert intake.accepted_steps == total
+    full = sum(n for n in sizes if n == batch) / total
+    assert full >= 0.9 or lead < batch, f"{full:.0%} of transitions in full batches ({len(sizes)} batches)"

@@ -44,9 +44,13 @@ class SendBudget:
         self._sent_through[sequence] = self.sent_steps
         self._sent_through.pop(sequence - self.HISTORY, None)
 
+    def room(self, pending: int) -> int:
+        """Steps that may still be taken while `pending` steps wait unsent in the current batch."""
+        return 0 if self.limit is None else max(self.limit - self.sent_steps - pending, 0)
+
     def allows(self, pending: int) -> bool:
-        """May one more step be taken while `pending` steps wait unsent in the current batch?"""
-        return self.limit is not None and self.sent_steps + pending < self.limit
+        """May one more step be taken?"""
+        return self.room(pending) > 0
 
 
 @dataclass(frozen=True)

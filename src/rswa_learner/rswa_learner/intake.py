@@ -23,6 +23,7 @@ class ActorRecord:
     # uses up its grant, exactly as the actor counts it.
     received_sequence: int = -1
     granted: int = 0
+    batch_size: int = 1  # its full TransitionBatch (from its heartbeat): grants come in multiples of it
 
 
 @dataclass
@@ -80,10 +81,12 @@ class Intake:
             record.received_sequence = msg.sequence
             record.granted = max(record.granted - len(msg.reward), 0)
 
-    def heard_from(self, actor_id: str, now: float | None = None) -> None:
+    def heard_from(self, actor_id: str, now: float | None = None, batch_size: int = 0) -> None:
         """An actor's heartbeat: it counts as live even while paused and sending nothing."""
         record = self.actors.setdefault(actor_id, ActorRecord(next_sequence=0))
         record.last_seen = time.monotonic() if now is None else now
+        if batch_size > 0:
+            record.batch_size = batch_size
 
     def live_actors(self, now: float | None = None) -> list[str]:
         now = time.monotonic() if now is None else now
@@ -94,10 +97,15 @@ class Intake:
         return sum(lags) / len(lags) if lags else math.nan
 
 
-def flow_budget(intake: Intake, allowed_total: int, accepted_total: int,
+def flow_budget(intake: Intake, allowed_total: int, accepted_total: int, exact: bool = False,
                 now: float | None = None) -> dict[str, tuple[int, int]]:
     """Grant the live actors the budget not yet granted: actor -> (newest sequence received from it
     or -1, transitions it may send after that one).
+
+    Grants come in whole batches of each actor's batch_size, so that a budget that trickles in a
+    step per update (a learner-bound run) still travels in full batches; the rest waits until it
+    makes a batch. exact: the rest goes out too, a step at a time, where it would otherwise never
+    go out (the run's last steps, PPO's rollout, a learner waiting on actors that hold no grant).
 
     Grants are never taken back from a live actor, so the steps in flight are always covered and the
     learner accepts no more than allowed_total; a silent actor's unused grant goes back to the pool.
@@ -110,11 +118,26 @@ def flow_budget(intake: Intake, allowed_total: int, accepted_total: int,
         return {}
     records = [intake.actors[a] for a in live]
     free = allowed_total - accepted_total - sum(r.granted for r in records)
-    if free > 0:
-        # Even shares; the remainder goes one step each to the actors holding the least, and of
-        # those to the ones that sent the least, so the grants add up to the budget exactly and a
-        # budget that trickles in a step at a time (a learner-bound run) still rotates.
-        share, rest = divmod(free, len(records))
-        for i, r in enumerate(sorted(records, key=lambda r: (r.granted, r.accepted_steps))):
-            r.granted += share + (i < rest)
+    free = _grant(records, free, {id(r): r.batch_size for r in records})
+    if exact:
+        _grant(records, free, {id(r): 1 for r in records})
     return {a: (r.received_sequence, r.granted) for a, r in zip(live, records)}
+
+
+def _grant(records: list[ActorRecord], free: int, quantum: dict[int, int]) -> int:
+    """Even shares of `free` in whole quanta, then a quantum at a time to the actors holding the
+    least and, of those, to the ones that sent the least (so a trickle rotates). Returns the rest."""
+    if free <= 0:
+        return free
+    share = free // len(records)
+    for r in records:
+        grant = share // quantum[id(r)] * quantum[id(r)]
+        r.granted += grant
+        free -= grant
+    while True:
+        fits = [r for r in records if quantum[id(r)] <= free]
+        if not fits:
+            return free
+        r = min(fits, key=lambda r: (r.granted, r.accepted_steps))
+        r.granted += quantum[id(r)]
+        free -= quantum[id(r)]

@@ -13,6 +13,7 @@ uint64 policy_version         # version of the policy in use (0: none yet)
 uint64 env_steps              # steps taken by this actor
 uint64 episodes               # episodes finished by this actor
 uint64 last_sequence          # sequence number of the last TransitionBatch sent
+uint32 batch_size             # steps in a full TransitionBatch; the learner grants in multiples of it
 float64 env_steps_per_s       # over the last status period
 float64 last_episode_return   # NaN before the first episode ends
 float64 mean_episode_return   # over the last 10 episodes; NaN before the first

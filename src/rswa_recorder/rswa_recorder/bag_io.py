@@ -51,6 +51,13 @@ def transitions_from_bag(bag, env_id: str, obs_dim: int, action_dim: int, report
         yield msg, t
 
 
+def batch_lengths(bag, topic: str = "/rswa/transitions") -> list[int]:
+    """Steps per recorded TransitionBatch, in order (how full the batches travelled)."""
+    from rswa_msgs.msg import TransitionBatch
+
+    return [len(deserialize_message(m.data, TransitionBatch).reward) for m in read_messages(bag, {topic})]
+
+
 def seed_trainer_from_bag(trainer, bag, log=print) -> LoadReport:
     """Fill a trainer's replay buffer with the bag's transitions that fit its env; a bag that gives
     none is an error (a missing path, a file that is no bag, a bag of another env)."""
