@@ -117,17 +117,14 @@ def test_flow_gate_applies_each_grant_once():
     assert not gate.budget.allows(0)
 
 
-def test_progress_counts_steps_episodes_and_rates():
+def test_progress_counts_steps_episodes_and_rates_from_sent_batches():
     progress = ActorProgress(recent=2)
     first = progress.snapshot(now=0.0)
     assert first["env_steps"] == 0 and math.isnan(first["last_episode_return"])
-    for reward in (1.0, 2.0, 3.0):
-        progress.step(reward)
-    assert progress.end_episode() == (0, 6.0, 3)
-    progress.step(4.0)
-    assert progress.end_episode() == (1, 4.0, 1)
-    progress.step(5.0)
-    assert progress.end_episode() == (2, 5.0, 1)
-    snap = progress.snapshot(now=2.0)
-    assert snap["env_steps"] == 5 and snap["episodes"] == 3 and snap["env_steps_per_s"] == 2.5
+    progress.record(np.float32([1, 2]), np.bool_([False, False]))  # an episode spanning two batches
+    progress.record(np.float32([3, 4, 5, 1]), np.bool_([True, True, True, False]))
+    progress.episodes = 3  # the acting loop counts the ends as they happen
+    snap = progress.snapshot(pending=4, now=2.0)
+    assert snap["env_steps"] == 10 and snap["episodes"] == 3 and snap["env_steps_per_s"] == 5.0
     assert snap["last_episode_return"] == 5.0 and snap["mean_episode_return"] == 4.5  # the last 2
+    assert progress.episode_return == 1.0, "the open episode so far"

@@ -11,6 +11,7 @@ import time
 import pytest
 from conftest import finish, learner_params, rswa_train, spin_until, start_node, stats_records, stop, wait_for
 
+from rswa_recorder.bag_io import batch_lengths
 
 pytestmark = pytest.mark.process  # real processes over real DDS
 
@@ -28,12 +29,16 @@ def test_learner_and_two_actors_train(ros_env, tmp_path):
                  "checkpoints/latest/tensors.safetensors"):
         assert (out / name).is_file(), name
     episodes = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
+    # The learner sums them from the transitions: InvertedPendulum pays 1 per step, 0 on the terminal one.
+    assert episodes and all(e["return"] in (e["length"] - 1, e["length"]) for e in episodes), episodes[:3]
     for actor in ("actor-0", "actor-1"):
         versions = [e["policy_version"] for e in episodes if e["actor_id"] == actor]
         assert max(versions) > min(versions) + 5, f"{actor} never received newer weights: {versions[-5:]}"
     records = stats_records(out)
     assert len(records) >= 3 and records[-1]["update_step"] > records[0]["update_step"]
     assert "finished after" in output
+    sizes = batch_lengths(out / "bag")  # grants in whole batches: full batches but for the last steps
+    assert sum(sizes) == summary["env_steps"] and sum(n for n in sizes if n == 64) >= 0.9 * sum(sizes), sizes
 
 
 @pytest.mark.parametrize("actors", [1, 3])

@@ -57,6 +57,30 @@ def test_update_schedule_and_flow_budget(tmp_path):
     assert trainer.done() and trainer.env_steps_allowed(lead=10) == 2000, "never past the total"
 
 
+def test_episodes_come_from_the_transitions_across_batches_and_streams(tmp_path):
+    """Actors send no episode messages: the trainer sums rewards up to each terminated or truncated
+    step, an episode may span batches, and streams (actors) interleave."""
+    trainer = quiet_start(small(2000), tmp_path / "run")
+
+    def batch(rewards, episode_ids, ends):
+        t = random_transitions(len(rewards))
+        t.reward[:] = rewards
+        t.episode_id[:] = episode_ids
+        t.terminated[list(ends)] = True
+        return t
+
+    assert trainer.add(batch([1, 2, 3], [0, 0, 0], []), "a", policy_version=2) == []
+    b_ended = trainer.add(batch([10, 20, 5], [7, 7, 8], [1]), "b")
+    a_ended = trainer.add(batch([4, 1, 1, 6], [0, 1, 1, 2], [0, 2]), "a", policy_version=3)
+    summary = [(e.stream, e.episode_id, e.episode_return, e.length, e.policy_version, e.env_steps)
+               for e in b_ended + a_ended]
+    assert summary == [("b", 7, 30.0, 2, 0, 5), ("a", 0, 10.0, 4, 3, 7), ("a", 1, 2.0, 2, 3, 9)]
+    trainer.add(batch([5], [8], [0]), "b")  # b's episode 8 continues, then ends
+    records = read_jsonl(trainer.run_dir / "episodes.jsonl")
+    assert [(r["actor_id"], r["episode_id"], r["return"], r["length"]) for r in records] == [
+        ("b", 7, 30.0, 2), ("a", 0, 10.0, 4), ("a", 1, 2.0, 2), ("b", 8, 10.0, 2)]
+
+
 def test_checkpoint_holds_one_schema_and_resumes_exactly(tmp_path):
     run = tmp_path / "run"
     trainer = quiet_start(small(1000), run, checkpoint_every=400)

@@ -23,7 +23,7 @@ from rclpy.node import Node
 
 from rswa_core.envs import make_env
 from rswa_core.transitions import Transitions
-from rswa_msgs.msg import ActorStatus, EpisodeReturn, FlowControl, PolicyWeights, TransitionBatch
+from rswa_msgs.msg import ActorStatus, FlowControl, PolicyWeights, TransitionBatch
 from rswa_ros import topics
 from rswa_ros.convert import msg_to_weights, transitions_to_msg
 from rswa_ros.node import node_main, publish_with_retry
@@ -79,11 +79,9 @@ class ActorNode(Node):
         self._can_act, self._next_refresh = False, -math.inf  # see refresh()
         self._wake = threading.Event()  # set by every message: the paused loop wakes at once
         self._batch_msg, self._clock = TransitionBatch(), self.get_clock()  # reused: a constructor costs ~17 us
-        self._episode_msg = EpisodeReturn(actor_id=self.actor_id, env_id=self.env_id, evaluation=False)
 
         self.batch_pub = self.create_publisher(TransitionBatch, topics.TRANSITIONS, topics.TRANSITIONS_QOS)
         self.status_pub = self.create_publisher(ActorStatus, topics.ACTOR_STATUS, topics.TELEMETRY_QOS)
-        self.episode_pub = self.create_publisher(EpisodeReturn, topics.EPISODES, topics.TELEMETRY_QOS)
         self.create_subscription(PolicyWeights, topics.POLICY, self.on_weights, topics.LATCHED_QOS)
         self.create_subscription(FlowControl, topics.FLOW, self.on_flow, topics.LATCHED_QOS)
         self.create_timer(p["status_period"], self.publish_status)
@@ -121,34 +119,24 @@ class ActorNode(Node):
         if not rclpy.ok():  # the context was shut down under us
             self.stop.set()
 
-    def may_step(self) -> bool:
-        return self._can_act and self.gate.budget.allows(self.adder.pending)
+    def room(self) -> int:
+        """Steps it may take now: what the newest grant leaves."""
+        return self.gate.budget.room(self.adder.pending) if self._can_act else 0
 
     # --- acting ---
     def step(self) -> None:
         random = self.gate.random
         a_norm, a_env, log_prob = self.policy.act(self.obs, random=random)
         next_obs, reward, terminated, truncated, _ = self.env.step(a_env)
-        progress = self.progress
         # PPO's log-prob is of the unclipped sample; TD3 and SAC actions are inside the box already.
         action = self.policy.scale.to_env(a_norm) if self._unclipped_actions else a_env
-        self.adder.add(self.obs, action, reward, next_obs, terminated, truncated, log_prob, progress.episodes,
+        self.adder.add(self.obs, action, reward, next_obs, terminated, truncated, log_prob, self.progress.episodes,
                        0 if random else self.policy_version)
-        progress.step(float(reward))
-        self.state = STATE_WARMUP if random else STATE_RUNNING
-        if terminated or truncated:
-            self.end_episode()
+        if terminated or truncated:  # the learner publishes the episode's return, from the transitions
+            self.progress.episodes += 1
             self.obs, _ = self.env.reset()
         else:
             self.obs = next_obs
-
-    def end_episode(self) -> None:
-        episode_id, episode_return, length = self.progress.end_episode()
-        msg = self._episode_msg  # reused: random warm-up episodes can end every few steps
-        msg.header.stamp = self._clock.now().to_msg()
-        msg.episode_id, msg.policy_version = episode_id, self.policy_version
-        msg.episode_return, msg.length, msg.actor_env_steps = episode_return, length, self.progress.env_steps
-        self.episode_pub.publish(msg)
 
     def _send(self, t: Transitions, policy_version: int) -> None:
         """The adder's sink: copies the batch into the reused message; publish() serialises it at once."""
@@ -156,14 +144,16 @@ class ActorNode(Node):
                            msg=self._batch_msg)
         publish_with_retry(self.batch_pub, self._batch_msg, self.stop)
         self.gate.budget.on_sent(self.sequence, len(t))
+        self.progress.record(t.reward, t.terminated | t.truncated)
         self.sequence += 1
 
     def publish_status(self) -> None:
         msg = ActorStatus()
         msg.header.stamp = self._clock.now().to_msg()
         msg.actor_id, msg.env_id, msg.state = self.actor_id, self.env_id, self.state
+        msg.batch_size = self.adder.batch_size
         msg.policy_version, msg.last_sequence = self.policy_version, max(self.sequence - 1, 0)
-        for key, value in self.progress.snapshot().items():
+        for key, value in self.progress.snapshot(self.adder.pending).items():
             setattr(msg, key, value)
         msg.weights_rejected, msg.last_rejection = self.weights.rejected, self.weights.last_rejection
         self.status_pub.publish(msg)
@@ -181,14 +171,15 @@ class ActorNode(Node):
                                    daemon=True)
         spinner.start()
         self.obs, _ = self.env.reset(seed=self.seed)
-        steps_before, started = self.progress.env_steps, time.perf_counter()
+        steps_before, started = self.steps_taken(), time.perf_counter()
         try:
             while not self.stop.is_set():  # rclpy.ok() is in refresh()
-                if max_steps is not None and self.progress.env_steps - steps_before >= max_steps:
+                left = None if max_steps is None else max_steps - (self.steps_taken() - steps_before)
+                if left is not None and left <= 0:
                     break
-                self.run_once()
+                self.run_once(left)
             self.adder.flush()
-            steps, seconds = self.progress.env_steps - steps_before, time.perf_counter() - started
+            steps, seconds = self.steps_taken() - steps_before, time.perf_counter() - started
         finally:
             spinning.clear()
             spinner.join(timeout=2.0)
@@ -198,19 +189,29 @@ class ActorNode(Node):
                                    f"{steps / max(seconds, 1e-9):.0f} steps/s including pauses")
         return steps, seconds
 
+    def steps_taken(self) -> int:
+        return self.progress.env_steps + self.adder.pending
+
     @staticmethod
     def _spin(executor, spinning: threading.Event) -> None:
         while rclpy.ok() and spinning.is_set():
             executor.spin_once(timeout_sec=0.1)
 
-    def run_once(self) -> None:
-        """One turn of the acting loop: a step when flow control allows one, else wait for messages."""
+    def run_once(self, max_steps: int | None = None) -> None:
+        """One turn of the acting loop: the steps flow control allows, up to the next refresh, else
+        wait for messages."""
         if time.monotonic() >= self._next_refresh:
             self.refresh()
-        if self.may_step():
-            self.step()
+        room = self.room() if max_steps is None else min(self.room(), max_steps)
+        if room > 0:
+            self.state = STATE_WARMUP if self.gate.random else STATE_RUNNING
+            step, clock, refresh_at = self.step, time.monotonic, self._next_refresh
+            for _ in range(room):  # the hot loop: nothing here but the step and one clock read
+                step()
+                if clock() >= refresh_at:
+                    break
         else:
-            self.adder.flush()  # a partial batch must not wait: the learner needs it to grant more
+            self.adder.flush()  # a partial batch (an exact grant's remainder) must not wait: the learner needs it
             if self.policy is not None:
                 self.state = STATE_PAUSED
             self._wake.wait(0.1)  # messages set _wake; the timeout covers flow_timeout and the graph check

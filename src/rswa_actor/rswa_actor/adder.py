@@ -16,46 +16,45 @@ NO_LOG_PROB = np.zeros(0, np.float32)
 
 
 class TransitionAdder:
-    """One batch of reused arrays. A batch holds the steps of one policy version (the version of its
-    first step, 0 while acting randomly), so PPO can drop what an older policy collected."""
+    """Steps kept as they come (a tuple each, no copy) and stacked into arrays once per batch: the
+    per-step cost is one list append. So the env must hand out a new observation array per step,
+    as Gymnasium's and rswa's DMC envs do. A batch holds the steps of one policy version (the
+    version of its first step, 0 while acting randomly), so PPO can drop what an older policy
+    collected."""
 
     def __init__(self, batch_size: int, obs_dim: int, action_dim: int,
                  sink: Callable[[Transitions, int], None]):
         if batch_size < 1:
             raise ValueError("batch_size must be >= 1")
         self.batch_size, self.sink = batch_size, sink
-        self._b = {"obs": np.zeros((batch_size, obs_dim), np.float32),
-                   "next_obs": np.zeros((batch_size, obs_dim), np.float32),
-                   "action": np.zeros((batch_size, action_dim), np.float32),
-                   "reward": np.zeros(batch_size, np.float32), "terminated": np.zeros(batch_size, bool),
-                   "truncated": np.zeros(batch_size, bool), "log_prob": np.zeros(batch_size, np.float32),
-                   "episode_id": np.zeros(batch_size, np.uint64)}
+        self.obs_dim, self.action_dim = obs_dim, action_dim
+        self.steps: list[tuple] = []
         self.pending = 0  # steps waiting in the batch
         self.policy_version = 0
 
     def add(self, obs, action, reward, next_obs, terminated, truncated, log_prob, episode_id,
             policy_version: int) -> None:
-        i, b = self.pending, self._b
-        if i == 0:
+        if not self.pending:
             self.policy_version = policy_version
-        b["obs"][i], b["next_obs"][i], b["action"][i] = obs, next_obs, action
-        b["reward"][i], b["terminated"][i], b["truncated"][i] = reward, terminated, truncated
-        b["log_prob"][i], b["episode_id"][i] = log_prob, episode_id
-        self.pending = i + 1
+        self.steps.append((obs, action, reward, next_obs, terminated, truncated, log_prob, episode_id))
+        self.pending += 1
         if self.pending >= self.batch_size:
             self.flush()
 
     def flush(self) -> None:
-        """Hand the pending steps to the sink. The arrays are views into the reused batch: the sink
-        copies what it keeps (a message does, in transitions_to_msg)."""
-        n = self.pending
-        if not n:
+        """Hand the pending steps to the sink, as new arrays."""
+        if not self.pending:
             return
-        b = self._b
+        obs, action, reward, next_obs, terminated, truncated, log_prob, episode_id = zip(*self.steps)
+        self.steps, self.pending = [], 0
         # log-probs travel only with a policy that gives them (PPO): nan is "none".
-        with_log_prob = self.policy_version and not math.isnan(b["log_prob"][0])
-        t = Transitions(obs=b["obs"][:n], action=b["action"][:n], reward=b["reward"][:n], next_obs=b["next_obs"][:n],
-                        terminated=b["terminated"][:n], truncated=b["truncated"][:n],
-                        log_prob=b["log_prob"][:n] if with_log_prob else NO_LOG_PROB, episode_id=b["episode_id"][:n])
-        self.pending = 0
+        with_log_prob = self.policy_version and not math.isnan(log_prob[0])
+        # np.concatenate: about half the time of np.array over a list of arrays.
+        t = Transitions(obs=np.concatenate(obs).astype(np.float32, copy=False).reshape(-1, self.obs_dim),
+                        action=np.concatenate(action).astype(np.float32, copy=False).reshape(-1, self.action_dim),
+                        reward=np.array(reward, np.float32),
+                        next_obs=np.concatenate(next_obs).astype(np.float32, copy=False).reshape(-1, self.obs_dim),
+                        terminated=np.array(terminated, bool), truncated=np.array(truncated, bool),
+                        log_prob=np.array(log_prob, np.float32) if with_log_prob else NO_LOG_PROB,
+                        episode_id=np.array(episode_id, np.uint64))
         self.sink(t, self.policy_version)

@@ -13,31 +13,33 @@ import numpy as np
 
 
 class ActorProgress:
+    """Counted from the batches the actor sends, not per step: the step loop keeps only the id of
+    its episode (`episodes`, bumped at each episode's end)."""
+
     def __init__(self, recent: int = 10):
-        self.env_steps, self.episodes = 0, 0
-        self.episode_return, self.episode_length = 0.0, 0
+        self.episodes = 0  # episodes ended by the acting loop: the id of the one running
+        self.env_steps = 0  # steps in the batches sent
+        self.episode_return = 0.0  # of the open episode, over the steps sent
         self.returns: deque[float] = deque(maxlen=recent)
         self._clock = (time.monotonic(), 0)
 
-    def step(self, reward: float) -> None:
-        self.env_steps += 1
-        self.episode_return += reward
-        self.episode_length += 1
+    def record(self, reward: np.ndarray, done: np.ndarray) -> None:
+        """A sent batch: its rewards and where its episodes ended (terminated or truncated)."""
+        start = 0
+        for end in np.flatnonzero(done):
+            self.returns.append(self.episode_return + float(reward[start:end + 1].sum(dtype=np.float64)))
+            self.episode_return, start = 0.0, end + 1
+        self.episode_return += float(reward[start:].sum(dtype=np.float64))
+        self.env_steps += len(reward)
 
-    def end_episode(self) -> tuple[int, float, int]:
-        """Closes the episode; returns its (id, return, length)."""
-        ended = (self.episodes, self.episode_return, self.episode_length)
-        self.returns.append(self.episode_return)
-        self.episodes += 1
-        self.episode_return, self.episode_length = 0.0, 0
-        return ended
-
-    def snapshot(self, now: float | None = None) -> dict:
-        """Counters, recent returns, and env steps/s since the last snapshot."""
+    def snapshot(self, pending: int = 0, now: float | None = None) -> dict:
+        """Counters (pending: steps taken, not yet sent), recent returns, and env steps/s since the
+        last snapshot."""
         now = time.monotonic() if now is None else now
+        steps = self.env_steps + pending
         t0, s0 = self._clock
-        self._clock = (now, self.env_steps)
-        return {"env_steps": self.env_steps, "episodes": self.episodes,
-                "env_steps_per_s": (self.env_steps - s0) / max(now - t0, 1e-9),
+        self._clock = (now, steps)
+        return {"env_steps": steps, "episodes": self.episodes,
+                "env_steps_per_s": (steps - s0) / max(now - t0, 1e-9),
                 "last_episode_return": self.returns[-1] if self.returns else math.nan,
                 "mean_episode_return": float(np.mean(self.returns)) if self.returns else math.nan}

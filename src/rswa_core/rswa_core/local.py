@@ -56,7 +56,6 @@ def run_local(trainer: Trainer, env=None, until: int | None = None, progress_eve
 
     train_due()
     obs, _ = env.reset(seed=cfg.seed + trainer.env_steps)  # a resumed run starts a fresh episode
-    episode_return, episode_length = 0.0, 0
     clock = (time.monotonic(), trainer.env_steps)
     while trainer.env_steps < until and not (stop is not None and stop.is_set()):
         a_norm, a_env, log_prob = actor.act(obs, random=trainer.warming_up())
@@ -67,14 +66,10 @@ def run_local(trainer: Trainer, env=None, until: int | None = None, progress_eve
                                 next_obs=next_obs[None], terminated=np.bool_([terminated]),
                                 truncated=np.bool_([truncated]),
                                 log_prob=np.float32([log_prob]) if log_probs else NO_LOG_PROB,
-                                episode_id=np.uint64([episodes])), STREAM)
-        episode_return += float(reward)
-        episode_length += 1
+                                episode_id=np.uint64([episodes])), STREAM, trainer.policy_version)
         # obs <- next_obs, except at an episode boundary, where the env restarts.
         if terminated or truncated:
-            trainer.record_episode(episode_return, episode_length, STREAM, episodes, trainer.policy_version)
             episodes += 1
-            episode_return, episode_length = 0.0, 0
             obs, _ = env.reset()
         else:
             obs = next_obs

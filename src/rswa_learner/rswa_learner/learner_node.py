@@ -4,7 +4,7 @@
     rswa-learner --ros-args -p config:=td3-rswa -p overrides:="['env=Hopper-v5','ensemble.k=10']"
 
 What it adds to the trainer is ROS only: batches in (validated by Intake), policy weights, flow
-control and stats out, and updates on their own thread so intake never waits behind an update.
+control, stats and the episodes the trainer finds in the batches out, and updates on their own thread so intake never waits behind an update.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import time
 
 from rclpy.node import Node
 
-from rswa_core.config import load_config, overrides_from_items
+from rswa_core.config import load_config, merge, overrides_from_items
 from rswa_core.run_dir import default_run_dir
 from rswa_core.tensorboard import EventWriter
 from rswa_core.trainer import Trainer
@@ -35,6 +35,8 @@ PARAMETERS = {  # name: (default, description)
     "overrides": ([""], "config overrides as KEY=VALUE, e.g. ensemble.k=10"),
     "out": ("", "run directory (default runs/<algo>-<weighting>-<env>-<time>)"),
     "resume": ("", "run directory to continue from its latest checkpoint (a local or a distributed run)"),
+    "precision": ("", "fp32 | bf16 (default: the config's); bf16 autocasts the critic ensembles' matmuls"),
+    "device": ("", "auto | cpu | cuda (default: the config's)"),
     "publish_every": (50, "updates between policy broadcasts"),
     "checkpoint_every": (5000, "env steps between checkpoints (also written on shutdown)"),
     "stats_period": (1.0, "seconds between LearnerStats messages"),
@@ -55,10 +57,14 @@ class LearnerNode(Node):
         p = self.params = declare_parameters(self, PARAMETERS)
         options = dict(runner="distributed", checkpoint_every=p["checkpoint_every"], save_replay=p["save_replay"],
                        log=self.get_logger().info)
+        compute = {key: p[key] for key in ("precision", "device") if p[key]}
         if p["resume"]:
+            if compute:
+                raise ValueError(f"{', '.join(compute)} cannot change a resumed run: it continues with the "
+                                 f"config in {p['resume']}/config.yaml")
             self.trainer = Trainer.resume(p["resume"], **options)
         else:
-            cfg = load_config(p["config"], overrides_from_items(p["overrides"]))
+            cfg = load_config(p["config"], merge(overrides_from_items(p["overrides"]), compute))
             self.trainer = Trainer.start(cfg, p["out"] or default_run_dir(cfg), **options)
         trainer, cfg = self.trainer, self.trainer.cfg
         if p["seed_from"]:
@@ -73,9 +79,9 @@ class LearnerNode(Node):
         self.weights_pub = self.create_publisher(PolicyWeights, topics.POLICY, topics.LATCHED_QOS)
         self.flow_pub = self.create_publisher(FlowControl, topics.FLOW, topics.LATCHED_QOS)
         self.stats_pub = self.create_publisher(LearnerStats, topics.STATS, topics.TELEMETRY_QOS)
+        self.episode_pub = self.create_publisher(EpisodeReturn, topics.EPISODES, topics.TELEMETRY_QOS)
         self.create_subscription(TransitionBatch, topics.TRANSITIONS, self.on_batch, topics.TRANSITIONS_QOS)
         self.create_subscription(ActorStatus, topics.ACTOR_STATUS, self.on_status, topics.TELEMETRY_QOS)
-        self.create_subscription(EpisodeReturn, topics.EPISODES, self.on_episode, topics.TELEMETRY_QOS)
         self.create_timer(p["stats_period"], self.publish_stats)
         self.create_timer(0.05, self.publish_flow)
         self.publish_weights()
@@ -93,14 +99,13 @@ class LearnerNode(Node):
             self.get_logger().warning(f"rejected batch {msg.sequence} from {msg.actor_id!r}: {e}",
                                       throttle_duration_sec=2.0)
             return
-        trainer.add(t, msg.actor_id)
+        steps_before, actor_steps_before = trainer.env_steps, self.intake.actors[msg.actor_id].accepted_steps - len(t)
+        for episode in trainer.add(t, msg.actor_id, msg.policy_version):
+            self.publish_episode(episode, actor_steps_before + episode.env_steps - steps_before)
 
     def on_status(self, msg: ActorStatus) -> None:
         if msg.state != ActorStatus.STATE_STOPPING:
-            self.intake.heard_from(msg.actor_id)
-
-    def on_episode(self, msg: EpisodeReturn) -> None:
-        self.trainer.record_episode(msg.episode_return, msg.length, msg.actor_id, msg.episode_id, msg.policy_version)
+            self.intake.heard_from(msg.actor_id, batch_size=msg.batch_size)
 
     # --- flow control: actors may send what keeps the trainer's update-to-data ratio ---
     def publish_flow(self) -> None:
@@ -112,7 +117,12 @@ class LearnerNode(Node):
         msg.env_steps_allowed = trainer.env_steps_allowed(lead)
         msg.warmup_steps = 0 if trainer.on_policy else trainer.cfg.warmup_steps
         msg.total_env_steps = trainer.cfg.total_env_steps
-        budget = flow_budget(self.intake, msg.env_steps_allowed, trainer.env_steps)
+        # Whole batches, except where a remainder would otherwise never go out: the run's last steps,
+        # PPO's rollout, or a learner with nothing to learn from while no actor holds a grant (a
+        # max_lead_steps below one batch).
+        exact = (trainer.on_policy or msg.env_steps_allowed >= trainer.cfg.total_env_steps
+                 or not (trainer.update_due() or any(r.granted for r in self.intake.actors.values())))
+        budget = flow_budget(self.intake, msg.env_steps_allowed, trainer.env_steps, exact)
         msg.actor_ids = list(budget)
         msg.actor_last_sequence = [seq for seq, _ in budget.values()]
         msg.actor_steps_granted = [granted for _, granted in budget.values()]
@@ -149,6 +159,15 @@ class LearnerNode(Node):
         self.weights_pub.publish(weights_to_msg(trainer.learner.policy_state(), trainer.policy_version,
                                                 trainer.learner.update_step, cfg.algo, cfg.ensemble.weighting,
                                                 trainer.learner.spec.to_json(), self.get_clock().now().to_msg()))
+
+    def publish_episode(self, episode, actor_env_steps: int) -> None:
+        """An actor's episode, as the trainer derived it from its transitions (actors send none)."""
+        msg = EpisodeReturn(actor_id=episode.stream, env_id=self.trainer.cfg.env, episode_id=episode.episode_id,
+                            policy_version=episode.policy_version, episode_return=episode.episode_return,
+                            length=episode.length, actor_env_steps=actor_env_steps,
+                            evaluation=False)
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.episode_pub.publish(msg)
 
     def transport(self) -> dict:
         """The summary's view of where the data came from."""
