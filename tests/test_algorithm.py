@@ -42,6 +42,29 @@ def test_member_slice_selects_one_group():
     torch.testing.assert_close(q(obs, act, group=1)[0], full[1])
 
 
+@pytest.mark.parametrize("k", [5, 100])
+def test_bf16_critic_gradients_follow_fp32(k):
+    """precision bf16 on the same batch and the same random weights: the critic gradients point the
+    way fp32's do (cosine >= 0.99), and the parameters, gradients and optimizer state stay fp32."""
+    cfg = load_config("td3-rswa", {"ensemble": {"k": k}}).ensemble
+    g = torch.Generator().manual_seed(1)
+    batch = {"obs": torch.randn(256, 17, generator=g), "action": torch.rand(256, 6, generator=g) * 2 - 1,
+             "reward": torch.randn(256, generator=g), "next_obs": torch.randn(256, 17, generator=g),
+             "terminated": (torch.rand(256, generator=g) < 0.1).float()}
+    next_action = torch.rand(256, 6, generator=g) * 2 - 1
+    grads = {}
+    for precision in ("fp32", "bf16"):
+        torch.manual_seed(0)
+        critics = WeightedCriticEnsemble(cfg, 17, 6, [256, 256], 1e-3, "cpu", precision)
+        critics.update(batch, next_action, 0.0, 0.99, torch.Generator().manual_seed(5))
+        grads[precision] = torch.cat([p.grad.flatten() for p in critics.online.parameters()])
+        assert all(p.dtype == torch.float32 for p in [*critics.online.parameters(), *critics.target.parameters()])
+        assert all(v.dtype == torch.float32 for s in critics.optimizer.state.values() for v in s.values()
+                   if v.is_floating_point())
+    cosine = torch.nn.functional.cosine_similarity(grads["fp32"], grads["bf16"], dim=0)
+    assert grads["bf16"].dtype == torch.float32 and cosine >= 0.99, f"cosine {cosine:.4f}"
+
+
 def test_vectorised_critic_update_matches_loop_reference():
     """One full RSWA critic step (eq. 1, 3, 4, 5) vectorised vs one critic at a time: same loss, same params."""
     torch.manual_seed(0)

@@ -73,16 +73,16 @@ def random_policy_return(episodes=20):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("algo", ["td3", "sac"])
-def test_rswa_learns_inverted_pendulum(algo, tmp_path):
+@pytest.mark.parametrize("algo, precision", [("td3", "fp32"), ("sac", "fp32"), ("td3", "bf16")])
+def test_rswa_learns_inverted_pendulum(algo, precision, tmp_path):
     cfg = small_config(algo, "rswa", steps=3000, warmup_steps=500, ensemble={"k": 5},
-                       network={"hidden": [64, 64]})
+                       network={"hidden": [64, 64]}, precision=precision)
     learner = train(cfg, tmp_path / "run").learner
     actor = PolicyActor(learner.spec, seed=0)
     actor.load_weights(learner.policy_state())
     trained = evaluate(actor, make_env(ENV, 1), episodes=5, seed=100)
     baseline = random_policy_return()
-    print(f"{algo}+rswa after 3000 steps: eval return {trained:.1f}, random policy {baseline:.1f}")
+    print(f"{algo}+rswa ({precision}) after 3000 steps: eval return {trained:.1f}, random policy {baseline:.1f}")
     assert trained > max(4 * baseline, 25.0)
 
 

@@ -15,6 +15,7 @@ import yaml
 from .weighting import WEIGHTINGS
 
 ALGORITHMS = ("td3", "sac", "ppo")
+PRECISIONS = ("fp32", "bf16")
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 
 
@@ -95,6 +96,8 @@ class TrainConfig:
     eval_episodes: int = doc("deterministic evaluation episodes, return averaged", 10)
     device: str = doc("auto | cpu | cuda", "auto")
     threads: int = doc("torch intra-op threads (0: torch's default)", 0)
+    precision: str = doc("fp32 | bf16 (autocasts the critic ensembles' matmuls; weights, optimizer state and "
+                         "targets stay fp32)", "fp32")
     ensemble: EnsembleConfig = field(default_factory=EnsembleConfig)
     network: NetworkConfig = field(default_factory=NetworkConfig)
     td3: TD3Config = field(default_factory=TD3Config)
@@ -120,6 +123,7 @@ class TrainConfig:
             (self.replay_size > 0, "replay_size must be > 0"),
             (self.eval_episodes >= 0 and self.eval_every > 0, "eval_every must be > 0 and eval_episodes >= 0"),
             (self.device in ("auto", "cpu", "cuda"), "device must be auto, cpu or cuda"),
+            (self.precision in PRECISIONS, f"precision must be one of {PRECISIONS}, not {self.precision!r}"),
             (len(self.network.hidden) >= 1 and all(isinstance(h, int) and h > 0 for h in self.network.hidden),
              "network.hidden must be a list of positive ints"),
         ]

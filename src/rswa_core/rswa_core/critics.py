@@ -28,11 +28,12 @@ class CriticStep:
 class WeightedCriticEnsemble:
     """G ensembles of K critics, their targets, their optimiser and the weighting that mixes them."""
 
-    def __init__(self, cfg: EnsembleConfig, obs_dim: int, action_dim: int, hidden, lr: float, device):
+    def __init__(self, cfg: EnsembleConfig, obs_dim: int, action_dim: int, hidden, lr: float, device,
+                 precision: str = "fp32"):
         self.cfg = cfg
         self.groups = 2 if cfg.double_q else 1
         self.weighting = Weighting(cfg.weighting, cfg.k, cfg.allocation)
-        self.online = EnsembleQ(self.groups, cfg.k, obs_dim, action_dim, hidden).to(device)
+        self.online = EnsembleQ(self.groups, cfg.k, obs_dim, action_dim, hidden, precision).to(device)
         self.target = copy.deepcopy(self.online)
         set_requires_grad(self.target, False)
         self.optimizer = adam(self.online.parameters(), lr)

@@ -38,16 +38,25 @@ class EnsembleMLP(nn.Module):
     Members are evaluated `chunk` at a time, each chunk through the whole MLP: every chunk is one
     batched matmul per layer, and its activations stay in cache. All M at once would stream
     activations of M*B*hidden floats (52 MB per layer at M=200, B=256) through memory.
+
+    precision "bf16": the matmuls (forward and backward) run in bfloat16 under autocast, on CPU
+    (AMX) or CUDA; the parameters, their gradients and the output stay fp32.
     """
 
     def __init__(self, members: int, in_features: int, hidden: Sequence[int], out_features: int,
-                 chunk: int = 16):
+                 chunk: int = 16, precision: str = "fp32"):
         super().__init__()
         sizes = [in_features, *hidden, out_features]
-        self.members, self.chunk = members, chunk
+        self.members, self.chunk, self.precision = members, chunk, precision
         self.layers = nn.ModuleList(EnsembleLinear(members, a, b) for a, b in zip(sizes[:-1], sizes[1:]))
 
     def forward(self, x: torch.Tensor, members: slice | None = None) -> torch.Tensor:
+        if self.precision == "fp32":
+            return self._members(x, members)
+        with torch.autocast(x.device.type, dtype=torch.bfloat16):
+            return self._members(x, members).float()
+
+    def _members(self, x: torch.Tensor, members: slice | None) -> torch.Tensor:
         params = [(layer.weight, layer.bias) for layer in self.layers]
         if members is not None:
             params = [(w[members], b[members]) for w, b in params]
@@ -72,10 +81,11 @@ class EnsembleMLP(nn.Module):
 class EnsembleQ(nn.Module):
     """G groups of K critics Q^k_i(s, a) (G=2: the two ensembles of eq. 5's clipped double Q)."""
 
-    def __init__(self, groups: int, k: int, obs_dim: int, action_dim: int, hidden: Sequence[int]):
+    def __init__(self, groups: int, k: int, obs_dim: int, action_dim: int, hidden: Sequence[int],
+                 precision: str = "fp32"):
         super().__init__()
         self.groups, self.k = groups, k
-        self.net = EnsembleMLP(groups * k, obs_dim + action_dim, hidden, 1)
+        self.net = EnsembleMLP(groups * k, obs_dim + action_dim, hidden, 1, precision=precision)
 
     def forward(self, obs: torch.Tensor, action: torch.Tensor, group: int | None = None) -> torch.Tensor:
         """obs [B, obs_dim], action [B, act_dim] -> Q [G, K, B] (or [1, K, B] for one group)."""

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from .config import TrainConfig
+from .config import ConfigError, TrainConfig
 from .networks import PolicySpec
 
 
@@ -12,7 +12,7 @@ def pick_device(name: str) -> torch.device:
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     if name == "cuda" and not torch.cuda.is_available():
-        raise RuntimeError("device 'cuda' asked for, but torch sees no CUDA device")
+        raise ConfigError("device cuda: torch sees no CUDA device here (device auto picks cuda where there is one)")
     return torch.device(name)
 
 

@@ -22,7 +22,8 @@ class PPOLearner(Learner):
         super().__init__(cfg, obs_dim, action_dim, action_low, action_high)
         hidden = cfg.network.hidden
         self.actor = GaussianActor(obs_dim, action_dim, hidden).to(self.device)
-        self.values = EnsembleMLP(cfg.ensemble.k, obs_dim, hidden, 1).to(self.device)  # V^k, k = 1..K
+        self.values = EnsembleMLP(cfg.ensemble.k, obs_dim, hidden, 1,  # V^k, k = 1..K
+                                  precision=cfg.precision).to(self.device)
         self.weighting = Weighting(cfg.ensemble.weighting, cfg.ensemble.k, cfg.ensemble.allocation)
         self.optimizer = adam([*self.actor.parameters(), *self.values.parameters()], cfg.ppo.lr)
         self.iterations = 0

@@ -22,7 +22,8 @@ class SACLearner(Learner):
         hidden = cfg.network.hidden
         self.actor = SquashedGaussianActor(obs_dim, action_dim, hidden).to(self.device)
         self.actor_optimizer = adam(self.actor.parameters(), p.actor_lr)
-        self.critics = WeightedCriticEnsemble(cfg.ensemble, obs_dim, action_dim, hidden, p.critic_lr, self.device)
+        self.critics = WeightedCriticEnsemble(cfg.ensemble, obs_dim, action_dim, hidden, p.critic_lr, self.device,
+                                              cfg.precision)
         self.log_alpha = torch.tensor(math.log(p.init_alpha), device=self.device, requires_grad=True)
         self.alpha_optimizer = adam([self.log_alpha], p.alpha_lr)
         self.target_entropy = -float(action_dim)

@@ -26,7 +26,8 @@ class TD3Learner(Learner):
         self.actor_target = copy.deepcopy(self.actor)
         set_requires_grad(self.actor_target, False)
         self.actor_optimizer = adam(self.actor.parameters(), p.actor_lr)
-        self.critics = WeightedCriticEnsemble(cfg.ensemble, obs_dim, action_dim, hidden, p.critic_lr, self.device)
+        self.critics = WeightedCriticEnsemble(cfg.ensemble, obs_dim, action_dim, hidden, p.critic_lr, self.device,
+                                              cfg.precision)
         self.last_actor_loss = float("nan")
 
     def update(self, batch: dict[str, torch.Tensor]) -> dict:

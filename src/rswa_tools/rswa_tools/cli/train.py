@@ -5,13 +5,13 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from rswa_core.config import ALGORITHMS, ConfigError, load_config, merge, overrides_from_items, set_dotted
+from rswa_core.config import ALGORITHMS, PRECISIONS, ConfigError, load_config, merge, overrides_from_items, set_dotted
 from rswa_core.envs import make_env
 from rswa_core.run_dir import default_run_dir, new_run_dir, read_config
 from rswa_core.weighting import WEIGHTINGS
 
 FLAG_KEYS = (("env", "env"), ("algo", "algo"), ("weighting", "ensemble.weighting"), ("k", "ensemble.k"),
-             ("steps", "total_env_steps"), ("seed", "seed"))
+             ("steps", "total_env_steps"), ("seed", "seed"), ("precision", "precision"), ("device", "device"))
 
 
 def add_parser(sub):
@@ -23,6 +23,8 @@ def add_parser(sub):
     p.add_argument("--k", type=int, help="critics per ensemble")
     p.add_argument("--steps", type=int, help="total env steps")
     p.add_argument("--seed", type=int)
+    p.add_argument("--precision", choices=PRECISIONS, help="bf16: the critic ensembles' matmuls in bfloat16")
+    p.add_argument("--device", choices=["auto", "cpu", "cuda"], help="where the learner updates (default auto)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="any config key, e.g. td3.tau=0.01")
     p.add_argument("--actors", type=int, default=2, help="actor processes (default 2)")
     p.add_argument("--out", help="run directory")
@@ -89,8 +91,6 @@ def train_distributed(run_dir: Path, args) -> int:
 
 
 def train_local(run_dir: Path, args) -> int:
-    import torch
-
     from rswa_core.local import run_local
     from rswa_core.trainer import Trainer
     from rswa_core.signals import stop_on_signals
@@ -99,8 +99,6 @@ def train_local(run_dir: Path, args) -> int:
         print(line, flush=True)
 
     trainer = Trainer.resume(run_dir, "local", checkpoint_every=args.checkpoint_every, log=log)
-    if trainer.cfg.threads:
-        torch.set_num_threads(trainer.cfg.threads)
     if args.seed_from:
         from rswa_recorder.bag_io import seed_trainer_from_bag
 
