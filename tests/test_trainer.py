@@ -212,6 +212,8 @@ def test_a_distributed_run_continues_local(ros_env, tmp_path):
     (["--env", "Nope-v0"], "cannot make Gymnasium env 'Nope-v0'"),
     (["--local", "--actors", "3"], "--actors apply to distributed runs only"),
     (["--local", "--set", "ensemble.k=0"], "ensemble.k must be >= 1"),
+    pytest.param(["--local", "--device", "cuda"], "device cuda: torch sees no CUDA device",
+                 marks=pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has CUDA")),
 ])
 def test_both_transports_refuse_bad_input_with_one_line(ros_env, tmp_path, flags, message):
     garbage = tmp_path / "garbage.mcap"

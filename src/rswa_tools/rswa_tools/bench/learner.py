@@ -82,7 +82,12 @@ def td3_updates_per_s(k: int, precision: str, device: str, seconds: float) -> fl
     replay.add(rng.standard_normal((10_000, OBS_DIM), np.float32), rng.uniform(-1, 1, (10_000, ACTION_DIM)).astype(np.float32),
                rng.standard_normal(10_000).astype(np.float32), rng.standard_normal((10_000, OBS_DIM), np.float32),
                np.zeros(10_000, np.float32))
-    return 1.0 / timed(lambda: learner.update(replay.sample(BATCH, learner.device)), seconds, device=device)
+    delay = cfg.td3.policy_delay  # timed in runs of `delay` updates: one of them updates the actor too
+
+    def updates():
+        for _ in range(delay):
+            learner.update(replay.sample(BATCH, learner.device))
+    return delay / timed(updates, seconds, device=device)
 
 
 def run(ks: list[int], seconds: float, log, device: str = "cpu") -> dict:
