@@ -94,9 +94,11 @@ def test_killed_learner_pauses_actors_and_resumes(ros_env, tmp_path, listener):
         assert [h.env_steps for h in late] == [steps_paused] * len(late), \
             "a paused actor takes no steps, so queues nothing"
         assert seen["status"]["a"].policy_version == kept_version > 1, "it keeps its last policy"
-        # SIGKILL left no chance for a checkpoint on the way out: this one is periodic (every 100 env steps).
+        # SIGKILL left no chance for a checkpoint on the way out: this one is periodic (every 100 env
+        # steps). Batches arrive 64 steps at a time, about one per 64 updates, so the newest can be
+        # up to ~128 updates older than the kill.
         meta = json.loads((out / "checkpoints" / "latest" / "state.json").read_text())["meta"]
-        assert meta["update_step"] >= 300 and meta["env_steps"] >= meta["update_step"] + 300
+        assert meta["update_step"] >= 150 and meta["env_steps"] >= meta["update_step"] + 300
 
         restarted = start_node("rswa_learner.learner_node", [f"resume:={out}"], ros_env,
                                tmp_path / "learner2.log")
