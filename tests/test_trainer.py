@@ -148,6 +148,8 @@ def test_both_transports_write_the_same_run_directory(ros_env, tmp_path):
 def test_a_local_run_continues_distributed(ros_env, tmp_path, listener):
     """Counters, policy and evaluations carry over: the resumed learner's first broadcast is the
     local checkpoint's policy, at its update step."""
+    from rclpy.qos import QoSProfile
+
     from rswa_msgs.msg import PolicyWeights
     from rswa_ros import topics
     from rswa_ros.convert import msg_to_weights
@@ -157,7 +159,10 @@ def test_a_local_run_continues_distributed(ros_env, tmp_path, listener):
     state, _ = load_checkpoint(run / "checkpoints" / "latest")
     node, executor = listener
     policies = []
-    node.create_subscription(PolicyWeights, topics.POLICY, policies.append, topics.LATCHED_QOS)
+    # Latched as the actors subscribe, but a deep history: wait_for spins every 0.2 s, and a resumed
+    # learner fed by whole batches can publish versions 2-4 before then (seen once in CI).
+    qos = QoSProfile(depth=100, reliability=topics.LATCHED_QOS.reliability, durability=topics.LATCHED_QOS.durability)
+    node.create_subscription(PolicyWeights, topics.POLICY, policies.append, qos)
     proc = rswa_train(ros_env, run, steps=0, actors=2, resume=True)
     wait_for(lambda: executor.spin_once(timeout_sec=0.1) or policies, 120, "the resumed learner's policy", proc)
     finish(proc)
