@@ -11,6 +11,8 @@ from collections import deque
 
 import numpy as np
 
+from rswa_core.transitions import episode_segments
+
 
 class ActorProgress:
     """Counted from the batches the actor sends, not per step: the step loop keeps only the id of
@@ -25,11 +27,11 @@ class ActorProgress:
 
     def record(self, reward: np.ndarray, done: np.ndarray) -> None:
         """A sent batch: its rewards and where its episodes ended (terminated or truncated)."""
-        start = 0
-        for end in np.flatnonzero(done):
-            self.returns.append(self.episode_return + float(reward[start:end + 1].sum(dtype=np.float64)))
-            self.episode_return, start = 0.0, end + 1
-        self.episode_return += float(reward[start:].sum(dtype=np.float64))
+        for start, stop, ended in episode_segments(done):
+            self.episode_return += float(reward[start:stop].sum(dtype=np.float64))
+            if ended:
+                self.returns.append(self.episode_return)
+                self.episode_return = 0.0
         self.env_steps += len(reward)
 
     def snapshot(self, pending: int = 0, now: float | None = None) -> dict:

@@ -30,7 +30,7 @@ from .networks import ActionScale
 from .run_dir import (CHECKPOINT, EPISODES, EVALUATIONS, PROGRESS, RUNNER_LOG, SUMMARY, append_jsonl, append_line,
                       keep_until,
                       new_run_dir, read_config, read_jsonl, write_json_atomic)
-from .transitions import Transitions
+from .transitions import Transitions, episode_segments
 
 EVAL_SEED_OFFSET = 10_000  # evaluation episodes use seeds no training env uses
 
@@ -44,7 +44,7 @@ class Episode:
     episode_return: float
     length: int
     policy_version: int  # of the batch it ended in
-    env_steps: int  # the trainer's env steps at its end
+    env_steps: int  # the trainer's env steps at its end (so far, while open)
 
 
 def evaluate(actor: PolicyActor, env, episodes: int, seed: int) -> float:
@@ -155,22 +155,17 @@ class Trainer:
         """Episode returns from the transitions themselves, so actors send nothing but transitions.
         An episode spans batches: its open part is kept per stream, by episode id."""
         open_episode = self.open_episodes.get(stream)
-        ended, start = [], 0
-        for end in [*map(int, np.flatnonzero(t.terminated | t.truncated)), None]:
-            stop = len(t) if end is None else end + 1
-            if stop == start:
-                break
+        ended = []
+        for start, stop, episode_ended in episode_segments(t.terminated | t.truncated):
             episode_id = int(t.episode_id[stop - 1])
             episode = Episode(stream, episode_id, float(t.reward[start:stop].sum(dtype=np.float64)), stop - start,
-                              policy_version, 0)
+                              policy_version, steps_before + stop)
             if open_episode is not None and open_episode.episode_id == episode_id:
                 episode.episode_return += open_episode.episode_return
                 episode.length += open_episode.length
-            open_episode, start = episode, stop
-            if end is not None:
-                episode.env_steps = steps_before + stop
+            open_episode = None if episode_ended else episode
+            if episode_ended:
                 ended.append(episode)
-                open_episode = None
         self.open_episodes[stream] = open_episode
         for e in ended:
             append_jsonl(self.run_dir / EPISODES, {"env_steps": e.env_steps, "actor_id": e.stream,

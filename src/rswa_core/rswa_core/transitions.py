@@ -22,3 +22,15 @@ class Transitions:
 
     def __len__(self) -> int:
         return len(self.reward)
+
+
+def episode_segments(done: np.ndarray) -> list[tuple[int, int, bool]]:
+    """A batch's steps split at episode ends: (start, stop, ended) per segment; the last one is open
+    (ended False) when the batch does not end on an episode's last step."""
+    segments, start = [], 0
+    for end in map(int, np.flatnonzero(done)):
+        segments.append((start, end + 1, True))
+        start = end + 1
+    if start < len(done):
+        segments.append((start, len(done), False))
+    return segments

@@ -3,8 +3,9 @@
     ros2 run rswa_learner learner --ros-args -p config:=default -p out:=runs/demo
     rswa-learner --ros-args -p config:=td3-rswa -p overrides:="['env=Hopper-v5','ensemble.k=10']"
 
-What it adds to the trainer is ROS only: batches in (validated by Intake), policy weights, flow
-control, stats and the episodes the trainer finds in the batches out, and updates on their own thread so intake never waits behind an update.
+What it adds to the trainer is ROS only: batches in (validated by Intake); policy weights, flow
+control, stats and the episodes the trainer finds in the batches out; and updates on their own
+thread, so intake never waits behind an update.
 """
 
 from __future__ import annotations
