@@ -16,7 +16,7 @@ from rswa_core import config as config_module
 from rswa_core.acting import PolicyActor
 from rswa_core.buffers import ReplayBuffer
 from rswa_core.checkpoint import load_checkpoint, save_checkpoint
-from rswa_core.config import CONFIG_DIR, ConfigError, load_config
+from rswa_core.config import CONFIG_DIR, ConfigError, load_config, overrides_from_items
 from rswa_core.factory import make_learner
 from rswa_core.local import run_local
 from rswa_core.trainer import Trainer, evaluate
@@ -168,6 +168,14 @@ def test_shipped_configs_load_with_paper_sizes():
 def test_config_errors_are_clear(override, message):
     with pytest.raises(ConfigError, match=re.escape(message)):
         load_config("td3-rswa", override)
+
+
+def test_exponent_numbers_without_a_dot_are_numbers():
+    """YAML 1.1 reads `1e-3` as a string; `--set td3.actor_lr=1e-3` must still mean 0.001."""
+    cfg = load_config("default", overrides_from_items(["td3.actor_lr=1e-3", "td3.critic_lr=5E-4"]))
+    assert (cfg.td3.actor_lr, cfg.td3.critic_lr) == (1e-3, 5e-4)
+    with pytest.raises(ConfigError, match="td3.tau must be a number, not 'fast'"):
+        load_config("default", overrides_from_items(["td3.tau=fast"]))
 
 
 def test_every_config_field_is_used_by_the_code():

@@ -6,6 +6,7 @@ Defaults are the paper's (sec. 4.2) where it gives them, else the standard ones 
 from __future__ import annotations
 
 import dataclasses
+import re
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, get_type_hints
@@ -153,6 +154,13 @@ class ConfigError(ValueError):
     pass
 
 
+def _yaml11_float(text: str) -> float | str:
+    """'1e-3' as a float; any other string stays a string (and is refused)."""
+    if re.fullmatch(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+", text.strip()):
+        return float(text)
+    return text
+
+
 def _coerce(value: Any, typ: Any, path: str) -> Any:
     if dataclasses.is_dataclass(typ):
         if not isinstance(value, dict):
@@ -169,6 +177,8 @@ def _coerce(value: Any, typ: Any, path: str) -> Any:
             raise ConfigError(f"{path} must be an integer, not {value!r}")
         return value
     if typ is float:
+        if isinstance(value, str):
+            value = _yaml11_float(value)  # YAML 1.1 reads 1e-3 (no dot) as a string
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"{path} must be a number, not {value!r}")
         return float(value)
