@@ -28,6 +28,7 @@ from rswa_ros import topics
 from rswa_ros.convert import msg_to_weights, transitions_to_msg
 from rswa_ros.node import node_main, publish_with_retry
 from rswa_ros.params import declare_parameters
+from rswa_ros.signing import EXPLAIN, trust_from_params
 
 from .adder import TransitionAdder
 from .flow import FlowGate, Grant
@@ -46,6 +47,8 @@ PARAMETERS = {
     "status_period": (1.0, "seconds between ActorStatus heartbeats"),
     "flow_timeout": (3.0, "seconds without FlowControl after which the actor pauses (no learner)"),
     "min_subscribers": (1, "transition subscribers (learner, recorder) to wait for before stepping"),
+    "key_file": ("", "the run's HMAC key (rswa keygen): sign transitions, act only on signed weights and flow control"),
+    "run_id": ("", "the run's id, the same on every node; needed with key_file"),
 }
 
 
@@ -66,6 +69,7 @@ class ActorNode(Node):
         self.stop = stop
         self.actor_id = p["actor_id"] or f"actor-{socket.gethostname()}-{os.getpid()}"
         self.env_id, self.seed = p["env"], p["seed"]
+        self.signer, self.trust = trust_from_params(p["key_file"], p["run_id"])
         self.env = make_env(self.env_id, self.seed)
         self.obs_dim, self.action_dim = self.env.observation_space.shape[0], self.env.action_space.shape[0]
         self.adder = TransitionAdder(p["batch_size"], self.obs_dim, self.action_dim, self._send)
@@ -89,6 +93,8 @@ class ActorNode(Node):
 
     # --- messages in (executor thread): checked here, applied by the acting loop between steps ---
     def on_weights(self, msg: PolicyWeights) -> None:
+        if not self.trusted(msg, topics.POLICY):
+            return
         refused = self.weights.offer(msg.network_spec, lambda: msg_to_weights(msg), msg.version)
         if refused:
             self.get_logger().error(f"refused weights {refused}; keeping version {self.policy_version}")
@@ -96,8 +102,18 @@ class ActorNode(Node):
         self._wake.set()
 
     def on_flow(self, msg: FlowControl) -> None:
+        if not self.trusted(msg, topics.FLOW):
+            return
         self.gate.offer(grant_from_msg(msg, self.actor_id), time.monotonic())
         self._wake.set()
+
+    def trusted(self, msg, topic: str) -> bool:
+        """The signature check: a refusal is counted always and logged once per reason."""
+        reason = self.trust.check(msg, topic)
+        if reason is not None and self.trust.first_time(topic, reason):
+            self.get_logger().error(f"refused a message on {topic}: {EXPLAIN[reason]} (counted in ActorStatus "
+                                    f"refused_counts; logged once)")
+        return reason is None
 
     def refresh(self) -> None:
         """What does not change from step to step, made every 10 ms and after each message, so the
@@ -142,6 +158,8 @@ class ActorNode(Node):
         """The adder's sink: copies the batch into the reused message; publish() serialises it at once."""
         transitions_to_msg(t, self.actor_id, self.sequence, policy_version, self.env_id, self._clock.now().to_msg(),
                            msg=self._batch_msg)
+        if self.signer is not None:
+            self.signer.sign(self._batch_msg, topics.TRANSITIONS)
         publish_with_retry(self.batch_pub, self._batch_msg, self.stop)
         self.gate.budget.on_sent(self.sequence, len(t))
         self.progress.record(t.reward, t.terminated | t.truncated)
@@ -156,7 +174,9 @@ class ActorNode(Node):
         for key, value in self.progress.snapshot(self.adder.pending).items():
             setattr(msg, key, value)
         msg.weights_rejected, msg.last_rejection = self.weights.rejected, self.weights.last_rejection
-        self.status_pub.publish(msg)
+        msg.refused_reasons = sorted(self.trust.refused)
+        msg.refused_counts = [self.trust.refused[r] for r in msg.refused_reasons]
+        self.status_pub.publish(msg if self.signer is None else self.signer.sign(msg, topics.ACTOR_STATUS))
 
     # --- the node process (rswa_ros.node.node_main) ---
     def run(self, max_steps: int | None = None) -> tuple[int, float]:

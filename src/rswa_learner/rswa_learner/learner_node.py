@@ -28,6 +28,7 @@ from rswa_ros import topics
 from rswa_ros.convert import BatchError, weights_to_msg
 from rswa_ros.node import node_main, spin_until
 from rswa_ros.params import declare_parameters
+from rswa_ros.signing import EXPLAIN, trust_from_params
 
 from .intake import Intake, flow_budget
 
@@ -45,6 +46,8 @@ PARAMETERS = {  # name: (default, description)
     "heartbeat_timeout": (5.0, "seconds of silence after which an actor counts as gone"),
     "save_replay": (False, "also checkpoint the replay buffer, so --resume continues with it"),
     "seed_from": ("", "bag whose recorded transitions fill the replay buffer before training"),
+    "key_file": ("", "the run's HMAC key (rswa keygen): sign weights and flow control, accept only signed transitions"),
+    "run_id": ("", "the run's id, the same on every node; needed with key_file"),
 }
 STATS_RECORD = ("update_step", "env_steps", "policy_version", "updates_per_s", "env_steps_per_s",
                 "update_to_data_ratio", "replay_size", "critic_loss", "actor_loss", "alpha", "td_error_mean",
@@ -56,6 +59,7 @@ class LearnerNode(Node):
     def __init__(self, stop: threading.Event):
         super().__init__("rswa_learner")
         p = self.params = declare_parameters(self, PARAMETERS)
+        self.signer, self.trust = trust_from_params(p["key_file"], p["run_id"])
         options = dict(runner="distributed", checkpoint_every=p["checkpoint_every"], save_replay=p["save_replay"],
                        log=self.get_logger().info)
         compute = {key: p[key] for key in ("precision", "device") if p[key]}
@@ -94,6 +98,8 @@ class LearnerNode(Node):
     # --- intake (executor thread) ---
     def on_batch(self, msg: TransitionBatch) -> None:
         trainer = self.trainer
+        if not self.trusted(msg, topics.TRANSITIONS):  # before intake: a forgery must not use up a real grant
+            return
         try:
             t = self.intake.accept(msg, trainer.policy_version, trainer.on_policy)
         except BatchError as e:
@@ -105,8 +111,18 @@ class LearnerNode(Node):
             self.publish_episode(episode, actor_steps_before + episode.env_steps - steps_before)
 
     def on_status(self, msg: ActorStatus) -> None:
+        if not self.trusted(msg, topics.ACTOR_STATUS):  # else a forged heartbeat would draw grants
+            return
         if msg.state != ActorStatus.STATE_STOPPING:
             self.intake.heard_from(msg.actor_id, batch_size=msg.batch_size)
+
+    def trusted(self, msg, topic: str) -> bool:
+        """The signature check: a refusal is counted always and logged once per sender and reason."""
+        reason = self.trust.check(msg, topic)
+        if reason is not None and self.trust.first_time(msg.actor_id, reason):
+            self.get_logger().error(f"refused {topic} from {msg.actor_id!r}: {EXPLAIN[reason]} (counted in "
+                                    f"LearnerStats refused_counts; logged once per sender and reason)")
+        return reason is None
 
     # --- flow control: actors may send what keeps the trainer's update-to-data ratio ---
     def publish_flow(self) -> None:
@@ -127,7 +143,7 @@ class LearnerNode(Node):
         msg.actor_ids = list(budget)
         msg.actor_last_sequence = [seq for seq, _ in budget.values()]
         msg.actor_steps_granted = [granted for _, granted in budget.values()]
-        self.flow_pub.publish(msg)
+        self.flow_pub.publish(self.signed(msg, topics.FLOW))
 
     # --- updates (own thread: a K=100 update takes 100 ms) ---
     def _update_loop(self) -> None:
@@ -157,9 +173,13 @@ class LearnerNode(Node):
         trainer = self.trainer
         trainer.policy_version += 1
         cfg = trainer.cfg
-        self.weights_pub.publish(weights_to_msg(trainer.learner.policy_state(), trainer.policy_version,
-                                                trainer.learner.update_step, cfg.algo, cfg.ensemble.weighting,
-                                                trainer.learner.spec.to_json(), self.get_clock().now().to_msg()))
+        msg = weights_to_msg(trainer.learner.policy_state(), trainer.policy_version, trainer.learner.update_step,
+                             cfg.algo, cfg.ensemble.weighting, trainer.learner.spec.to_json(),
+                             self.get_clock().now().to_msg())
+        self.weights_pub.publish(self.signed(msg, topics.POLICY))
+
+    def signed(self, msg, topic: str):
+        return msg if self.signer is None else self.signer.sign(msg, topic)
 
     def publish_episode(self, episode, actor_env_steps: int) -> None:
         """An actor's episode, as the trainer derived it from its transitions (actors send none)."""
@@ -174,6 +194,7 @@ class LearnerNode(Node):
         """The summary's view of where the data came from."""
         intake = self.intake
         return {"kind": "dds", "batches_accepted": intake.accepted_batches, "batches_rejected": dict(intake.rejected),
+                "refused": dict(self.trust.refused),
                 "sequence_gaps": intake.sequence_gaps,
                 "actors": {a: r.accepted_steps for a, r in intake.actors.items()}}
 
@@ -201,12 +222,15 @@ class LearnerNode(Node):
         msg.num_actors = len(intake.live_actors())
         msg.batches_accepted = intake.accepted_batches
         msg.batches_rejected = sum(intake.rejected.values())
+        msg.refused_reasons = sorted(self.trust.refused)
+        msg.refused_counts = [self.trust.refused[r] for r in msg.refused_reasons]
         msg.sequence_gaps = intake.sequence_gaps
         msg.eval_env_steps, msg.eval_return = trainer.last_eval or (0, math.nan)
         self.stats_pub.publish(msg)
         record = {k: getattr(msg, k) for k in STATS_RECORD}
         record["time"] = time.time()
         record["rejected"] = dict(intake.rejected)
+        record["refused"] = dict(self.trust.refused)
         self.stats_file.write(json.dumps(record) + "\n")
         self.stats_file.flush()
         trainer.write_progress(msg.env_steps_per_s)

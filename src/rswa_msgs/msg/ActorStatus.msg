@@ -19,3 +19,11 @@ float64 last_episode_return   # NaN before the first episode ends
 float64 mean_episode_return   # over the last 10 episodes; NaN before the first
 uint64 weights_rejected       # PolicyWeights refused (bad checksum, foreign spec, corrupt bytes)
 string last_rejection         # why the last PolicyWeights was refused; empty if none
+string[] refused_reasons      # PolicyWeights and FlowControl refused by signing, per reason (unsigned,
+uint64[] refused_counts       # bad_signature, replayed, wrong_run, no_key); the same index in both
+
+# Signing (see docs/deployment.md, "Trust on the wire"): a learner with a key grants budget only to
+# actors whose heartbeats verify. All empty or 0 when signing is off.
+string run_id
+uint64 nonce                  # per actor, strictly increasing (from the wall clock), also across restarts
+uint8[] signature             # HMAC-SHA256 of the topic and every field above

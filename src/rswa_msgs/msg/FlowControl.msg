@@ -14,3 +14,8 @@ int64[] actor_last_sequence   # the newest TransitionBatch.sequence received fro
                               # rejected (-1: none yet)
 uint64[] actor_steps_granted  # transitions it may send after that batch; then it pauses. Grants are
                               # never taken back, so they add up to at most env_steps_allowed
+
+# Signing (see docs/deployment.md, "Trust on the wire"); all empty or 0 when signing is off.
+string run_id                 # the run this budget belongs to
+uint64 nonce                  # per sender and topic, strictly increasing (from the wall clock), also across restarts
+uint8[] signature             # HMAC-SHA256 of the topic and every field above

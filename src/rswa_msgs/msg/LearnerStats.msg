@@ -29,3 +29,5 @@ uint64 batches_rejected       # all reasons together; the reasons are logged
 uint64 sequence_gaps          # batches missing per the per-actor sequence numbers
 float64 eval_return           # mean return of the last evaluation; NaN before the first
 uint64 eval_env_steps         # env_steps at which eval_return was measured
+string[] refused_reasons      # TransitionBatch and ActorStatus messages refused by signing, per reason
+uint64[] refused_counts       # (unsigned, bad_signature, replayed, wrong_run, no_key); the same index in both

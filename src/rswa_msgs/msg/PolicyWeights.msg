@@ -10,3 +10,8 @@ string weighting              # "rswa", "rswu", "averaged", "bootstrapped" or "n
 string network_spec           # JSON: {"kind", "obs_dim", "action_dim", "hidden", "action_low", "action_high", ...}; actors rebuild from it and refuse a mismatch
 string checksum               # "sha256:<hex>" of the safetensors bytes
 uint8[] safetensors           # the actor network's parameters, safetensors format
+
+# Signing (see docs/deployment.md, "Trust on the wire"); all empty or 0 when signing is off.
+string run_id                 # the run these weights belong to
+uint64 nonce                  # per sender and topic, strictly increasing (from the wall clock), also across restarts
+uint8[] signature             # HMAC-SHA256 of the topic and every field above

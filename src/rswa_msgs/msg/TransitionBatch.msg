@@ -1,7 +1,7 @@
 # A batch of consecutive environment steps from one actor.
 # Transitions always travel in batches: in rclpy the per-message cost, not the bytes, is the limit.
 # Per-step arrays are flat and row-major: step i of obs is obs[i*obs_dim:(i+1)*obs_dim].
-# Schema version 1. Fields are only ever appended, so old bags stay readable.
+# Schema version 2 (1 plus the signing fields). Fields are only ever appended, so old bags stay readable.
 
 std_msgs/Header header        # stamp: when the batch was published; frame_id unused
 string actor_id               # unique per actor process, e.g. "actor-0"
@@ -19,3 +19,8 @@ uint8[] terminated            # [num_steps] 1 when s_{t+1} is terminal (no boots
 uint8[] truncated             # [num_steps] 1 when the episode was cut by a time limit (bootstrap from s_{t+1})
 float32[] log_prob            # [num_steps] behaviour log pi(a_t|s_t) for PPO; empty when not recorded
 uint64[] episode_id           # [num_steps] per-actor episode counter of each step
+
+# Signing (schema 2; see docs/deployment.md, "Trust on the wire"); empty or 0 when signing is off.
+string run_id                 # the run these transitions belong to
+uint64 nonce                  # per actor, strictly increasing (from the wall clock), also across restarts
+uint8[] signature             # HMAC-SHA256 of the topic and every field above

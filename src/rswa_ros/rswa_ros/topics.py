@@ -31,6 +31,8 @@ RECORDABLE = {  # topic: (type, QoS), what the recorder, replay and the topic to
     FLOW: (FlowControl, LATCHED_QOS),
 }
 
+SIGNED = (TRANSITIONS, POLICY, FLOW, ACTOR_STATUS)  # what a node with a key signs and checks (rswa_ros.signing)
+
 
 def wait_for_subscriber(publisher, timeout: float, stop=None) -> bool:
     """Wait until the publisher has matched a subscriber: DDS gives a volatile reader nothing sent

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import secrets
 import sys
 import time
 from pathlib import Path
@@ -15,16 +16,20 @@ from rswa_tools.supervise import spawn, stop_in_order
 
 
 def node_commands(run_dir: Path, actors: int, cfg: TrainConfig, record: bool, bag: Path, seed_from: str | None,
-                  save_replay: bool, foxglove: bool, checkpoint_every: int) -> list[tuple[str, list[str]]]:
+                  save_replay: bool, foxglove: bool, checkpoint_every: int, key_file: str | None = None,
+                  run_id: str = "") -> list[tuple[str, list[str]]]:
     """The nodes of a run on this machine, in start order. The learner continues run_dir, which holds
-    the run's config (a new run) or its checkpoint too (--resume)."""
+    the run's config (a new run) or its checkpoint too (--resume). key_file: learner and actors sign
+    and check what they send and act on, for run_id."""
     py = sys.executable
+    signing = ["-p", f"key_file:={Path(key_file).resolve()}", "-p", f"run_id:={run_id}"] if key_file else []
     learner = [py, "-m", "rswa_learner.learner_node", "--ros-args", "-p", f"resume:={run_dir}",
                "-p", f"checkpoint_every:={checkpoint_every}"]
     if seed_from:
         learner += ["-p", f"seed_from:={seed_from}"]
     if save_replay:
         learner += ["-p", "save_replay:=true"]
+    learner += signing
     cmds = []
     if record:  # first, so that it is subscribed before any transition is sent
         cmds.append(("recorder", [py, "-m", "rswa_recorder.recorder_node", "--ros-args", "-p", f"bag:={bag}"]))
@@ -34,12 +39,13 @@ def node_commands(run_dir: Path, actors: int, cfg: TrainConfig, record: bool, ba
     for i in range(actors):
         cmds.append((f"actor-{i}", [py, "-m", "rswa_actor.actor_node", "--ros-args", "-p", f"env:={cfg.env}",
                                     "-p", f"seed:={cfg.seed + 1000 * (i + 1)}", "-p", f"actor_id:=actor-{i}",
-                                    "-p", f"min_subscribers:={2 if record else 1}"]))
+                                    "-p", f"min_subscribers:={2 if record else 1}", *signing]))
     return cmds
 
 
 def train(run_dir: Path, actors: int, record: bool = True, seed_from: str | None = None,
-          save_replay: bool = False, foxglove: bool = False, checkpoint_every: int = 5000) -> int:
+          save_replay: bool = False, foxglove: bool = False, checkpoint_every: int = 5000,
+          key_file: str | None = None) -> int:
     """Runs the nodes of the run in run_dir (see node_commands) until the learner is done or Ctrl-C."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
@@ -53,11 +59,13 @@ def train(run_dir: Path, actors: int, record: bool = True, seed_from: str | None
     bag = run_dir / (f"bag-resumed-{time.strftime('%Y%m%d-%H%M%S')}" if resumed else "bag")
     logs = run_dir / "logs"
     logs.mkdir(parents=True, exist_ok=True)
+    run_id = f"{run_dir.name}-{secrets.token_hex(4)}"  # new per start: a resumed run refuses the old one's messages
     print(f"rswa train: {cfg.algo} + {cfg.ensemble.weighting} (K={cfg.ensemble.k}) on {cfg.env}, "
-          f"{actors} actors, {cfg.total_env_steps} env steps -> {run_dir}", flush=True)
+          f"{actors} actors, {cfg.total_env_steps} env steps -> {run_dir}"
+          + (f"; signed, run id {run_id}" if key_file else ""), flush=True)
     procs = {name: spawn(cmd, logs / f"{name}.log", own_session=True)
              for name, cmd in node_commands(run_dir, actors, cfg, record, bag, seed_from, save_replay, foxglove,
-                                                 checkpoint_every)}
+                                                 checkpoint_every, key_file, run_id)}
 
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("rswa_train_monitor")

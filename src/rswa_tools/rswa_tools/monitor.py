@@ -54,6 +54,11 @@ class MonitorState:
 STATES = {0: "warm-up", 1: "running", 2: "paused", 3: "stopping"}
 
 
+def refusals(msg) -> str:
+    """Messages refused by signing, per reason ("-" for none)."""
+    return " ".join(f"{r} {n}" for r, n in zip(msg.refused_reasons, msg.refused_counts)) or "-"
+
+
 def render(state: MonitorState, now: float | None = None, learner_timeout: float = 5.0):
     now = time.monotonic() if now is None else now
     s = state.stats
@@ -61,12 +66,12 @@ def render(state: MonitorState, now: float | None = None, learner_timeout: float
         return Panel(Text(f"no learner found on domain {state.domain}", style="bold red"), title="rswa monitor")
     learner = Table(title=f"learner: {s.algorithm} + {s.weighting} (K={s.ensemble_size})", expand=True)
     for col in ("updates", "env steps", "upd/s", "steps/s", "update:data", "replay", "critic loss", "actor loss",
-                "alpha", "policy", "lag", "rejected"):
+                "alpha", "policy", "lag", "rejected", "refused"):
         learner.add_column(col, justify="right")
     learner.add_row(str(s.update_step), str(s.env_steps), fmt(s.updates_per_s, ".1f"), fmt(s.env_steps_per_s, ".1f"),
                     fmt(s.update_to_data_ratio, ".3f"), str(s.replay_size), fmt(s.critic_loss, ".4g"),
                     fmt(s.actor_loss, ".4g"), fmt(s.alpha, ".3g"), f"v{s.policy_version}",
-                    fmt(s.version_lag_mean, ".2f"), str(s.batches_rejected))
+                    fmt(s.version_lag_mean, ".2f"), str(s.batches_rejected), refusals(s))
     td = f"|TD| per critic: mean {fmt(s.td_error_mean)}  std {fmt(s.td_error_std)}  " \
          f"min {fmt(s.td_error_min)}  max {fmt(s.td_error_max)}"
     weights = list(s.critic_weights)
@@ -79,12 +84,12 @@ def render(state: MonitorState, now: float | None = None, learner_timeout: float
     ev = f"eval return: {fmt(s.eval_return, '.1f')} at {s.eval_env_steps} steps  {sparkline(evals, 50)}"
     actors = Table(title="actors", expand=True)
     for col in ("actor", "state", "steps/s", "env steps", "episodes", "last return", "mean return", "heartbeat",
-                "policy lag"):
+                "policy lag", "refused"):
         actors.add_column(col, justify="right")
     for actor_id, (a, t) in sorted(state.actors.items()):
         actors.add_row(actor_id, STATES.get(a.state, str(a.state)), fmt(a.env_steps_per_s, ".0f"), str(a.env_steps),
                        str(a.episodes), fmt(a.last_episode_return, ".1f"), fmt(a.mean_episode_return, ".1f"),
-                       f"{now - t:.1f}s", str(max(s.policy_version - a.policy_version, 0)))
+                       f"{now - t:.1f}s", str(max(s.policy_version - a.policy_version, 0)), refusals(a))
     return Group(learner, Text(td), Text(ws), Text(ev), actors)
 
 

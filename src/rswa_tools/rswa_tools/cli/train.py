@@ -39,6 +39,8 @@ def add_parser(sub):
     p.add_argument("--save-replay", action="store_true",
                    help="checkpoint the replay buffer too (always on with --local)")
     p.add_argument("--foxglove", action="store_true", help="also serve the topics to Foxglove on ws://127.0.0.1:8765")
+    p.add_argument("--key", metavar="FILE", help="sign weights, transitions and flow control with this HMAC key "
+                                                 "(rswa keygen FILE); every node refuses what is not signed for this run")
     return p
 
 
@@ -51,7 +53,8 @@ def refuse_ignored_flags(args) -> None:
                           f"{args.resume}/config.yaml")
     if args.local:
         ignored = ["--no-record"] * args.no_record + ["--foxglove"] * args.foxglove + \
-                  ["--actors"] * (args.actors != 2) + ["--save-replay"] * args.save_replay
+                  ["--actors"] * (args.actors != 2) + ["--save-replay"] * args.save_replay + \
+                  ["--key"] * bool(args.key)
         if ignored:
             raise ConfigError(f"{', '.join(ignored)} apply to distributed runs only (--local has no actors, "
                               f"no DDS, and always checkpoints its replay buffer)")
@@ -66,6 +69,10 @@ def run(args) -> int:
         refuse_ignored_flags(args)
         if args.seed_from and not Path(args.seed_from).exists():
             raise ConfigError(f"--seed-from {args.seed_from}: no such bag")
+        if args.key:
+            from rswa_ros.signing import read_key
+
+            read_key(args.key)  # a missing or open key file fails here, before any process starts
         if args.resume:
             run_dir = Path(args.resume)
             make_env(read_config(run_dir).env).close()
@@ -87,7 +94,8 @@ def train_distributed(run_dir: Path, args) -> int:
     from rswa_tools.launch import train
 
     return train(run_dir, args.actors, record=not args.no_record, seed_from=args.seed_from,
-                 save_replay=args.save_replay, foxglove=args.foxglove, checkpoint_every=args.checkpoint_every)
+                 save_replay=args.save_replay, foxglove=args.foxglove, checkpoint_every=args.checkpoint_every,
+                 key_file=args.key)
 
 
 def train_local(run_dir: Path, args) -> int:

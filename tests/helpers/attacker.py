@@ -1,0 +1,90 @@
+"""An attacker on a signed run's domain: argv key_file other_key_file subscribers.
+
+It captures the latched signed PolicyWeights and, once the learner has published a newer one:
+- re-sends the captured message unchanged (a replay);
+- publishes forged weights (zeros, version 10**6, a correct sha256, no signature);
+- publishes transitions signed with another key;
+- publishes validly signed transitions of another run;
+- publishes a forged heartbeat of an actor that does not exist, so that it would draw grants.
+Each publisher waits for `subscribers` matches and for every message to be acknowledged. Prints
+one JSON line: the captured and the replayed versions.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import sys
+import time
+
+import numpy as np
+import rclpy
+import torch
+from rclpy.duration import Duration
+
+from rswa_core.transitions import Transitions
+from rswa_msgs.msg import ActorStatus, PolicyWeights, TransitionBatch
+from rswa_ros import topics
+from rswa_ros.convert import msg_to_weights, transitions_to_msg, weights_checksum
+from rswa_ros.signing import Signer, read_key
+
+FORGED_VERSION = 10**6
+
+
+def spin_until(node, predicate, timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            sys.exit(f"attacker: timed out waiting for {what}")
+        rclpy.spin_once(node, timeout_sec=0.1)
+
+
+def send(node, msg_type, topic: str, qos, messages: list, subscribers: int) -> None:
+    pub = node.create_publisher(msg_type, topic, qos)
+    spin_until(node, lambda: pub.get_subscription_count() >= subscribers, 60, f"{subscribers} subscribers of {topic}")
+    for msg in messages:  # one at a time: a KEEP_LAST 1 writer would drop the first of two unacknowledged
+        pub.publish(msg)
+        if not pub.wait_for_all_acked(Duration(seconds=30)):
+            sys.exit(f"attacker: {topic} not acknowledged")
+
+
+def batch(actor: str) -> TransitionBatch:
+    n = 64
+    t = Transitions(obs=np.zeros((n, 4), np.float32), action=np.full((n, 1), 3.0, np.float32),
+                    reward=np.full(n, 1e6, np.float32), next_obs=np.zeros((n, 4), np.float32),
+                    terminated=np.zeros(n, bool), truncated=np.zeros(n, bool), log_prob=np.zeros(0, np.float32),
+                    episode_id=np.zeros(n, np.uint64))
+    return transitions_to_msg(t, actor, 0, 1, "InvertedPendulum-v5")
+
+
+def main(key_file: str, other_key_file: str, subscribers: int) -> None:
+    rclpy.init()
+    node = rclpy.create_node("rswa_attacker")
+    seen: list[PolicyWeights] = []
+    node.create_subscription(PolicyWeights, topics.POLICY, seen.append, topics.LATCHED_QOS)
+    spin_until(node, lambda: seen, 60, "a policy to capture")
+    captured = copy.deepcopy(seen[0])
+    spin_until(node, lambda: seen[-1].version > captured.version, 120, "a newer policy than the captured one")
+
+    forged = copy.deepcopy(captured)
+    from safetensors.torch import save
+
+    payload = save({name: torch.zeros_like(t) for name, t in msg_to_weights(captured).items()})
+    forged.version, forged.safetensors, forged.checksum = FORGED_VERSION, payload, weights_checksum(payload)
+    forged.run_id, forged.nonce, forged.signature = "", 0, b""
+    send(node, PolicyWeights, topics.POLICY, topics.LATCHED_QOS, [captured, forged], subscribers)
+
+    key, other_key = read_key(key_file), read_key(other_key_file)
+    run_id = captured.run_id
+    send(node, TransitionBatch, topics.TRANSITIONS, topics.TRANSITIONS_QOS,
+         [Signer(other_key, run_id).sign(batch("attacker-other-key"), topics.TRANSITIONS),
+          Signer(key, "another-run").sign(batch("attacker-other-run"), topics.TRANSITIONS)], 1)
+    fake = ActorStatus(actor_id="attacker-ghost", env_id="InvertedPendulum-v5", batch_size=64)
+    send(node, ActorStatus, topics.ACTOR_STATUS, topics.TELEMETRY_QOS, [fake], 1)
+    print(json.dumps({"captured_version": captured.version, "newest_seen": seen[-1].version}), flush=True)
+    node.destroy_node()
+    rclpy.shutdown()
+
+
+if __name__ == "__main__":
+    main(sys.argv[1], sys.argv[2], int(sys.argv[3]))

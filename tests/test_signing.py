@@ -1,0 +1,265 @@
+"""Signing (rswa_ros.signing): keys, what a signature binds, replay protection, bag verification,
+and a signed run with real processes under attack by another process on its domain."""
+
+from __future__ import annotations
+
+import array
+import copy
+import os
+import stat
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from rclpy.serialization import serialize_message
+
+from rswa_core.transitions import Transitions
+from rswa_msgs.msg import ActorStatus, FlowControl, PolicyWeights, TransitionBatch
+from rswa_recorder.bag import BagWriter, read_messages
+from rswa_recorder.bag_io import verify_bag
+from rswa_ros import topics
+from rswa_ros.convert import transitions_to_msg, weights_to_msg
+from rswa_ros.signing import KeyFileError, Signer, Verifier, read_key, write_key
+
+
+@pytest.fixture
+def key(tmp_path):
+    return read_key(write_key(tmp_path / "run.key"))
+
+
+def batch(actor="actor-0", sequence=0) -> TransitionBatch:
+    rng = np.random.default_rng(sequence)
+    n = 8
+    t = Transitions(obs=rng.standard_normal((n, 4), np.float32), action=rng.uniform(-1, 1, (n, 1)).astype(np.float32),
+                    reward=np.ones(n, np.float32), next_obs=rng.standard_normal((n, 4), np.float32),
+                    terminated=np.zeros(n, bool), truncated=np.zeros(n, bool), log_prob=np.zeros(0, np.float32),
+                    episode_id=np.zeros(n, np.uint64))
+    return transitions_to_msg(t, actor, sequence, 3, "InvertedPendulum-v5")
+
+
+def weights(version=1) -> PolicyWeights:
+    import torch
+
+    return weights_to_msg({"w": torch.ones(4, 4)}, version, 10, "td3", "rswa", '{"kind": "deterministic"}')
+
+
+def flow() -> FlowControl:
+    msg = FlowControl(update_step=5, env_steps=100, env_steps_allowed=200, actor_ids=["actor-0"])
+    msg.actor_last_sequence, msg.actor_steps_granted = array.array("q", [3]), array.array("Q", [64])
+    return msg
+
+
+def status() -> ActorStatus:
+    return ActorStatus(actor_id="actor-0", env_id="InvertedPendulum-v5", env_steps=64, batch_size=64)
+
+
+MESSAGES = [(batch, topics.TRANSITIONS), (weights, topics.POLICY), (flow, topics.FLOW), (status, topics.ACTOR_STATUS)]
+
+
+def mutated(msg, name: str):
+    """A copy of msg with one field changed, whatever its type."""
+    other = copy.deepcopy(msg)
+    value = getattr(other, name)
+    if name == "header":
+        other.header.stamp.sec += 1
+    elif isinstance(value, str):
+        setattr(other, name, value + "x")
+    elif isinstance(value, bool):
+        setattr(other, name, not value)
+    elif isinstance(value, int):
+        setattr(other, name, value + 1)
+    elif isinstance(value, float):
+        setattr(other, name, value + 1.0 if value == value else 0.0)
+    elif isinstance(value, array.array):
+        setattr(other, name, array.array(value.typecode, [*value, 1]))
+    elif isinstance(value, list):
+        setattr(other, name, [*value, "x"])
+    else:
+        raise AssertionError(f"no mutation for {name}: {type(value).__name__}")
+    return other
+
+
+@pytest.mark.parametrize("make, topic", MESSAGES, ids=[t for _, t in MESSAGES])
+def test_a_signature_binds_every_field_and_the_topic(key, make, topic):
+    msg = Signer(key, "run-a").sign(make(), topic)
+    assert len(msg.signature) == 32 and msg.run_id == "run-a" and msg.nonce > 0
+    assert Verifier(key, "run-a").check(copy.deepcopy(msg), topic) is None
+    for name in msg.get_fields_and_field_types():
+        if name != "signature":
+            assert Verifier(key, "run-a").check(mutated(msg, name), topic) == "bad_signature", name
+    assert Verifier(key, "run-a").check(msg, "rswa/elsewhere") == "bad_signature"
+
+
+def test_refusals_are_counted_by_reason(key, tmp_path):
+    other_key = read_key(write_key(tmp_path / "other.key"))
+    verifier = Verifier(key, "run-a")
+    first = Signer(key, "run-a").sign(batch(sequence=0), topics.TRANSITIONS)
+    assert verifier.check(first, topics.TRANSITIONS) is None
+    assert verifier.check(first, topics.TRANSITIONS) == "replayed"  # a captured message re-sent
+    assert verifier.check(batch(sequence=1), topics.TRANSITIONS) == "unsigned"
+    assert verifier.check(Signer(other_key, "run-a").sign(batch(sequence=2), topics.TRANSITIONS),
+                          topics.TRANSITIONS) == "bad_signature"
+    assert verifier.check(Signer(key, "run-b").sign(batch(sequence=3), topics.TRANSITIONS),
+                          topics.TRANSITIONS) == "wrong_run"
+    # A restarted sender (a new signer, nonces from the wall clock) is newer than anything before.
+    assert verifier.check(Signer(key, "run-a").sign(batch(sequence=4), topics.TRANSITIONS), topics.TRANSITIONS) is None
+    # Nonces are per sender: another actor's first message is not a replay.
+    assert verifier.check(Signer(key, "run-a").sign(batch("actor-1"), topics.TRANSITIONS), topics.TRANSITIONS) is None
+    assert dict(verifier.refused) == {"replayed": 1, "unsigned": 1, "bad_signature": 1, "wrong_run": 1}
+    assert verifier.first_time("actor-0", "unsigned") and not verifier.first_time("actor-0", "unsigned")
+
+
+def test_a_node_without_a_key_refuses_signed_messages(key):
+    keyless = Verifier()
+    assert keyless.check(weights(), topics.POLICY) is None  # signing off: unsigned passes
+    assert keyless.check(Signer(key, "run-a").sign(weights(2), topics.POLICY), topics.POLICY) == "no_key"
+    with pytest.raises(KeyFileError, match="run id"):
+        Verifier(key, "")
+
+
+def test_keygen_writes_a_private_key_once(tmp_path):
+    path = tmp_path / "k"
+    cli = [sys.executable, "-m", "rswa_tools.cli", "keygen", str(path)]
+    done = subprocess.run(cli, capture_output=True, text=True)
+    assert done.returncode == 0 and "mode 0600" in done.stdout
+    assert stat.S_IMODE(path.stat().st_mode) == 0o600 and len(read_key(path)) == 32
+    again = subprocess.run(cli, capture_output=True, text=True)
+    assert again.returncode == 2 and again.stderr.count("\n") == 1 and "never overwritten" in again.stderr
+    os.chmod(path, 0o644)
+    with pytest.raises(KeyFileError, match="chmod 600"):
+        read_key(path)
+    bad = tmp_path / "bad"
+    bad.write_text("not hex\n")
+    bad.chmod(0o600)
+    with pytest.raises(KeyFileError, match="not an rswa key"):
+        read_key(bad)
+    with pytest.raises(KeyFileError, match="cannot read key file"):
+        read_key(tmp_path / "missing")
+
+
+def write_bag(directory, messages) -> None:
+    writer = BagWriter(directory, compression="none")
+    for i, (topic, msg) in enumerate(messages):
+        writer.add_topic("/" + topic, f"rswa_msgs/msg/{type(msg).__name__}", "")
+        writer.write("/" + topic, serialize_message(msg), 1_000_000_000 + i)
+    writer.close()
+
+
+def test_bag_verify_finds_one_flipped_byte(key, tmp_path):
+    learner, actor = Signer(key, "run-a"), Signer(key, "run-a")
+    messages = [(topics.POLICY, learner.sign(weights(1), topics.POLICY)),
+                (topics.FLOW, learner.sign(flow(), topics.FLOW))]
+    messages += [(topics.TRANSITIONS, actor.sign(batch(sequence=i), topics.TRANSITIONS)) for i in range(5)]
+    write_bag(tmp_path / "good", messages)
+    report = verify_bag(tmp_path / "good", key)
+    assert report["verified"] == 7 and report["failed"] == {} and report["run_ids"] == {"run-a": 7}
+    # The same bag, one byte of one batch's observations flipped.
+    flipped = tmp_path / "flipped"
+    writer = BagWriter(flipped, compression="none")
+    for i, m in enumerate(read_messages(tmp_path / "good")):
+        data = bytearray(m.data)
+        if i == 4:
+            data[len(data) // 3] ^= 0x01
+        writer.add_topic(m.topic, m.msgtype, m.qos)
+        writer.write(m.topic, bytes(data), m.log_time_ns)
+    writer.close()
+    report = verify_bag(flipped, key)
+    assert report["verified"] == 6 and report["failed"] == {"bad_signature": 1}, report
+    cli = subprocess.run([sys.executable, "-m", "rswa_tools.cli", "bag", "verify", str(flipped), "--key",
+                          str(tmp_path / "run.key")], capture_output=True, text=True)
+    assert cli.returncode == 1 and "bad_signature" in cli.stdout, cli.stdout + cli.stderr
+    cli = subprocess.run([sys.executable, "-m", "rswa_tools.cli", "bag", "verify", str(tmp_path / "good")],
+                         capture_output=True, text=True)
+    assert cli.returncode == 2 and "--key FILE is needed" in cli.stderr
+
+
+@pytest.mark.process
+def test_a_signed_run_trains_and_refuses_an_attacker(ros_env, tmp_path, listener):
+    """`rswa train --key` with two actors and the recorder; beside them an actor without the key and
+    an attacker process (tests/helpers/attacker.py) that replays, forges and signs with the wrong
+    key or run."""
+    import json
+    import signal
+
+    from conftest import HELPERS, finish, rswa_train, spawn_python, spin_until, start_node, stats_records, stop
+    from rclpy.serialization import deserialize_message
+
+    key_file, other_key = write_key(tmp_path / "run.key"), write_key(tmp_path / "other.key")
+    node, executor = listener
+    statuses: dict[str, list] = {}
+    node.create_subscription(ActorStatus, topics.ACTOR_STATUS, lambda m: statuses.setdefault(m.actor_id, []).append(m),
+                             topics.TELEMETRY_QOS)
+    out = tmp_path / "run"
+    train = rswa_train(ros_env, out, steps=1800, actors=2, key=key_file)
+    keyless = start_node("rswa_actor.actor_node", ["actor_id:=keyless"], ros_env, tmp_path / "keyless.log")
+    attacker = None
+    try:
+        spin_until(executor, lambda: any(r["policy_version"] >= 2 for r in stats_records(out)), 180,
+                   "the learner's second policy")
+        # Its subscribers of rswa/policy: the two actors, the keyless one and the recorder.
+        attacker = spawn_python(str(HELPERS / "attacker.py"), str(key_file), str(other_key), "4", env=ros_env)
+        spin_until(executor, lambda: attacker.poll() is not None, 180, "the attacker")
+        attack_log = attacker.stdout.read()
+        assert attacker.returncode == 0, attack_log
+        spin_until(executor, lambda: train.poll() is not None, 300, "the signed run to finish")
+        output = finish(train, timeout=60)
+    finally:
+        stop(keyless, *([attacker] if attacker else []))
+        if train.poll() is None:  # a failure above: Ctrl-C the run, which stops its nodes
+            os.killpg(train.pid, signal.SIGINT)
+            train.wait(timeout=90)
+    assert "signed, run id" in output
+
+    # It trains as the unsigned run does (test_learner_and_two_actors_train).
+    summary = json.loads((out / "summary.json").read_text())
+    transport = summary["transport"]
+    assert summary["finished"] and 1800 <= summary["env_steps"] < 1800 + 2
+    assert set(transport["actors"]) == {"actor-0", "actor-1"} and transport["batches_rejected"] == {}
+    assert summary["update_step"] == summary["env_steps"] - 300
+    episodes = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
+    for actor in ("actor-0", "actor-1"):
+        versions = [e["policy_version"] for e in episodes if e["actor_id"] == actor]
+        assert max(versions) > min(versions) + 5, f"{actor} never received newer weights: {versions[-5:]}"
+
+    # The learner refused the attacker's batches and heartbeat, and the keyless actor's heartbeats.
+    refused = transport["refused"]
+    assert refused["bad_signature"] == 1 and refused["wrong_run"] == 1 and refused["unsigned"] >= 2, refused
+    learner_log = (out / "logs" / "learner.log").read_text()
+    assert learner_log.count("'attacker-other-key'") == 1 and learner_log.count("'keyless'") == 1  # logged once
+    # The actors refused the replay and the forgery, and never acted on either.
+    for actor in ("actor-0", "actor-1"):
+        last = statuses[actor][-1]
+        counts = dict(zip(last.refused_reasons, last.refused_counts))
+        assert counts == {"replayed": 1, "unsigned": 1}, (actor, counts)
+        versions = [s.policy_version for s in statuses[actor]]
+        assert versions == sorted(versions) and max(versions) < 10**6, versions
+    # The keyless actor refused everything as signed without a key, and took no step.
+    keyless_status = statuses["keyless"][-1]
+    assert keyless_status.env_steps == 0 and dict(zip(keyless_status.refused_reasons,
+                                                      keyless_status.refused_counts))["no_key"] >= 2
+    assert "no key" in (tmp_path / "keyless.log").read_text()
+
+    # The bag: every message of the run's own nodes verifies; what fails is exactly the rest.
+    report = verify_bag(out / "bag", read_key(key_file))
+    keyless_beats = sum(deserialize_message(m.data, ActorStatus).actor_id == "keyless"
+                        for m in read_messages(out / "bag", {"/rswa/actor_status"}))
+    # The recorder keeps every 10th policy (weights_every): the replay and the forgery may be among them.
+    versions = [deserialize_message(m.data, PolicyWeights).version for m in read_messages(out / "bag", {"/rswa/policy"})]
+    expected = {"bad_signature": 1, "unsigned": keyless_beats + 1 + versions.count(10**6),
+                "replayed": len(versions) - len(set(versions))}
+    assert report["failed"] == {reason: n for reason, n in expected.items() if n}, (report, versions)
+    assert len(report["run_ids"]) == 2 and report["run_ids"]["another-run"] == 1
+    # One byte flipped in one recorded batch of the run is one more bad signature.
+    flipped = tmp_path / "flipped"
+    writer = BagWriter(flipped, compression="none")
+    done = False
+    for m in read_messages(out / "bag"):
+        data = m.data
+        if not done and m.topic == "/rswa/transitions" and b"actor-0" in data:
+            data, done = bytearray(data), True
+            data[len(data) // 3] ^= 0x01
+        writer.add_topic(m.topic, m.msgtype, m.qos)
+        writer.write(m.topic, bytes(data), m.log_time_ns)
+    writer.close()
+    assert verify_bag(flipped, read_key(key_file))["failed"]["bad_signature"] == 2
