@@ -232,3 +232,54 @@ def test_foreign_schema_and_other_env_are_refused(tmp_path, ros_env):
 
     with pytest.raises(BagError, match="not an rswa type"):
         message_class("sensor_msgs/msg/Image")
+
+
+def test_bags_from_before_the_signing_fields_still_read(tmp_path):
+    """Bags written before fields were appended to TransitionBatch and LearnerStats (session 6's
+    signing fields): the messages, made here by rosbags from the old definitions, decode with the
+    new fields at their defaults, for `rswa bag info`, `--seed-from`, `rswa plot` and `bag verify`."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    from rswa_recorder.bag import BagWriter, qos_yaml
+    from rswa_recorder.bag_io import LoadReport, bag_info, transitions_from_bag, verify_bag
+    from rswa_ros.signing import read_key, write_key
+    from rswa_tools.plot import load_bag
+
+    msg_dir = Path(__file__).resolve().parent.parent / "src" / "rswa_msgs" / "msg"
+    old = {"TransitionBatch": (msg_dir / "TransitionBatch.msg").read_text().split("\n# Signing")[0],
+           "LearnerStats": (msg_dir / "LearnerStats.msg").read_text().split("\nstring[] refused_reasons")[0]}
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    store.register({k: v for name, text in old.items() for k, v in
+                    get_types_from_msg(text, f"rswa_msgs/msg/{name}").items()})
+    Header, Time = store.types["std_msgs/msg/Header"], store.types["builtin_interfaces/msg/Time"]
+    header = Header(stamp=Time(sec=1, nanosec=0), frame_id="")
+    n = 5
+    batch = store.types["rswa_msgs/msg/TransitionBatch"](
+        header=header, actor_id="actor-0", sequence=0, policy_version=1, env_id="InvertedPendulum-v5", obs_dim=4,
+        action_dim=1, num_steps=n, obs=np.arange(4 * n, dtype=np.float32), action=np.zeros(n, np.float32),
+        reward=np.ones(n, np.float32), next_obs=np.zeros(4 * n, np.float32), terminated=np.zeros(n, np.uint8),
+        truncated=np.zeros(n, np.uint8), log_prob=np.zeros(0, np.float32), episode_id=np.zeros(n, np.uint64))
+    stats_type = store.types["rswa_msgs/msg/LearnerStats"]
+    values = {}
+    for name, kind in [line.split()[:2][::-1] for line in old["LearnerStats"].splitlines()
+                       if line.strip() and not line.startswith("#")]:
+        values[name] = (header if kind == "std_msgs/Header" else "" if kind == "string"
+                        else np.zeros(0, np.float32) if kind.endswith("[]") else 0)
+    values.update(algorithm="td3", weighting="rswa", eval_env_steps=1000, eval_return=42.0)
+    stats = stats_type(**values)
+    bag = tmp_path / "old"
+    writer = BagWriter(bag)
+    writer.add_topic(TRANSITIONS, "rswa_msgs/msg/TransitionBatch", qos_yaml(True, False, 64))
+    writer.add_topic("/rswa/stats", "rswa_msgs/msg/LearnerStats", qos_yaml(True, False, 10))
+    writer.write(TRANSITIONS, bytes(store.serialize_cdr(batch, "rswa_msgs/msg/TransitionBatch")), 1_000)
+    writer.write("/rswa/stats", bytes(store.serialize_cdr(stats, "rswa_msgs/msg/LearnerStats")), 2_000)
+    writer.close()
+
+    assert bag_info(bag)["actors"] == {"actor-0": n}
+    report = LoadReport()
+    [(msg, t)] = list(transitions_from_bag(bag, "InvertedPendulum-v5", 4, 1, report))
+    assert t.obs.ravel().tolist() == list(range(4 * n)) and (msg.run_id, msg.nonce, len(msg.signature)) == ("", 0, 0)
+    curve = load_bag(bag)
+    assert curve.label == "TD3+RSWA" and curve.returns.tolist() == [42.0]
+    # An unsigned bag does not verify, and says why.
+    assert verify_bag(bag, read_key(write_key(tmp_path / "k")))["failed"] == {"unsigned": 1}

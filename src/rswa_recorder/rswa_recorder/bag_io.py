@@ -1,4 +1,5 @@
-"""Bags and ROS messages: decoding recorded transitions (for `--seed-from`) and `rswa bag info`."""
+"""Bags and ROS messages: decoding recorded transitions (for `--seed-from`), `rswa bag info` and
+`rswa bag verify`."""
 
 from __future__ import annotations
 
@@ -11,6 +12,8 @@ from rclpy.serialization import deserialize_message
 
 from .bag import BagError, ReadReport, read_messages
 from rswa_ros.convert import BatchError, msg_to_transitions
+from rswa_ros.signing import Verifier, sender_of
+from rswa_ros.topics import SIGNED
 
 
 def message_class(msgtype: str):
@@ -22,6 +25,38 @@ def message_class(msgtype: str):
         return getattr(importlib.import_module("rswa_msgs.msg"), name)
     except AttributeError:
         raise BagError(f"rswa_msgs has no message {name} (bag from a newer rswa?)") from None
+
+
+def _cdr_default(field_type: str, offset: int) -> bytes:
+    """The CDR bytes of a field's default value at this offset of a message (after its 4-byte header)."""
+    def pad(alignment: int) -> bytes:
+        return b"\0" * (-(offset - 4) % alignment)
+    if field_type == "string":
+        return pad(4) + (1).to_bytes(4, "little") + b"\0"  # the length counts the terminating NUL
+    if field_type.startswith("sequence<"):
+        return pad(4) + bytes(4)
+    size = {"uint64": 8, "int64": 8, "double": 8, "uint32": 4, "int32": 4, "float": 4, "uint8": 1, "boolean": 1}
+    if field_type not in size:
+        raise ValueError(f"no CDR default for {field_type}")
+    return pad(size[field_type]) + bytes(size[field_type])
+
+
+def decode(data: bytes, cls):
+    """A recorded message as today's class. A bag from before fields were appended to its type holds
+    shorter messages: they decode with the missing trailing fields at their defaults."""
+    try:
+        return deserialize_message(data, cls)
+    except Exception:
+        fields = list(cls.get_fields_and_field_types().values())
+    for missing in range(1, len(fields)):
+        padded = bytes(data)
+        for field_type in fields[-missing:]:
+            padded += _cdr_default(field_type, len(padded))
+        try:
+            return deserialize_message(padded, cls)
+        except Exception:
+            continue
+    return deserialize_message(data, cls)  # raises: not this type, with or without appended fields
 
 
 @dataclass
@@ -38,7 +73,7 @@ def transitions_from_bag(bag, env_id: str, obs_dim: int, action_dim: int, report
     for m in read_messages(bag, {topic}, report.read):
         cls = message_class(m.msgtype)
         try:
-            msg = deserialize_message(m.data, cls)
+            msg = decode(m.data, cls)
             t = msg_to_transitions(msg, obs_dim, action_dim, env_id)
         except BatchError as e:
             report.skipped[e.reason] += 1
@@ -55,7 +90,7 @@ def batch_lengths(bag, topic: str = "/rswa/transitions") -> list[int]:
     """Steps per recorded TransitionBatch, in order (how full the batches travelled)."""
     from rswa_msgs.msg import TransitionBatch
 
-    return [len(deserialize_message(m.data, TransitionBatch).reward) for m in read_messages(bag, {topic})]
+    return [len(decode(m.data, TransitionBatch).reward) for m in read_messages(bag, {topic})]
 
 
 def seed_trainer_from_bag(trainer, bag, log=print) -> LoadReport:
@@ -88,12 +123,12 @@ def bag_info(bag) -> dict:
         first = m.log_time_ns if first is None else min(first, m.log_time_ns)
         last = m.log_time_ns if last is None else max(last, m.log_time_ns)
         if m.msgtype.endswith("/TransitionBatch"):
-            msg = deserialize_message(m.data, message_class(m.msgtype))
+            msg = decode(m.data, message_class(m.msgtype))
             envs[msg.env_id] += msg.num_steps
             actors[msg.actor_id] += msg.num_steps
             versions.append(msg.policy_version)
         elif m.msgtype.endswith("/EpisodeReturn"):
-            msg = deserialize_message(m.data, message_class(m.msgtype))
+            msg = decode(m.data, message_class(m.msgtype))
             if not msg.evaluation:
                 returns.append(msg.episode_return)
     if not topics:
@@ -108,3 +143,39 @@ def bag_info(bag) -> dict:
     if read.truncated:
         info["truncated"] = read.truncated
     return info
+
+
+SIGNED_TOPICS = tuple("/" + topic for topic in SIGNED)
+
+
+def verify_bag(bag, key: bytes) -> dict:
+    """Every signed-topic message of the bag checked as its receiver would (signature, then nonce
+    order per sender), per run id; failures by reason, with the first few named."""
+    read = ReadReport()
+    verifiers: dict[str, Verifier] = {}
+    verified: Counter = Counter()
+    failed: Counter = Counter()
+    examples: list[str] = []
+    for m in read_messages(bag, set(SIGNED_TOPICS), read):
+        try:
+            msg = decode(m.data, message_class(m.msgtype))
+        except Exception as e:  # bytes that are not a valid CDR message of that type
+            reason, msg = f"undecodable ({type(e).__name__})", None
+        else:
+            verifier = verifiers.setdefault(msg.run_id, Verifier(key, msg.run_id or "(none)"))
+            reason = verifier.check(msg, m.topic)
+        if reason is None:
+            verified[msg.run_id] += 1
+            continue
+        failed[reason] += 1
+        if len(examples) < 5:
+            sender = sender_of(msg) if msg is not None else "?"
+            examples.append(f"{m.topic} at {m.log_time_ns / 1e9:.3f} s from {sender}: {reason}")
+    if not verified and not failed:
+        raise BagError(f"{bag}: no messages on {', '.join(SIGNED_TOPICS)}"
+                       + (f" ({'; '.join(read.truncated)})" if read.truncated else ""))
+    report = {"bag": str(bag), "verified": sum(verified.values()), "run_ids": dict(verified),
+              "failed": dict(failed), "first_failures": examples}
+    if read.truncated:
+        report["truncated"] = read.truncated
+    return report

@@ -9,6 +9,9 @@ Every message reaches a reliable subscriber that is up when the replay starts:
   asymmetric: the writer can see its reader before the reader sees the writer, and a reader only
   acknowledges what it holds, so the acknowledgement is the sign that both sides are matched;
 - at the end the replay waits for every message to be acknowledged before its node goes.
+
+Signed messages go out with the signatures they were recorded with, or re-signed for a new run by
+a signer (`rswa replay --key FILE --run-id ID`).
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rswa_ros.topics import RECORDABLE, TELEMETRY_QOS, wait_for_subscriber
 
 from .bag import BagError, read_messages
-from .bag_io import message_class
+from .bag_io import SIGNED_TOPICS, decode, message_class
 
 
 def recorded_qos(offered: str, topic: str) -> QoSProfile:
@@ -41,12 +44,12 @@ def recorded_qos(offered: str, topic: str) -> QoSProfile:
 
 
 def replay(bag, rate: float = 1.0, topics: set[str] | None = None, loop: bool = False, stop=None, log=print,
-           wait_for_subscribers: float = 10.0, ack_timeout: float = 30.0) -> int:
+           wait_for_subscribers: float = 10.0, ack_timeout: float = 30.0, signer=None) -> int:
     """Re-publish the bag's messages with their recorded spacing divided by rate; returns how many.
 
     wait_for_subscribers: seconds a topic's first message waits for a subscriber to match (then the
     replay says so and goes on). ack_timeout: seconds to wait for acknowledgements, of each topic's
-    first message and of everything at the end."""
+    first message and of everything at the end. signer: re-sign the signed topics' messages."""
     import rclpy
 
     if rate <= 0:
@@ -74,7 +77,11 @@ def replay(bag, rate: float = 1.0, topics: set[str] | None = None, loop: bool = 
                     time.sleep(delay)
                 if stop is not None and stop.is_set():
                     return sent
-                publishers[m.topic].publish(m.data)  # serialised bytes go out as they were recorded
+                if signer is not None and m.topic in SIGNED_TOPICS:
+                    msg = decode(m.data, message_class(m.msgtype))
+                    publishers[m.topic].publish(signer.sign(msg, m.topic))
+                else:
+                    publishers[m.topic].publish(m.data)  # serialised bytes go out as they were recorded
                 sent += 1
                 if first:
                     if not publishers[m.topic].wait_for_all_acked(Duration(seconds=ack_timeout)):

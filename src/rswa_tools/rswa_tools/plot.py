@@ -62,22 +62,21 @@ def load_run(run: Path) -> Curve:
 
 
 def load_bag(bag: Path) -> Curve:
-    from rclpy.serialization import deserialize_message
-
     from rswa_msgs.msg import LearnerStats, TransitionBatch
 
     from rswa_recorder.bag import read_messages
+    from rswa_recorder.bag_io import decode
 
-    points, label, env = [], None, "?"
+    points, name, env = [], None, "?"
     for m in read_messages(bag, {"/rswa/stats", "/rswa/transitions"}):
         if m.topic == "/rswa/stats":
-            s = deserialize_message(m.data, LearnerStats)
-            label = label(s.algorithm, s.weighting)
+            s = decode(m.data, LearnerStats)
+            name = label(s.algorithm, s.weighting)
             points.append((s.eval_env_steps, s.eval_return))
         elif env == "?":
-            env = deserialize_message(m.data, TransitionBatch).env_id
+            env = decode(m.data, TransitionBatch).env_id
     steps, returns = _points(points)
-    return Curve(env, label or "?", hash(str(bag)) % 10_000, steps, returns, str(bag))
+    return Curve(env, name or "?", hash(str(bag)) % 10_000, steps, returns, str(bag))
 
 
 def load(path: Path) -> Curve:

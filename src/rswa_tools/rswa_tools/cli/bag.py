@@ -1,4 +1,5 @@
-"""rswa bag info | reindex: what a bag holds, and repairing one whose writer was killed."""
+"""rswa bag info | reindex | verify: what a bag holds, repairing one whose writer was killed, and
+checking the signatures of a signed run's bag."""
 
 from __future__ import annotations
 
@@ -6,19 +7,26 @@ import json
 import sys
 
 from rswa_recorder.bag import BagError, reindex
-from rswa_recorder.bag_io import bag_info
+from rswa_recorder.bag_io import bag_info, verify_bag
 
 
 def add_parser(sub):
     p = sub.add_parser("bag", help="inspect or repair a bag")
-    p.add_argument("action", choices=["info", "reindex"])
+    p.add_argument("action", choices=["info", "reindex", "verify"])
     p.add_argument("bag")
     p.add_argument("--json", action="store_true")
+    p.add_argument("--key", metavar="FILE", help="verify: the run's key file")
     return p
 
 
 def run(args) -> int:
+    if (args.key is not None) != (args.action == "verify"):
+        print(f"rswa bag {args.action}: " + ("--key FILE is needed to verify" if args.action == "verify"
+                                             else "--key applies to verify only"), file=sys.stderr)
+        return 2
     try:
+        if args.action == "verify":
+            return verify(args)
         if args.action == "reindex":
             report = reindex(args.bag)
             print(f"rswa bag reindex: {args.bag}: {report.messages} messages in {report.files} files; "
@@ -44,3 +52,28 @@ def run(args) -> int:
     for note in info.get("truncated", []):
         print(f"truncated: {note} (the messages before it were read; `rswa bag reindex` repairs the bag)")
     return 0
+
+
+def verify(args) -> int:
+    """Exit 0 when every message on the signed topics verifies, for one run; else 1."""
+    from rswa_ros.signing import KeyFileError, read_key
+
+    try:
+        report = verify_bag(args.bag, read_key(args.key))
+    except KeyFileError as e:
+        print(f"rswa bag verify: {e}", file=sys.stderr)
+        return 2
+    good = not report["failed"] and len(report["run_ids"]) == 1 and "truncated" not in report
+    if args.json:
+        print(json.dumps(report))
+    else:
+        runs = ", ".join(f"{r or '(unsigned)'} ({n})" for r, n in report["run_ids"].items()) or "none"
+        print(f"rswa bag verify: {args.bag}: {report['verified']} messages verified, of runs {runs}; "
+              + (f"failed: {report['failed']}" if report["failed"] else "none failed"))
+        for line in report["first_failures"]:
+            print(f"  {line}")
+        for note in report.get("truncated", []):
+            print(f"  truncated: {note}")
+        if len(report["run_ids"]) > 1:
+            print("  the bag holds messages of more than one run")
+    return 0 if good else 1
