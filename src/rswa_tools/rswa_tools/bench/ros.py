@@ -31,8 +31,16 @@ def _batch(n: int, seq: int, actor: str):
     return transitions_to_msg(t, actor, seq, 1, "HalfCheetah-v5")
 
 
-def publisher_main(batch: int, seconds: float, actor: str) -> None:
-    """A publisher process: the same batch, new sequence numbers, as fast as DDS takes them."""
+def _trust(key_file: str):
+    """(signer, verifier) of a bench process: key_file "-" is signing off."""
+    from rswa_ros.signing import trust_from_params
+
+    return trust_from_params("" if key_file == "-" else key_file, "bench")
+
+
+def publisher_main(batch: int, seconds: float, actor: str, key_file: str = "-") -> None:
+    """A publisher process: the same batch, new sequence numbers, as fast as DDS takes them; each
+    one signed, as an actor signs, when key_file is given."""
 
     import rclpy
 
@@ -46,9 +54,12 @@ def publisher_main(batch: int, seconds: float, actor: str) -> None:
     pub = node.create_publisher(TransitionBatch, topics.TRANSITIONS, topics.TRANSITIONS_QOS)
     topics.wait_for_subscriber(pub, math.inf)
     msg, stop = _batch(batch, 0, actor), threading.Event()
+    signer, _ = _trust(key_file)
     end, seq = time.monotonic() + seconds, 0
     while time.monotonic() < end:
         msg.sequence = seq
+        if signer is not None:
+            signer.sign(msg, topics.TRANSITIONS)
         publish_with_retry(pub, msg, stop)
         seq += 1
     print(seq, flush=True)
@@ -58,24 +69,34 @@ def _spawn(args: list[str]) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "rswa_tools.bench.ros", *args], stdout=subprocess.PIPE, text=True)
 
 
-def transport(batch_sizes: list[int], publishers: list[int], seconds: float, log) -> dict:
+def transport(batch_sizes: list[int], publishers: list[int], seconds: float, log, signing=(False, True)) -> dict:
+    """Each cell runs once per signing mode, back to back, so that on this drifting VM the signed and
+    unsigned rates of a cell compare (signed_vs_unsigned)."""
     import rclpy
     from rclpy.experimental import EventsExecutor
 
-    from rswa_msgs.msg import PolicyWeights, TransitionBatch
+    from rswa_msgs.msg import TransitionBatch
 
     from rswa_core.config import load_config
     from rswa_core.factory import make_learner
     from rswa_ros import topics
-    from rswa_ros.convert import msg_to_transitions, weights_to_msg
+    from rswa_ros.convert import msg_to_transitions
 
     rclpy.init()
     node = rclpy.create_node("bench_transport")
     executor = EventsExecutor()
     executor.add_node(node)
-    received = {"steps": 0}
+    from rswa_ros.signing import write_key
 
-    def on_batch(msg):  # the learner's decode and validation, so the number is what a learner takes in
+    received = {"steps": 0, "refused": 0}
+    keydir = tempfile.TemporaryDirectory()
+    key_file = str(write_key(os.path.join(keydir.name, "bench.key")))
+    trust = {}
+
+    def on_batch(msg):  # the learner's check, decode and validation: what a learner takes in
+        if trust["verifier"].check(msg, topics.TRANSITIONS) is not None:
+            received["refused"] += 1
+            return
         received["steps"] += len(msg_to_transitions(msg, OBS_DIM, ACTION_DIM, "HalfCheetah-v5"))
 
     node.create_subscription(TransitionBatch, topics.TRANSITIONS, on_batch, topics.TRANSITIONS_QOS)
@@ -83,51 +104,88 @@ def transport(batch_sizes: list[int], publishers: list[int], seconds: float, log
     best = 0.0
     for n_pub in publishers:
         for batch in batch_sizes:
-            procs = [_spawn(["pub", str(batch), str(seconds), f"bench-{i}"]) for i in range(n_pub)]
-            received["steps"] = 0
-            start = None
-            deadline = time.monotonic() + seconds + 20
-            while any(p.poll() is None for p in procs) and time.monotonic() < deadline:
-                executor.spin_once(timeout_sec=0.01)
-                if start is None and received["steps"]:
-                    start, base = time.monotonic(), received["steps"]
-            elapsed = time.monotonic() - start if start else float("nan")
-            rate = (received["steps"] - base) / elapsed if start else 0.0
-            for p in procs:
-                p.wait()
-            result["runs"].append({"publishers": n_pub, "batch": batch, "transitions_per_s": round(rate),
-                                   "mb_per_s": round(rate * (2 * OBS_DIM + ACTION_DIM + 3) * 4 / 1e6, 1)})
-            log(f"{n_pub} publisher(s), batch {batch}: {rate:,.0f} transitions/s into the subscriber")
-            best = max(best, rate)
+            rates = {}
+            for signed in signing:
+                rates[signed] = _transport_cell(n_pub, batch, seconds, key_file if signed else "-", executor,
+                                                received, trust)
+                result["runs"].append({"publishers": n_pub, "batch": batch, "signed": signed,
+                                       "transitions_per_s": round(rates[signed]),
+                                       "mb_per_s": round(rates[signed] * (2 * OBS_DIM + ACTION_DIM + 3) * 4 / 1e6, 1)})
+                log(f"{n_pub} publisher(s), batch {batch}, {'signed' if signed else 'unsigned'}: "
+                    f"{rates[signed]:,.0f} transitions/s into the subscriber")
+                best = max(best, rates[signed]) if not signed else best
+            if len(rates) == 2:
+                result["runs"][-1]["signed_vs_unsigned"] = round(rates[True] / max(rates[False], 1e-9), 3)
     result["transitions_per_s"] = round(best)
+    result["refused"] = received["refused"]  # a signed batch the subscriber refused: a bug, never the cost
 
     # Policy broadcast latency: the K=100 TD3 config's actor network, stamped at publish.
     cfg = load_config("td3-rswa")
     learner = make_learner(cfg, OBS_DIM, ACTION_DIM, [-1.0] * ACTION_DIM, [1.0] * ACTION_DIM)
-    sub = _spawn(["weights", "20"])
-    pub = node.create_publisher(PolicyWeights, "rswa/bench_policy", topics.LATCHED_QOS)
-    time.sleep(2.0)
-    sizes = []
-    for version in range(1, 21):
-        msg = weights_to_msg(learner.policy_state(), version, 0, "td3", "rswa", learner.spec.to_json())
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(time.time_ns(), 10**9)
-        pub.publish(msg)
-        sizes.append(len(msg.safetensors))
-        for _ in range(20):
-            executor.spin_once(timeout_sec=0.01)
-    out, _ = sub.communicate(timeout=60)
-    latencies = json.loads(out.strip().splitlines()[-1])
-    result["weights_bytes"] = sizes[0]
-    result["weights_latency_ms_p50"] = round(statistics.median(latencies), 3) if latencies else None
-    result["weights_latency_ms_max"] = round(max(latencies), 3) if latencies else None
-    log(f"policy broadcast ({sizes[0] / 1e3:.0f} kB safetensors): p50 {result['weights_latency_ms_p50']} ms over "
-        f"{len(latencies)} messages")
+    for signed in signing:
+        latencies, size = _weights_latency(node, executor, learner, key_file if signed else "-")
+        suffix = "_signed" if signed else ""
+        result["weights_bytes"] = size
+        result[f"weights_latency_ms_p50{suffix}"] = round(statistics.median(latencies), 3) if latencies else None
+        result[f"weights_latency_ms_max{suffix}"] = round(max(latencies), 3) if latencies else None
+        log(f"policy broadcast ({size / 1e3:.0f} kB safetensors), {'signed' if signed else 'unsigned'}: p50 "
+            f"{result[f'weights_latency_ms_p50{suffix}']} ms over {len(latencies)} messages")
+    if result.get("weights_latency_ms_p50_signed") is not None and result.get("weights_latency_ms_p50") is not None:
+        result["signed_minus_unsigned_weights_latency_ms_p50"] = round(
+            result["weights_latency_ms_p50_signed"] - result["weights_latency_ms_p50"], 3)
     node.destroy_node()
     rclpy.shutdown()
+    keydir.cleanup()
     return result
 
 
-def weights_listener_main(count: int) -> None:
+def _transport_cell(n_pub: int, batch: int, seconds: float, key_file: str, executor, received: dict,
+                    trust: dict) -> float:
+    """Transitions/s that n_pub publisher processes get through to this process's subscriber."""
+    trust["verifier"] = _trust(key_file)[1]
+    procs = [_spawn(["pub", str(batch), str(seconds), f"bench-{i}", key_file]) for i in range(n_pub)]
+    received["steps"] = 0
+    start = None
+    deadline = time.monotonic() + seconds + 20
+    while any(p.poll() is None for p in procs) and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.01)
+        if start is None and received["steps"]:
+            start, base = time.monotonic(), received["steps"]
+    elapsed = time.monotonic() - start if start else float("nan")
+    for p in procs:
+        p.wait()
+    return (received["steps"] - base) / elapsed if start else 0.0
+
+
+def _weights_latency(node, executor, learner, key_file: str) -> tuple[list[float], int]:
+    """Publish-to-usable latencies of 20 policy broadcasts: the stamp is taken before signing, and
+    the listener checks the signature and the checksum and parses, as an actor does."""
+    from rswa_msgs.msg import PolicyWeights
+
+    from rswa_ros import topics
+    from rswa_ros.convert import weights_to_msg
+
+    sub = _spawn(["weights", "20", key_file])
+    pub = node.create_publisher(PolicyWeights, "rswa/bench_policy", topics.LATCHED_QOS)
+    signer, _ = _trust(key_file)
+    topics.wait_for_subscriber(pub, 10.0)
+    time.sleep(0.5)  # discovery: the subscriber's side of the match
+    size = 0
+    for version in range(1, 21):
+        msg = weights_to_msg(learner.policy_state(), version, 0, "td3", "rswa", learner.spec.to_json())
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(time.time_ns(), 10**9)
+        if signer is not None:
+            signer.sign(msg, "rswa/bench_policy")
+        pub.publish(msg)
+        size = len(msg.safetensors)
+        for _ in range(20):
+            executor.spin_once(timeout_sec=0.01)
+    out, _ = sub.communicate(timeout=60)
+    node.destroy_publisher(pub)
+    return json.loads(out.strip().splitlines()[-1]), size
+
+
+def weights_listener_main(count: int, key_file: str = "-") -> None:
     import rclpy
 
     from rswa_msgs.msg import PolicyWeights
@@ -138,8 +196,11 @@ def weights_listener_main(count: int) -> None:
     rclpy.init()
     node = rclpy.create_node("bench_weights_listener")
     latencies: list[float] = []
+    _, verifier = _trust(key_file)
 
     def on_weights(msg):
+        if verifier.check(msg, "rswa/bench_policy") is not None:
+            return
         msg_to_weights(msg)  # checksum and parse: what an actor does before it can act
         latencies.append((time.time_ns() - (msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)) / 1e6)
 
@@ -243,7 +304,7 @@ def record(seconds: float, batch: int, log) -> dict:
         rec = subprocess.Popen([sys.executable, "-m", "rswa_recorder.recorder_node", "--ros-args", "-p",
                                 f"bag:={bag}", "-p", "topics:=['rswa/transitions']"], stdout=subprocess.PIPE, text=True)
         rec.stdout.readline()  # "ready"
-        pub = _spawn(["pub", str(batch), str(seconds), "bench-rec"])
+        pub = _spawn(["pub", str(batch), str(seconds), "bench-rec", "-"])
         sent = int(pub.communicate(timeout=seconds + 60)[0].strip())
         rec.send_signal(2)
         rec.wait(timeout=60)
@@ -260,8 +321,8 @@ def record(seconds: float, batch: int, log) -> dict:
 if __name__ == "__main__":  # helper processes of the benchmarks
     role = sys.argv[1]
     if role == "pub":
-        publisher_main(int(sys.argv[2]), float(sys.argv[3]), sys.argv[4])
+        publisher_main(int(sys.argv[2]), float(sys.argv[3]), sys.argv[4], sys.argv[5])
     elif role == "weights":
-        weights_listener_main(int(sys.argv[2]))
+        weights_listener_main(int(sys.argv[2]), sys.argv[3])
     elif role == "sink":
         sink_main(int(sys.argv[2]))
