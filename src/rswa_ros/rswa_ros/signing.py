@@ -145,7 +145,6 @@ class Signer:
     def sign(self, msg, topic: str):
         self.nonce = max(self.nonce + 1, time.time_ns())
         msg.run_id, msg.nonce = self.run_id, self.nonce
-        msg.signature = b""
         msg.signature = mac(self.key, topic, msg)
         return msg
 
