@@ -263,3 +263,26 @@ def test_a_signed_run_trains_and_refuses_an_attacker(ros_env, tmp_path, listener
         writer.write(m.topic, bytes(data), m.log_time_ns)
     writer.close()
     assert verify_bag(flipped, read_key(key_file))["failed"]["bad_signature"] == 2
+
+
+@pytest.mark.process
+def test_replay_keeps_the_signatures_or_re_signs_for_a_new_run(ros_env, key, tmp_path):
+    import json
+
+    from conftest import HELPERS
+
+    actor = Signer(key, "run-a")
+    write_bag(tmp_path / "bag", [(topics.TRANSITIONS, actor.sign(batch(sequence=i), topics.TRANSITIONS))
+                                 for i in range(5)])
+    key_file = str(tmp_path / "run.key")
+    for replay_args, expected in (([], {"wrong_run": 5}), (["--key", key_file, "--run-id", "run-b"], {})):
+        listener = subprocess.Popen([sys.executable, str(HELPERS / "count_topic.py"), "5", "30", key_file, "run-b"],
+                                    env=ros_env, stdout=subprocess.PIPE, text=True)
+        assert listener.stdout.readline().strip() == "ready"
+        player = subprocess.run([sys.executable, "-m", "rswa_tools.cli", "replay", str(tmp_path / "bag"),
+                                 "--rate", "10", *replay_args], env=ros_env, capture_output=True, text=True,
+                                timeout=120)
+        assert player.returncode == 0, player.stderr
+        result = json.loads(listener.communicate(timeout=40)[0])
+        # As recorded, they are run-a's (wrong for a run-b receiver); re-signed, they are run-b's.
+        assert result["count"] == 5 and result["refused"] == expected, (replay_args, result)
