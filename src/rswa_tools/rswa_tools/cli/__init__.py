@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 
-from . import bag, bench, experiment, foxglove, keygen, monitor, plot, record, replay, report, topic, train
+from . import bag, bench, experiment, export, foxglove, keygen, monitor, plot, record, replay, report, topic, train
 
-COMMANDS = (train, experiment, report, record, bag, replay, topic, monitor, plot, foxglove, bench, keygen)
+COMMANDS = (train, experiment, report, record, bag, replay, topic, monitor, plot, foxglove, bench, keygen, export)
 
 
 def build_parser() -> argparse.ArgumentParser:
