@@ -13,7 +13,8 @@ from conftest import ROOT
 
 SRC = ROOT / "src"
 PYTHON_PACKAGES = ["rswa_core", "rswa_ros", "rswa_recorder", "rswa_learner", "rswa_actor", "rswa_tools"]
-ROS_MODULES = {"rclpy", "rswa_msgs", "builtin_interfaces", "rcl_interfaces", "ament_index_python"}
+ROS_MODULES = {"rclpy", "rswa_msgs", "builtin_interfaces", "rcl_interfaces", "ament_index_python", "std_msgs",
+               "lifecycle_msgs"}
 
 
 def imported_top_modules(package: str) -> dict[str, set[str]]:

@@ -18,6 +18,8 @@ setup(
         "console_scripts": [
             "actor = rswa_actor.actor_node:main",
             "rswa-actor = rswa_actor.actor_node:main",
+            "policy = rswa_actor.policy_node:main",
+            "rswa-policy = rswa_actor.policy_node:main",
         ],
     },
 )

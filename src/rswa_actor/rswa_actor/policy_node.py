@@ -1,0 +1,213 @@
+"""The policy node: a trained policy on a robot. Observations in, deterministic actions out.
+
+    rswa export runs/RUN -o policy.safetensors
+    ros2 run rswa_actor policy --ros-args -p policy_file:=policy.safetensors \
+        -p obs_topic:=robot/observation -p action_topic:=robot/command -p autostart:=true
+
+A lifecycle (managed) node, as ROS 2 robot stacks bring up controllers: configure loads the policy
+and checks it against the configured sizes (a mismatch fails the transition), activate starts
+publishing, deactivate stops. `autostart` runs configure and activate at start-up.
+
+Safety: every action is clipped to the configured bounds; an observation that is NaN, of the
+wrong length, or older than max_obs_age (or none yet) makes it publish the safe action instead,
+and say why, once, until observations are good again.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import threading
+import time
+
+import numpy as np
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
+from rclpy.timer import Timer
+from std_msgs.msg import Float64MultiArray
+
+from rswa_core.export import PolicyFileError, load_policy
+from rswa_msgs.msg import PolicyWeights
+from rswa_ros import topics
+from rswa_ros.convert import msg_to_weights
+from rswa_ros.node import node_main, spin_until
+from rswa_ros.params import declare_parameters
+from rswa_ros.signing import EXPLAIN, trust_from_params
+
+from .weights_client import WeightsClient
+
+SAFE_ACTIONS = ("zero", "hold")
+PARAMETERS = {
+    "policy_file": ("", "exported policy (rswa export RUN -o FILE); empty: follow the live rswa/policy topic"),
+    "pin_version": (0, "following rswa/policy: act only with this policy version (0: always the newest)"),
+    "obs_topic": ("rswa/robot/observation", "std_msgs/Float64MultiArray observations"),
+    "action_topic": ("rswa/robot/action", "std_msgs/Float64MultiArray actions"),
+    "obs_dim": (0, "observation size the robot sends (0: the policy's); a policy of another size is refused"),
+    "action_dim": (0, "action size the robot takes (0: the policy's); a policy of another size is refused"),
+    "action_low": ([math.nan], "lower action bounds, one per dimension ([nan]: the policy's)"),
+    "action_high": ([math.nan], "upper action bounds, one per dimension ([nan]: the policy's)"),
+    "max_obs_age": (0.1, "seconds; with no observation newer than this, the safe action goes out"),
+    "safe_action": ("zero", "zero | hold (the last good action)"),
+    "safety_period": (0.01, "seconds between checks for a stale observation"),
+    "autostart": (False, "configure and activate at start-up"),
+    "key_file": ("", "following a signed run: its key file"),
+    "run_id": ("", "following a signed run: its run id"),
+}
+
+
+class PolicyNode(LifecycleNode):
+    def __init__(self, stop: threading.Event):
+        super().__init__("rswa_policy")
+        p = self.params = declare_parameters(self, PARAMETERS)
+        if p["safe_action"] not in SAFE_ACTIONS:
+            raise ValueError(f"safe_action must be one of {SAFE_ACTIONS}, not {p['safe_action']!r}")
+        if p["max_obs_age"] <= 0 or p["safety_period"] <= 0:
+            raise ValueError("max_obs_age and safety_period must be > 0")
+        self.stop = stop
+        self.trust = trust_from_params(p["key_file"], p["run_id"])[1]
+        self.policy = None
+        self.version = 0
+        self.low = self.high = None
+        self.active = False
+        self.last_action = None
+        self.last_obs_time = -math.inf
+        self.told: set[str] = set()  # why the safe action went out since the last good action (logged once each)
+        self.action_pub = None
+        self.entities: list = []
+        self.sent = 0
+        self.configure_error = ""
+        if p["autostart"]:
+            if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+                raise ValueError(f"configure refused: {self.configure_error}")  # node_main's one line
+            self.trigger_activate()
+
+    # --- lifecycle transitions ---
+    def on_configure(self, state) -> TransitionCallbackReturn:
+        p = self.params
+        try:
+            if not p["policy_file"] and not (p["obs_dim"] > 0 and p["action_dim"] > 0):
+                raise ValueError("following rswa/policy needs obs_dim and action_dim (the robot's sizes)")
+            if p["policy_file"]:
+                self.policy, meta = load_policy(p["policy_file"], p["obs_dim"] or None, p["action_dim"] or None)
+                self.version = int(meta.get("policy_version", 0))
+                self.get_logger().info(f"policy from {p['policy_file']}: {meta['env']}, update {meta['update_step']}")
+            self.low, self.high = self._bounds()
+        except (PolicyFileError, ValueError) as e:
+            self.configure_error = str(e)
+            if not p["autostart"]:  # a managed bring-up: the node stays, unconfigured, and says why
+                self.get_logger().error(f"configure refused: {e}")
+            return TransitionCallbackReturn.FAILURE
+        self.action_pub = self.create_lifecycle_publisher(Float64MultiArray, p["action_topic"], 10)
+        self.entities = [self.create_subscription(Float64MultiArray, p["obs_topic"], self.on_observation, 10),
+                         self.create_timer(p["safety_period"], self.check_stale)]
+        if not p["policy_file"]:
+            self.weights = WeightsClient(p["obs_dim"], p["action_dim"], "the robot", 0)
+            self.entities.append(self.create_subscription(PolicyWeights, topics.POLICY, self.on_weights,
+                                                          topics.LATCHED_QOS))
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state) -> TransitionCallbackReturn:
+        """Back to unconfigured: the policy and the topics go, so configure can load anew."""
+        for entity in self.entities:
+            (self.destroy_timer if isinstance(entity, Timer) else self.destroy_subscription)(entity)
+        self.destroy_lifecycle_publisher(self.action_pub)
+        self.entities, self.action_pub, self.policy, self.last_action = [], None, None, None
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state) -> TransitionCallbackReturn:
+        self.active = True
+        self.get_logger().info(f"active: {self.params['obs_topic']} -> {self.params['action_topic']}")
+        return super().on_activate(state)
+
+    def on_deactivate(self, state) -> TransitionCallbackReturn:
+        self.active = False
+        return super().on_deactivate(state)
+
+    def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        p = self.params
+        dim = self.policy.spec.action_dim if self.policy is not None else p["action_dim"]
+        spec_low = self.policy.spec.action_low if self.policy is not None else None
+        spec_high = self.policy.spec.action_high if self.policy is not None else None
+        bounds = []
+        for name, given, default in (("action_low", p["action_low"], spec_low), ("action_high", p["action_high"],
+                                                                                   spec_high)):
+            if len(given) == 1 and math.isnan(given[0]):
+                if default is None:
+                    raise ValueError(f"following rswa/policy needs {name} (the robot's bounds) and action_dim")
+                given = default
+            if len(given) != dim:
+                raise ValueError(f"{name} has {len(given)} values, the action has {dim}")
+            bounds.append(np.asarray(given, np.float64))
+        if not (bounds[0] <= bounds[1]).all():
+            raise ValueError("action_low must be <= action_high")
+        return bounds[0], bounds[1]
+
+    # --- policies from rswa/policy (follow mode) ---
+    def on_weights(self, msg: PolicyWeights) -> None:
+        reason = self.trust.check(msg, topics.POLICY)
+        if reason is not None:
+            if self.trust.first_time(topics.POLICY, reason):
+                self.get_logger().error(f"refused a policy on {topics.POLICY}: {EXPLAIN[reason]} (logged once)")
+            return
+        pin = self.params["pin_version"]
+        if pin and msg.version != pin:
+            return
+        refused = self.weights.offer(msg.network_spec, lambda: msg_to_weights(msg), msg.version)
+        if refused:
+            self.get_logger().error(f"refused policy {refused}")
+            return
+        self.policy, self.version, _ = self.weights.take()
+        self.get_logger().info(f"acting with policy version {self.version}")
+
+    # --- observations in, actions out ---
+    def on_observation(self, msg: Float64MultiArray) -> None:
+        obs = np.asarray(msg.data, np.float32)
+        if self.policy is None:
+            return self.safe("no_policy", "no policy yet")
+        if obs.shape != (self.policy.spec.obs_dim,):
+            return self.safe("length", f"observation of {obs.size} values on {self.params['obs_topic']}, "
+                                       f"the policy takes {self.policy.spec.obs_dim}")
+        if not np.isfinite(obs).all():
+            return self.safe("nan", f"NaN or inf in the observation on {self.params['obs_topic']}")
+        self.last_obs_time = time.monotonic()
+        _, action, _ = self.policy.act(obs, deterministic=True)
+        action = np.clip(action.astype(np.float64), self.low, self.high)
+        if self.told:
+            self.get_logger().info("acting again: observations are good")
+            self.told.clear()
+        self.last_action = action
+        self.publish(action)
+
+    def check_stale(self) -> None:
+        age = time.monotonic() - self.last_obs_time
+        if self.active and age > self.params["max_obs_age"]:
+            self.safe("stale", "no observation yet" if math.isinf(age) else
+                      f"the newest observation is {age:.3f} s old (max_obs_age {self.params['max_obs_age']} s)")
+
+    def safe(self, key: str, reason: str) -> None:
+        """Publish the safe action; say why once per kind of reason, until acting resumes."""
+        if key not in self.told:
+            self.get_logger().warning(f"safe action ({self.params['safe_action']}): {reason}")
+            self.told.add(key)
+        dim = len(self.low)
+        hold = self.params["safe_action"] == "hold" and self.last_action is not None
+        self.publish(self.last_action if hold else np.clip(np.zeros(dim), self.low, self.high))
+
+    def publish(self, action: np.ndarray) -> None:
+        if self.active:
+            self.action_pub.publish(Float64MultiArray(data=action.tolist()))
+            self.sent += 1
+
+    # --- the node process (rswa_ros.node.node_main) ---
+    def run(self) -> None:
+        spin_until(self, self.stop)
+
+    def close(self) -> None:
+        pass
+
+
+def main(args=None) -> int:
+    return node_main("rswa-policy", PolicyNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

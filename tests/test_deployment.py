@@ -1,0 +1,203 @@
+"""Deployment: `rswa export` and the policy node (a lifecycle node) against a real process that
+plays the robot's observation and command topics."""
+
+from __future__ import annotations
+
+import json
+import math
+import struct
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import torch
+
+from rswa_core.config import load_config
+from rswa_core.export import PolicyFileError, export_policy, load_policy
+from rswa_core.local import run_local
+from rswa_core.trainer import Trainer
+
+
+@pytest.fixture(scope="module")
+def trained_run(tmp_path_factory):
+    """A short TD3 + RSWA run on InvertedPendulum-v5, with its checkpoint."""
+    run_dir = tmp_path_factory.mktemp("deploy") / "run"
+    cfg = load_config("default", {"total_env_steps": 400, "warmup_steps": 200, "eval_episodes": 0,
+                                  "ensemble": {"k": 2}, "network": {"hidden": [32, 32]}})
+    trainer = Trainer.start(cfg, run_dir, "local", log=lambda _: None)
+    run_local(trainer, log=lambda _: None)
+    return run_dir, trainer
+
+
+def test_export_holds_the_runs_policy_and_no_pickle(trained_run, tmp_path):
+    run_dir, trainer = trained_run
+    path = tmp_path / "policy.safetensors"
+    meta = export_policy(run_dir, path)
+    assert meta["format"] == "rswa-policy-1" and meta["env"] == "InvertedPendulum-v5" and meta["update_step"] == "200"
+    raw = path.read_bytes()
+    header = json.loads(raw[8:8 + struct.unpack("<Q", raw[:8])[0]])  # safetensors: a JSON header, then tensors
+    assert json.loads(header["__metadata__"]["spec"])["obs_dim"] == 4 and b"\x80\x04" not in raw[:200]
+    policy, _ = load_policy(path, obs_dim=4, action_dim=1)
+    obs = np.random.default_rng(0).standard_normal((20, 4)).astype(np.float32)
+    with torch.no_grad():
+        expected = torch.tanh(trainer.learner.actor.net(torch.from_numpy(obs))).numpy() * 3.0  # the env's [-3, 3]
+    got = np.stack([policy.act(o, deterministic=True)[1] for o in obs])
+    np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-5)
+
+
+def test_a_policy_file_that_does_not_fit_is_refused(trained_run, tmp_path):
+    run_dir, _ = trained_run
+    path = tmp_path / "policy.safetensors"
+    export_policy(run_dir, path)
+    with pytest.raises(PolicyFileError, match="a policy for obs 4 / action 1, not obs 17 / action 6"):
+        load_policy(path, obs_dim=17, action_dim=6)
+    (tmp_path / "junk").write_bytes(b"\x00" * 64)
+    with pytest.raises(PolicyFileError, match="not a safetensors file"):
+        load_policy(tmp_path / "junk")
+    from safetensors.torch import save_file
+
+    save_file({"w": torch.zeros(2)}, str(tmp_path / "other.safetensors"))
+    with pytest.raises(PolicyFileError, match="not an rswa policy file"):
+        load_policy(tmp_path / "other.safetensors")
+    with pytest.raises(PolicyFileError, match="no policy file"):
+        load_policy(tmp_path / "missing")
+    cli = subprocess.run([sys.executable, "-m", "rswa_tools.cli", "export", str(tmp_path), "-o",
+                          str(tmp_path / "x.safetensors")], capture_output=True, text=True)
+    assert cli.returncode == 2 and cli.stderr.count("\n") == 1 and "not a run directory" in cli.stderr
+
+
+@pytest.mark.process
+def test_the_policy_node_acts_clips_and_falls_back_to_the_safe_action(trained_run, tmp_path, ros_env, listener):
+    """Observations from this process, actions back: the exported policy's deterministic action,
+    clipped to tighter configured bounds; NaN and a silent robot give the safe action (zero), each
+    said once; acting resumes with the next good observation."""
+    from conftest import spin_until, start_node, stop
+    from std_msgs.msg import Float64MultiArray
+
+    run_dir, _ = trained_run
+    path = tmp_path / "policy.safetensors"
+    export_policy(run_dir, path)
+    policy, _ = load_policy(path)
+    node, executor = listener
+    actions: list[list[float]] = []
+    node.create_subscription(Float64MultiArray, "robot/command", lambda m: actions.append(list(m.data)), 100)
+    obs_pub = node.create_publisher(Float64MultiArray, "robot/obs", 10)
+    log = tmp_path / "policy.log"
+    proc = start_node("rswa_actor.policy_node", [f"policy_file:={path}", "obs_topic:=robot/obs",
+                                                 "action_topic:=robot/command", "obs_dim:=4", "action_dim:=1",
+                                                 "action_low:=[-0.5]", "action_high:=[0.5]", "max_obs_age:=0.2",
+                                                 "autostart:=true"], ros_env, log)
+    try:
+        # Active with no observation yet: the safe action.
+        spin_until(executor, lambda: actions, 60, "the node's first (safe) action")
+        assert actions[-1] == [0.0]
+        rng = np.random.default_rng(1)
+        for _ in range(30):
+            obs = rng.standard_normal(4).astype(np.float32)
+            expected = float(np.clip(policy.act(obs, deterministic=True)[1][0], -0.5, 0.5))
+            actions.clear()
+            obs_pub.publish(Float64MultiArray(data=obs.astype(float).tolist()))
+            spin_until(executor, lambda: any(math.isclose(a[0], expected, abs_tol=1e-5) for a in actions), 10,
+                       f"the action {expected} for {obs}")
+        assert all(-0.5 <= a[0] <= 0.5 for a in actions)
+        obs_pub.publish(Float64MultiArray(data=[float("nan")] * 4))
+        spin_until(executor, lambda: "NaN or inf in the observation" in log.read_text(), 10, "the NaN to be told")
+        # Silence: observations stop, and after max_obs_age the safe action keeps going out.
+        actions.clear()
+        start = time.monotonic()
+        spin_until(executor, lambda: len(actions) >= 20 and time.monotonic() - start > 0.5, 10, "safe actions")
+        assert actions[-10:] == [[0.0]] * 10
+        obs_pub.publish(Float64MultiArray(data=[0.1, 0.0, 0.0, 0.0]))
+        spin_until(executor, lambda: "acting again" in log.read_text(), 10, "acting to resume")
+    finally:
+        stop(proc)
+    text = log.read_text()
+    assert text.count("NaN or inf in the observation") == 1 and text.count("observation is") <= 2, text
+
+
+@pytest.mark.process
+@pytest.mark.parametrize("params, message", [
+    (["obs_dim:=17", "autostart:=true"], "a policy for obs 4 / action 1, not obs 17 / action 1"),
+    (["obs_dim:=four"], "parameter obs_dim must be an integer, not 'four'"),
+    (["safe_action:=brake"], "safe_action must be one of ('zero', 'hold'), not 'brake'"),
+])
+def test_the_policy_node_refuses_bad_setups_with_one_line(trained_run, tmp_path, ros_env, params, message):
+    run_dir, _ = trained_run
+    path = tmp_path / "policy.safetensors"
+    export_policy(run_dir, path)
+    args = [a for p in [f"policy_file:={path}", *params] for a in ("-p", p)]
+    result = subprocess.run([sys.executable, "-m", "rswa_actor.policy_node", "--ros-args", *args],
+                            env=ros_env, capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+    assert message in result.stderr and len(result.stderr.strip().splitlines()) == 1, result.stderr
+
+
+def test_node_parameters_take_integers_for_numbers_and_refuse_other_kinds():
+    from rswa_ros.params import typed
+
+    assert typed("max_obs_age", 1, 0.1) == 1.0 and isinstance(typed("max_obs_age", 1, 0.1), float)
+    assert typed("action_low", [-1, 2], [math.nan]) == [-1.0, 2.0]
+    assert typed("overrides", ["a=1"], [""]) == ["a=1"]
+    for name, value, default, message in (("seed", True, 0, "an integer"), ("seed", 1.5, 0, "an integer"),
+                                          ("out", 3, "", "a string"), ("save_replay", 1, False, "true or false"),
+                                          ("overrides", "a=1", [""], "a list of str")):
+        with pytest.raises(ValueError, match=f"parameter {name} must be {message}"):
+            typed(name, value, default)
+
+
+@pytest.mark.process
+def test_the_policy_node_is_brought_up_through_its_lifecycle(trained_run, tmp_path, ros_env, listener):
+    """Without autostart it waits unconfigured; configure and activate over its change_state
+    service make it act, deactivate stops it, and a configure that fails leaves it unconfigured."""
+    from conftest import spin_until, start_node, stop
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState, GetState
+    from std_msgs.msg import Float64MultiArray
+
+    run_dir, _ = trained_run
+    path = tmp_path / "policy.safetensors"
+    export_policy(run_dir, path)
+    node, executor = listener
+    actions = []
+    node.create_subscription(Float64MultiArray, "rswa/robot/action", lambda m: actions.append(list(m.data)), 100)
+    obs_pub = node.create_publisher(Float64MultiArray, "rswa/robot/observation", 10)
+    change = node.create_client(ChangeState, "rswa_policy/change_state")
+    get = node.create_client(GetState, "rswa_policy/get_state")
+
+    def call(client, request):
+        future = client.call_async(request)
+        spin_until(executor, future.done, 20, f"{client.srv_name}")
+        return future.result()
+
+    def transition(tid):
+        return call(change, ChangeState.Request(transition=Transition(id=tid))).success
+
+    def state():
+        return call(get, GetState.Request()).current_state.label
+
+    good = start_node("rswa_actor.policy_node", [f"policy_file:={path}"], ros_env, tmp_path / "good.log")
+    bad = subprocess.Popen([sys.executable, "-m", "rswa_actor.policy_node", "--ros-args", "-p", f"policy_file:={path}",
+                            "-p", "obs_dim:=9", "-r", "__node:=rswa_policy_bad"], env=ros_env,
+                           stdout=open(tmp_path / "bad.log", "w"), stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        spin_until(executor, lambda: change.service_is_ready() and get.service_is_ready(), 60, "its services")
+        assert state() == "unconfigured"
+        obs_pub.publish(Float64MultiArray(data=[0.0] * 4))
+        assert transition(Transition.TRANSITION_CONFIGURE) and state() == "inactive"
+        assert transition(Transition.TRANSITION_ACTIVATE) and state() == "active"
+        spin_until(executor, lambda: actions, 20, "actions once active")
+        assert transition(Transition.TRANSITION_DEACTIVATE) and state() == "inactive"
+        actions.clear()
+        obs_pub.publish(Float64MultiArray(data=[0.0] * 4))
+        deadline = time.monotonic() + 1.0
+        while time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        assert actions == [], "an inactive node publishes nothing"
+        bad_change = node.create_client(ChangeState, "rswa_policy_bad/change_state")
+        spin_until(executor, bad_change.service_is_ready, 60, "the other node's service")
+        assert not call(bad_change, ChangeState.Request(transition=Transition(id=Transition.TRANSITION_CONFIGURE))).success
+    finally:
+        stop(good, bad)
+    assert "configure refused" in (tmp_path / "bad.log").read_text()
