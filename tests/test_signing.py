@@ -182,7 +182,7 @@ def test_a_signed_run_trains_and_refuses_an_attacker(ros_env, tmp_path, listener
     import json
     import signal
 
-    from conftest import HELPERS, finish, rswa_train, spawn_python, spin_until, start_node, stats_records, stop
+    from conftest import HELPERS, finish, rswa_train, spawn_python, spin_until, start_node, stop
     from rclpy.serialization import deserialize_message
 
     key_file, other_key = write_key(tmp_path / "run.key"), write_key(tmp_path / "other.key")
@@ -191,22 +191,25 @@ def test_a_signed_run_trains_and_refuses_an_attacker(ros_env, tmp_path, listener
     node.create_subscription(ActorStatus, topics.ACTOR_STATUS, lambda m: statuses.setdefault(m.actor_id, []).append(m),
                              topics.TELEMETRY_QOS)
     out = tmp_path / "run"
-    train = rswa_train(ros_env, out, steps=1800, actors=2, key=key_file)
+    # The keyless actor and the attacker start first, so that their start-up (imports) is over
+    # before the run's; the attacker strikes as soon as the learner has published a second policy.
+    # Its subscribers: of rswa/policy the two actors, the keyless one and the recorder; of
+    # rswa/transitions the learner and the recorder; of rswa/actor_status those and this test.
     keyless = start_node("rswa_actor.actor_node", ["actor_id:=keyless"], ros_env, tmp_path / "keyless.log")
-    attacker = None
+    attacker = spawn_python(str(HELPERS / "attacker.py"), str(key_file), str(other_key), "4,2,3", env=ros_env)
+    train = None
     try:
-        spin_until(executor, lambda: any(r["policy_version"] >= 2 for r in stats_records(out)), 180,
-                   "the learner's second policy")
-        # Its subscribers of rswa/policy: the two actors, the keyless one and the recorder.
-        attacker = spawn_python(str(HELPERS / "attacker.py"), str(key_file), str(other_key), "4", env=ros_env)
-        spin_until(executor, lambda: attacker.poll() is not None, 180, "the attacker")
+        spin_until(executor, lambda: "keyless" in statuses, 120, "the keyless actor's heartbeat")
+        train = rswa_train(ros_env, out, steps=1800, actors=2, key=key_file)
+        spin_until(executor, lambda: attacker.poll() is not None, 300, "the attacker")
         attack_log = attacker.stdout.read()
         assert attacker.returncode == 0, attack_log
+        assert train.poll() is None, "the run ended before the attack did: the test proves nothing"
         spin_until(executor, lambda: train.poll() is not None, 300, "the signed run to finish")
         output = finish(train, timeout=60)
     finally:
-        stop(keyless, *([attacker] if attacker else []))
-        if train.poll() is None:  # a failure above: Ctrl-C the run, which stops its nodes
+        stop(keyless, attacker)
+        if train is not None and train.poll() is None:  # a failure above: Ctrl-C the run, which stops its nodes
             os.killpg(train.pid, signal.SIGINT)
             train.wait(timeout=90)
     assert "signed, run id" in output

@@ -1,4 +1,4 @@
-"""An attacker on a signed run's domain: argv key_file other_key_file subscribers.
+"""An attacker on a signed run's domain: argv key_file other_key_file P,T,S.
 
 It captures the latched signed PolicyWeights and, once the learner has published a newer one:
 - re-sends the captured message unchanged (a replay);
@@ -6,8 +6,9 @@ It captures the latched signed PolicyWeights and, once the learner has published
 - publishes transitions signed with another key;
 - publishes validly signed transitions of another run;
 - publishes a forged heartbeat of an actor that does not exist, so that it would draw grants.
-Each publisher waits for `subscribers` matches and for every message to be acknowledged. Prints
-one JSON line: the captured and the replayed versions.
+Each publisher waits for its topic's matches (P on rswa/policy, T on rswa/transitions, S on
+rswa/actor_status: the recorder among them, so that the bag holds every attempt) and for every
+message to be acknowledged. Prints one JSON line: the captured and the newest versions.
 """
 
 from __future__ import annotations
@@ -41,7 +42,9 @@ def spin_until(node, predicate, timeout: float, what: str) -> None:
 
 def send(node, msg_type, topic: str, qos, messages: list, subscribers: int) -> None:
     pub = node.create_publisher(msg_type, topic, qos)
-    spin_until(node, lambda: pub.get_subscription_count() >= subscribers, 60, f"{subscribers} subscribers of {topic}")
+    spin_until(node, lambda: pub.get_subscription_count() >= subscribers, 60,
+               f"{subscribers} subscribers of {topic} (matched: {pub.get_subscription_count()}; on the graph: "
+               f"{[i.node_name for i in node.get_subscriptions_info_by_topic(topic)]})")
     for msg in messages:  # one at a time: a KEEP_LAST 1 writer would drop the first of two unacknowledged
         pub.publish(msg)
         if not pub.wait_for_all_acked(Duration(seconds=30)):
@@ -57,34 +60,36 @@ def batch(actor: str) -> TransitionBatch:
     return transitions_to_msg(t, actor, 0, 1, "InvertedPendulum-v5")
 
 
-def main(key_file: str, other_key_file: str, subscribers: int) -> None:
+def main(key_file: str, other_key_file: str, subscribers: str) -> None:
+    policy_subs, transition_subs, status_subs = map(int, subscribers.split(","))
     rclpy.init()
     node = rclpy.create_node("rswa_attacker")
     seen: list[PolicyWeights] = []
-    node.create_subscription(PolicyWeights, topics.POLICY, seen.append, topics.LATCHED_QOS)
-    spin_until(node, lambda: seen, 60, "a policy to capture")
+    capture = node.create_subscription(PolicyWeights, topics.POLICY, seen.append, topics.LATCHED_QOS)
+    spin_until(node, lambda: seen, 240, "a policy to capture")
     captured = copy.deepcopy(seen[0])
     spin_until(node, lambda: seen[-1].version > captured.version, 120, "a newer policy than the captured one")
+    node.destroy_subscription(capture)  # else its own publisher would count it among the subscribers
 
+    key, other_key = read_key(key_file), read_key(other_key_file)
+    run_id = captured.run_id
+    send(node, TransitionBatch, topics.TRANSITIONS, topics.TRANSITIONS_QOS,
+         [Signer(other_key, run_id).sign(batch("attacker-other-key"), topics.TRANSITIONS),
+          Signer(key, "another-run").sign(batch("attacker-other-run"), topics.TRANSITIONS)], transition_subs)
+    fake = ActorStatus(actor_id="attacker-ghost", env_id="InvertedPendulum-v5", batch_size=64)
+    send(node, ActorStatus, topics.ACTOR_STATUS, topics.TELEMETRY_QOS, [fake], status_subs)
     forged = copy.deepcopy(captured)
     from safetensors.torch import save
 
     payload = save({name: torch.zeros_like(t) for name, t in msg_to_weights(captured).items()})
     forged.version, forged.safetensors, forged.checksum = FORGED_VERSION, payload, weights_checksum(payload)
     forged.run_id, forged.nonce, forged.signature = "", 0, b""
-    send(node, PolicyWeights, topics.POLICY, topics.LATCHED_QOS, [captured, forged], subscribers)
+    send(node, PolicyWeights, topics.POLICY, topics.LATCHED_QOS, [captured, forged], policy_subs)
 
-    key, other_key = read_key(key_file), read_key(other_key_file)
-    run_id = captured.run_id
-    send(node, TransitionBatch, topics.TRANSITIONS, topics.TRANSITIONS_QOS,
-         [Signer(other_key, run_id).sign(batch("attacker-other-key"), topics.TRANSITIONS),
-          Signer(key, "another-run").sign(batch("attacker-other-run"), topics.TRANSITIONS)], 1)
-    fake = ActorStatus(actor_id="attacker-ghost", env_id="InvertedPendulum-v5", batch_size=64)
-    send(node, ActorStatus, topics.ACTOR_STATUS, topics.TELEMETRY_QOS, [fake], 1)
     print(json.dumps({"captured_version": captured.version, "newest_seen": seen[-1].version}), flush=True)
     node.destroy_node()
     rclpy.shutdown()
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], sys.argv[2], int(sys.argv[3]))
+    main(sys.argv[1], sys.argv[2], sys.argv[3])
