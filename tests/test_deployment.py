@@ -114,7 +114,9 @@ def test_the_policy_node_acts_clips_and_falls_back_to_the_safe_action(trained_ru
     finally:
         stop(proc)
     text = log.read_text()
-    assert text.count("NaN or inf in the observation") == 1 and text.count("observation is") <= 2, text
+    # Each reason once per spell of safe actions (a slow VM may add a stale spell between observations).
+    assert text.count("NaN or inf in the observation") == 1, text
+    assert 1 <= text.count("observation is") <= text.count("acting again") + 1, text
 
 
 @pytest.mark.process
@@ -189,6 +191,9 @@ def test_the_policy_node_is_brought_up_through_its_lifecycle(trained_run, tmp_pa
         assert transition(Transition.TRANSITION_ACTIVATE) and state() == "active"
         spin_until(executor, lambda: actions, 20, "actions once active")
         assert transition(Transition.TRANSITION_DEACTIVATE) and state() == "inactive"
+        drain = time.monotonic() + 0.5  # what was sent while active may still be on its way
+        while time.monotonic() < drain:
+            executor.spin_once(timeout_sec=0.05)
         actions.clear()
         obs_pub.publish(Float64MultiArray(data=[0.0] * 4))
         deadline = time.monotonic() + 1.0
