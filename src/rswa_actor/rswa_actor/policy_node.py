@@ -89,7 +89,8 @@ class PolicyNode(LifecycleNode):
             if p["policy_file"]:
                 self.policy, meta = load_policy(p["policy_file"], p["obs_dim"] or None, p["action_dim"] or None)
                 self.version = int(meta.get("policy_version", 0))
-                self.get_logger().info(f"policy from {p['policy_file']}: {meta['env']}, update {meta['update_step']}")
+                self.get_logger().info(f"policy from {p['policy_file']}: {meta.get('env', '?')}, "
+                                       f"update {meta.get('update_step', '?')}")
             self.low, self.high = self._bounds()
         except (PolicyFileError, ValueError) as e:
             self.configure_error = str(e)

@@ -24,8 +24,6 @@ class PolicyFileError(ValueError):
 
 def export_policy(run_dir: str | Path, path: str | Path) -> dict:
     """Write the policy of run_dir's latest checkpoint to path; returns the file's metadata."""
-    from safetensors.torch import save_file
-
     from .envs import make_env
     from .factory import make_learner
 
@@ -40,10 +38,17 @@ def export_policy(run_dir: str | Path, path: str | Path) -> dict:
     env.close()
     learner = make_learner(dataclasses.replace(cfg, device="cpu"), obs_dim, action_dim, low, high)
     learner.load_state(state["learner"])
-    meta = {"format": FORMAT, "spec": learner.spec.to_json(), "env": cfg.env, "run_dir": str(run_dir.resolve()),
-            "update_step": str(learner.update_step), "env_steps": str(state["env_steps"]),
-            "policy_version": str(state["policy_version"])}
-    save_file(learner.policy_state(), str(path), metadata=meta)
+    return save_policy(path, learner.spec, learner.policy_state(), {
+        "env": cfg.env, "run_dir": str(run_dir.resolve()), "update_step": str(learner.update_step),
+        "env_steps": str(state["env_steps"]), "policy_version": str(state["policy_version"])})
+
+
+def save_policy(path: str | Path, spec: PolicySpec, tensors: dict, provenance: dict[str, str]) -> dict:
+    """The policy file itself: tensors, and the spec and provenance as metadata (strings only)."""
+    from safetensors.torch import save_file
+
+    meta = {"format": FORMAT, "spec": spec.to_json(), **provenance}
+    save_file(tensors, str(path), metadata=meta)
     return meta
 
 

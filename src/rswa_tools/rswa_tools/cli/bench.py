@@ -1,4 +1,4 @@
-"""rswa bench learner | tax | transport | actor | record: benchmarks that print JSON as their last line."""
+"""rswa bench learner | tax | transport | actor | record | policy: benchmarks that print JSON as their last line."""
 
 from __future__ import annotations
 
@@ -8,12 +8,13 @@ import sys
 
 def add_parser(sub):
     p = sub.add_parser("bench", help="benchmarks that print JSON")
-    p.add_argument("target", choices=["learner", "tax", "transport", "actor", "record"])
+    p.add_argument("target", choices=["learner", "tax", "transport", "actor", "record", "policy"])
     p.add_argument("--json", action="store_true", help="print only the JSON result line")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--device", default="cpu", choices=["auto", "cpu", "cuda"], help="learner: where the updates run")
     p.add_argument("--ks", default="2,10,100")
     p.add_argument("--seconds", type=float, default=3.0, help="timed seconds per measurement")
+    p.add_argument("--rate", type=float, default=500.0, help="policy: observations per second (default 500)")
     p.add_argument("--batch-sizes", default="64,256,1024", help="transport: transitions per message")
     p.add_argument("--publishers", default="1,3", help="transport: publisher process counts")
     p.add_argument("--env", default="HalfCheetah-v5", help="actor: env id")
@@ -44,6 +45,11 @@ def _run(args) -> int:
         from rswa_tools.bench import tax
 
         print(json.dumps(tax.main(args.config, args.steps, args.repeats or 1, args.set, log)), flush=True)
+        return 0
+    if args.target == "policy":
+        from rswa_tools.bench import policy
+
+        print(json.dumps(policy.main(args.rate, args.seconds, log)), flush=True)
         return 0
     from rswa_tools.bench import ros
 
