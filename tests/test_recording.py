@@ -9,7 +9,6 @@ import signal
 import subprocess
 import sys
 import time
-from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -23,11 +22,15 @@ pytestmark = pytest.mark.process  # real processes over real DDS
 TRANSITIONS = "/rswa/transitions"
 
 
-def row_multiset(obs, action, reward, next_obs, terminated) -> Counter:
-    """Transitions as a multiset of exact byte rows: two actors' batches may interleave differently
-    at the learner and at the recorder, but every transition must be there, bit for bit."""
-    table = np.concatenate([obs, action, reward[:, None], next_obs, terminated[:, None]], 1).astype(np.float32)
-    return Counter(row.tobytes() for row in table)
+def rows_by_key(obs, reward, next_obs, terminated, action):
+    """Transitions keyed by their exact bytes (obs, reward, next_obs, terminated), each with its action:
+    two actors' batches may interleave differently at the learner and at the recorder, but every
+    transition must be there, bit for bit. Actions stay out of the key: the learner stores them
+    normalised, so they come back only to within rounding."""
+    table = np.concatenate([obs, reward[:, None], next_obs, terminated[:, None]], 1).astype(np.float32)
+    keys = [row.tobytes() for row in table]
+    order = sorted(range(len(keys)), key=keys.__getitem__)
+    return [keys[i] for i in order], np.asarray(action)[order]
 
 
 def rosbags_transitions(bag: Path):
@@ -86,12 +89,12 @@ def test_recorded_run_matches_what_the_learner_received(ros_env, tmp_path):
     space = make_env("InvertedPendulum-v5").action_space
     # The learner stores actions normalised; map back to the env units the bag holds.
     action_env = ActionScale(space.low, space.high).to_env(replay["action"])
-    np.testing.assert_allclose(np.sort(action_env[:, 0]), np.sort(bag_data["action"][:, 0]), rtol=0, atol=1e-6)
-    learner_rows = row_multiset(replay["obs"], bag_data["action"] * 0, replay["reward"], replay["next_obs"],
-                                replay["terminated"])
-    bag_rows = row_multiset(bag_data["obs"], bag_data["action"] * 0, bag_data["reward"], bag_data["next_obs"],
-                            bag_data["terminated"])
-    assert learner_rows == bag_rows
+    learner_keys, learner_actions = rows_by_key(replay["obs"], replay["reward"], replay["next_obs"],
+                                                replay["terminated"], action_env)
+    bag_keys, bag_actions = rows_by_key(bag_data["obs"], bag_data["reward"], bag_data["next_obs"],
+                                        bag_data["terminated"], bag_data["action"])
+    assert learner_keys == bag_keys
+    np.testing.assert_allclose(learner_actions, bag_actions, rtol=0, atol=1e-6)
 
 
 def test_learner_seeded_from_bag_holds_the_recorded_transitions(ros_env, tmp_path):
