@@ -182,7 +182,7 @@ def test_a_signed_run_trains_and_refuses_an_attacker(ros_env, tmp_path, listener
     import json
     import signal
 
-    from conftest import HELPERS, finish, rswa_train, spawn_python, spin_until, start_node, stop
+    from conftest import HELPERS, rswa_train, spawn_python, spin_until, start_node, stats_records, stop
     from rclpy.serialization import deserialize_message
 
     key_file, other_key = write_key(tmp_path / "run.key"), write_key(tmp_path / "other.key")
@@ -195,31 +195,36 @@ def test_a_signed_run_trains_and_refuses_an_attacker(ros_env, tmp_path, listener
     # before the run's; the attacker strikes as soon as the learner has published a second policy.
     # Its subscribers: of rswa/policy the two actors, the keyless one and the recorder; of
     # rswa/transitions the learner and the recorder; of rswa/actor_status those and this test.
+    # The run is longer than any attack: the test stops it once it has trained on after the attack.
     keyless = start_node("rswa_actor.actor_node", ["actor_id:=keyless"], ros_env, tmp_path / "keyless.log")
     attacker = spawn_python(str(HELPERS / "attacker.py"), str(key_file), str(other_key), "4,2,3", env=ros_env)
-    train = None
+    train, after_attack = None, 0
     try:
         spin_until(executor, lambda: "keyless" in statuses, 120, "the keyless actor's heartbeat")
-        train = rswa_train(ros_env, out, steps=1800, actors=2, key=key_file)
-        spin_until(executor, lambda: attacker.poll() is not None, 300, "the attacker")
-        attack_log = attacker.stdout.read()
-        assert attacker.returncode == 0, attack_log
-        assert train.poll() is None, "the run ended before the attack did: the test proves nothing"
-        spin_until(executor, lambda: train.poll() is not None, 300, "the signed run to finish")
-        output = finish(train, timeout=60)
+        train = rswa_train(ros_env, out, steps=10**6, actors=2, key=key_file)
+        spin_until(executor, lambda: attacker.poll() is not None or train.poll() is not None, 300, "the attacker")
+        if train.poll() is None and attacker.returncode == 0:
+            after_attack = max([0] + [r["update_step"] for r in stats_records(out)])
+            spin_until(executor, lambda: train.poll() is not None
+                       or any(r["update_step"] >= after_attack + 300 for r in stats_records(out)), 300,
+                       "300 updates after the attack")
     finally:
         stop(keyless, attacker)
-        if train is not None and train.poll() is None:  # a failure above: Ctrl-C the run, which stops its nodes
-            os.killpg(train.pid, signal.SIGINT)
-            train.wait(timeout=90)
-    assert "signed, run id" in output
+        if train is not None:
+            ended_early = train.poll() is not None
+            if not ended_early:  # Ctrl-C: the learner checkpoints and writes its summary
+                os.killpg(train.pid, signal.SIGINT)
+            output = train.communicate(timeout=90)[0]
+    assert not ended_early and train.returncode == 130 and "signed, run id" in output, output[-4000:]
+    attack_log = attacker.stdout.read()
+    assert attacker.returncode == 0, attack_log
 
     # It trains as the unsigned run does (test_learner_and_two_actors_train).
     summary = json.loads((out / "summary.json").read_text())
     transport = summary["transport"]
-    assert summary["finished"] and 1800 <= summary["env_steps"] < 1800 + 2
+    assert not summary["finished"] and summary["update_step"] >= after_attack + 300
+    assert summary["env_steps"] >= summary["update_step"] + 300
     assert set(transport["actors"]) == {"actor-0", "actor-1"} and transport["batches_rejected"] == {}
-    assert summary["update_step"] == summary["env_steps"] - 300
     episodes = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
     for actor in ("actor-0", "actor-1"):
         versions = [e["policy_version"] for e in episodes if e["actor_id"] == actor]
