@@ -45,7 +45,7 @@ if ! up_to_date msgs "$key" || [ ! -d "$VENV/lib/python3.11/site-packages/rswa_m
   mark msgs "$key"
 fi
 
-PKGS=(rswa_core rswa_ros rswa_recorder rswa_learner rswa_actor rswa_tools)
+PKGS=(rswa_core rswa_ros rswa_recorder rswa_learner rswa_actor rswa_sim rswa_tools)
 SETUPS=(); for p in "${PKGS[@]}"; do SETUPS+=("src/$p/setup.py"); done
 key=$(digest "${SETUPS[@]}")
 if ! up_to_date pkgs "$key"; then

@@ -12,9 +12,9 @@ import pytest
 from conftest import ROOT
 
 SRC = ROOT / "src"
-PYTHON_PACKAGES = ["rswa_core", "rswa_ros", "rswa_recorder", "rswa_learner", "rswa_actor", "rswa_tools"]
+PYTHON_PACKAGES = ["rswa_core", "rswa_ros", "rswa_recorder", "rswa_learner", "rswa_actor", "rswa_sim", "rswa_tools"]
 ROS_MODULES = {"rclpy", "rswa_msgs", "builtin_interfaces", "rcl_interfaces", "ament_index_python", "std_msgs",
-               "lifecycle_msgs"}
+               "lifecycle_msgs", "sensor_msgs", "std_srvs", "trajectory_msgs"}
 
 
 def imported_top_modules(package: str) -> dict[str, set[str]]:
@@ -77,6 +77,7 @@ def test_the_package_graph_has_no_cycle():
     assert "rswa_tools" not in set().union(*(graph[p] for p in PYTHON_PACKAGES if p != "rswa_tools"))
     assert not graph["rswa_actor"] & {"rswa_learner", "rswa_recorder"}
     assert not graph["rswa_recorder"] & {"rswa_learner", "rswa_actor"}
+    assert graph["rswa_sim"] <= {"rswa_core", "rswa_ros"}  # a stand-in robot knows nothing of the trainer
 
 
 def test_the_core_imports_no_ros():

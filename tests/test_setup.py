@@ -62,7 +62,8 @@ def colcon_install(tmp_path_factory):
 
 @pytest.mark.process  # a colcon build of the workspace
 @pytest.mark.parametrize("package, executable", [("rswa_learner", "learner"), ("rswa_actor", "actor"),
-                                                 ("rswa_actor", "policy"), ("rswa_recorder", "recorder")])
+                                                 ("rswa_actor", "policy"), ("rswa_recorder", "recorder"),
+                                                 ("rswa_sim", "mujoco_robot")])
 def test_ros2_run_finds_executables(colcon_install, package, executable, monkeypatch):
     from ament_index_python.packages import get_package_prefix
 

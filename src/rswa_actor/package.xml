@@ -3,7 +3,7 @@
 <package format="3">
   <name>rswa_actor</name>
   <version>0.1.0</version>
-  <description>The rswa actor node: steps MuJoCo (Gymnasium) and DeepMind Control tasks with the latest policy and publishes transition batches; the policy node runs a trained policy on a robot.</description>
+  <description>The rswa actor node: steps MuJoCo (Gymnasium) and DeepMind Control tasks, or a robot's ROS 2 topics (ros: envs), with the latest policy and publishes transition batches; the policy node runs a trained policy on a robot.</description>
   <maintainer email="rswa@example.org">rswa developers</maintainer>
   <license>Apache-2.0</license>
 
@@ -13,6 +13,9 @@
   <exec_depend>rswa_ros</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>lifecycle_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
   <!-- Python libraries from pip (requirements.txt): torch, numpy. -->
 
   <test_depend>python3-pytest</test_depend>

@@ -1,6 +1,7 @@
 """The actor node: steps one env with the latest policy and publishes transition batches.
 
     ros2 run rswa_actor actor --ros-args -p env:=InvertedPendulum-v5 -p actor_id:=actor-0
+    ros2 run rswa_actor actor --ros-args -p env:=ros:robot.yaml -p robot_namespace:=robot0   # a robot's topics
 
 Its roles live beside it, free of ROS: the adder (batches), the weights client (policy swaps),
 the flow gate (may it step?) and its progress (what ActorStatus reports). This file turns messages
@@ -21,7 +22,6 @@ import torch
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
-from rswa_core.envs import make_env
 from rswa_core.transitions import Transitions
 from rswa_msgs.msg import ActorStatus, FlowControl, PolicyWeights, TransitionBatch
 from rswa_ros import topics
@@ -33,6 +33,7 @@ from rswa_ros.signing import EXPLAIN, trust_from_params
 from .adder import TransitionAdder
 from .flow import FlowGate, Grant
 from .status import ActorProgress
+from .topic_env import RobotUnavailable, make_actor_env
 from .weights_client import WeightsClient
 
 # rosidl constants are class properties, slow to read in the step loop.
@@ -40,7 +41,8 @@ STATE_WARMUP, STATE_RUNNING, STATE_PAUSED, STATE_STOPPING = (
     ActorStatus.STATE_WARMUP, ActorStatus.STATE_RUNNING, ActorStatus.STATE_PAUSED, ActorStatus.STATE_STOPPING)
 
 PARAMETERS = {
-    "env": ("InvertedPendulum-v5", "Gymnasium id or dmc:DOMAIN-TASK"),
+    "env": ("InvertedPendulum-v5", "Gymnasium id, dmc:DOMAIN-TASK or ros:CONFIG.yaml (a robot's topics)"),
+    "robot_namespace": ("", "ros: envs: the namespace of the robot's topics and services (e.g. robot0)"),
     "seed": (0, "env and exploration seed"),
     "actor_id": ("", "unique id (default: actor-<host>-<pid>, unique across containers too)"),
     "batch_size": (64, "transitions per TransitionBatch message"),
@@ -70,7 +72,7 @@ class ActorNode(Node):
         self.actor_id = p["actor_id"] or f"actor-{socket.gethostname()}-{os.getpid()}"
         self.env_id, self.seed = p["env"], p["seed"]
         self.signer, self.trust = trust_from_params(p["key_file"], p["run_id"])
-        self.env = make_env(self.env_id, self.seed)
+        self.env = make_actor_env(self.env_id, self.seed, p["robot_namespace"])
         self.obs_dim, self.action_dim = self.env.observation_space.shape[0], self.env.action_space.shape[0]
         self.adder = TransitionAdder(p["batch_size"], self.obs_dim, self.action_dim, self._send)
         self.weights = WeightsClient(self.obs_dim, self.action_dim, self.env_id, self.seed)
@@ -78,6 +80,7 @@ class ActorNode(Node):
         self.progress = ActorProgress()
         self.policy, self.policy_version, self._unclipped_actions = None, 0, False
         self.sequence = 0
+        self.obs, self._reset_seed, self.robot_missing = None, self.seed, ""  # obs None: reset before stepping
         self.state = STATE_WARMUP
         self.subscribers_ready, self._last_graph_check = False, -math.inf
         self._can_act, self._next_refresh = False, -math.inf  # see refresh()
@@ -89,6 +92,8 @@ class ActorNode(Node):
         self.create_subscription(PolicyWeights, topics.POLICY, self.on_weights, topics.LATCHED_QOS)
         self.create_subscription(FlowControl, topics.FLOW, self.on_flow, topics.LATCHED_QOS)
         self.create_timer(p["status_period"], self.publish_status)
+        if hasattr(self.env, "deadline_report"):
+            self.create_timer(10.0, self.report_deadlines)
         self.get_logger().info(f"{self.actor_id} on {self.env_id} (obs {self.obs_dim}, action {self.action_dim})")
 
     # --- messages in (executor thread): checked here, applied by the acting loop between steps ---
@@ -190,7 +195,6 @@ class ActorNode(Node):
         spinner = threading.Thread(target=self._spin, args=(executor, spinning), name="rswa-actor-executor",
                                    daemon=True)
         spinner.start()
-        self.obs, _ = self.env.reset(seed=self.seed)
         steps_before, started = self.steps_taken(), time.perf_counter()
         try:
             while not self.stop.is_set():  # rclpy.ok() is in refresh()
@@ -222,14 +226,20 @@ class ActorNode(Node):
         wait for messages."""
         if time.monotonic() >= self._next_refresh:
             self.refresh()
+        if self.obs is None:
+            self.reset_env()
+            return
         room = self.room() if max_steps is None else min(self.room(), max_steps)
         if room > 0:
             self.state = STATE_WARMUP if self.gate.random else STATE_RUNNING
             step, clock, refresh_at = self.step, time.monotonic, self._next_refresh
-            for _ in range(room):  # the hot loop: nothing here but the step and one clock read
-                step()
-                if clock() >= refresh_at:
-                    break
+            try:
+                for _ in range(room):  # the hot loop: nothing here but the step and one clock read
+                    step()
+                    if clock() >= refresh_at:
+                        break
+            except RobotUnavailable as e:  # that step never happened: nothing is added for it
+                self.robot_lost(str(e))
         else:
             self.adder.flush()  # a partial batch (an exact grant's remainder) must not wait: the learner needs it
             if self.policy is not None:
@@ -238,9 +248,35 @@ class ActorNode(Node):
             self._wake.clear()
             self.refresh()
 
+    # --- a robot's topics (ros: envs) can go quiet; a simulator's cannot ---
+    def reset_env(self) -> None:
+        try:
+            self.obs, _ = self.env.reset(seed=self._reset_seed)
+        except RobotUnavailable as e:  # the reset waited for the robot up to the config's timeout
+            self.robot_lost(str(e))
+            return
+        self._reset_seed = None
+        if self.robot_missing:
+            self.get_logger().info(f"{self.actor_id}: the robot is back; acting again")
+            self.robot_missing = ""
+
+    def robot_lost(self, why: str) -> None:
+        """Pause: the episode ends here, what was sent stays sent, and no step is made up."""
+        if self.robot_missing != why:
+            self.get_logger().error(f"{self.actor_id}: no usable robot: {why}; paused until it is back")
+        self.robot_missing, self.state, self.obs = why, STATE_PAUSED, None
+        self.adder.flush()
+        self.progress.episodes += 1
+
+    def report_deadlines(self) -> None:
+        line = self.env.deadline_report()
+        if line:
+            self.get_logger().warning(f"{self.actor_id}: {line}")
+
     def close(self) -> None:
         self.state = STATE_STOPPING
         self.publish_status()
+        self.env.close()
 
 
 def main(args=None) -> int:

@@ -87,7 +87,8 @@ class PPOConfig:
 @dataclass
 class TrainConfig:
     algo: str = doc("td3 | sac | ppo", "td3")
-    env: str = doc("Gymnasium id (e.g. Hopper-v5) or dmc:DOMAIN-TASK", "InvertedPendulum-v5")
+    env: str = doc("Gymnasium id (e.g. Hopper-v5), dmc:DOMAIN-TASK or ros:CONFIG.yaml (a robot's topics)",
+                   "InvertedPendulum-v5")
     seed: int = doc("random seed", 0)
     total_env_steps: int = doc("env steps of the whole run", 1_000_000)
     warmup_steps: int = doc("uniform-random env steps before learning starts (off-policy)", 10_000)
@@ -123,6 +124,8 @@ class TrainConfig:
             (self.updates_per_step > 0, "updates_per_step must be > 0"),
             (self.replay_size > 0, "replay_size must be > 0"),
             (self.eval_episodes >= 0 and self.eval_every > 0, "eval_every must be > 0 and eval_episodes >= 0"),
+            (not (self.env.startswith("ros:") and self.eval_episodes), "a ros: env has no evaluation env at the "
+             "learner: set eval_episodes=0 and evaluate on the robot with the policy node (docs/robots.md)"),
             (self.device in ("auto", "cpu", "cuda"), "device must be auto, cpu or cuda"),
             (self.precision in PRECISIONS, f"precision must be one of {PRECISIONS}, not {self.precision!r}"),
             (len(self.network.hidden) >= 1 and all(isinstance(h, int) and h > 0 for h in self.network.hidden),

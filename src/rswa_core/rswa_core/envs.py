@@ -1,4 +1,6 @@
-"""Environments by id: Gymnasium ids (MuJoCo *-v5 ...) and DeepMind Control Suite tasks as 'dmc:DOMAIN-TASK'.
+"""Environments by id: Gymnasium ids (MuJoCo *-v5 ...), DeepMind Control Suite tasks as 'dmc:DOMAIN-TASK',
+and ROS 2 topic envs as 'ros:CONFIG.yaml' (rswa_core.topic_spec: here only their spaces; the actor
+node steps them over topics).
 
 Both come out with the Gymnasium API: reset(seed) -> (obs, info), step(a) -> (obs, r, terminated,
 truncated, info), Box observation and action spaces with flat float32 observations.
@@ -56,7 +58,11 @@ class DMCEnv:
 
 def make_env(env_id: str, seed: int | None = None):
     """Build an env by id; raises EnvError with a clear message for a bad id or an unsupported space."""
-    if env_id.startswith("dmc:"):
+    if env_id.startswith("ros:"):
+        from .topic_spec import SpacesOnly, load_spec
+
+        env = SpacesOnly(load_spec(env_id[4:]))
+    elif env_id.startswith("dmc:"):
         name = env_id[4:]
         if "-" not in name:
             raise EnvError(f"DM Control ids look like dmc:DOMAIN-TASK (e.g. dmc:cheetah-run), not {env_id!r}")

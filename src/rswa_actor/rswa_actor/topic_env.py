@@ -1,0 +1,234 @@
+"""The Gymnasium API over a robot's ROS 2 topics: the env of an actor whose env id is ros:CONFIG.yaml
+(rswa_core.topic_spec says what the config holds).
+
+step(action) publishes the action, then waits for an observation on every observation topic received
+after it (and for the reward/termination topics, where the config names topics), within `timeout`.
+An observation later than `period` counts as a missed deadline (info["late_s"] says by how much; the
+actor logs the count). Anything that makes the step impossible, a robot gone quiet, a JointState
+without a named joint, an array of the wrong length, a NaN, raises RobotUnavailable naming the topic
+and field: the actor takes no step from it and waits for the robot.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, Float32MultiArray, Float64, Float64MultiArray
+from std_srvs.srv import Empty, Trigger
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from rswa_core.envs import EnvError, make_env
+from rswa_core.topic_spec import ObservationSource, TopicEnvSpec, load_spec, resolve_function
+
+MESSAGE_TYPES = {"sensor_msgs/msg/JointState": JointState, "std_msgs/msg/Float32MultiArray": Float32MultiArray,
+                 "std_msgs/msg/Float64MultiArray": Float64MultiArray, "trajectory_msgs/msg/JointTrajectory": JointTrajectory}
+SERVICE_TYPES = {"std_srvs/srv/Trigger": Trigger, "std_srvs/srv/Empty": Empty}
+
+
+class RobotUnavailable(EnvError):
+    """No usable observation from the robot; the message names the topic and the field."""
+
+
+def make_actor_env(env_id: str, seed: int, robot_namespace: str = ""):
+    """The actor's env: a topic env for ros: ids (its topics under robot_namespace), else make_env's."""
+    if not env_id.startswith("ros:"):
+        if robot_namespace:
+            raise EnvError(f"robot_namespace {robot_namespace!r} applies to ros: envs only, not {env_id}")
+        return make_env(env_id, seed)
+    return TopicEnv(load_spec(env_id[4:]), robot_namespace)
+
+
+def observation_vector(msg, source: ObservationSource) -> np.ndarray:
+    """One source's part of the observation; ValueError names the field for anything unusable."""
+    if source.joints:
+        names = list(msg.name)
+        for field in source.fields:
+            if len(getattr(msg, field)) != len(names):
+                raise ValueError(f"JointState.{field} has {len(getattr(msg, field))} values for {len(names)} names")
+        missing = [j for j in source.joints if j not in names]
+        if missing:
+            raise ValueError(f"JointState has no joint {missing[0]!r} (it has {names})")
+        index = [names.index(j) for j in source.joints]
+        values = np.asarray([getattr(msg, field)[i] for field in source.fields for i in index], np.float64)
+        labels = [f"JointState.{field} of {j!r}" for field in source.fields for j in source.joints]
+    else:
+        values = np.asarray(msg.data, np.float64)
+        if values.size != source.size:
+            raise ValueError(f"{source.type.rsplit('/', 1)[1]}.data has {values.size} values, the config says "
+                             f"{source.size}")
+        labels = [f"{source.type.rsplit('/', 1)[1]}.data[{i}]" for i in range(values.size)]
+    bad = np.flatnonzero(~np.isfinite(values))
+    if bad.size:
+        raise ValueError(f"{labels[bad[0]]} is {values[bad[0]]}")
+    return values
+
+
+class _Latest:
+    """The newest message of one topic: how many came, and its value or why it is unusable."""
+
+    def __init__(self):
+        self.count, self.value, self.error = 0, None, ""
+
+
+class TopicEnv:
+    def __init__(self, spec: TopicEnvSpec, namespace: str = "", context=None):
+        self.spec, self.context = spec, context
+        self.observation_space, self.action_space = spec.spaces()
+        self.node = rclpy.create_node("rswa_topic_env", namespace=namespace or "/", context=context)
+        self.changed = threading.Condition()
+        self.latest: dict[str, _Latest] = {}
+        self.subscriptions = {}
+        for source in spec.observation:
+            self._subscribe(source.topic, MESSAGE_TYPES[source.type],
+                            lambda msg, s=source: observation_vector(msg, s))
+        self.reward_fn = resolve_function(spec.reward.function) if spec.reward.function else None
+        if spec.reward.topic:
+            self._subscribe(spec.reward.topic, Float64, lambda msg: float(msg.data))
+        term = spec.terminated
+        self.terminated_fn = resolve_function(term.function) if term is not None and term.function else None
+        if term is not None and term.topic:
+            self._subscribe(term.topic, Bool, lambda msg: bool(msg.data))
+        self.action_pub = self.node.create_publisher(MESSAGE_TYPES[spec.action.type], spec.action.topic, 10)
+        self.reset_client = (self.node.create_client(SERVICE_TYPES[spec.reset_type], spec.reset_service)
+                             if spec.reset_service else None)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self._spinning = True
+        self._spinner = threading.Thread(target=self._spin, name="rswa-topic-env", daemon=True)
+        self._spinner.start()
+        self.obs = None
+        self.episode_steps = 0
+        self.steps, self.missed_deadlines, self.worst_late = 0, 0, 0.0
+        self._reported_misses = 0
+        if self.reset_client is None:
+            self.node.get_logger().warning(f"ros:{spec.path} names no reset service: episodes continue where the "
+                                           "last one ended")
+
+    def _subscribe(self, topic: str, msg_type, parse) -> None:
+        name = self.node.resolve_topic_name(topic)
+        latest = self.latest.setdefault(name, _Latest())
+
+        def on_message(msg):
+            try:
+                value, error = parse(msg), ""
+            except ValueError as e:
+                value, error = None, f"{name}: {e}"
+            with self.changed:
+                latest.count, latest.value, latest.error = latest.count + 1, value, error
+                self.changed.notify_all()
+
+        self.subscriptions[name] = self.node.create_subscription(msg_type, topic, on_message, 10)
+
+    def _spin(self) -> None:
+        while self._spinning and rclpy.ok(context=self.context):
+            self.executor.spin_once(timeout_sec=0.05)
+
+    # --- waiting for the robot ---
+    def _counts(self) -> dict[str, int]:
+        with self.changed:
+            return {name: latest.count for name, latest in self.latest.items()}
+
+    def _wait_matched(self, endpoints, what: str) -> None:
+        """DDS gives nothing sent before two endpoints matched: wait for the match, within the timeout."""
+        deadline = time.monotonic() + self.spec.timeout
+        while True:
+            unmatched = [name for name, count in endpoints if count() == 0]
+            if not unmatched:
+                return
+            if time.monotonic() > deadline or not rclpy.ok(context=self.context):
+                raise RobotUnavailable(f"no {what} {unmatched[0]} within {self.spec.timeout:g} s (is the robot running?)")
+            time.sleep(0.01)
+
+    def _wait_after(self, counts: dict[str, int], started: float, what: str) -> dict:
+        """Every topic's first message after counts, within the timeout; its values by topic."""
+        deadline = started + self.spec.timeout
+        with self.changed:
+            while True:
+                waiting = [n for n, latest in self.latest.items() if latest.count <= counts[n]]
+                if not waiting:
+                    break
+                left = deadline - time.monotonic()
+                if left <= 0 or not rclpy.ok(context=self.context):
+                    raise RobotUnavailable(f"no message on {waiting[0]} within {self.spec.timeout:g} s {what} "
+                                           "(is the robot running?)")
+                self.changed.wait(left)
+            errors = [latest.error for latest in self.latest.values() if latest.error]
+            if errors:
+                raise RobotUnavailable(errors[0])
+            return {name: latest.value for name, latest in self.latest.items()}
+
+    def _observation(self, values: dict) -> np.ndarray:
+        resolve = self.node.resolve_topic_name
+        return np.concatenate([values[resolve(s.topic)] for s in self.spec.observation]).astype(np.float32)
+
+    # --- the Gymnasium API ---
+    def reset(self, seed=None):
+        self._wait_matched([(name, sub.get_publisher_count) for name, sub in self.subscriptions.items()],
+                           "publisher on")
+        started, counts = time.monotonic(), self._counts()
+        if self.reset_client is not None:
+            name = self.reset_client.srv_name
+            if not self.reset_client.wait_for_service(timeout_sec=self.spec.timeout):
+                raise RobotUnavailable(f"reset service {name} not available within {self.spec.timeout:g} s")
+            done = threading.Event()
+            future = self.reset_client.call_async(self.reset_client.srv_type.Request())
+            future.add_done_callback(lambda _: done.set())
+            if not done.wait(self.spec.timeout):
+                raise RobotUnavailable(f"reset service {name} did not answer within {self.spec.timeout:g} s")
+            result = future.result()
+            if getattr(result, "success", True) is False:
+                raise RobotUnavailable(f"reset service {name} refused: {result.message}")
+        self.obs = self._observation(self._wait_after(counts, started, "after the reset"))
+        self.episode_steps = 0
+        return self.obs.copy(), {}
+
+    def step(self, action):
+        action = np.asarray(action, np.float64)
+        self._wait_matched([(self.action_pub.topic_name, self.action_pub.get_subscription_count)], "subscriber to")
+        counts = self._counts()
+        self.action_pub.publish(self._action_msg(action))
+        started = time.monotonic()
+        values = self._wait_after(counts, started, "after the action")
+        latency = time.monotonic() - started
+        next_obs = self._observation(values)
+        late = latency - self.spec.period
+        if late > 0:
+            self.missed_deadlines += 1
+            self.worst_late = max(self.worst_late, late)
+        obs, self.obs = self.obs, next_obs
+        self.steps += 1
+        self.episode_steps += 1
+        resolve = self.node.resolve_topic_name
+        reward = (self.reward_fn(obs, action, next_obs) if self.reward_fn is not None
+                  else values[resolve(self.spec.reward.topic)])
+        term = self.spec.terminated
+        terminated = False if term is None else bool(
+            self.terminated_fn(obs, action, next_obs) if self.terminated_fn is not None else values[resolve(term.topic)])
+        truncated = not terminated and self.episode_steps >= self.spec.max_episode_steps
+        return next_obs.copy(), float(reward), terminated, truncated, {"latency_s": latency, "late_s": max(late, 0.0)}
+
+    def _action_msg(self, action: np.ndarray):
+        if self.spec.action.type.endswith("JointTrajectory"):
+            point = JointTrajectoryPoint(positions=action.tolist())
+            point.time_from_start.nanosec = int(self.spec.period * 1e9)
+            return JointTrajectory(joint_names=list(self.spec.action.joints), points=[point])
+        return Float64MultiArray(data=action.tolist())
+
+    def deadline_report(self) -> str | None:
+        """A line when steps missed the deadline since the last report, else None."""
+        if self.missed_deadlines == self._reported_misses:
+            return None
+        self._reported_misses = self.missed_deadlines
+        return (f"{self.missed_deadlines} of {self.steps} steps missed the {self.spec.period * 1e3:g} ms deadline "
+                f"for the next observation (worst {self.worst_late * 1e3:.1f} ms late)")
+
+    def close(self) -> None:
+        self._spinning = False
+        self._spinner.join(timeout=1.0)
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()

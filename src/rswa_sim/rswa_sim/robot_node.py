@@ -1,0 +1,110 @@
+"""A MuJoCo robot on ROS 2 topics, standing in for hardware (and a template for a real robot's driver).
+
+    ros2 run rswa_sim mujoco_robot --ros-args -p model:=InvertedPendulum -r __ns:=/robot0
+
+Publishes sensor_msgs/JointState on `joint_states` (every joint's position and velocity), applies
+actuator commands from `command` (std_msgs/Float64MultiArray, or trajectory_msgs/JointTrajectory:
+the first point's positions, one per actuated joint, as actuator controls), and offers
+std_srvs/Trigger `reset`. rate > 0: a control loop at that rate (1/dt is real time), holding the
+newest command; rate 0: lockstep, one control period per command, as fast as commands come.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
+
+from rswa_ros.node import node_main, spin_until
+from rswa_ros.params import declare_parameters
+
+from .robot import MODELS, CommandError, SimRobot
+
+COMMAND_TYPES = {"std_msgs/msg/Float64MultiArray": Float64MultiArray,
+                 "trajectory_msgs/msg/JointTrajectory": JointTrajectory}
+PARAMETERS = {
+    "model": ("InvertedPendulum", f"one of {', '.join(MODELS)} (Gymnasium's v5 XML)"),
+    "rate": (-1.0, "control loop Hz (-1: real time, 1/dt; 0: lockstep, a period per command)"),
+    "seed": (0, "reset noise seed"),
+    "command_type": ("std_msgs/msg/Float64MultiArray", " | ".join(COMMAND_TYPES)),
+}
+
+
+class RobotNode(Node):
+    def __init__(self, stop: threading.Event):
+        super().__init__("rswa_mujoco_robot")
+        p = declare_parameters(self, PARAMETERS)
+        if p["command_type"] not in COMMAND_TYPES:
+            raise ValueError(f"command_type must be one of {', '.join(COMMAND_TYPES)}, not {p['command_type']!r}")
+        self.stop = stop
+        self.robot = SimRobot(p["model"], p["seed"])
+        self.robot.reset()
+        self.command = [0.0] * self.robot.num_actuators
+        self.bad_command = ""
+        self.lock = threading.Lock()  # the reset service and the command callback or timer
+        self.state_pub = self.create_publisher(JointState, "joint_states", 10)
+        self.create_subscription(COMMAND_TYPES[p["command_type"]], "command", self.on_command, 10)
+        self.create_service(Trigger, "reset", self.on_reset)
+        rate = 1.0 / self.robot.dt if p["rate"] < 0 else p["rate"]
+        self.lockstep = rate == 0
+        if not self.lockstep:
+            self.create_timer(1.0 / rate, self.tick)
+        self.publish_state()
+        self.get_logger().info(f"{p['model']}: joints {self.robot.joint_names}, {self.robot.num_actuators} actuators, "
+                               + ("lockstep" if self.lockstep else f"{rate:g} Hz") + f", dt {self.robot.dt:g} s")
+
+    def on_command(self, msg) -> None:
+        values = list(msg.data) if isinstance(msg, Float64MultiArray) else \
+            (list(msg.points[0].positions) if msg.points else [])
+        with self.lock:
+            try:
+                self.command = self.robot.check_command(values)
+                if self.lockstep:
+                    self.robot.step(self.command)
+                    self.publish_state()
+                self.bad_command = ""
+            except CommandError as e:
+                if str(e) != self.bad_command:  # once until a good command comes
+                    self.get_logger().error(f"refused a command on {self.resolve_topic_name('command')}: {e}; "
+                                            "holding the last good one")
+                self.bad_command = str(e)
+
+    def tick(self) -> None:
+        with self.lock:
+            self.robot.step(self.command)
+            self.publish_state()
+
+    def on_reset(self, request, response):
+        with self.lock:
+            self.robot.reset()
+            self.command = [0.0] * self.robot.num_actuators
+            self.publish_state()
+        response.success, response.message = True, "reset"
+        return response
+
+    def publish_state(self) -> None:
+        msg = JointState()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.name = self.robot.joint_names
+        msg.position = self.robot.joint_positions().tolist()
+        msg.velocity = self.robot.joint_velocities().tolist()
+        self.state_pub.publish(msg)
+
+    def run(self) -> None:
+        spin_until(self, self.stop)
+
+    def close(self) -> None:
+        pass
+
+
+def main(args=None) -> int:
+    return node_main("rswa-mujoco-robot", RobotNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

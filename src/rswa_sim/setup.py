@@ -1,0 +1,24 @@
+from setuptools import find_packages, setup
+
+PACKAGE = "rswa_sim"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", ["config/inverted_pendulum.yaml"]),
+    ],
+    # The rswa packages this one imports; rclpy and the interfaces come from ROS (package.xml).
+    install_requires=["setuptools", "rswa_core", "rswa_ros"],
+    zip_safe=False,
+    python_requires=">=3.10",
+    entry_points={
+        "console_scripts": [
+            "mujoco_robot = rswa_sim.robot_node:main",
+            "rswa-mujoco-robot = rswa_sim.robot_node:main",
+        ],
+    },
+)
