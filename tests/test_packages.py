@@ -77,7 +77,7 @@ def test_the_package_graph_has_no_cycle():
     assert "rswa_tools" not in set().union(*(graph[p] for p in PYTHON_PACKAGES if p != "rswa_tools"))
     assert not graph["rswa_actor"] & {"rswa_learner", "rswa_recorder"}
     assert not graph["rswa_recorder"] & {"rswa_learner", "rswa_actor"}
-    assert graph["rswa_sim"] <= {"rswa_core", "rswa_ros"}  # a stand-in robot knows nothing of the trainer
+    assert graph["rswa_sim"] <= {"rswa_ros"}  # a stand-in robot knows nothing of the trainer
 
 
 def test_the_core_imports_no_ros():

@@ -4,6 +4,7 @@ each on its own robot."""
 
 from __future__ import annotations
 
+import json
 import threading
 
 import numpy as np
@@ -89,15 +90,16 @@ def test_a_missing_or_broken_topic_env_config_is_one_line(tmp_path):
 
 
 # --- over DDS: the robot node in its own process, the topic env in this one ---
-def robot(ros_env, tmp_path, namespace: str, *params: str):
+def robot(ros_env, tmp_path, namespace: str, *params: str, log: str = ""):
     """A lockstep MuJoCo robot node under /namespace."""
     import subprocess
     import sys
 
     args = [a for p in ["rate:=0.0", *params] for a in ("-p", p)]
     return subprocess.Popen([sys.executable, "-m", "rswa_sim.robot_node", "--ros-args", *args, "-r",
-                             f"__ns:=/{namespace}"], env=ros_env, stdout=open(tmp_path / f"{namespace}.log", "w"),
-                            stderr=subprocess.STDOUT, start_new_session=True)
+                             f"__ns:=/{namespace}"], env=ros_env,
+                            stdout=open(tmp_path / f"{log or namespace}.log", "w"), stderr=subprocess.STDOUT,
+                            start_new_session=True)
 
 
 def topic_env(listener, spec, namespace: str):
@@ -226,3 +228,80 @@ def test_the_robot_node_refuses_a_bad_command_once_and_holds(ros_env, tmp_path, 
     assert log.count("refused a command on /r/command: a command has 2 values, the robot has 1 actuators") == 2
     assert log.count("refused a command on /r/command: a command is not finite") == 1
     assert "Traceback" not in log
+
+
+@pytest.mark.process
+def test_two_actors_train_on_two_robot_nodes_and_one_survives_its_robots_restart(ros_env, tmp_path, listener):
+    """The whole loop over DDS: a learner, two actors with ros: envs, each on its own lockstep robot
+    node. The learner's replay holds exactly what the robots published; killing one robot pauses its
+    actor, which makes up no step, and it acts again once a new robot node is up."""
+    import os
+    import signal
+
+    from conftest import SMALL, spin_until, start_node, stop
+    from rclpy.qos import QoSProfile
+    from rswa_core.checkpoint import load_checkpoint
+    from rswa_msgs.msg import ActorStatus
+    from rswa_ros import topics
+    from rswa_sim.tasks import pendulum_fell, pendulum_upright
+    from sensor_msgs.msg import JointState
+
+    node, executor = listener
+    published: set[bytes] = set()  # every state either robot published, as the float32 observation
+
+    def on_state(msg):
+        published.add(np.asarray([*msg.position, *msg.velocity], np.float32).tobytes())
+
+    robots = {name: robot(ros_env, tmp_path, name) for name in ("robot0", "robot1")}
+    subs = [node.create_subscription(JointState, f"/{name}/joint_states", on_state, QoSProfile(depth=1000))
+            for name in robots]
+    statuses: dict[str, list] = {}
+    node.create_subscription(ActorStatus, topics.ACTOR_STATUS, lambda m: statuses.setdefault(m.actor_id, []).append(m),
+                             topics.TELEMETRY_QOS)
+    out = tmp_path / "run"
+    overrides = [*SMALL, f"env={PENDULUM_ID}", "eval_episodes=0", "total_env_steps=100000"]
+    procs = []
+    try:
+        spin_until(executor, lambda: all(s.get_publisher_count() for s in subs), 60, "the robot nodes")
+        procs.append(start_node("rswa_learner.learner_node", [
+            f"out:={out}", "overrides:=[" + ",".join(f"'{kv}'" for kv in overrides) + "]", "save_replay:=true"],
+            ros_env, tmp_path / "learner.log"))
+        for i in (0, 1):
+            procs.append(start_node("rswa_actor.actor_node", [f"actor_id:=actor-{i}", f"env:={PENDULUM_ID}",
+                                                              f"robot_namespace:=robot{i}"], ros_env,
+                                    tmp_path / f"actor-{i}.log"))
+        steps = lambda actor: statuses[actor][-1].env_steps if actor in statuses else 0  # noqa: E731
+        spin_until(executor, lambda: steps("actor-1") >= 400, 240, "actor-1's first 400 steps")
+
+        os.kill(robots["robot1"].pid, signal.SIGKILL)
+        robots["robot1"].wait()
+        actor1_log = tmp_path / "actor-1.log"
+        spin_until(executor, lambda: "no usable robot" in actor1_log.read_text(), 60, "actor-1 to miss its robot")
+        seen = len(statuses["actor-1"])
+        spin_until(executor, lambda: len(statuses["actor-1"]) >= seen + 2, 30, "two more heartbeats of actor-1")
+        paused_at, actor0_at, during = steps("actor-1"), steps("actor-0"), len(statuses["actor-1"])
+        spin_until(executor, lambda: steps("actor-0") >= actor0_at + 200, 240, "actor-0 to go on alone")
+        outage = statuses["actor-1"][during:]
+        assert outage and {s.env_steps for s in outage} == {paused_at}, "no step without a robot"
+        assert {s.state for s in outage} == {ActorStatus.STATE_PAUSED}
+
+        robots["robot1"] = robot(ros_env, tmp_path, "robot1", log="robot1-again")
+        spin_until(executor, lambda: steps("actor-1") >= paused_at + 200, 240, "actor-1 to act again")
+        assert "the robot is back; acting again" in actor1_log.read_text()
+    finally:
+        stop(*procs)  # SIGINT: the learner checkpoints its replay on the way out
+        stop(*robots.values())
+    log1 = actor1_log.read_text()
+    assert "Traceback" not in log1 and log1.count("no usable robot") == 1, log1[-3000:]  # once per outage
+
+    state, _ = load_checkpoint(out / "checkpoints" / "latest")
+    replay = state["replay"]["arrays"]
+    assert len(replay["reward"]) >= paused_at + 400
+    for column in ("obs", "next_obs"):
+        rows = {row.tobytes() for row in replay[column].astype(np.float32)}
+        assert rows <= published, f"{len(rows - published)} {column} rows no robot published"
+    for obs, next_obs, reward, terminated in zip(replay["obs"], replay["next_obs"], replay["reward"],
+                                                 replay["terminated"]):
+        assert reward == pendulum_upright(obs, None, next_obs) and bool(terminated) == pendulum_fell(obs, None, next_obs)
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["transport"]["actors"]) == {"actor-0", "actor-1"} and summary["transport"]["batches_rejected"] == {}

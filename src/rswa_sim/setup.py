@@ -12,7 +12,7 @@ setup(
         (f"share/{PACKAGE}/config", ["config/inverted_pendulum.yaml"]),
     ],
     # The rswa packages this one imports; rclpy and the interfaces come from ROS (package.xml).
-    install_requires=["setuptools", "rswa_core", "rswa_ros"],
+    install_requires=["setuptools", "rswa_ros"],
     zip_safe=False,
     python_requires=">=3.10",
     entry_points={

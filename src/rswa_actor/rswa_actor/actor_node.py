@@ -226,10 +226,10 @@ class ActorNode(Node):
         wait for messages."""
         if time.monotonic() >= self._next_refresh:
             self.refresh()
-        if self.obs is None:
-            self.reset_env()
-            return
         room = self.room() if max_steps is None else min(self.room(), max_steps)
+        if room > 0 and self.obs is None:  # reset when it may act: a robot is not held waiting
+            self.reset_env()
+            room = room if self.obs is not None else 0
         if room > 0:
             self.state = STATE_WARMUP if self.gate.random else STATE_RUNNING
             step, clock, refresh_at = self.step, time.monotonic, self._next_refresh
@@ -262,7 +262,7 @@ class ActorNode(Node):
 
     def robot_lost(self, why: str) -> None:
         """Pause: the episode ends here, what was sent stays sent, and no step is made up."""
-        if self.robot_missing != why:
+        if not self.robot_missing:  # once per outage: what failed first says most
             self.get_logger().error(f"{self.actor_id}: no usable robot: {why}; paused until it is back")
         self.robot_missing, self.state, self.obs = why, STATE_PAUSED, None
         self.adder.flush()

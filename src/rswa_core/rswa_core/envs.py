@@ -61,8 +61,8 @@ def make_env(env_id: str, seed: int | None = None):
     if env_id.startswith("ros:"):
         from .topic_spec import SpacesOnly, load_spec
 
-        env = SpacesOnly(load_spec(env_id[4:]))
-    elif env_id.startswith("dmc:"):
+        return SpacesOnly(load_spec(env_id[4:]))  # the spec checked its spaces; nothing here to seed
+    if env_id.startswith("dmc:"):
         name = env_id[4:]
         if "-" not in name:
             raise EnvError(f"DM Control ids look like dmc:DOMAIN-TASK (e.g. dmc:cheetah-run), not {env_id!r}")

@@ -47,7 +47,8 @@ class RobotNode(Node):
         self.command = [0.0] * self.robot.num_actuators
         self.bad_command = ""
         self.lock = threading.Lock()  # the reset service and the command callback or timer
-        self.state_pub = self.create_publisher(JointState, "joint_states", 10)
+        # A deep history: a reliable writer drops what a slow reader (a logger, a bag) has not acknowledged.
+        self.state_pub = self.create_publisher(JointState, "joint_states", 1000)
         self.create_subscription(COMMAND_TYPES[p["command_type"]], "command", self.on_command, 10)
         self.create_service(Trigger, "reset", self.on_reset)
         rate = 1.0 / self.robot.dt if p["rate"] < 0 else p["rate"]
