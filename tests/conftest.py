@@ -47,8 +47,10 @@ SMALL = ["network.hidden=[64,64]", "ensemble.k=3", "warmup_steps=300", "eval_epi
 
 
 def rswa_train(env, out: Path, steps: int, actors: int, extra=(), resume: bool = False, save_replay=False,
-               no_record=False, key: Path | None = None):
+               no_record=False, key: Path | None = None, robots: str = ""):
     cmd = [sys.executable, "-m", "rswa_tools.cli", "train", "--actors", str(actors)]
+    if robots:
+        cmd += ["--robots", robots]
     if key is not None:
         cmd += ["--key", str(key)]
     if no_record:

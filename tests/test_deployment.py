@@ -13,6 +13,7 @@ import time
 import numpy as np
 import pytest
 import torch
+from conftest import ROOT
 
 from rswa_core.config import load_config
 from rswa_core.export import PolicyFileError, export_policy, load_policy
@@ -124,12 +125,23 @@ def test_the_policy_node_acts_clips_and_falls_back_to_the_safe_action(trained_ru
     (["obs_dim:=17", "autostart:=true"], "a policy for obs 4 / action 1, not obs 17 / action 1"),
     (["obs_dim:=four"], "parameter obs_dim must be an integer, not 'four'"),
     (["safe_action:=brake"], "safe_action must be one of ('zero', 'hold'), not 'brake'"),
+    (["env_config:=WIDER", "autostart:=true"], "a policy for obs 4 / action 1, not obs 7 / action 1"),
+    (["env_config:=PENDULUM", "obs_topic:=x", "autostart:=true"], "obs_topic/action_topic and env_config exclude"),
+    (["robot_namespace:=robot0", "autostart:=true"], "robot_namespace applies with env_config only"),
 ])
 def test_the_policy_node_refuses_bad_setups_with_one_line(trained_run, tmp_path, ros_env, params, message):
+    import yaml
+
     run_dir, _ = trained_run
     path = tmp_path / "policy.safetensors"
     export_policy(run_dir, path)
-    args = [a for p in [f"policy_file:={path}", *params] for a in ("-p", p)]
+    pendulum = ROOT / "src" / "rswa_sim" / "config" / "inverted_pendulum.yaml"
+    wider = yaml.safe_load(pendulum.read_text())  # the pendulum's config and 3 values more
+    wider["observation"].append({"topic": "imu", "type": "std_msgs/msg/Float64MultiArray", "size": 3})
+    (tmp_path / "wider.yaml").write_text(yaml.safe_dump(wider))
+    configs = {"env_config:=PENDULUM": f"env_config:={pendulum}",
+               "env_config:=WIDER": f"env_config:={tmp_path / 'wider.yaml'}"}
+    args = [a for p in [f"policy_file:={path}", *params] for a in ("-p", configs.get(p, p))]
     result = subprocess.run([sys.executable, "-m", "rswa_actor.policy_node", "--ros-args", *args],
                             env=ros_env, capture_output=True, text=True, timeout=60)
     assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr

@@ -157,10 +157,11 @@ def test_bad_robot_input_is_one_line_naming_the_topic_and_field(ros_env, tmp_pat
     message is a RobotUnavailable that names the topic and the field, and a good one works after it."""
     import dataclasses
 
+    from conftest import spin_until
     from rswa_actor.topic_env import RobotUnavailable
     from sensor_msgs.msg import JointState
 
-    node, _ = listener
+    node, executor = listener
     spec = dataclasses.replace(load_spec(str(PENDULUM)), reset_service="", timeout=1.0)
     env = topic_env(listener, spec, "bad")
     pub = node.create_publisher(JointState, "/bad/joint_states", 10)
@@ -172,6 +173,7 @@ def test_bad_robot_input_is_one_line_naming_the_topic_and_field(ros_env, tmp_pat
             if sending["msg"] is not None:
                 pub.publish(sending["msg"])
 
+    spin_until(executor, lambda: env.subscriptions["/bad/joint_states"].get_publisher_count(), 30, "the match")
     sender = threading.Thread(target=publish_loop, daemon=True)
     sender.start()
     cases = [
@@ -232,14 +234,13 @@ def test_the_robot_node_refuses_a_bad_command_once_and_holds(ros_env, tmp_path, 
 
 @pytest.mark.process
 def test_two_actors_train_on_two_robot_nodes_and_one_survives_its_robots_restart(ros_env, tmp_path, listener):
-    """The whole loop over DDS: a learner, two actors with ros: envs, each on its own lockstep robot
-    node. The learner's replay holds exactly what the robots published; killing one robot pauses its
+    """The whole loop over DDS: `rswa train --robots robot0,robot1`, a learner and two actors with
+    ros: envs, each on its own lockstep robot node. The learner's replay holds exactly what the robots published; killing one robot pauses its
     actor, which makes up no step, and it acts again once a new robot node is up."""
     import os
     import signal
 
-    from conftest import SMALL, spin_until, start_node, stop
-    from rclpy.qos import QoSProfile
+    from conftest import rswa_train, spin_until, stop
     from rswa_core.checkpoint import load_checkpoint
     from rswa_msgs.msg import ActorStatus
     from rswa_ros import topics
@@ -253,34 +254,30 @@ def test_two_actors_train_on_two_robot_nodes_and_one_survives_its_robots_restart
         published.add(np.asarray([*msg.position, *msg.velocity], np.float32).tobytes())
 
     robots = {name: robot(ros_env, tmp_path, name) for name in ("robot0", "robot1")}
-    subs = [node.create_subscription(JointState, f"/{name}/joint_states", on_state, QoSProfile(depth=1000))
-            for name in robots]
+    from rswa_sim.robot_node import STATE_QOS  # latched: a restarted robot's first states reach this reader too
+
+    subs = [node.create_subscription(JointState, f"/{name}/joint_states", on_state, STATE_QOS) for name in robots]
     statuses: dict[str, list] = {}
     node.create_subscription(ActorStatus, topics.ACTOR_STATUS, lambda m: statuses.setdefault(m.actor_id, []).append(m),
                              topics.TELEMETRY_QOS)
     out = tmp_path / "run"
-    overrides = [*SMALL, f"env={PENDULUM_ID}", "eval_episodes=0", "total_env_steps=100000"]
-    procs = []
+    train, output = None, ""
     try:
         spin_until(executor, lambda: all(s.get_publisher_count() for s in subs), 60, "the robot nodes")
-        procs.append(start_node("rswa_learner.learner_node", [
-            f"out:={out}", "overrides:=[" + ",".join(f"'{kv}'" for kv in overrides) + "]", "save_replay:=true"],
-            ros_env, tmp_path / "learner.log"))
-        for i in (0, 1):
-            procs.append(start_node("rswa_actor.actor_node", [f"actor_id:=actor-{i}", f"env:={PENDULUM_ID}",
-                                                              f"robot_namespace:=robot{i}"], ros_env,
-                                    tmp_path / f"actor-{i}.log"))
+        train = rswa_train(ros_env, out, steps=10**6, actors=2, robots="robot0,robot1", save_replay=True,
+                           no_record=True, extra=[f"env={PENDULUM_ID}", "eval_episodes=0"])
         steps = lambda actor: statuses[actor][-1].env_steps if actor in statuses else 0  # noqa: E731
         spin_until(executor, lambda: steps("actor-1") >= 400, 240, "actor-1's first 400 steps")
 
         os.kill(robots["robot1"].pid, signal.SIGKILL)
         robots["robot1"].wait()
-        actor1_log = tmp_path / "actor-1.log"
+        actor1_log = out / "logs" / "actor-1.log"
         spin_until(executor, lambda: "no usable robot" in actor1_log.read_text(), 60, "actor-1 to miss its robot")
         seen = len(statuses["actor-1"])
         spin_until(executor, lambda: len(statuses["actor-1"]) >= seen + 2, 30, "two more heartbeats of actor-1")
         paused_at, actor0_at, during = steps("actor-1"), steps("actor-0"), len(statuses["actor-1"])
-        spin_until(executor, lambda: steps("actor-0") >= actor0_at + 200, 240, "actor-0 to go on alone")
+        spin_until(executor, lambda: steps("actor-0") >= actor0_at + 200 and len(statuses["actor-1"]) >= during + 2,
+                   240, "actor-0 to go on alone for 200 steps and two heartbeats of actor-1")
         outage = statuses["actor-1"][during:]
         assert outage and {s.env_steps for s in outage} == {paused_at}, "no step without a robot"
         assert {s.state for s in outage} == {ActorStatus.STATE_PAUSED}
@@ -289,19 +286,106 @@ def test_two_actors_train_on_two_robot_nodes_and_one_survives_its_robots_restart
         spin_until(executor, lambda: steps("actor-1") >= paused_at + 200, 240, "actor-1 to act again")
         assert "the robot is back; acting again" in actor1_log.read_text()
     finally:
-        stop(*procs)  # SIGINT: the learner checkpoints its replay on the way out
+        if train is not None:  # Ctrl-C: the learner checkpoints its replay on the way out
+            os.killpg(train.pid, signal.SIGINT)
+            output = train.communicate(timeout=120)[0]
         stop(*robots.values())
+    assert "2 actors" in output and train.returncode == 130, output[-3000:]
     log1 = actor1_log.read_text()
     assert "Traceback" not in log1 and log1.count("no usable robot") == 1, log1[-3000:]  # once per outage
 
     state, _ = load_checkpoint(out / "checkpoints" / "latest")
     replay = state["replay"]["arrays"]
     assert len(replay["reward"]) >= paused_at + 400
-    for column in ("obs", "next_obs"):
-        rows = {row.tobytes() for row in replay[column].astype(np.float32)}
-        assert rows <= published, f"{len(rows - published)} {column} rows no robot published"
+    rows = {row.tobytes() for column in ("obs", "next_obs") for row in replay[column].astype(np.float32)}
+    try:  # the states of the run's last steps may still wait in this reader's queue: take them
+        spin_until(executor, lambda: rows <= published, 30, "the robots' states to reach the test")
+    except AssertionError:
+        raise AssertionError(f"{len(rows - published)} of {len(rows)} replay observations no robot published") from None
     for obs, next_obs, reward, terminated in zip(replay["obs"], replay["next_obs"], replay["reward"],
                                                  replay["terminated"]):
         assert reward == pendulum_upright(obs, None, next_obs) and bool(terminated) == pendulum_fell(obs, None, next_obs)
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["transport"]["actors"]) == {"actor-0", "actor-1"} and summary["transport"]["batches_rejected"] == {}
+
+
+# --- deployment: the policy node on the robot's own topics ---
+FIXTURE_POLICY = ROOT / "tests" / "fixtures" / "pendulum_policy.safetensors"  # how it was made: fixtures/README.md
+
+
+def steps_until_the_pole_falls(states) -> int | None:
+    return next((k for k, s in enumerate(states) if abs(s[1]) > 0.2), None)
+
+
+@pytest.mark.process
+def test_the_policy_node_on_the_robot_node_acts_as_exported_and_outlasts_random(ros_env, tmp_path, listener):
+    """The policy node reads the robot's JointState through the env config the policy trained on, and
+    answers each state with the exported policy's deterministic action; the robot's control loop runs
+    at 100 Hz (4x real time), holding the newest command. A learned policy keeps the pole up for 400
+    steps after a reset; random actions on a lockstep robot drop it within a few dozen."""
+    from conftest import spin_until, start_node, stop
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rswa_core.export import load_policy
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+    from std_srvs.srv import Trigger
+
+    node, executor = listener
+    states, commands = [], []
+    state_sub = node.create_subscription(
+        JointState, "/p/joint_states", lambda m: states.append(np.asarray([*m.position, *m.velocity], np.float32)),
+        QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    node.create_subscription(Float64MultiArray, "/p/command", lambda m: commands.append(list(m.data)),
+                             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    reset = node.create_client(Trigger, "/p/reset")
+    procs = [robot(ros_env, tmp_path, "p", "rate:=100.0")]
+    try:
+        spin_until(executor, lambda: state_sub.get_publisher_count() and reset.service_is_ready(), 60, "the robot")
+        procs.append(start_node("rswa_actor.policy_node", [
+            f"policy_file:={FIXTURE_POLICY}", f"env_config:={PENDULUM}", "robot_namespace:=p", "max_obs_age:=0.5",
+            "autostart:=true"], ros_env, tmp_path / "policy.log"))
+        # Until its first observation it sends the safe action (zero); then the policy's.
+        spin_until(executor, lambda: any(c != [0.0] for c in commands), 60, "the policy node's first action")
+        future = reset.call_async(Trigger.Request())
+        spin_until(executor, future.done, 30, "the reset")
+        start = len(states)
+        spin_until(executor, lambda: len(states) >= start + 400 or steps_until_the_pole_falls(states[start:]),
+                   60, "400 states after the reset, or a fall")
+        kept_up = steps_until_the_pole_falls(states[start:]) or len(states) - start
+    finally:
+        stop(*procs)
+    log = (tmp_path / "policy.log").read_text()
+    assert "Traceback" not in log and "active: /p/joint_states -> /p/command" in log, log
+
+    # Every action is the exported policy's for a state the robot published, in the robot's order;
+    # only the safe action (zero) before the first state is not.
+    policy, _ = load_policy(str(FIXTURE_POLICY))
+    expected = np.stack([np.clip(policy.act(s, deterministic=True)[1], -3.0, 3.0) for s in states])[:, 0]
+    acted = commands[next(i for i, c in enumerate(commands) if c != [0.0]):]
+    at = 0
+    for c in acted:
+        matches = np.flatnonzero(np.abs(expected[at:] - c[0]) <= 1e-6)
+        assert matches.size, f"action {c} answers no state the robot published (after state {at})"
+        at += int(matches[0])
+    assert len(acted) >= 300
+
+    # The random policy, through the topic env on a lockstep robot.
+    from rswa_actor.topic_env import TopicEnv
+
+    lockstep = robot(ros_env, tmp_path, "q")
+    import dataclasses
+
+    env = TopicEnv(dataclasses.replace(load_spec(str(PENDULUM)), timeout=60.0), "q", context=node.context)  # start-up
+    random_lengths = []
+    try:
+        rng = np.random.default_rng(0)
+        for _ in range(10):
+            env.reset()
+            for t in range(1, 1001):
+                if env.step(rng.uniform(-3.0, 3.0, 1))[2]:
+                    break
+            random_lengths.append(t)
+    finally:
+        env.close()
+        stop(lockstep)
+    assert kept_up >= 400 > max(random_lengths), (kept_up, random_lengths)

@@ -12,7 +12,7 @@ import sys
 import numpy as np
 import pytest
 import torch
-from conftest import SMALL, finish, rswa_train, stats_records, wait_for
+from conftest import ROOT, SMALL, finish, rswa_train, stats_records, wait_for
 
 from rswa_core.checkpoint import load_checkpoint
 from rswa_core.config import ConfigError, load_config, overrides_from_items
@@ -217,13 +217,21 @@ def test_a_distributed_run_continues_local(ros_env, tmp_path):
     (["--env", "Nope-v0"], "cannot make Gymnasium env 'Nope-v0'"),
     (["--local", "--actors", "3"], "--actors apply to distributed runs only"),
     (["--local", "--set", "ensemble.k=0"], "ensemble.k must be >= 1"),
+    (["--robots", "robot0,robot1"], "--robots drives ros: envs, not InvertedPendulum-v5"),
+    (["--robots", "robot0,,robot1"], "--robots takes distinct namespaces"),
+    (["--robots", "robot0,robot1", "--actors", "3"], "one actor runs per robot (2)"),
+    (["--local", "--robots", "robot0"], "--robots apply to distributed runs only"),
+    (["--env", "ros:/nonexistent/robot.yaml", "--set", "eval_episodes=0"],
+     "ros:/nonexistent/robot.yaml: cannot read the topic env config"),
+    (["--env", "ros:PENDULUM"], "set eval_episodes=0"),
     pytest.param(["--local", "--device", "cuda"], "device cuda: torch sees no CUDA device",
                  marks=pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has CUDA")),
 ])
 def test_both_transports_refuse_bad_input_with_one_line(ros_env, tmp_path, flags, message):
     garbage = tmp_path / "garbage.mcap"
     garbage.write_bytes(b"not a bag")
-    flags = [str(garbage) if f == "GARBAGE" else f for f in flags]
+    pendulum = f"ros:{ROOT / 'src' / 'rswa_sim' / 'config' / 'inverted_pendulum.yaml'}"
+    flags = [str(garbage) if f == "GARBAGE" else pendulum if f == "ros:PENDULUM" else f for f in flags]
     result = subprocess.run([sys.executable, "-m", "rswa_tools.cli", "train", "--steps", "50",
                              "--out", str(tmp_path / "run"), *flags],
                             env=ros_env, capture_output=True, text=True, timeout=120)

@@ -3,14 +3,20 @@
     rswa export runs/RUN -o policy.safetensors
     ros2 run rswa_actor policy --ros-args -p policy_file:=policy.safetensors \
         -p obs_topic:=robot/observation -p action_topic:=robot/command -p autostart:=true
+    ros2 run rswa_actor policy --ros-args -p policy_file:=policy.safetensors \
+        -p env_config:=robot.yaml -p robot_namespace:=robot0 -p autostart:=true   # the robot's own topics
 
 A lifecycle (managed) node, as ROS 2 robot stacks bring up controllers: configure loads the policy
 and checks it against the configured sizes (a mismatch fails the transition), activate starts
 publishing, deactivate stops. `autostart` runs configure and activate at start-up.
 
+With env_config (the ros: YAML the policy trained on) it reads the robot's own topics as the actor
+did, JointState included, acts on each message of the first observation source, and publishes the
+config's action type; without it, Float64MultiArray in and out.
+
 Safety: every action is clipped to the configured bounds; an observation that is NaN, of the
-wrong length, or older than max_obs_age (or none yet) makes it publish the safe action instead,
-and say why, once, until observations are good again.
+wrong length (a JointState without a named joint), or older than max_obs_age (or none yet) makes
+it publish the safe action instead, and say why, once, until observations are good again.
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ import math
 import sys
 import threading
 import time
+from dataclasses import replace
 
 import numpy as np
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
@@ -26,6 +33,7 @@ from rclpy.timer import Timer
 from std_msgs.msg import Float64MultiArray
 
 from rswa_core.export import PolicyFileError, load_policy
+from rswa_core.topic_spec import ActionSink, load_spec
 from rswa_msgs.msg import PolicyWeights
 from rswa_ros import topics
 from rswa_ros.convert import msg_to_weights
@@ -33,6 +41,7 @@ from rswa_ros.node import node_main, spin_until
 from rswa_ros.params import declare_parameters
 from rswa_ros.signing import EXPLAIN, trust_from_params
 
+from .topic_env import MESSAGE_TYPES, action_message, observation_vector
 from .weights_client import WeightsClient
 
 SAFE_ACTIONS = ("zero", "hold")
@@ -41,6 +50,9 @@ PARAMETERS = {
     "pin_version": (0, "following rswa/policy: act only with this policy version (0: always the newest)"),
     "obs_topic": ("rswa/robot/observation", "std_msgs/Float64MultiArray observations"),
     "action_topic": ("rswa/robot/action", "std_msgs/Float64MultiArray actions"),
+    "env_config": ("", "the topic env config the policy trained on (ros:CONFIG.yaml's file): the robot's "
+                       "observation and action topics, types and bounds, in place of obs_topic/action_topic"),
+    "robot_namespace": ("", "with env_config: the namespace of the robot's topics (e.g. robot0)"),
     "obs_dim": (0, "observation size the robot sends (0: the policy's); a policy of another size is refused"),
     "action_dim": (0, "action size the robot takes (0: the policy's); a policy of another size is refused"),
     "action_low": ([math.nan], "lower action bounds, one per dimension ([nan]: the policy's)"),
@@ -75,6 +87,8 @@ class PolicyNode(LifecycleNode):
         self.entities: list = []
         self.sent = 0
         self.configure_error = ""
+        self.spec = self.sink = None
+        self.sources, self.latest = [], []
         if p["autostart"]:
             if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
                 raise ValueError(f"configure refused: {self.configure_error}")  # node_main's one line
@@ -84,27 +98,54 @@ class PolicyNode(LifecycleNode):
     def on_configure(self, state) -> TransitionCallbackReturn:
         p = self.params
         try:
-            if not p["policy_file"] and not (p["obs_dim"] > 0 and p["action_dim"] > 0):
-                raise ValueError("following rswa/policy needs obs_dim and action_dim (the robot's sizes)")
+            self.spec = self._env_config()
+            obs_dim = p["obs_dim"] or (self.spec.obs_dim if self.spec else 0)
+            action_dim = p["action_dim"] or (len(self.spec.action.low) if self.spec else 0)
+            if not p["policy_file"] and not (obs_dim > 0 and action_dim > 0):
+                raise ValueError("following rswa/policy needs obs_dim and action_dim (the robot's sizes) or env_config")
             if p["policy_file"]:
-                self.policy, meta = load_policy(p["policy_file"], p["obs_dim"] or None, p["action_dim"] or None)
+                self.policy, meta = load_policy(p["policy_file"], obs_dim or None, action_dim or None)
                 self.version = int(meta.get("policy_version", 0))
                 self.get_logger().info(f"policy from {p['policy_file']}: {meta.get('env', '?')}, "
                                        f"update {meta.get('update_step', '?')}")
-            self.low, self.high = self._bounds()
+            self.low, self.high = self._bounds(action_dim)
         except (PolicyFileError, ValueError) as e:
             self.configure_error = str(e)
             if not p["autostart"]:  # a managed bring-up: the node stays, unconfigured, and says why
                 self.get_logger().error(f"configure refused: {e}")
             return TransitionCallbackReturn.FAILURE
-        self.action_pub = self.create_lifecycle_publisher(Float64MultiArray, p["action_topic"], 10)
-        self.entities = [self.create_subscription(Float64MultiArray, p["obs_topic"], self.on_observation, 10),
-                         self.create_timer(p["safety_period"], self.check_stale)]
+        if self.spec is None:
+            self.sink = ActionSink(p["action_topic"], "std_msgs/msg/Float64MultiArray", (), ())
+            self.entities = [self.create_subscription(Float64MultiArray, p["obs_topic"], self.on_observation, 10)]
+            self.sources = [p["obs_topic"]]
+        else:
+            self.sink = replace(self.spec.action, topic=self._robot_topic(self.spec.action.topic))
+            self.sources = [self._robot_topic(source.topic) for source in self.spec.observation]
+            self.latest = [None] * len(self.sources)
+            self.entities = [self.create_subscription(MESSAGE_TYPES[source.type], topic,
+                                                      lambda msg, i=i: self.on_source(i, msg), 10)
+                             for i, (source, topic) in enumerate(zip(self.spec.observation, self.sources))]
+        self.action_pub = self.create_lifecycle_publisher(MESSAGE_TYPES[self.sink.type], self.sink.topic, 10)
+        self.entities.append(self.create_timer(p["safety_period"], self.check_stale))
         if not p["policy_file"]:
-            self.weights = WeightsClient(p["obs_dim"], p["action_dim"], "the robot", 0)
+            self.weights = WeightsClient(obs_dim, action_dim, "the robot", 0)
             self.entities.append(self.create_subscription(PolicyWeights, topics.POLICY, self.on_weights,
                                                           topics.LATCHED_QOS))
         return TransitionCallbackReturn.SUCCESS
+
+    def _env_config(self):
+        p = self.params
+        if not p["env_config"]:
+            if p["robot_namespace"]:
+                raise ValueError("robot_namespace applies with env_config only")
+            return None
+        if (p["obs_topic"], p["action_topic"]) != (PARAMETERS["obs_topic"][0], PARAMETERS["action_topic"][0]):
+            raise ValueError("obs_topic/action_topic and env_config exclude each other: the config names the topics")
+        return load_spec(p["env_config"])
+
+    def _robot_topic(self, name: str) -> str:
+        ns = self.params["robot_namespace"].strip("/")
+        return name if name.startswith("/") or not ns else f"/{ns}/{name}"
 
     def on_cleanup(self, state) -> TransitionCallbackReturn:
         """Back to unconfigured: the policy and the topics go, so configure can load anew."""
@@ -116,21 +157,26 @@ class PolicyNode(LifecycleNode):
 
     def on_activate(self, state) -> TransitionCallbackReturn:
         self.active = True
-        self.get_logger().info(f"active: {self.params['obs_topic']} -> {self.params['action_topic']}")
+        self.get_logger().info(f"active: {', '.join(self.sources)} -> {self.sink.topic}")
         return super().on_activate(state)
 
     def on_deactivate(self, state) -> TransitionCallbackReturn:
         self.active = False
         return super().on_deactivate(state)
 
-    def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
+    def _bounds(self, action_dim: int) -> tuple[np.ndarray, np.ndarray]:
+        """Given bounds, else the env config's, else the policy's."""
         p = self.params
-        dim = self.policy.spec.action_dim if self.policy is not None else p["action_dim"]
-        spec_low = self.policy.spec.action_low if self.policy is not None else None
-        spec_high = self.policy.spec.action_high if self.policy is not None else None
+        dim = self.policy.spec.action_dim if self.policy is not None else action_dim
+        if self.spec is not None:
+            default_low, default_high = self.spec.action.low, self.spec.action.high
+        elif self.policy is not None:
+            default_low, default_high = self.policy.spec.action_low, self.policy.spec.action_high
+        else:
+            default_low = default_high = None
         bounds = []
-        for name, given, default in (("action_low", p["action_low"], spec_low), ("action_high", p["action_high"],
-                                                                                   spec_high)):
+        for name, given, default in (("action_low", p["action_low"], default_low),
+                                     ("action_high", p["action_high"], default_high)):
             if len(given) == 1 and math.isnan(given[0]):
                 if default is None:
                     raise ValueError(f"following rswa/policy needs {name} (the robot's bounds) and action_dim")
@@ -161,14 +207,32 @@ class PolicyNode(LifecycleNode):
 
     # --- observations in, actions out ---
     def on_observation(self, msg: Float64MultiArray) -> None:
-        obs = np.asarray(msg.data, np.float32)
+        self.act(np.asarray(msg.data, np.float32), self.sources[0])
+
+    def on_source(self, i: int, msg) -> None:
+        """env_config: a message of observation source i. The first source paces the actions; the
+        others give their newest message, which must be fresh too."""
+        try:
+            values = observation_vector(msg, self.spec.observation[i])
+        except ValueError as e:
+            return self.safe("bad", f"{self.sources[i]}: {e}")
+        now = time.monotonic()
+        self.latest[i] = (values, now)
+        if i:
+            return
+        stale = [j for j, got in enumerate(self.latest) if got is None or now - got[1] > self.params["max_obs_age"]]
+        if stale:
+            return self.safe("stale", f"no message on {self.sources[stale[0]]} for max_obs_age")
+        self.act(np.concatenate([values for values, _ in self.latest]).astype(np.float32), self.sources[0])
+
+    def act(self, obs: np.ndarray, where: str) -> None:
         if self.policy is None:
             return self.safe("no_policy", "no policy yet")
         if obs.shape != (self.policy.spec.obs_dim,):
-            return self.safe("length", f"observation of {obs.size} values on {self.params['obs_topic']}, "
+            return self.safe("length", f"observation of {obs.size} values on {where}, "
                                        f"the policy takes {self.policy.spec.obs_dim}")
         if not np.isfinite(obs).all():
-            return self.safe("nan", f"NaN or inf in the observation on {self.params['obs_topic']}")
+            return self.safe("nan", f"NaN or inf in the observation on {where}")
         self.last_obs_time = time.monotonic()
         _, action, _ = self.policy.act(obs, deterministic=True)
         action = np.clip(action.astype(np.float64), self.low, self.high)
@@ -195,7 +259,8 @@ class PolicyNode(LifecycleNode):
 
     def publish(self, action: np.ndarray) -> None:
         if self.active:
-            self.action_pub.publish(Float64MultiArray(data=action.tolist()))
+            period = self.spec.period if self.spec is not None else self.params["safety_period"]
+            self.action_pub.publish(action_message(self.sink, action, period))
             self.sent += 1
 
     # --- the node process (rswa_ros.node.node_main) ---

@@ -23,7 +23,7 @@ from std_srvs.srv import Empty, Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from rswa_core.envs import EnvError, make_env
-from rswa_core.topic_spec import ObservationSource, TopicEnvSpec, load_spec, resolve_function
+from rswa_core.topic_spec import ActionSink, ObservationSource, TopicEnvSpec, load_spec, resolve_function
 
 MESSAGE_TYPES = {"sensor_msgs/msg/JointState": JointState, "std_msgs/msg/Float32MultiArray": Float32MultiArray,
                  "std_msgs/msg/Float64MultiArray": Float64MultiArray, "trajectory_msgs/msg/JointTrajectory": JointTrajectory}
@@ -66,6 +66,17 @@ def observation_vector(msg, source: ObservationSource) -> np.ndarray:
     if bad.size:
         raise ValueError(f"{labels[bad[0]]} is {values[bad[0]]}")
     return values
+
+
+def action_message(sink: ActionSink, action, period: float):
+    """The action as the config's message: the array as it is, or one trajectory point of positions
+    for the named joints, due one control period from now."""
+    values = np.asarray(action, np.float64).tolist()
+    if sink.type.endswith("JointTrajectory"):
+        point = JointTrajectoryPoint(positions=values)
+        point.time_from_start.sec, point.time_from_start.nanosec = int(period), int(period % 1 * 1e9)
+        return JointTrajectory(joint_names=list(sink.joints), points=[point])
+    return Float64MultiArray(data=values)
 
 
 class _Latest:
@@ -191,7 +202,7 @@ class TopicEnv:
         action = np.asarray(action, np.float64)
         self._wait_matched([(self.action_pub.topic_name, self.action_pub.get_subscription_count)], "subscriber to")
         counts = self._counts()
-        self.action_pub.publish(self._action_msg(action))
+        self.action_pub.publish(action_message(self.spec.action, action, self.spec.period))
         started = time.monotonic()
         values = self._wait_after(counts, started, "after the action")
         latency = time.monotonic() - started
@@ -211,13 +222,6 @@ class TopicEnv:
             self.terminated_fn(obs, action, next_obs) if self.terminated_fn is not None else values[resolve(term.topic)])
         truncated = not terminated and self.episode_steps >= self.spec.max_episode_steps
         return next_obs.copy(), float(reward), terminated, truncated, {"latency_s": latency, "late_s": max(late, 0.0)}
-
-    def _action_msg(self, action: np.ndarray):
-        if self.spec.action.type.endswith("JointTrajectory"):
-            point = JointTrajectoryPoint(positions=action.tolist())
-            point.time_from_start.nanosec = int(self.spec.period * 1e9)
-            return JointTrajectory(joint_names=list(self.spec.action.joints), points=[point])
-        return Float64MultiArray(data=action.tolist())
 
     def deadline_report(self) -> str | None:
         """A line when steps missed the deadline since the last report, else None."""

@@ -15,6 +15,7 @@ import sys
 import threading
 
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
@@ -25,6 +26,7 @@ from rswa_ros.params import declare_parameters
 
 from .robot import MODELS, CommandError, SimRobot
 
+STATE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 COMMAND_TYPES = {"std_msgs/msg/Float64MultiArray": Float64MultiArray,
                  "trajectory_msgs/msg/JointTrajectory": JointTrajectory}
 PARAMETERS = {
@@ -47,8 +49,9 @@ class RobotNode(Node):
         self.command = [0.0] * self.robot.num_actuators
         self.bad_command = ""
         self.lock = threading.Lock()  # the reset service and the command callback or timer
-        # A deep history: a reliable writer drops what a slow reader (a logger, a bag) has not acknowledged.
-        self.state_pub = self.create_publisher(JointState, "joint_states", 1000)
+        # A deep, latched history: a slow reader (a logger, a bag) loses nothing a reliable writer would
+        # overwrite, and a late one gets the recent states; volatile readers (the actor) get new ones only.
+        self.state_pub = self.create_publisher(JointState, "joint_states", STATE_QOS)
         self.create_subscription(COMMAND_TYPES[p["command_type"]], "command", self.on_command, 10)
         self.create_service(Trigger, "reset", self.on_reset)
         rate = 1.0 / self.robot.dt if p["rate"] < 0 else p["rate"]

@@ -17,10 +17,10 @@ from rswa_tools.supervise import spawn, stop_in_order
 
 def node_commands(run_dir: Path, actors: int, cfg: TrainConfig, record: bool, bag: Path, seed_from: str | None,
                   save_replay: bool, foxglove: bool, checkpoint_every: int, key_file: str | None = None,
-                  run_id: str = "") -> list[tuple[str, list[str]]]:
+                  run_id: str = "", robots: list[str] = ()) -> list[tuple[str, list[str]]]:
     """The nodes of a run on this machine, in start order. The learner continues run_dir, which holds
     the run's config (a new run) or its checkpoint too (--resume). key_file: learner and actors sign
-    and check what they send and act on, for run_id."""
+    and check what they send and act on, for run_id. robots: actor i steps the robot under robots[i]."""
     py = sys.executable
     signing = ["-p", f"key_file:={Path(key_file).resolve()}", "-p", f"run_id:={run_id}"] if key_file else []
     learner = [py, "-m", "rswa_learner.learner_node", "--ros-args", "-p", f"resume:={run_dir}",
@@ -39,13 +39,14 @@ def node_commands(run_dir: Path, actors: int, cfg: TrainConfig, record: bool, ba
     for i in range(actors):
         cmds.append((f"actor-{i}", [py, "-m", "rswa_actor.actor_node", "--ros-args", "-p", f"env:={cfg.env}",
                                     "-p", f"seed:={cfg.seed + 1000 * (i + 1)}", "-p", f"actor_id:=actor-{i}",
-                                    "-p", f"min_subscribers:={2 if record else 1}", *signing]))
+                                    "-p", f"min_subscribers:={2 if record else 1}", *signing,
+                                    *(["-p", f"robot_namespace:={robots[i]}"] if robots else [])]))
     return cmds
 
 
 def train(run_dir: Path, actors: int, record: bool = True, seed_from: str | None = None,
           save_replay: bool = False, foxglove: bool = False, checkpoint_every: int = 5000,
-          key_file: str | None = None) -> int:
+          key_file: str | None = None, robots: list[str] = ()) -> int:
     """Runs the nodes of the run in run_dir (see node_commands) until the learner is done or Ctrl-C."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
@@ -65,7 +66,7 @@ def train(run_dir: Path, actors: int, record: bool = True, seed_from: str | None
           + (f"; signed, run id {run_id}" if key_file else ""), flush=True)
     procs = {name: spawn(cmd, logs / f"{name}.log", own_session=True)
              for name, cmd in node_commands(run_dir, actors, cfg, record, bag, seed_from, save_replay, foxglove,
-                                                 checkpoint_every, key_file, run_id)}
+                                                 checkpoint_every, key_file, run_id, robots)}
 
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("rswa_train_monitor")

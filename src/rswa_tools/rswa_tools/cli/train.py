@@ -27,6 +27,8 @@ def add_parser(sub):
     p.add_argument("--device", choices=["auto", "cpu", "cuda"], help="where the learner updates (default auto)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="any config key, e.g. td3.tau=0.01")
     p.add_argument("--actors", type=int, default=2, help="actor processes (default 2)")
+    p.add_argument("--robots", metavar="NS,NS", help="ros: envs: one actor per robot, on the robot's topics "
+                   "under each namespace (e.g. robot0,robot1)")
     p.add_argument("--out", help="run directory")
     p.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its latest checkpoint "
                                                    "(one started --local or distributed)")
@@ -54,12 +56,18 @@ def refuse_ignored_flags(args) -> None:
     if args.local:
         ignored = ["--no-record"] * args.no_record + ["--foxglove"] * args.foxglove + \
                   ["--actors"] * (args.actors != 2) + ["--save-replay"] * args.save_replay + \
-                  ["--key"] * bool(args.key)
+                  ["--key"] * bool(args.key) + ["--robots"] * bool(args.robots)
         if ignored:
             raise ConfigError(f"{', '.join(ignored)} apply to distributed runs only (--local has no actors, "
                               f"no DDS, and always checkpoints its replay buffer)")
     elif args.actors < 1:
         raise ConfigError("--actors must be >= 1")
+    if args.robots is not None:
+        robots = args.robots.split(",")
+        if not all(robots) or len(set(robots)) != len(robots):
+            raise ConfigError(f"--robots takes distinct namespaces separated by commas, not {args.robots!r}")
+        if args.actors not in (2, len(robots)):
+            raise ConfigError(f"--actors {args.actors} and --robots: one actor runs per robot ({len(robots)})")
     if args.checkpoint_every < 1:
         raise ConfigError("--checkpoint-every must be >= 1")
 
@@ -83,6 +91,8 @@ def run(args) -> int:
                     set_dotted(over, key, getattr(args, flag))
             cfg = load_config(args.config, merge(over, overrides_from_items(args.set)))
             make_env(cfg.env).close()  # a bad env fails here, before a run directory or a process exists
+            if args.robots and not cfg.env.startswith("ros:"):
+                raise ConfigError(f"--robots drives ros: envs, not {cfg.env}")
             run_dir = new_run_dir(args.out or default_run_dir(cfg), cfg)
         return train_local(run_dir, args) if args.local else train_distributed(run_dir, args)
     except ValueError as e:  # ConfigError, EnvError, BagError: one line
@@ -93,7 +103,8 @@ def run(args) -> int:
 def train_distributed(run_dir: Path, args) -> int:
     from rswa_tools.launch import train
 
-    return train(run_dir, args.actors, record=not args.no_record, seed_from=args.seed_from,
+    robots = args.robots.split(",") if args.robots else []
+    return train(run_dir, len(robots) or args.actors, record=not args.no_record, robots=robots, seed_from=args.seed_from,
                  save_replay=args.save_replay, foxglove=args.foxglove, checkpoint_every=args.checkpoint_every,
                  key_file=args.key)
 
