@@ -389,3 +389,64 @@ def test_the_policy_node_on_the_robot_node_acts_as_exported_and_outlasts_random(
         env.close()
         stop(lockstep)
     assert kept_up >= 400 > max(random_lengths), (kept_up, random_lengths)
+
+
+@pytest.mark.process
+def test_reward_and_termination_from_topics_and_a_missed_deadline(ros_env, tmp_path, listener):
+    """This process plays the robot: it answers each action with a JointState, a reward (Float64) and
+    a done flag (Bool), and answers the third action 0.15 s late. The env returns the published
+    reward and flag, counts the one missed deadline and says so."""
+    import dataclasses
+    import time
+
+    from rswa_core.topic_spec import Signal
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Bool, Float64, Float64MultiArray
+
+    node, executor = listener
+    spec = dataclasses.replace(load_spec(str(PENDULUM)), reward=Signal(topic="reward"), terminated=Signal(topic="done"),
+                               reset_service="", timeout=30.0)
+    state_pub = node.create_publisher(JointState, "/t/joint_states", 10)
+    reward_pub, done_pub = node.create_publisher(Float64, "/t/reward", 10), node.create_publisher(Bool, "/t/done", 10)
+    answered = []
+
+    def answer(msg):
+        k = len(answered)
+        if k == 3:
+            time.sleep(0.15)  # the robot is late once
+        state_pub.publish(JointState(name=["slider", "hinge"], position=[0.01 * k, 0.0], velocity=[0.0, msg.data[0]]))
+        reward_pub.publish(Float64(data=10.0 + k))
+        done_pub.publish(Bool(data=k == 5))
+        answered.append(msg.data[0])
+
+    node.create_subscription(Float64MultiArray, "/t/command", answer, 10)
+    spinning = threading.Event()
+    spinning.set()
+
+    def spin():  # the robot's side answers while env.step() waits on this thread
+        while spinning.is_set():
+            executor.spin_once(timeout_sec=0.05)
+
+    spinner = threading.Thread(target=spin, daemon=True)
+    spinner.start()
+    env = topic_env(listener, spec, "t")
+    try:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(1) as pool:  # no reset service: reset() waits for a state after its call
+            reset = pool.submit(env.reset)
+            while not reset.done():
+                state_pub.publish(JointState(name=["slider", "hinge"], position=[0.0, 0.0], velocity=[0.0, 0.0]))
+                time.sleep(0.02)
+            reset.result()
+        results = [env.step([0.5]) for _ in range(6)]
+    finally:
+        spinning.clear()
+        spinner.join()
+        env.close()
+    assert [r[1] for r in results] == [10.0, 11.0, 12.0, 13.0, 14.0, 15.0]
+    assert [r[2] for r in results] == [False] * 5 + [True] and not any(r[3] for r in results)
+    np.testing.assert_allclose(results[2][0], [0.02, 0.0, 0.0, 0.5])
+    assert results[3][4]["late_s"] >= 0.1 and env.missed_deadlines >= 1
+    assert env.deadline_report().startswith(f"{env.missed_deadlines} of 6 steps missed the 40 ms deadline")
+    assert env.deadline_report() is None  # said once until more are missed

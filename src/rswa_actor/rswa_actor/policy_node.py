@@ -33,7 +33,7 @@ from rclpy.timer import Timer
 from std_msgs.msg import Float64MultiArray
 
 from rswa_core.export import PolicyFileError, load_policy
-from rswa_core.topic_spec import ActionSink, load_spec
+from rswa_core.topic_spec import ActionSink, load_spec, robot_topic
 from rswa_msgs.msg import PolicyWeights
 from rswa_ros import topics
 from rswa_ros.convert import msg_to_weights
@@ -119,8 +119,8 @@ class PolicyNode(LifecycleNode):
             self.entities = [self.create_subscription(Float64MultiArray, p["obs_topic"], self.on_observation, 10)]
             self.sources = [p["obs_topic"]]
         else:
-            self.sink = replace(self.spec.action, topic=self._robot_topic(self.spec.action.topic))
-            self.sources = [self._robot_topic(source.topic) for source in self.spec.observation]
+            self.sink = replace(self.spec.action, topic=robot_topic(self.spec.action.topic, p["robot_namespace"]))
+            self.sources = [robot_topic(source.topic, p["robot_namespace"]) for source in self.spec.observation]
             self.latest = [None] * len(self.sources)
             self.entities = [self.create_subscription(MESSAGE_TYPES[source.type], topic,
                                                       lambda msg, i=i: self.on_source(i, msg), 10)
@@ -142,10 +142,6 @@ class PolicyNode(LifecycleNode):
         if (p["obs_topic"], p["action_topic"]) != (PARAMETERS["obs_topic"][0], PARAMETERS["action_topic"][0]):
             raise ValueError("obs_topic/action_topic and env_config exclude each other: the config names the topics")
         return load_spec(p["env_config"])
-
-    def _robot_topic(self, name: str) -> str:
-        ns = self.params["robot_namespace"].strip("/")
-        return name if name.startswith("/") or not ns else f"/{ns}/{name}"
 
     def on_cleanup(self, state) -> TransitionCallbackReturn:
         """Back to unconfigured: the policy and the topics go, so configure can load anew."""

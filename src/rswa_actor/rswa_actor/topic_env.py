@@ -23,7 +23,7 @@ from std_srvs.srv import Empty, Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from rswa_core.envs import EnvError, make_env
-from rswa_core.topic_spec import ActionSink, ObservationSource, TopicEnvSpec, load_spec, resolve_function
+from rswa_core.topic_spec import ActionSink, ObservationSource, TopicEnvSpec, load_spec, resolve_function, robot_topic
 
 MESSAGE_TYPES = {"sensor_msgs/msg/JointState": JointState, "std_msgs/msg/Float32MultiArray": Float32MultiArray,
                  "std_msgs/msg/Float64MultiArray": Float64MultiArray, "trajectory_msgs/msg/JointTrajectory": JointTrajectory}
@@ -90,22 +90,28 @@ class TopicEnv:
     def __init__(self, spec: TopicEnvSpec, namespace: str = "", context=None):
         self.spec, self.context = spec, context
         self.observation_space, self.action_space = spec.spaces()
-        self.node = rclpy.create_node("rswa_topic_env", namespace=namespace or "/", context=context)
+        self.node = rclpy.create_node("rswa_topic_env", context=context)
+
+        def under(name: str) -> str:  # the robot's namespace, then absolute as in messages and logs
+            return self.node.resolve_topic_name(robot_topic(name, namespace))
+
+        term = spec.terminated
+        self.observation_topics = [under(source.topic) for source in spec.observation]
+        self.reward_topic = under(spec.reward.topic) if spec.reward.topic else ""
+        self.terminated_topic = under(term.topic) if term is not None and term.topic else ""
+        self.reward_fn = resolve_function(spec.reward.function) if spec.reward.function else None
+        self.terminated_fn = resolve_function(term.function) if term is not None and term.function else None
         self.changed = threading.Condition()
         self.latest: dict[str, _Latest] = {}
         self.subscriptions = {}
-        for source in spec.observation:
-            self._subscribe(source.topic, MESSAGE_TYPES[source.type],
-                            lambda msg, s=source: observation_vector(msg, s))
-        self.reward_fn = resolve_function(spec.reward.function) if spec.reward.function else None
-        if spec.reward.topic:
-            self._subscribe(spec.reward.topic, Float64, lambda msg: float(msg.data))
-        term = spec.terminated
-        self.terminated_fn = resolve_function(term.function) if term is not None and term.function else None
-        if term is not None and term.topic:
-            self._subscribe(term.topic, Bool, lambda msg: bool(msg.data))
-        self.action_pub = self.node.create_publisher(MESSAGE_TYPES[spec.action.type], spec.action.topic, 10)
-        self.reset_client = (self.node.create_client(SERVICE_TYPES[spec.reset_type], spec.reset_service)
+        for source, topic in zip(spec.observation, self.observation_topics):
+            self._subscribe(topic, MESSAGE_TYPES[source.type], lambda msg, s=source: observation_vector(msg, s))
+        if self.reward_topic:
+            self._subscribe(self.reward_topic, Float64, lambda msg: float(msg.data))
+        if self.terminated_topic:
+            self._subscribe(self.terminated_topic, Bool, lambda msg: bool(msg.data))
+        self.action_pub = self.node.create_publisher(MESSAGE_TYPES[spec.action.type], under(spec.action.topic), 10)
+        self.reset_client = (self.node.create_client(SERVICE_TYPES[spec.reset_type], under(spec.reset_service))
                              if spec.reset_service else None)
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
@@ -120,8 +126,7 @@ class TopicEnv:
             self.node.get_logger().warning(f"ros:{spec.path} names no reset service: episodes continue where the "
                                            "last one ended")
 
-    def _subscribe(self, topic: str, msg_type, parse) -> None:
-        name = self.node.resolve_topic_name(topic)
+    def _subscribe(self, name: str, msg_type, parse) -> None:
         latest = self.latest.setdefault(name, _Latest())
 
         def on_message(msg):
@@ -133,7 +138,7 @@ class TopicEnv:
                 latest.count, latest.value, latest.error = latest.count + 1, value, error
                 self.changed.notify_all()
 
-        self.subscriptions[name] = self.node.create_subscription(msg_type, topic, on_message, 10)
+        self.subscriptions[name] = self.node.create_subscription(msg_type, name, on_message, 10)
 
     def _spin(self) -> None:
         while self._spinning and rclpy.ok(context=self.context):
@@ -155,12 +160,12 @@ class TopicEnv:
                 raise RobotUnavailable(f"no {what} {unmatched[0]} within {self.spec.timeout:g} s (is the robot running?)")
             time.sleep(0.01)
 
-    def _wait_after(self, counts: dict[str, int], started: float, what: str) -> dict:
-        """Every topic's first message after counts, within the timeout; its values by topic."""
+    def _wait_after(self, counts: dict[str, int], started: float, what: str, topics: list[str]) -> dict:
+        """Each topic's first message after counts, within the timeout; every topic's newest value."""
         deadline = started + self.spec.timeout
         with self.changed:
             while True:
-                waiting = [n for n, latest in self.latest.items() if latest.count <= counts[n]]
+                waiting = [n for n in topics if self.latest[n].count <= counts[n]]
                 if not waiting:
                     break
                 left = deadline - time.monotonic()
@@ -168,14 +173,13 @@ class TopicEnv:
                     raise RobotUnavailable(f"no message on {waiting[0]} within {self.spec.timeout:g} s {what} "
                                            "(is the robot running?)")
                 self.changed.wait(left)
-            errors = [latest.error for latest in self.latest.values() if latest.error]
+            errors = [self.latest[n].error for n in topics if self.latest[n].error]
             if errors:
                 raise RobotUnavailable(errors[0])
             return {name: latest.value for name, latest in self.latest.items()}
 
     def _observation(self, values: dict) -> np.ndarray:
-        resolve = self.node.resolve_topic_name
-        return np.concatenate([values[resolve(s.topic)] for s in self.spec.observation]).astype(np.float32)
+        return np.concatenate([values[topic] for topic in self.observation_topics]).astype(np.float32)
 
     # --- the Gymnasium API ---
     def reset(self, seed=None):
@@ -194,7 +198,7 @@ class TopicEnv:
             result = future.result()
             if getattr(result, "success", True) is False:
                 raise RobotUnavailable(f"reset service {name} refused: {result.message}")
-        self.obs = self._observation(self._wait_after(counts, started, "after the reset"))
+        self.obs = self._observation(self._wait_after(counts, started, "after the reset", self.observation_topics))
         self.episode_steps = 0
         return self.obs.copy(), {}
 
@@ -204,7 +208,7 @@ class TopicEnv:
         counts = self._counts()
         self.action_pub.publish(action_message(self.spec.action, action, self.spec.period))
         started = time.monotonic()
-        values = self._wait_after(counts, started, "after the action")
+        values = self._wait_after(counts, started, "after the action", list(self.latest))
         latency = time.monotonic() - started
         next_obs = self._observation(values)
         late = latency - self.spec.period
@@ -214,12 +218,11 @@ class TopicEnv:
         obs, self.obs = self.obs, next_obs
         self.steps += 1
         self.episode_steps += 1
-        resolve = self.node.resolve_topic_name
-        reward = (self.reward_fn(obs, action, next_obs) if self.reward_fn is not None
-                  else values[resolve(self.spec.reward.topic)])
-        term = self.spec.terminated
-        terminated = False if term is None else bool(
-            self.terminated_fn(obs, action, next_obs) if self.terminated_fn is not None else values[resolve(term.topic)])
+        reward = self.reward_fn(obs, action, next_obs) if self.reward_fn is not None else values[self.reward_topic]
+        if self.terminated_fn is not None:
+            terminated = bool(self.terminated_fn(obs, action, next_obs))
+        else:
+            terminated = bool(values[self.terminated_topic]) if self.terminated_topic else False
         truncated = not terminated and self.episode_steps >= self.spec.max_episode_steps
         return next_obs.copy(), float(reward), terminated, truncated, {"latency_s": latency, "late_s": max(late, 0.0)}
 

@@ -182,6 +182,12 @@ def _signal(value, key: str, need) -> Signal | None:
     return Signal(function=value)
 
 
+def robot_topic(name: str, namespace: str) -> str:
+    """A config's topic or service name under a robot's namespace; absolute names stay as they are."""
+    ns = namespace.strip("/")
+    return name if name.startswith("/") or not ns else f"/{ns}/{name}"
+
+
 def resolve_function(name: str) -> Callable:
     module, _, attr = name.partition(":")
     try:
