@@ -240,7 +240,7 @@ def test_two_actors_train_on_two_robot_nodes_and_one_survives_its_robots_restart
     import os
     import signal
 
-    from conftest import rswa_train, spin_until, stop
+    from conftest import rswa_train, spin_until, stats_records, stop
     from rswa_core.checkpoint import load_checkpoint
     from rswa_msgs.msg import ActorStatus
     from rswa_ros import topics
@@ -285,6 +285,7 @@ def test_two_actors_train_on_two_robot_nodes_and_one_survives_its_robots_restart
         robots["robot1"] = robot(ros_env, tmp_path, "robot1", log="robot1-again")
         spin_until(executor, lambda: steps("actor-1") >= paused_at + 200, 240, "actor-1 to act again")
         assert "the robot is back; acting again" in actor1_log.read_text()
+        spin_until(executor, lambda: any(r["update_step"] >= 2500 for r in stats_records(out)), 240, "2500 updates")
     finally:
         if train is not None:  # Ctrl-C: the learner checkpoints its replay on the way out
             os.killpg(train.pid, signal.SIGINT)
@@ -307,6 +308,41 @@ def test_two_actors_train_on_two_robot_nodes_and_one_survives_its_robots_restart
         assert reward == pendulum_upright(obs, None, next_obs) and bool(terminated) == pendulum_fell(obs, None, next_obs)
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["transport"]["actors"]) == {"actor-0", "actor-1"} and summary["transport"]["batches_rejected"] == {}
+
+    # It learned: the exported policy's deterministic return on a fresh robot beats random actions'.
+    from rswa_core.export import export_policy, load_policy
+
+    export_policy(out, tmp_path / "policy.safetensors")
+    policy, _ = load_policy(str(tmp_path / "policy.safetensors"))
+    learned = returns_on_a_robot(ros_env, listener, tmp_path, "eval", lambda obs: policy.act(obs, deterministic=True)[1], 3)
+    rng = np.random.default_rng(0)
+    random = returns_on_a_robot(ros_env, listener, tmp_path, "eval", lambda obs: rng.uniform(-3.0, 3.0, 1), 5)
+    assert np.mean(learned) > max(random), (learned, random)
+
+
+def returns_on_a_robot(ros_env, listener, tmp_path, name: str, act, episodes: int) -> list[float]:
+    """Episode returns with act(obs) -> action through the topic env, on a fresh lockstep robot."""
+    import dataclasses
+
+    from conftest import stop
+    from rswa_actor.topic_env import TopicEnv
+
+    node, _ = listener
+    proc = robot(ros_env, tmp_path, name)
+    env = TopicEnv(dataclasses.replace(load_spec(str(PENDULUM)), timeout=60.0), name, context=node.context)  # start-up
+    returns = []
+    try:
+        for _ in range(episodes):
+            obs, _ = env.reset()
+            total, done = 0.0, False
+            while not done:
+                obs, reward, terminated, truncated, _ = env.step(act(obs))
+                total, done = total + reward, terminated or truncated
+            returns.append(total)
+    finally:
+        env.close()
+        stop(proc)
+    return returns
 
 
 # --- deployment: the policy node on the robot's own topics ---
@@ -369,25 +405,9 @@ def test_the_policy_node_on_the_robot_node_acts_as_exported_and_outlasts_random(
         at += int(matches[0])
     assert len(acted) >= 300
 
-    # The random policy, through the topic env on a lockstep robot.
-    from rswa_actor.topic_env import TopicEnv
-
-    lockstep = robot(ros_env, tmp_path, "q")
-    import dataclasses
-
-    env = TopicEnv(dataclasses.replace(load_spec(str(PENDULUM)), timeout=60.0), "q", context=node.context)  # start-up
-    random_lengths = []
-    try:
-        rng = np.random.default_rng(0)
-        for _ in range(10):
-            env.reset()
-            for t in range(1, 1001):
-                if env.step(rng.uniform(-3.0, 3.0, 1))[2]:
-                    break
-            random_lengths.append(t)
-    finally:
-        env.close()
-        stop(lockstep)
+    # The random policy, through the topic env on a lockstep robot: its return is its length.
+    rng = np.random.default_rng(0)
+    random_lengths = returns_on_a_robot(ros_env, listener, tmp_path, "q", lambda obs: rng.uniform(-3.0, 3.0, 1), 10)
     assert kept_up >= 400 > max(random_lengths), (kept_up, random_lengths)
 
 
