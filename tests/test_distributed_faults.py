@@ -12,6 +12,7 @@ import time
 import numpy as np
 import psutil
 import pytest
+from rclpy._rclpy_pybind11 import RCLError
 from conftest import learner_params, rswa_train, spin_until, start_node, stats_records, stop, wait_for
 
 pytestmark = pytest.mark.process  # real processes over real DDS
@@ -186,19 +187,24 @@ def test_flood_cannot_stop_training(ros_env, tmp_path, listener):
                             log_prob=np.zeros(0, np.float32), episode_id=np.zeros(n, np.uint64))
         start_update = seen["stats"][-1].update_step
         end = time.monotonic() + 10
-        seq = 0
+        seq = refused = 0
         while time.monotonic() < end:
             msg = transitions_to_msg(valid, "intruder", seq, 1, "InvertedPendulum-v5")
             if seq % 2:
                 msg.reward = array.array("f", [float("nan")] * n)  # malformed half of the flood
-            pub.publish(msg)
+            try:
+                pub.publish(msg)
+            except RCLError:  # the flooder's reliable history is full of unacknowledged batches: back-pressure
+                refused += 1
             seq += 1
             executor.spin_once(timeout_sec=0.0)
+        assert refused < seq // 2, f"the flooder's writer refused {refused} of {seq}: no flood reached the learner"
         spin_until(executor, lambda: seen["stats"][-1].update_step > start_update + 300, 60,
                    "updates to continue after the flood")
         rss_after = rss_bytes(learner.pid)
         # A flooder outruns the reliable KEEP_LAST history, so DDS drops part of its flood (seen as
-        # sequence gaps); of what arrives, the malformed half is rejected and counted.
+        # sequence gaps) or refuses it at the flooder's writer; of what arrives, the malformed half is
+        # rejected and counted.
         last = seen["stats"][-1]
         assert last.batches_rejected >= 500 and last.sequence_gaps > 0, last
         assert seen["stats"][-1].replay_size <= 20000, "the replay buffer's capacity bounds the memory"
