@@ -21,6 +21,7 @@ it publish the safe action instead, and say why, once, until observations are go
 
 from __future__ import annotations
 
+import gc
 import math
 import sys
 import threading
@@ -131,6 +132,8 @@ class PolicyNode(LifecycleNode):
             self.weights = WeightsClient(obs_dim, action_dim, "the robot", 0)
             self.entities.append(self.create_subscription(PolicyWeights, topics.POLICY, self.on_weights,
                                                           topics.LATCHED_QOS))
+        gc.collect()
+        gc.freeze()  # what is loaded now lives on: no collection scans it again, none stalls the control loop
         return TransitionCallbackReturn.SUCCESS
 
     def _env_config(self):

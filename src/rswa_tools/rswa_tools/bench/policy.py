@@ -10,6 +10,7 @@ observation yet) is not an answer, and is counted apart.
 
 from __future__ import annotations
 
+import gc
 import math
 import os
 import statistics
@@ -24,7 +25,7 @@ OBS_DIM, ACTION_DIM = 17, 6
 def main(rate_hz: float, seconds: float, log) -> dict:
     import numpy as np
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.experimental import EventsExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64MultiArray
 
@@ -46,7 +47,7 @@ def main(rate_hz: float, seconds: float, log) -> dict:
                                  text=True, start_new_session=True)
     rclpy.init()
     node = rclpy.create_node("bench_policy_robot")
-    executor = SingleThreadedExecutor()
+    executor = EventsExecutor()  # as the policy node spins: the robot side's own overhead kept small
     executor.add_node(node)
     qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
     received: dict[int, float] = {}  # observation index -> when its action came back
@@ -72,7 +73,6 @@ def main(rate_hz: float, seconds: float, log) -> dict:
             if node_proc.poll() is not None or time.monotonic() > deadline:
                 raise RuntimeError(f"the policy node did not come up: {node_proc.stderr.read()[-500:]}")
             executor.spin_once(timeout_sec=0.05)
-        time.sleep(0.5)  # discovery: the node's side of both matches
         from rswa_core.acting import PolicyActor
 
         actor = PolicyActor(learner.spec)
@@ -83,11 +83,19 @@ def main(rate_hz: float, seconds: float, log) -> dict:
         for i, o in enumerate(obs):
             answer_of[actor.act(o, deterministic=True)[1].astype(np.float32).round(4).tobytes()] = i
         observations = [Float64MultiArray(data=o.astype(float).tolist()) for o in obs]
-        for i in range(count, count + 5):  # warm-up round trips, not timed
-            pub.publish(observations[i])
-            end = time.monotonic() + 5
-            while i not in received and time.monotonic() < end:
+        # Warm-up round trips, not timed. Each is sent again until answered: the node may match this
+        # publisher later than this side matched it.
+        for i in range(count, count + 5):
+            resend = time.monotonic()
+            while i not in received:
+                if time.monotonic() > deadline:
+                    raise RuntimeError("the policy node did not answer an observation within 60 s of its start")
+                if time.monotonic() >= resend:
+                    pub.publish(observations[i])
+                    resend = time.monotonic() + 0.1
                 executor.spin_once(timeout_sec=0.01)
+        gc.collect()
+        gc.freeze()  # as the policy node does: this process's own collections are not the node's latency
         period, sent = 1.0 / rate_hz, []
         start = time.perf_counter()
         next_tick = start
