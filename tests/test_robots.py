@@ -160,11 +160,13 @@ def test_bad_robot_input_is_one_line_naming_the_topic_and_field(ros_env, tmp_pat
     from conftest import spin_until
     from rswa_actor.topic_env import RobotUnavailable
     from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
 
     node, executor = listener
     spec = dataclasses.replace(load_spec(str(PENDULUM)), reset_service="", timeout=1.0)
     env = topic_env(listener, spec, "bad")
     pub = node.create_publisher(JointState, "/bad/joint_states", 10)
+    node.create_subscription(Float64MultiArray, "/bad/command", lambda msg: None, 10)  # a reset waits for it too
     sending = {"msg": None}
     done = threading.Event()
 
@@ -173,7 +175,8 @@ def test_bad_robot_input_is_one_line_naming_the_topic_and_field(ros_env, tmp_pat
             if sending["msg"] is not None:
                 pub.publish(sending["msg"])
 
-    spin_until(executor, lambda: env.subscriptions["/bad/joint_states"].get_publisher_count(), 30, "the match")
+    spin_until(executor, lambda: env.subscriptions["/bad/joint_states"].get_publisher_count()
+               and env.action_pub.get_subscription_count(), 30, "the matches")
     sender = threading.Thread(target=publish_loop, daemon=True)
     sender.start()
     cases = [
@@ -183,6 +186,8 @@ def test_bad_robot_input_is_one_line_naming_the_topic_and_field(ros_env, tmp_pat
          "/bad/joint_states: JointState.velocity has 1 values for 2 names"),
         (JointState(name=["hinge", "slider"], position=[0.0, float("nan")], velocity=[0.0, 0.0]),
          "/bad/joint_states: JointState.position of 'slider' is nan"),
+        (JointState(name=["hinge", "slider"], position=[0.0, 0.0], velocity=[float("inf"), 0.0]),
+         "/bad/joint_states: JointState.velocity of 'hinge' is inf"),
     ]
     try:
         for msg, message in cases:
@@ -276,11 +281,13 @@ def test_two_actors_train_on_two_robot_nodes_and_one_survives_its_robots_restart
         seen = len(statuses["actor-1"])
         spin_until(executor, lambda: len(statuses["actor-1"]) >= seen + 2, 30, "two more heartbeats of actor-1")
         paused_at, actor0_at, during = steps("actor-1"), steps("actor-0"), len(statuses["actor-1"])
-        spin_until(executor, lambda: steps("actor-0") >= actor0_at + 200 and len(statuses["actor-1"]) >= during + 2,
-                   240, "actor-0 to go on alone for 200 steps and two heartbeats of actor-1")
+        # Six heartbeats: longer than two failed resets (the config's timeout is 2 s).
+        spin_until(executor, lambda: steps("actor-0") >= actor0_at + 200 and len(statuses["actor-1"]) >= during + 6,
+                   240, "actor-0 to go on alone for 200 steps and six heartbeats of actor-1")
         outage = statuses["actor-1"][during:]
         assert outage and {s.env_steps for s in outage} == {paused_at}, "no step without a robot"
         assert {s.state for s in outage} == {ActorStatus.STATE_PAUSED}
+        assert len({s.episodes for s in outage}) == 1, "a reset that fails ends no episode"
 
         robots["robot1"] = robot(ros_env, tmp_path, "robot1", log="robot1-again")
         spin_until(executor, lambda: steps("actor-1") >= paused_at + 200, 240, "actor-1 to act again")

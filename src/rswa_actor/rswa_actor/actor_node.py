@@ -145,7 +145,8 @@ class ActorNode(Node):
         return self.gate.budget.room(self.adder.pending) if self._can_act else 0
 
     # --- acting ---
-    def step(self) -> None:
+    def step(self) -> bool:
+        """One env step, added to the batch. True when it ended the episode: the next acting turn resets."""
         random = self.gate.random
         a_norm, a_env, log_prob = self.policy.act(self.obs, random=random)
         next_obs, reward, terminated, truncated, _ = self.env.step(a_env)
@@ -155,9 +156,10 @@ class ActorNode(Node):
                        0 if random else self.policy_version)
         if terminated or truncated:  # the learner publishes the episode's return, from the transitions
             self.progress.episodes += 1
-            self.obs, _ = self.env.reset()
-        else:
-            self.obs = next_obs
+            self.obs = None
+            return True
+        self.obs = next_obs
+        return False
 
     def _send(self, t: Transitions, policy_version: int) -> None:
         """The adder's sink: copies the batch into the reused message; publish() serialises it at once."""
@@ -235,8 +237,7 @@ class ActorNode(Node):
             step, clock, refresh_at = self.step, time.monotonic, self._next_refresh
             try:
                 for _ in range(room):  # the hot loop: nothing here but the step and one clock read
-                    step()
-                    if clock() >= refresh_at:
+                    if step() or clock() >= refresh_at:
                         break
             except RobotUnavailable as e:  # that step never happened: nothing is added for it
                 self.robot_lost(str(e))
@@ -264,9 +265,10 @@ class ActorNode(Node):
         """Pause: the episode ends here, what was sent stays sent, and no step is made up."""
         if not self.robot_missing:  # once per outage: what failed first says most
             self.get_logger().error(f"{self.actor_id}: no usable robot: {why}; paused until it is back")
+        if self.obs is not None:  # mid-episode; a failed reset has no episode to end
+            self.progress.episodes += 1
         self.robot_missing, self.state, self.obs = why, STATE_PAUSED, None
         self.adder.flush()
-        self.progress.episodes += 1
 
     def report_deadlines(self) -> None:
         line = self.env.deadline_report()

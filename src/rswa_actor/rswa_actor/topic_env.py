@@ -24,6 +24,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from rswa_core.envs import EnvError, make_env
 from rswa_core.topic_spec import ActionSink, ObservationSource, TopicEnvSpec, load_spec, resolve_function, robot_topic
+from rswa_ros.topics import first_unmatched
 
 MESSAGE_TYPES = {"sensor_msgs/msg/JointState": JointState, "std_msgs/msg/Float32MultiArray": Float32MultiArray,
                  "std_msgs/msg/Float64MultiArray": Float64MultiArray, "trajectory_msgs/msg/JointTrajectory": JointTrajectory}
@@ -55,16 +56,19 @@ def observation_vector(msg, source: ObservationSource) -> np.ndarray:
             raise ValueError(f"JointState has no joint {missing[0]!r} (it has {names})")
         index = [names.index(j) for j in source.joints]
         values = np.asarray([getattr(msg, field)[i] for field in source.fields for i in index], np.float64)
-        labels = [f"JointState.{field} of {j!r}" for field in source.fields for j in source.joints]
     else:
         values = np.asarray(msg.data, np.float64)
         if values.size != source.size:
             raise ValueError(f"{source.type.rsplit('/', 1)[1]}.data has {values.size} values, the config says "
                              f"{source.size}")
-        labels = [f"{source.type.rsplit('/', 1)[1]}.data[{i}]" for i in range(values.size)]
     bad = np.flatnonzero(~np.isfinite(values))
     if bad.size:
-        raise ValueError(f"{labels[bad[0]]} is {values[bad[0]]}")
+        i = int(bad[0])
+        if source.joints:
+            where = f"JointState.{source.fields[i // len(source.joints)]} of {source.joints[i % len(source.joints)]!r}"
+        else:
+            where = f"{source.type.rsplit('/', 1)[1]}.data[{i}]"
+        raise ValueError(f"{where} is {values[i]}")
     return values
 
 
@@ -149,17 +153,6 @@ class TopicEnv:
         with self.changed:
             return {name: latest.count for name, latest in self.latest.items()}
 
-    def _wait_matched(self, endpoints, what: str) -> None:
-        """DDS gives nothing sent before two endpoints matched: wait for the match, within the timeout."""
-        deadline = time.monotonic() + self.spec.timeout
-        while True:
-            unmatched = [name for name, count in endpoints if count() == 0]
-            if not unmatched:
-                return
-            if time.monotonic() > deadline or not rclpy.ok(context=self.context):
-                raise RobotUnavailable(f"no {what} {unmatched[0]} within {self.spec.timeout:g} s (is the robot running?)")
-            time.sleep(0.01)
-
     def _wait_after(self, counts: dict[str, int], started: float, what: str, topics: list[str]) -> dict:
         """Each topic's first message after counts, within the timeout; every topic's newest value."""
         deadline = started + self.spec.timeout
@@ -183,8 +176,11 @@ class TopicEnv:
 
     # --- the Gymnasium API ---
     def reset(self, seed=None):
-        self._wait_matched([(name, sub.get_publisher_count) for name, sub in self.subscriptions.items()],
-                           "publisher on")
+        endpoints = [(f"publisher on {name}", sub.get_publisher_count) for name, sub in self.subscriptions.items()]
+        endpoints.append((f"subscriber to {self.action_pub.topic_name}", self.action_pub.get_subscription_count))
+        unmatched = first_unmatched(endpoints, self.spec.timeout, lambda: not rclpy.ok(context=self.context))
+        if unmatched is not None:
+            raise RobotUnavailable(f"no {unmatched} within {self.spec.timeout:g} s (is the robot running?)")
         started, counts = time.monotonic(), self._counts()
         if self.reset_client is not None:
             name = self.reset_client.srv_name
@@ -204,7 +200,6 @@ class TopicEnv:
 
     def step(self, action):
         action = np.asarray(action, np.float64)
-        self._wait_matched([(self.action_pub.topic_name, self.action_pub.get_subscription_count)], "subscriber to")
         counts = self._counts()
         self.action_pub.publish(action_message(self.spec.action, action, self.spec.period))
         started = time.monotonic()

@@ -34,12 +34,22 @@ RECORDABLE = {  # topic: (type, QoS), what the recorder, replay and the topic to
 SIGNED = (TRANSITIONS, POLICY, FLOW, ACTOR_STATUS)  # what a node with a key signs and checks (rswa_ros.signing)
 
 
-def wait_for_subscriber(publisher, timeout: float, stop=None) -> bool:
-    """Wait until the publisher has matched a subscriber: DDS gives a volatile reader nothing sent
-    before it matched. False after timeout seconds, or when stop (an Event) is set."""
+def first_unmatched(endpoints, timeout: float, stopped=lambda: False) -> str | None:
+    """Wait until every endpoint (name, match count function) has matched: DDS gives a volatile
+    reader nothing sent before it matched. The first name still unmatched after timeout seconds or
+    once stopped() is true, else None."""
     deadline = time.monotonic() + timeout
-    while publisher.get_subscription_count() == 0:
-        if time.monotonic() > deadline or (stop is not None and stop.is_set()):
-            return False
-        time.sleep(0.02)
-    return True
+    while True:
+        unmatched = [name for name, count in endpoints if count() == 0]
+        if not unmatched:
+            return None
+        if time.monotonic() > deadline or stopped():
+            return unmatched[0]
+        time.sleep(0.01)
+
+
+def wait_for_subscriber(publisher, timeout: float, stop=None) -> bool:
+    """Wait until the publisher has matched a subscriber. False after timeout seconds, or when stop
+    (an Event) is set."""
+    stopped = stop.is_set if stop is not None else (lambda: False)
+    return first_unmatched([(publisher.topic_name, publisher.get_subscription_count)], timeout, stopped) is None
