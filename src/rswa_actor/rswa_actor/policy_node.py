@@ -80,7 +80,6 @@ class PolicyNode(LifecycleNode):
         self.policy = None
         self.version = 0
         self.low = self.high = None
-        self.active = False
         self.last_action = None
         self.last_obs_time = -math.inf
         self.told: set[str] = set()  # why the safe action went out since the last good action (logged once each)
@@ -154,14 +153,14 @@ class PolicyNode(LifecycleNode):
         self.entities, self.action_pub, self.policy, self.last_action = [], None, None, None
         return TransitionCallbackReturn.SUCCESS
 
+    @property
+    def active(self) -> bool:
+        """The lifecycle state, as the action publisher (a managed entity) holds it."""
+        return self.action_pub is not None and self.action_pub.is_activated
+
     def on_activate(self, state) -> TransitionCallbackReturn:
-        self.active = True
         self.get_logger().info(f"active: {', '.join(self.sources)} -> {self.sink.topic}")
         return super().on_activate(state)
-
-    def on_deactivate(self, state) -> TransitionCallbackReturn:
-        self.active = False
-        return super().on_deactivate(state)
 
     def _bounds(self, action_dim: int) -> tuple[np.ndarray, np.ndarray]:
         """Given bounds, else the env config's, else the policy's."""
