@@ -147,25 +147,37 @@ def test_both_transports_write_the_same_run_directory(ros_env, tmp_path):
 @pytest.mark.process
 def test_a_local_run_continues_distributed(ros_env, tmp_path, listener):
     """Counters, policy and evaluations carry over: the resumed learner's first broadcast is the
-    local checkpoint's policy, at its update step."""
-    from rclpy.qos import QoSProfile
-
+    local checkpoint's policy, at its update step. The nodes are `rswa train --resume`'s own
+    commands, the actors started once this test holds that broadcast, as actors on another machine
+    may start. Started together, they could make versions 2-9 before this reader matched the latched
+    (depth 1) topic, and it would never see version 1 (seen in CI)."""
+    from conftest import spin_until, stop
+    from rswa_core.run_dir import read_config
     from rswa_msgs.msg import PolicyWeights
     from rswa_ros import topics
     from rswa_ros.convert import msg_to_weights
+    from rswa_tools.launch import node_commands
+    from rswa_tools.supervise import spawn
 
     run = tmp_path / "run"
     run_local(quiet_start(small(1200), run, checkpoint_every=600), until=600, log=lambda _: None)
     state, _ = load_checkpoint(run / "checkpoints" / "latest")
     node, executor = listener
     policies = []
-    # Latched as the actors subscribe, but a deep history: wait_for spins every 0.2 s, and a resumed
-    # learner fed by whole batches can publish versions 2-4 before then (seen once in CI).
-    qos = QoSProfile(depth=100, reliability=topics.LATCHED_QOS.reliability, durability=topics.LATCHED_QOS.durability)
-    node.create_subscription(PolicyWeights, topics.POLICY, policies.append, qos)
-    proc = rswa_train(ros_env, run, steps=0, actors=2, resume=True)
-    wait_for(lambda: executor.spin_once(timeout_sec=0.1) or policies, 120, "the resumed learner's policy", proc)
-    finish(proc)
+    node.create_subscription(PolicyWeights, topics.POLICY, policies.append, topics.LATCHED_QOS)
+    commands = dict(node_commands(run, 2, read_config(run), record=False, bag=run / "bag", seed_from=None,
+                                  save_replay=False, foxglove=False, checkpoint_every=5000))
+    learner_log = tmp_path / "learner.log"
+    learner, actors = spawn(commands["learner"], learner_log, env=ros_env, own_session=True), []
+    try:
+        spin_until(executor, lambda: policies or learner.poll() is not None, 120, "the resumed learner's policy")
+        assert policies, learner_log.read_text()[-3000:]
+        actors = [spawn(commands[f"actor-{i}"], tmp_path / f"actor-{i}.log", env=ros_env, own_session=True)
+                  for i in range(2)]
+        learner.wait(timeout=240)  # it stops itself when the run is done
+    finally:
+        stop(learner, *actors)
+    assert learner.returncode == 0, learner_log.read_text()[-3000:]
     first = policies[0]
     assert first.version == 1 and first.update_step == 300
     for name, tensor in msg_to_weights(first).items():
