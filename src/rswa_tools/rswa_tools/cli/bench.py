@@ -6,33 +6,59 @@ import json
 import sys
 
 
+# The flags each bench reads, with their defaults; a flag given to a bench that does not read it is refused.
+FLAGS = {
+    "learner": {"threads": 2, "device": "cpu", "ks": "2,10,100", "seconds": 3.0},
+    "tax": {"config": "default", "steps": None, "repeats": 1, "set": []},
+    "transport": {"batch_sizes": "64,256,1024", "publishers": "1,3", "seconds": 3.0},
+    "actor": {"env": "HalfCheetah-v5", "steps": 5000, "repeats": 9},
+    "record": {"seconds": 3.0},
+    "policy": {"rate": 500.0, "seconds": 3.0},
+}
+
+
 def add_parser(sub):
     p = sub.add_parser("bench", help="benchmarks that print JSON")
-    p.add_argument("target", choices=["learner", "tax", "transport", "actor", "record", "policy"])
+    p.add_argument("target", choices=list(FLAGS))
     p.add_argument("--json", action="store_true", help="print only the JSON result line")
-    p.add_argument("--threads", type=int, default=2)
-    p.add_argument("--device", default="cpu", choices=["auto", "cpu", "cuda"], help="learner: where the updates run")
-    p.add_argument("--ks", default="2,10,100")
-    p.add_argument("--seconds", type=float, default=3.0, help="timed seconds per measurement")
-    p.add_argument("--rate", type=float, default=500.0, help="policy: observations per second (default 500)")
-    p.add_argument("--batch-sizes", default="64,256,1024", help="transport: transitions per message")
-    p.add_argument("--publishers", default="1,3", help="transport: publisher process counts")
-    p.add_argument("--env", default="HalfCheetah-v5", help="actor: env id")
+    p.add_argument("--threads", type=int, help="learner: torch threads (default 2)")
+    p.add_argument("--device", choices=["auto", "cpu", "cuda"], help="learner: where the updates run (default cpu)")
+    p.add_argument("--ks", help="learner: ensemble sizes (default 2,10,100)")
+    p.add_argument("--seconds", type=float, help="learner, transport, record, policy: timed seconds per "
+                                                 "measurement (default 3)")
+    p.add_argument("--rate", type=float, help="policy: observations per second (default 500)")
+    p.add_argument("--batch-sizes", help="transport: transitions per message (default 64,256,1024)")
+    p.add_argument("--publishers", help="transport: publisher process counts (default 1,3)")
+    p.add_argument("--env", help="actor: env id (default HalfCheetah-v5)")
     p.add_argument("--steps", type=int, help="actor: env steps per measurement (default 5000); "
                                               "tax: env steps per run (default: the config's)")
     p.add_argument("--repeats", type=int, help="actor: interleaved measurements of each loop (default 9); "
                                                "tax: interleaved pairs of runs (default 1)")
-    p.add_argument("--config", default="default", help="tax: the config both runs train")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="tax: config overrides")
+    p.add_argument("--config", help="tax: the config both runs train (default default)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="tax: config overrides")
     return p
 
 
 def run(args) -> int:
     try:
+        apply_flags(args)
         return _run(args)
     except (ValueError, RuntimeError) as e:  # a bad flag or config, no CUDA, a run that failed: one line
         print(f"rswa bench {args.target}: {e}", file=sys.stderr)
         return 2
+
+
+def apply_flags(args) -> None:
+    """Refuse a flag this bench does not read; fill in the defaults of those it does."""
+    reads = FLAGS[args.target]
+    for name in (n for flags in FLAGS.values() for n in flags):
+        if getattr(args, name) is not None and name not in reads:
+            readers = [target for target, flags in FLAGS.items() if name in flags]
+            readers = ", ".join(readers[:-1]) + " and " + readers[-1] if len(readers) > 1 else readers[0]
+            raise ValueError(f"--{name.replace('_', '-')} applies to rswa bench {readers} only")
+    for name, default in reads.items():
+        if getattr(args, name) is None:
+            setattr(args, name, list(default) if isinstance(default, list) else default)
 
 
 def _run(args) -> int:
@@ -44,7 +70,7 @@ def _run(args) -> int:
     if args.target == "tax":
         from rswa_tools.bench import tax
 
-        print(json.dumps(tax.main(args.config, args.steps, args.repeats or 1, args.set, log)), flush=True)
+        print(json.dumps(tax.main(args.config, args.steps, args.repeats, args.set, log)), flush=True)
         return 0
     if args.target == "policy":
         from rswa_tools.bench import policy
@@ -57,7 +83,7 @@ def _run(args) -> int:
         result = ros.transport([int(b) for b in args.batch_sizes.split(",")],
                                [int(p) for p in args.publishers.split(",")], args.seconds, log)
     elif args.target == "actor":
-        result = ros.actor(args.env, args.steps or 5000, log, args.repeats or 9)
+        result = ros.actor(args.env, args.steps, log, args.repeats)
     else:
         transport = ros.transport([256], [1], args.seconds, log)
         result = ros.record(args.seconds, 256, log)
