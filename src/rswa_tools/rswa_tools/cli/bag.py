@@ -9,20 +9,29 @@ import sys
 from rswa_recorder.bag import BagError, reindex
 from rswa_recorder.bag_io import bag_info, verify_bag
 
+from .flags import apply_flags
+
+
+# The flags each action reads, with their defaults; a flag given to an action that does not read it is refused.
+FLAGS = {"info": {"json": False}, "reindex": {}, "verify": {"json": False, "key": None}}
+
 
 def add_parser(sub):
     p = sub.add_parser("bag", help="inspect or repair a bag")
-    p.add_argument("action", choices=["info", "reindex", "verify"])
+    p.add_argument("action", choices=list(FLAGS))
     p.add_argument("bag")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", default=None, help="info, verify: print JSON")
     p.add_argument("--key", metavar="FILE", help="verify: the run's key file")
     return p
 
 
 def run(args) -> int:
-    if (args.key is not None) != (args.action == "verify"):
-        print(f"rswa bag {args.action}: " + ("--key FILE is needed to verify" if args.action == "verify"
-                                             else "--key applies to verify only"), file=sys.stderr)
+    try:
+        apply_flags(args, "rswa bag", args.action, FLAGS)
+        if args.action == "verify" and args.key is None:
+            raise ValueError("--key FILE is needed to verify")
+    except ValueError as e:
+        print(f"rswa bag {args.action}: {e}", file=sys.stderr)
         return 2
     try:
         if args.action == "verify":

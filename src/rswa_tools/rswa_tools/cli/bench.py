@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import sys
 
+from .flags import apply_flags
+
 
 # The flags each bench reads, with their defaults; a flag given to a bench that does not read it is refused.
 FLAGS = {
@@ -41,24 +43,11 @@ def add_parser(sub):
 
 def run(args) -> int:
     try:
-        apply_flags(args)
+        apply_flags(args, "rswa bench", args.target, FLAGS)
         return _run(args)
     except (ValueError, RuntimeError) as e:  # a bad flag or config, no CUDA, a run that failed: one line
         print(f"rswa bench {args.target}: {e}", file=sys.stderr)
         return 2
-
-
-def apply_flags(args) -> None:
-    """Refuse a flag this bench does not read; fill in the defaults of those it does."""
-    reads = FLAGS[args.target]
-    for name in (n for flags in FLAGS.values() for n in flags):
-        if getattr(args, name) is not None and name not in reads:
-            readers = [target for target, flags in FLAGS.items() if name in flags]
-            readers = ", ".join(readers[:-1]) + " and " + readers[-1] if len(readers) > 1 else readers[0]
-            raise ValueError(f"--{name.replace('_', '-')} applies to rswa bench {readers} only")
-    for name, default in reads.items():
-        if getattr(args, name) is None:
-            setattr(args, name, list(default) if isinstance(default, list) else default)
 
 
 def _run(args) -> int:

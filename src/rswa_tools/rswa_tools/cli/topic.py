@@ -5,17 +5,27 @@ from __future__ import annotations
 import sys
 import time
 
+from .flags import apply_flags
+
+
+# The flags each action reads, with their defaults; a flag given to an action that does not read it is refused.
+FLAGS = {
+    "list": {"show_types": False},
+    "echo": {"once": False, "truncate_length": 128, "wait": 5.0},
+    "hz": {"window": 100, "count": 0, "wait": 5.0},
+}
+
 
 def add_parser(sub):
     p = sub.add_parser("topic", help="list, echo or measure the rate of topics (like ros2 topic)")
-    p.add_argument("action", choices=["list", "echo", "hz"])
-    p.add_argument("topic", nargs="?")
-    p.add_argument("-t", "--show-types", action="store_true")
-    p.add_argument("--once", action="store_true", help="echo: print one message and exit")
-    p.add_argument("--truncate-length", type=int, default=128, help="echo: longest array shown")
-    p.add_argument("--window", type=int, default=100, help="hz: messages in the rate window")
-    p.add_argument("--count", type=int, default=0, help="hz: exit after this many messages")
-    p.add_argument("--wait", type=float, default=5.0, help="seconds to wait for the topic to appear")
+    p.add_argument("action", choices=list(FLAGS))
+    p.add_argument("topic", nargs="?", help="echo, hz: the topic")
+    p.add_argument("-t", "--show-types", action="store_true", default=None, help="list: with each topic's type")
+    p.add_argument("--once", action="store_true", default=None, help="echo: print one message and exit")
+    p.add_argument("--truncate-length", type=int, help="echo: longest array shown (default 128)")
+    p.add_argument("--window", type=int, help="hz: messages in the rate window (default 100)")
+    p.add_argument("--count", type=int, help="hz: exit after this many messages (default 0: run until Ctrl-C)")
+    p.add_argument("--wait", type=float, help="echo, hz: seconds to wait for the topic to appear (default 5)")
     return p
 
 
@@ -25,8 +35,12 @@ def run(args) -> int:
     from rswa_ros.topics import RECORDABLE, TELEMETRY_QOS
     from rswa_tools import topic_tools
 
-    if args.action != "list" and not args.topic:
-        print("rswa topic: echo and hz need a TOPIC", file=sys.stderr)
+    try:
+        apply_flags(args, "rswa topic", args.action, FLAGS)
+        if (args.action == "list") == bool(args.topic):
+            raise ValueError("list takes no TOPIC" if args.topic else f"{args.action} needs a TOPIC")
+    except ValueError as e:
+        print(f"rswa topic {args.action}: {e}", file=sys.stderr)
         return 2
     rclpy.init(args=[])
     node = rclpy.create_node("rswa_topic")

@@ -1,0 +1,47 @@
+"""Commands whose choices read different flags (rswa bench TARGET, rswa topic ACTION, rswa bag
+ACTION) take only the flags the choice reads. Another is one line and exit code 2, before anything
+runs: never a flag silently ignored."""
+
+from __future__ import annotations
+
+import pytest
+
+from rswa_tools.cli import bag, bench, build_parser, main, topic
+from rswa_tools.cli.flags import apply_flags
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["bench", "policy", "--threads", "4"], "rswa bench policy: --threads applies to rswa bench learner only"),
+    (["bench", "policy", "--ks", "2"], "rswa bench policy: --ks applies to rswa bench learner only"),
+    (["bench", "learner", "--rate", "100"], "rswa bench learner: --rate applies to rswa bench policy only"),
+    (["bench", "tax", "--seconds", "2"],
+     "rswa bench tax: --seconds applies to rswa bench learner, transport, record and policy only"),
+    (["bench", "record", "--batch-sizes", "64"], "rswa bench record: --batch-sizes applies to rswa bench transport only"),
+    (["bench", "actor", "--set", "seed=1"], "rswa bench actor: --set applies to rswa bench tax only"),
+    (["bench", "transport", "--env", "Hopper-v5"], "rswa bench transport: --env applies to rswa bench actor only"),
+    (["bench", "policy", "--rate", "0"], "rswa bench policy: --rate and --seconds must be > 0"),
+    (["topic", "list", "--once"], "rswa topic list: --once applies to rswa topic echo only"),
+    (["topic", "echo", "/rswa/stats", "--window", "5"], "rswa topic echo: --window applies to rswa topic hz only"),
+    (["topic", "hz", "/rswa/stats", "-t"], "rswa topic hz: --show-types applies to rswa topic list only"),
+    (["topic", "list", "--wait", "1"], "rswa topic list: --wait applies to rswa topic echo and hz only"),
+    (["topic", "list", "/rswa/stats"], "rswa topic list: list takes no TOPIC"),
+    (["topic", "hz"], "rswa topic hz: hz needs a TOPIC"),
+    (["bag", "reindex", "some.bag", "--json"], "rswa bag reindex: --json applies to rswa bag info and verify only"),
+    (["bag", "info", "some.bag", "--key", "run.key"], "rswa bag info: --key applies to rswa bag verify only"),
+    (["bag", "verify", "some.bag"], "rswa bag verify: --key FILE is needed to verify"),
+])
+def test_a_flag_the_choice_does_not_read_is_refused(argv, message, capsys):
+    assert main(argv) == 2
+    captured = capsys.readouterr()
+    assert captured.err.strip() == message and captured.out == ""
+
+
+@pytest.mark.parametrize("command, module", [("bench", bench), ("topic", topic), ("bag", bag)])
+def test_each_choice_gets_its_defaults_and_keeps_what_was_given(command, module):
+    for choice, defaults in module.FLAGS.items():
+        args = build_parser().parse_args([command, choice, *(["X"] if command == "bag" else [])])
+        apply_flags(args, f"rswa {command}", choice, module.FLAGS)
+        assert {name: getattr(args, name) for name in defaults} == defaults
+    args = build_parser().parse_args(["bench", "actor", "--steps", "300", "--repeats", "2"])
+    apply_flags(args, "rswa bench", "actor", bench.FLAGS)
+    assert (args.env, args.steps, args.repeats) == ("HalfCheetah-v5", 300, 2)
