@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import concurrent.futures
 import itertools
 import json
 import os
@@ -96,6 +97,21 @@ def finish(proc, timeout=240) -> str:
         raise
     assert proc.returncode == 0, output[-4000:]
     return output
+
+
+def result_line(proc, timeout: float) -> str:
+    """The next line a helper prints (its result), within `timeout`; the helper is then stopped.
+    Its exit is not waited on: after printing, a helper's DDS teardown once hung past 40 s on a slow
+    CI machine, and that teardown is not what the tests assert."""
+    with concurrent.futures.ThreadPoolExecutor(1) as pool:
+        line = pool.submit(proc.stdout.readline)
+        try:
+            return line.result(timeout)
+        except concurrent.futures.TimeoutError:
+            proc.kill()  # ends the blocked readline
+            raise AssertionError(f"no result line in {timeout} s") from None
+        finally:
+            stop(proc)
 
 
 def start_node(module: str, params: list[str], env, log: Path):

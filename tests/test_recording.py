@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import yaml
 
-from conftest import finish, rswa_train, start_node, stop, wait_for
+from conftest import finish, result_line, rswa_train, start_node, stop, wait_for
 
 pytestmark = pytest.mark.process  # real processes over real DDS
 
@@ -188,8 +188,7 @@ def test_replay_republishes_at_rate(ros_env, tmp_path):
                             env=ros_env, capture_output=True, text=True, timeout=120)
     assert player.returncode == 0, player.stderr
     assert f"replayed 21 messages from {bag}\n" in player.stdout, player.stdout  # all acknowledged, none waited out
-    out, _ = listener.communicate(timeout=40)
-    result = json.loads(out)
+    result = json.loads(result_line(listener, 40))
     assert result["count"] == 21 and result["first_obs"] == list(range(21))
     # 2 s of bag at rate 2: 19 intervals of 0.05 s from the second message to the last.
     assert result["span_s"] == pytest.approx(0.95, abs=0.25)

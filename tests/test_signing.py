@@ -277,7 +277,7 @@ def test_a_signed_run_trains_and_refuses_an_attacker(ros_env, tmp_path, listener
 def test_replay_keeps_the_signatures_or_re_signs_for_a_new_run(ros_env, key, tmp_path):
     import json
 
-    from conftest import HELPERS
+    from conftest import HELPERS, result_line
 
     actor = Signer(key, "run-a")
     write_bag(tmp_path / "bag", [(topics.TRANSITIONS, actor.sign(batch(sequence=i), topics.TRANSITIONS))
@@ -291,6 +291,6 @@ def test_replay_keeps_the_signatures_or_re_signs_for_a_new_run(ros_env, key, tmp
                                  "--rate", "10", *replay_args], env=ros_env, capture_output=True, text=True,
                                 timeout=120)
         assert player.returncode == 0, player.stderr
-        result = json.loads(listener.communicate(timeout=40)[0])
+        result = json.loads(result_line(listener, 40))
         # As recorded, they are run-a's (wrong for a run-b receiver); re-signed, they are run-b's.
         assert result["count"] == 5 and result["refused"] == expected, (replay_args, result)

@@ -31,4 +31,6 @@ while len(got) < want and time.monotonic() < deadline:
     rclpy.spin_once(node, timeout_sec=0.05)
 print(json.dumps({"count": len(got), "first_obs": [int(o) for _, o in got], "refused": dict(verifier.refused),
                   # From the second message: replay's timeline starts once the first is acknowledged.
-                  "span_s": got[-1][0] - got[1][0] if len(got) > 1 else None}))
+                  "span_s": got[-1][0] - got[1][0] if len(got) > 1 else None}), flush=True)
+node.destroy_node()
+rclpy.shutdown()

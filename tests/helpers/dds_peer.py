@@ -46,6 +46,8 @@ def main(role, path):
     if not got:
         sys.exit("no message received in 30 s")
     save(path, got[0])
+    node.destroy_node()
+    rclpy.shutdown()
 
 
 if __name__ == "__main__":

@@ -16,3 +16,5 @@ node.create_timer(1.0 / hz, lambda: pub.publish(EpisodeReturn(actor_id="metronom
 end = time.monotonic() + seconds
 while time.monotonic() < end:
     rclpy.spin_once(node, timeout_sec=0.01)
+node.destroy_node()
+rclpy.shutdown()
