@@ -45,3 +45,29 @@ def test_each_choice_gets_its_defaults_and_keeps_what_was_given(command, module)
     args = build_parser().parse_args(["bench", "actor", "--steps", "300", "--repeats", "2"])
     apply_flags(args, "rswa bench", "actor", bench.FLAGS)
     assert (args.env, args.steps, args.repeats) == ("HalfCheetah-v5", 300, 2)
+
+
+@pytest.mark.parametrize("command, module", [("bench", bench), ("topic", topic), ("bag", bag)])
+def test_the_help_names_each_flags_readers_and_defaults_as_flags_holds_them(command, module):
+    import argparse
+
+    subcommands = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    helps = {a.dest: a.help for a in subcommands.choices[command]._actions}
+    for choice, defaults in module.FLAGS.items():
+        for name, default in defaults.items():
+            assert f"{choice}: " in helps[name] or f"{choice}, " in helps[name], (name, helps[name])
+            if not (default is None or isinstance(default, bool) or default == []):
+                shown = f"{default:g}" if isinstance(default, float) else str(default)
+                assert f"(default {shown})" in helps[name], (name, helps[name])
+
+
+def test_a_flag_read_by_two_choices_says_each_ones_default():
+    import argparse
+
+    from rswa_tools.cli.flags import add_flag
+
+    parser = argparse.ArgumentParser()
+    flags = {"a": {"n": 3}, "b": {"n": 5.0}, "c": {"n": 3}, "d": {}}
+    add_flag(parser, flags, "--n", type=int, what="how many")
+    assert parser._actions[-1].help == "a, c: how many (default 3); b: how many (default 5)"
+    assert parser.parse_args([]).n is None  # not given: apply_flags fills the choice's default

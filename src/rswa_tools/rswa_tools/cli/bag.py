@@ -9,7 +9,7 @@ import sys
 from rswa_recorder.bag import BagError, reindex
 from rswa_recorder.bag_io import bag_info, verify_bag
 
-from .flags import apply_flags
+from .flags import add_flag, apply_flags
 
 
 # The flags each action reads, with their defaults; a flag given to an action that does not read it is refused.
@@ -20,8 +20,8 @@ def add_parser(sub):
     p = sub.add_parser("bag", help="inspect or repair a bag")
     p.add_argument("action", choices=list(FLAGS))
     p.add_argument("bag")
-    p.add_argument("--json", action="store_true", default=None, help="info, verify: print JSON")
-    p.add_argument("--key", metavar="FILE", help="verify: the run's key file")
+    add_flag(p, FLAGS, "--json", action="store_true", what="print JSON")
+    add_flag(p, FLAGS, "--key", metavar="FILE", what="the run's key file")
     return p
 
 

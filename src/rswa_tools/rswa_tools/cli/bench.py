@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import sys
 
-from .flags import apply_flags
+from .flags import add_flag, apply_flags
 
 
 # The flags each bench reads, with their defaults; a flag given to a bench that does not read it is refused.
@@ -23,21 +23,20 @@ def add_parser(sub):
     p = sub.add_parser("bench", help="benchmarks that print JSON")
     p.add_argument("target", choices=list(FLAGS))
     p.add_argument("--json", action="store_true", help="print only the JSON result line")
-    p.add_argument("--threads", type=int, help="learner: torch threads (default 2)")
-    p.add_argument("--device", choices=["auto", "cpu", "cuda"], help="learner: where the updates run (default cpu)")
-    p.add_argument("--ks", help="learner: ensemble sizes (default 2,10,100)")
-    p.add_argument("--seconds", type=float, help="learner, transport, record, policy: timed seconds per "
-                                                 "measurement (default 3)")
-    p.add_argument("--rate", type=float, help="policy: observations per second (default 500)")
-    p.add_argument("--batch-sizes", help="transport: transitions per message (default 64,256,1024)")
-    p.add_argument("--publishers", help="transport: publisher process counts (default 1,3)")
-    p.add_argument("--env", help="actor: env id (default HalfCheetah-v5)")
-    p.add_argument("--steps", type=int, help="actor: env steps per measurement (default 5000); "
-                                              "tax: env steps per run (default: the config's)")
-    p.add_argument("--repeats", type=int, help="actor: interleaved measurements of each loop (default 9); "
-                                               "tax: interleaved pairs of runs (default 1)")
-    p.add_argument("--config", help="tax: the config both runs train (default default)")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="tax: config overrides")
+    add_flag(p, FLAGS, "--threads", type=int, what="torch threads")
+    add_flag(p, FLAGS, "--device", choices=["auto", "cpu", "cuda"], what="where the updates run")
+    add_flag(p, FLAGS, "--ks", what="ensemble sizes")
+    add_flag(p, FLAGS, "--seconds", type=float, what="timed seconds per measurement")
+    add_flag(p, FLAGS, "--rate", type=float, what="observations per second")
+    add_flag(p, FLAGS, "--batch-sizes", what="transitions per message")
+    add_flag(p, FLAGS, "--publishers", what="publisher process counts")
+    add_flag(p, FLAGS, "--env", what="env id")
+    add_flag(p, FLAGS, "--steps", type=int, what={"actor": "env steps per measurement",
+                                                   "tax": "env steps per run (default: the config's)"})
+    add_flag(p, FLAGS, "--repeats", type=int, what={"actor": "interleaved measurements of each loop",
+                                                     "tax": "interleaved pairs of runs"})
+    add_flag(p, FLAGS, "--config", what="the config both runs train")
+    add_flag(p, FLAGS, "--set", action="append", metavar="KEY=VALUE", what="config overrides")
     return p
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 import time
 
-from .flags import apply_flags
+from .flags import add_flag, apply_flags
 
 
 # The flags each action reads, with their defaults; a flag given to an action that does not read it is refused.
@@ -20,12 +20,12 @@ def add_parser(sub):
     p = sub.add_parser("topic", help="list, echo or measure the rate of topics (like ros2 topic)")
     p.add_argument("action", choices=list(FLAGS))
     p.add_argument("topic", nargs="?", help="echo, hz: the topic")
-    p.add_argument("-t", "--show-types", action="store_true", default=None, help="list: with each topic's type")
-    p.add_argument("--once", action="store_true", default=None, help="echo: print one message and exit")
-    p.add_argument("--truncate-length", type=int, help="echo: longest array shown (default 128)")
-    p.add_argument("--window", type=int, help="hz: messages in the rate window (default 100)")
-    p.add_argument("--count", type=int, help="hz: exit after this many messages (default 0: run until Ctrl-C)")
-    p.add_argument("--wait", type=float, help="echo, hz: seconds to wait for the topic to appear (default 5)")
+    add_flag(p, FLAGS, "-t", "--show-types", action="store_true", what="with each topic's type")
+    add_flag(p, FLAGS, "--once", action="store_true", what="print one message and exit")
+    add_flag(p, FLAGS, "--truncate-length", type=int, what="longest array shown")
+    add_flag(p, FLAGS, "--window", type=int, what="messages in the rate window")
+    add_flag(p, FLAGS, "--count", type=int, what="exit after this many messages (0: run until Ctrl-C)")
+    add_flag(p, FLAGS, "--wait", type=float, what="seconds to wait for the topic to appear")
     return p
 
 
