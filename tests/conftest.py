@@ -99,19 +99,31 @@ def finish(proc, timeout=240) -> str:
     return output
 
 
+def read_until(proc, text: str, timeout: float) -> str:
+    """The first line proc prints that holds text, within timeout; proc runs on."""
+    def read() -> str:
+        for line in proc.stdout:
+            if text in line:
+                return line
+        raise AssertionError(f"exited (code {proc.wait()}) before printing {text!r}")
+
+    with concurrent.futures.ThreadPoolExecutor(1) as pool:
+        found = pool.submit(read)
+        try:
+            return found.result(timeout)
+        except concurrent.futures.TimeoutError:
+            proc.kill()  # ends the blocked read
+            raise AssertionError(f"no line with {text!r} in {timeout} s") from None
+
+
 def result_line(proc, timeout: float) -> str:
-    """The next line a helper prints (its result), within `timeout`; the helper is then stopped.
+    """The next line a helper prints (its result), within timeout; the helper is then stopped.
     Its exit is not waited on: after printing, a helper's DDS teardown once hung past 40 s on a slow
     CI machine, and that teardown is not what the tests assert."""
-    with concurrent.futures.ThreadPoolExecutor(1) as pool:
-        line = pool.submit(proc.stdout.readline)
-        try:
-            return line.result(timeout)
-        except concurrent.futures.TimeoutError:
-            proc.kill()  # ends the blocked readline
-            raise AssertionError(f"no result line in {timeout} s") from None
-        finally:
-            stop(proc)
+    try:
+        return read_until(proc, "", timeout)
+    finally:
+        stop(proc)
 
 
 def start_node(module: str, params: list[str], env, log: Path):

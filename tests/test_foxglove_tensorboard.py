@@ -13,7 +13,7 @@ import time
 
 import pytest
 
-from conftest import finish, learner_params, rswa_train, start_node, stop, wait_for
+from conftest import finish, learner_params, read_until, rswa_train, start_node, stop, wait_for
 
 pytestmark = pytest.mark.process  # real processes over real DDS
 
@@ -56,6 +56,8 @@ def test_foxglove_client_receives_stats(ros_env, tmp_path):
                          tmp_path / "learner.log")
     try:
         wait_for(lambda: "run dir" in (tmp_path / "learner.log").read_text(), 60, "the learner", learner)
+        # The bridge may start listening after the learner is up (seen on a loaded machine).
+        read_until(bridge, f"on ws://127.0.0.1:{port}", 60)
         stats = asyncio.run(first_stats_message(port, 30))
     finally:
         stop(learner, bridge)

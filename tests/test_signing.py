@@ -225,9 +225,11 @@ def test_a_signed_run_trains_and_refuses_an_attacker(ros_env, tmp_path, listener
     assert not summary["finished"] and summary["update_step"] >= after_attack + 300
     assert summary["env_steps"] >= summary["update_step"] + 300
     assert set(transport["actors"]) == {"actor-0", "actor-1"} and transport["batches_rejected"] == {}
-    episodes = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
+    # Each actor took the learner's newer policies, as its heartbeats say. Not from its episodes: in a
+    # learner-bound run the trickle of grants goes to the actor that sent least, and one that raced
+    # ahead in the warm-up may then wait out the whole test (seen on a loaded machine).
     for actor in ("actor-0", "actor-1"):
-        versions = [e["policy_version"] for e in episodes if e["actor_id"] == actor]
+        versions = [s.policy_version for s in statuses[actor]]
         assert max(versions) > min(versions) + 5, f"{actor} never received newer weights: {versions[-5:]}"
 
     # The learner refused the attacker's batches and heartbeat, and the keyless actor's heartbeats.
