@@ -157,7 +157,7 @@ def test_bad_robot_input_is_one_line_naming_the_topic_and_field(ros_env, tmp_pat
     message is a RobotUnavailable that names the topic and the field, and a good one works after it."""
     import dataclasses
 
-    from conftest import spin_until
+    from conftest import spin_until, wait_for
     from rswa_actor.topic_env import RobotUnavailable
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
@@ -189,15 +189,25 @@ def test_bad_robot_input_is_one_line_naming_the_topic_and_field(ros_env, tmp_pat
         (JointState(name=["hinge", "slider"], position=[0.0, 0.0], velocity=[float("inf"), 0.0]),
          "/bad/joint_states: JointState.velocity of 'hinge' is inf"),
     ]
+    latest = env.latest["/bad/joint_states"]
+
+    def switch_to(msg, error: str) -> None:
+        """Send msg from now on, and wait until the env has taken one: the last case's messages still
+        in flight (seen on a loaded machine) come before it, from the one writer, in order."""
+        sending["msg"] = msg
+        wait_for(lambda: latest.error.startswith(error) and (error or latest.value is not None), 30,
+                 f"the env to take {error or 'the good message'!r}")
+
     try:
         for msg, message in cases:
-            sending["msg"] = msg
+            if msg is not None:
+                switch_to(msg, message)
             with pytest.raises(RobotUnavailable) as e:
                 env.reset()
             assert str(e.value) == message or str(e.value).startswith(message), str(e.value)
             assert "\n" not in str(e.value)
         # The joints in another order than the config's: picked by name.
-        sending["msg"] = JointState(name=["hinge", "slider"], position=[0.2, 0.1], velocity=[0.4, 0.3])
+        switch_to(JointState(name=["hinge", "slider"], position=[0.2, 0.1], velocity=[0.4, 0.3]), "")
         obs, _ = env.reset()
         np.testing.assert_allclose(obs, [0.1, 0.2, 0.3, 0.4], rtol=1e-6)
     finally:
