@@ -250,3 +250,28 @@ def test_both_transports_refuse_bad_input_with_one_line(ros_env, tmp_path, flags
     assert result.returncode == 2, result.stdout + result.stderr
     assert message in result.stderr and "Traceback" not in result.stderr + result.stdout, result.stderr
     assert len(result.stderr.strip().splitlines()) == 1, result.stderr
+
+
+def test_json_written_from_two_threads_at_once_stays_whole(tmp_path):
+    """The learner's stats timer and its update thread (finishing the run) both write progress.json:
+    one writer's rename must not take the other's file (a CI run's learner died of that)."""
+    import threading
+
+    from rswa_core.run_dir import write_json_atomic
+
+    path, errors = tmp_path / "progress.json", []
+
+    def write(i):
+        try:
+            for n in range(300):
+                write_json_atomic(path, {"writer": i, "n": n})
+        except OSError as e:
+            errors.append(e)
+
+    threads = [threading.Thread(target=write, args=(i,)) for i in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors == [] and json.loads(path.read_text())["n"] == 299
+    assert [p.name for p in tmp_path.iterdir()] == ["progress.json"]

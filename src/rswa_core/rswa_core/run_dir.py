@@ -14,6 +14,8 @@
 from __future__ import annotations
 
 import json
+import os
+import threading
 import time
 from pathlib import Path
 
@@ -85,7 +87,8 @@ def keep_until(path: Path, env_steps: int, key: str = "env_steps") -> None:
 
 
 def write_json_atomic(path: Path, record: dict) -> None:
-    """Readers (rswa experiment's progress view) never see a half-written file."""
-    tmp = path.with_name(path.name + ".tmp")
+    """Readers (rswa experiment's progress view) never see a half-written file. The temporary file
+    is the writing thread's own: the learner's stats timer and update thread both write progress."""
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
     tmp.write_text(json.dumps(record, indent=2))
     tmp.replace(path)
