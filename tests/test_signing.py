@@ -197,17 +197,27 @@ def test_a_signed_run_trains_and_refuses_an_attacker(ros_env, tmp_path, listener
     # rswa/transitions the learner and the recorder; of rswa/actor_status those and this test.
     # The run is longer than any attack: the test stops it once it has trained on after the attack.
     keyless = start_node("rswa_actor.actor_node", ["actor_id:=keyless"], ros_env, tmp_path / "keyless.log")
-    attacker = spawn_python(str(HELPERS / "attacker.py"), str(key_file), str(other_key), "4,2,3", env=ros_env)
+    actors = ("actor-0", "actor-1")
+    attacker = spawn_python(str(HELPERS / "attacker.py"), str(key_file), str(other_key), "4,2,3", ",".join(actors),
+                            env=ros_env)
     train, after_attack = None, 0
+
+    def counted(actor: str) -> dict[str, int]:  # the refusals of the actor's newest heartbeat
+        last = statuses.get(actor, [ActorStatus()])[-1]
+        return dict(zip(last.refused_reasons, last.refused_counts))
+
     try:
         spin_until(executor, lambda: "keyless" in statuses, 120, "the keyless actor's heartbeat")
         train = rswa_train(ros_env, out, steps=10**6, actors=2, key=key_file)
         spin_until(executor, lambda: attacker.poll() is not None or train.poll() is not None, 300, "the attacker")
         if train.poll() is None and attacker.returncode == 0:
             after_attack = max([0] + [r["update_step"] for r in stats_records(out)])
+            # The attacker saw the refusals in heartbeats; this test's own copies may come a second later.
             spin_until(executor, lambda: train.poll() is not None
-                       or any(r["update_step"] >= after_attack + 300 for r in stats_records(out)), 300,
-                       "300 updates after the attack")
+                       or (any(r["update_step"] >= after_attack + 300 for r in stats_records(out))
+                           and all(counted(a).keys() >= {"replayed", "unsigned"} for a in actors)), 300,
+                       f"300 updates after the attack, and heartbeats counting the refusals: "
+                       f"{ {a: counted(a) for a in actors} }")
     finally:
         stop(keyless, attacker)
         if train is not None:
@@ -218,6 +228,7 @@ def test_a_signed_run_trains_and_refuses_an_attacker(ros_env, tmp_path, listener
     assert not ended_early and train.returncode == 130 and "signed, run id" in output, output[-4000:]
     attack_log = attacker.stdout.read()
     assert attacker.returncode == 0, attack_log
+    sent = json.loads(attack_log.splitlines()[-1])["sent"]
 
     # It trains as the unsigned run does (test_learner_and_two_actors_train).
     summary = json.loads((out / "summary.json").read_text())
@@ -228,7 +239,7 @@ def test_a_signed_run_trains_and_refuses_an_attacker(ros_env, tmp_path, listener
     # Each actor took the learner's newer policies, as its heartbeats say. Not from its episodes: in a
     # learner-bound run the trickle of grants goes to the actor that sent least, and one that raced
     # ahead in the warm-up may then wait out the whole test (seen on a loaded machine).
-    for actor in ("actor-0", "actor-1"):
+    for actor in actors:
         versions = [s.policy_version for s in statuses[actor]]
         assert max(versions) > min(versions) + 5, f"{actor} never received newer weights: {versions[-5:]}"
 
@@ -237,11 +248,12 @@ def test_a_signed_run_trains_and_refuses_an_attacker(ros_env, tmp_path, listener
     assert refused["bad_signature"] == 1 and refused["wrong_run"] == 1 and refused["unsigned"] >= 2, refused
     learner_log = (out / "logs" / "learner.log").read_text()
     assert learner_log.count("'attacker-other-key'") == 1 and learner_log.count("'keyless'") == 1  # logged once
-    # The actors refused the replay and the forgery, and never acted on either.
-    for actor in ("actor-0", "actor-1"):
-        last = statuses[actor][-1]
-        counts = dict(zip(last.refused_reasons, last.refused_counts))
-        assert counts == {"replayed": 1, "unsigned": 1}, (actor, counts)
+    # The actors refused the replay and the forgery, and never acted on either. Each counted each
+    # attack at least once, and no more often than it was sent (a resend may reach one that counted it).
+    for actor in actors:
+        counts = counted(actor)
+        assert counts.keys() == {"replayed", "unsigned"} and all(1 <= counts[r] <= sent[r] for r in counts), \
+            (actor, counts, sent)
         versions = [s.policy_version for s in statuses[actor]]
         assert versions == sorted(versions) and max(versions) < 10**6, versions
     # The keyless actor refused everything as signed without a key, and took no step.

@@ -1,4 +1,4 @@
-"""An attacker on a signed run's domain: argv key_file other_key_file P,T,S.
+"""An attacker on a signed run's domain: argv key_file other_key_file P,T,S ACTOR,ACTOR...
 
 It captures the latched signed PolicyWeights and, once the learner has published a newer one:
 - re-sends the captured message unchanged (a replay);
@@ -8,7 +8,10 @@ It captures the latched signed PolicyWeights and, once the learner has published
 - publishes a forged heartbeat of an actor that does not exist, so that it would draw grants.
 Each publisher waits for its topic's matches (P on rswa/policy, T on rswa/transitions, S on
 rswa/actor_status: the recorder among them, so that the bag holds every attempt) and for every
-message to be acknowledged. Prints one JSON line: the captured and the newest versions.
+message to be acknowledged. The replay and the forgery are sent again until each named actor's
+heartbeat counts its refusal: an actor's policy reader keeps only the newest message (KEEP_LAST 1),
+so a learner policy that arrives before the actor has read the attacker's replaces it unread.
+Prints one JSON line: the captured and the newest versions, and how often each policy attack was sent.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from rswa_ros.convert import msg_to_weights, transitions_to_msg, weights_checksu
 from rswa_ros.signing import Signer, read_key
 
 FORGED_VERSION = 10**6
+MAX_SENDS = 10
 
 
 def spin_until(node, predicate, timeout: float, what: str) -> None:
@@ -40,15 +44,25 @@ def spin_until(node, predicate, timeout: float, what: str) -> None:
         rclpy.spin_once(node, timeout_sec=0.1)
 
 
-def send(node, msg_type, topic: str, qos, messages: list, subscribers: int) -> None:
+def matched_publisher(node, msg_type, topic: str, qos, subscribers: int):
     pub = node.create_publisher(msg_type, topic, qos)
     spin_until(node, lambda: pub.get_subscription_count() >= subscribers, 60,
                f"{subscribers} subscribers of {topic} (matched: {pub.get_subscription_count()}; on the graph: "
                f"{[i.node_name for i in node.get_subscriptions_info_by_topic(topic)]})")
-    for msg in messages:  # one at a time: a KEEP_LAST 1 writer would drop the first of two unacknowledged
-        pub.publish(msg)
-        if not pub.wait_for_all_acked(Duration(seconds=30)):
-            sys.exit(f"attacker: {topic} not acknowledged")
+    return pub
+
+
+def publish_acked(pub, msg) -> None:
+    """One at a time: a KEEP_LAST 1 writer would drop the first of two unacknowledged."""
+    pub.publish(msg)
+    if not pub.wait_for_all_acked(Duration(seconds=30)):
+        sys.exit(f"attacker: {pub.topic_name} not acknowledged")
+
+
+def send(node, msg_type, topic: str, qos, messages: list, subscribers: int) -> None:
+    pub = matched_publisher(node, msg_type, topic, qos, subscribers)
+    for msg in messages:
+        publish_acked(pub, msg)
 
 
 def batch(actor: str) -> TransitionBatch:
@@ -60,7 +74,31 @@ def batch(actor: str) -> TransitionBatch:
     return transitions_to_msg(t, actor, 0, 1, "InvertedPendulum-v5")
 
 
-def main(key_file: str, other_key_file: str, subscribers: str) -> None:
+def until_refused(node, pub, attacks: dict[str, PolicyWeights], actors: list[str]) -> dict[str, int]:
+    """Publish each attack (refusal reason: message) until every actor's heartbeat counts that
+    reason; returns how often each was sent."""
+    counted: dict[str, dict[str, int]] = {}
+    sub = node.create_subscription(ActorStatus, topics.ACTOR_STATUS, lambda m: counted.__setitem__(
+        m.actor_id, dict(zip(m.refused_reasons, m.refused_counts))), topics.TELEMETRY_QOS)
+    sent = dict.fromkeys(attacks, 0)
+
+    def unseen() -> list[str]:
+        return [reason for reason in attacks if any(counted.get(a, {}).get(reason, 0) < 1 for a in actors)]
+
+    while unseen():
+        if max(sent.values()) == MAX_SENDS:
+            sys.exit(f"attacker: the actors' heartbeats never counted {unseen()} after {MAX_SENDS} sends: {counted}")
+        for reason in unseen():
+            publish_acked(pub, attacks[reason])
+            sent[reason] += 1
+        deadline = time.monotonic() + 5.0  # heartbeats come each second
+        while unseen() and time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.1)
+    node.destroy_subscription(sub)
+    return sent
+
+
+def main(key_file: str, other_key_file: str, subscribers: str, actors: str) -> None:
     policy_subs, transition_subs, status_subs = map(int, subscribers.split(","))
     rclpy.init()
     node = rclpy.create_node("rswa_attacker")
@@ -84,12 +122,13 @@ def main(key_file: str, other_key_file: str, subscribers: str) -> None:
     payload = save({name: torch.zeros_like(t) for name, t in msg_to_weights(captured).items()})
     forged.version, forged.safetensors, forged.checksum = FORGED_VERSION, payload, weights_checksum(payload)
     forged.run_id, forged.nonce, forged.signature = "", 0, b""
-    send(node, PolicyWeights, topics.POLICY, topics.LATCHED_QOS, [captured, forged], policy_subs)
+    policy_pub = matched_publisher(node, PolicyWeights, topics.POLICY, topics.LATCHED_QOS, policy_subs)
+    sent = until_refused(node, policy_pub, {"replayed": captured, "unsigned": forged}, actors.split(","))
 
-    print(json.dumps({"captured_version": captured.version, "newest_seen": seen[-1].version}), flush=True)
+    print(json.dumps({"captured_version": captured.version, "newest_seen": seen[-1].version, "sent": sent}), flush=True)
     node.destroy_node()
     rclpy.shutdown()
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], sys.argv[2], sys.argv[3])
+    main(*sys.argv[1:5])
