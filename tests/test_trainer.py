@@ -87,7 +87,8 @@ def test_checkpoint_holds_one_schema_and_resumes_exactly(tmp_path):
     summary = run_local(trainer, until=600, log=lambda _: None)
     assert not summary["finished"] and summary["env_steps"] == 600 and summary["update_step"] == 300
     state, meta = load_checkpoint(run / "checkpoints" / "latest")
-    assert set(state) == {"learner", "env_steps", "policy_version", "next_eval", "seeded", "acting", "replay"}
+    assert set(state) == {"learner", "env_steps", "policy_version", "next_eval", "seeded", "acting", "replay",
+                          "wall_s", "reached_target"}
     assert meta == {"update_step": 300, "env_steps": 600, "algo": "td3", "env": "InvertedPendulum-v5",
                     "runner": "local"}
     resumed = Trainer.resume(run, "local", log=lambda _: None)
@@ -110,6 +111,52 @@ def test_the_final_policy_is_always_evaluated(tmp_path):
     trainer.learner.update_step += 1
     trainer.finish()
     assert read_jsonl(tmp_path / "run" / "evaluations.jsonl")[-1]["update_step"] == 401
+
+
+def test_stop_at_return_ends_the_run_at_the_first_evaluation_that_meets_it(tmp_path):
+    # Any return is >= -1: the first evaluation (at 400 env steps) meets it.
+    trainer = quiet_start(small(5000, stop_at_return=-1.0), tmp_path / "run")
+    summary = run_local(trainer, log=lambda _: None)
+    (evaluation,) = read_jsonl(tmp_path / "run" / "evaluations.jsonl")
+    assert evaluation["env_steps"] == 400 and 0 < evaluation["wall_s"] <= summary["wall_s"]
+    assert summary["finished"] and summary["env_steps"] == 400 and summary["update_step"] == 400 - WARMUP
+    assert summary["stopped_at_target"] == {"threshold": -1.0, "return": evaluation["return"], "env_steps": 400,
+                                            "update_step": 400 - WARMUP, "wall_s": evaluation["wall_s"]}
+    assert json.loads((tmp_path / "run" / "summary.json").read_text()) == summary
+    # A threshold never met: the whole budget, and the summary says no target was met.
+    summary = run_local(quiet_start(small(800, stop_at_return=1e9), tmp_path / "never"), log=lambda _: None)
+    assert summary["finished"] and summary["env_steps"] == 800 and summary["stopped_at_target"] is None
+
+
+def test_stop_at_return_holds_across_a_resume(tmp_path):
+    run = tmp_path / "run"
+    first = run_local(quiet_start(small(5000, stop_at_return=-1.0), run, checkpoint_every=200), until=200,
+                      log=lambda _: None)
+    assert not first["finished"] and first["stopped_at_target"] is None
+    resumed = Trainer.resume(run, "local", log=lambda _: None)
+    assert resumed.wall_s_before == pytest.approx(first["wall_s"], abs=0.05)
+    summary = run_local(resumed, log=lambda _: None)
+    target = summary["stopped_at_target"]
+    assert summary["finished"] and target["env_steps"] == summary["env_steps"] == 400
+    assert target["wall_s"] > first["wall_s"], "wall time counts every process of the run"
+    # A run that met its target stays stopped: resuming it trains and evaluates no more.
+    again = run_local(Trainer.resume(run, "local", log=lambda _: None), log=lambda _: None)
+    assert (again["env_steps"], again["update_step"], again["stopped_at_target"]) == (400, 400 - WARMUP, target)
+    assert len(read_jsonl(run / "evaluations.jsonl")) == 1
+
+
+def test_the_progress_line_gives_the_time_left_and_the_best_evaluation():
+    from rswa_core.progress import Progress, RecentRate, progress_line
+
+    rate = RecentRate(window=30.0)
+    assert np.isnan(rate.add(1000, now=0.0))
+    assert rate.add(1500, now=10.0) == 50.0
+    assert rate.add(4500, now=50.0) == pytest.approx(3000 / 40), "only the last 30 s count"
+    line = progress_line(Progress(4000, 10000, 3000, 50.0, 48.0, 312.5, 640.0, 3000, None))
+    assert "2m00s left" in line and "eval 312.5 (best 640.0 at 3000)" in line and "40.0%" in line
+    line = progress_line(Progress(4000, 10000, 3000, 50.0, 48.0, 312.5, 640.0, 3000, 950.0))
+    assert "<= 2m00s left" in line and "target 950" in line
+    assert "eval -" in progress_line(Progress(0, 10000, 0, float("nan"), 0.0, float("nan"), float("nan"), 0, None))
 
 
 def records(run) -> dict:
@@ -197,6 +244,30 @@ def test_a_local_run_continues_distributed(ros_env, tmp_path, listener):
 
 
 @pytest.mark.process
+def test_a_distributed_run_stops_at_its_target_also_after_a_resume(ros_env, tmp_path):
+    """stop_at_return -1 is met by the first evaluation. The learner evaluates at its first update
+    after 400 env steps, then stops the run: checkpoint, summary, and `rswa train` says so."""
+    run = tmp_path / "run"
+    output = finish(rswa_train(ros_env, run, steps=1_000_000, actors=2, extra=["eval_every=400", "stop_at_return=-1"]))
+    summary = json.loads((run / "summary.json").read_text())
+    target = summary["stopped_at_target"]
+    assert summary["finished"] and target["threshold"] == -1.0 and 400 <= target["env_steps"] < 400 + 4 * 64 * 2
+    assert summary["update_step"] == target["update_step"] and summary["eval_env_steps"] == target["env_steps"]
+    assert summary["env_steps"] < 2000, "the actors were stopped at the target, not at the budget"
+    assert "rswa train: reached stop_at_return -1" in output, output[-2000:]
+    assert [e["env_steps"] for e in read_jsonl(run / "evaluations.jsonl")] == [target["env_steps"]]
+    # Started local, continued distributed: the target is met after the resume, on both clocks.
+    run = tmp_path / "resumed"
+    first = run_local(quiet_start(small(1_000_000, stop_at_return=-1.0, eval_every=600), run, checkpoint_every=400),
+                      until=400, log=lambda _: None)
+    finish(rswa_train(ros_env, run, steps=0, actors=1, resume=True))
+    summary = json.loads((run / "summary.json").read_text())
+    target = summary["stopped_at_target"]
+    assert summary["finished"] and summary["runner"] == "distributed" and 600 <= target["env_steps"] < 1000
+    assert target["wall_s"] > first["wall_s"]
+
+
+@pytest.mark.process
 def test_a_distributed_run_continues_local(ros_env, tmp_path):
     run = tmp_path / "run"
     proc = rswa_train(ros_env, run, steps=1500, actors=1, extra=["eval_every=400"], save_replay=True)
@@ -229,6 +300,8 @@ def test_a_distributed_run_continues_local(ros_env, tmp_path):
     (["--env", "Nope-v0"], "cannot make Gymnasium env 'Nope-v0'"),
     (["--local", "--actors", "3"], "--actors apply to distributed runs only"),
     (["--local", "--set", "ensemble.k=0"], "ensemble.k must be >= 1"),
+    (["--local", "--stop-at-return", "nan"], "stop_at_return must be a finite number"),
+    (["--stop-at-return", "900", "--set", "eval_episodes=0"], "stop_at_return needs evaluations"),
     (["--robots", "robot0,robot1"], "--robots drives ros: envs, not InvertedPendulum-v5"),
     (["--robots", "robot0,,robot1"], "--robots takes distinct namespaces"),
     (["--robots", "robot0,robot1", "--actors", "3"], "one actor runs per robot (2)"),

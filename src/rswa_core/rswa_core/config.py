@@ -6,10 +6,12 @@ Defaults are the paper's (sec. 4.2) where it gives them, else the standard ones 
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
+import types
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any, get_type_hints
+from typing import Any, Union, get_args, get_origin, get_type_hints
 
 import yaml
 
@@ -96,6 +98,8 @@ class TrainConfig:
     replay_size: int = doc("replay buffer capacity (paper: 1e6)", 1_000_000)
     eval_every: int = doc("env steps between evaluations", 5000)
     eval_episodes: int = doc("deterministic evaluation episodes, return averaged", 10)
+    stop_at_return: float | None = doc("end the run after the first evaluation whose return is >= this "
+                                       "(null: run the whole budget)", None)
     device: str = doc("auto | cpu | cuda", "auto")
     threads: int = doc("torch intra-op threads (0: torch's default)", 0)
     precision: str = doc("fp32 | bf16 (autocasts the critic ensembles' matmuls; weights, optimizer state and "
@@ -124,6 +128,10 @@ class TrainConfig:
             (self.updates_per_step > 0, "updates_per_step must be > 0"),
             (self.replay_size > 0, "replay_size must be > 0"),
             (self.eval_episodes >= 0 and self.eval_every > 0, "eval_every must be > 0 and eval_episodes >= 0"),
+            (self.stop_at_return is None or math.isfinite(self.stop_at_return),
+             f"stop_at_return must be a finite number or null, not {self.stop_at_return}"),
+            (self.stop_at_return is None or self.eval_episodes > 0,
+             "stop_at_return needs evaluations to stop on: set eval_episodes > 0"),
             (not (self.env.startswith("ros:") and self.eval_episodes), "a ros: env has no evaluation env at the "
              "learner: set eval_episodes=0 and evaluate on the robot with the policy node (docs/robots.md)"),
             (self.device in ("auto", "cpu", "cuda"), "device must be auto, cpu or cuda"),
@@ -165,6 +173,9 @@ def _yaml11_float(text: str) -> float | str:
 
 
 def _coerce(value: Any, typ: Any, path: str) -> Any:
+    if get_origin(typ) in (Union, types.UnionType) and type(None) in get_args(typ):  # X | None
+        (inner,) = [t for t in get_args(typ) if t is not type(None)]
+        return None if value is None else _coerce(value, inner, path)
     if dataclasses.is_dataclass(typ):
         if not isinstance(value, dict):
             raise ConfigError(f"{path} must be a mapping, not {type(value).__name__}")

@@ -14,6 +14,7 @@ from typing import Callable
 import numpy as np
 
 from .envs import make_env
+from .progress import RecentRate, progress_line
 from .trainer import Trainer
 from .transitions import Transitions
 
@@ -22,10 +23,12 @@ NO_LOG_PROB = np.zeros(0, np.float32)
 
 
 def run_local(trainer: Trainer, env=None, until: int | None = None, progress_every: float = 2.0,
-              log: Callable[[str], None] = print, stop: threading.Event | None = None) -> dict:
-    """Steps the env into the trainer until `until` env steps (default: the run's total) or until stop
-    is set, checkpointing on the trainer's schedule and when it stops early. Returns the summary; the
-    run is finished when it reached its total."""
+              log: Callable[[str], None] = print, stop: threading.Event | None = None,
+              print_every: float = 5.0) -> dict:
+    """Steps the env into the trainer until `until` env steps (default: the run's total), until an
+    evaluation meets stop_at_return, or until stop is set, checkpointing on the trainer's schedule
+    and when it stops early. Logs the progress line every print_every s. Returns the summary; the run
+    is finished when it reached its total or its target."""
     cfg = trainer.cfg
     env = make_env(cfg.env, cfg.seed) if env is None else env
     until = cfg.total_env_steps if until is None else min(until, cfg.total_env_steps)
@@ -40,9 +43,6 @@ def run_local(trainer: Trainer, env=None, until: int | None = None, progress_eve
         trainer.acting_state = {"rng": actor.rng.bit_generator.state, "episodes": episodes}
         trainer.checkpoint(transport)
         trainer.write_progress()
-        last = f"; eval {trainer.last_eval[1]:.1f}" if trainer.last_eval else ""
-        log(f"  {100 * trainer.env_steps / cfg.total_env_steps:5.1f}%  env steps {trainer.env_steps}  updates "
-            f"{trainer.learner.update_step}{last}")
 
     def train_due():
         """Every update due (one per step in a steady run; a backlog after resuming a run whose
@@ -57,7 +57,8 @@ def run_local(trainer: Trainer, env=None, until: int | None = None, progress_eve
     train_due()
     obs, _ = env.reset(seed=cfg.seed + trainer.env_steps)  # a resumed run starts a fresh episode
     clock = (time.monotonic(), trainer.env_steps)
-    while trainer.env_steps < until and not (stop is not None and stop.is_set()):
+    step_rate, update_rate, printed = RecentRate(), RecentRate(), clock[0]
+    while trainer.env_steps < until and not trainer.done() and not (stop is not None and stop.is_set()):
         a_norm, a_env, log_prob = actor.act(obs, random=trainer.warming_up())
         # Stored: the env-unit action of the unclipped sample, as actors send it (PPO's log-prob is of it).
         action = actor.scale.to_env(a_norm)
@@ -80,8 +81,12 @@ def run_local(trainer: Trainer, env=None, until: int | None = None, progress_eve
         if now - clock[0] >= progress_every:
             trainer.write_progress((trainer.env_steps - clock[1]) / (now - clock[0]))
             clock = (now, trainer.env_steps)
+            steps_per_s, updates_per_s = step_rate.add(trainer.env_steps, now), update_rate.add(trainer.learner.update_step, now)
+            if now - printed >= print_every:
+                printed = now
+                log(progress_line(trainer.progress(steps_per_s, updates_per_s)))
     trainer.acting_state = {"rng": actor.rng.bit_generator.state, "episodes": episodes}
-    if trainer.env_steps >= cfg.total_env_steps:
+    if trainer.env_steps >= cfg.total_env_steps or trainer.done():
         return trainer.finish(transport)
     save()
     return trainer.summary(transport)

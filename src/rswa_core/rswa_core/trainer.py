@@ -27,6 +27,7 @@ from .config import TrainConfig
 from .envs import make_env
 from .factory import make_learner
 from .networks import ActionScale
+from .progress import Progress
 from .run_dir import (CHECKPOINT, EPISODES, EVALUATIONS, PROGRESS, RUNNER_LOG, SUMMARY, append_jsonl, append_line,
                       keep_until,
                       new_run_dir, read_config, read_jsonl, write_json_atomic)
@@ -92,7 +93,11 @@ class Trainer:
         self.acting_state: dict = {}  # the driver's own (the local loop's exploration RNG)
         self.open_episodes: dict[str, Episode | None] = {}  # per stream, the episode its last batch left open
         self.last_eval: tuple[int, float] | None = None  # (env_steps, return)
+        self.best_eval: tuple[int, float] | None = None  # (env_steps, return) of the highest evaluation
         self.last_eval_update = -1  # the update step of the policy last evaluated
+        self.reached_target: dict | None = None  # the evaluation that met stop_at_return, once one has
+        self.wall_s_before = 0.0  # training wall seconds of the run's earlier processes (a resumed run)
+        self._clock_start = time.monotonic()
         self.last_stats: dict = {}
         self.finished = False
         self._update_clock: tuple[int, float, float] | None = None  # (update, wall, process CPU) of the first update
@@ -118,6 +123,8 @@ class Trainer:
             if evaluations:
                 trainer.last_eval = (evaluations[-1]["env_steps"], evaluations[-1]["return"])
                 trainer.last_eval_update = evaluations[-1]["update_step"]
+                best = max(evaluations, key=lambda e: e["return"])
+                trainer.best_eval = (best["env_steps"], best["return"])
             message = (f"resumed at env step {trainer.env_steps} (update {trainer.learner.update_step}, "
                        f"policy version {trainer.policy_version}"
                        + ("" if trainer.on_policy or len(trainer.replay) else ", empty replay buffer") + ")")
@@ -190,6 +197,8 @@ class Trainer:
         return int(max(self.env_steps - cfg.warmup_steps, 0) * cfg.updates_per_step)
 
     def update_due(self) -> bool:
+        if self.reached_target is not None:
+            return False
         if self.on_policy:
             return len(self.rollout) >= self.cfg.ppo.rollout_steps
         return self.learner.update_step < self.target_updates() and len(self.replay) > 0
@@ -225,6 +234,8 @@ class Trainer:
         """How far actors may run ahead: the flow-control budget that keeps the schedule above.
         lead: env steps they may run ahead of the update-to-data ratio."""
         cfg = self.cfg
+        if self.reached_target is not None:
+            return self.env_steps
         if self.on_policy:
             return min(self.env_steps + max(cfg.ppo.rollout_steps - len(self.rollout), 0), cfg.total_env_steps)
         allowed = cfg.warmup_steps + int(self.learner.update_step / cfg.updates_per_step) + lead
@@ -238,7 +249,13 @@ class Trainer:
         return not self.on_policy and self.env_steps < self.cfg.warmup_steps
 
     def done(self) -> bool:
-        return self.env_steps >= self.cfg.total_env_steps and not self.update_due()
+        """The budget is spent and learned from, or an evaluation met stop_at_return."""
+        return self.reached_target is not None or (self.env_steps >= self.cfg.total_env_steps
+                                                   and not self.update_due())
+
+    def wall_s(self) -> float:
+        """Wall seconds this run has trained, over all the processes that continued it."""
+        return self.wall_s_before + time.monotonic() - self._clock_start
 
     # --- evaluations and checkpoints, each on its own env-step schedule ---
     def acting_policy(self, seed: int) -> PolicyActor:
@@ -257,11 +274,20 @@ class Trainer:
     def evaluate(self) -> float:
         cfg = self.cfg
         ret = evaluate(self.acting_policy(cfg.seed), self.eval_env, cfg.eval_episodes, cfg.seed + EVAL_SEED_OFFSET)
+        wall_s = round(self.wall_s(), 2)
         self.last_eval, self.last_eval_update = (self.env_steps, ret), self.learner.update_step
+        if self.best_eval is None or ret > self.best_eval[1]:
+            self.best_eval = (self.env_steps, ret)
         append_jsonl(self.run_dir / EVALUATIONS, {"env_steps": self.env_steps, "return": ret,
                                                   "episodes": cfg.eval_episodes,
-                                                  "update_step": self.learner.update_step})
+                                                  "update_step": self.learner.update_step, "wall_s": wall_s})
         self.log(f"eval at {self.env_steps} env steps: return {ret:.1f}")
+        target = cfg.stop_at_return
+        if target is not None and ret >= target and self.reached_target is None:
+            self.reached_target = {"threshold": target, "return": ret, "env_steps": self.env_steps,
+                                   "update_step": self.learner.update_step, "wall_s": wall_s}
+            self.log(f"return {ret:.1f} >= stop_at_return {target:g}: stopping after {self.env_steps} env steps "
+                     f"and {wall_s:.0f} s")
         return ret
 
     def checkpoint_due(self) -> bool:
@@ -272,7 +298,8 @@ class Trainer:
         data of a policy that the resumed run may not reproduce), and so is the env's own state: a
         resumed run starts fresh episodes."""
         s = {"learner": self.learner.state(), "env_steps": self.env_steps, "policy_version": self.policy_version,
-             "next_eval": self.next_eval, "seeded": self.seeded, "acting": self.acting_state}
+             "next_eval": self.next_eval, "seeded": self.seeded, "acting": self.acting_state,
+             "wall_s": self.wall_s(), "reached_target": self.reached_target}
         if self.save_replay and not self.on_policy:
             s["replay"] = self.replay.state()
         return s
@@ -281,6 +308,8 @@ class Trainer:
         self.learner.load_state(s["learner"])
         self.env_steps, self.policy_version = int(s["env_steps"]), int(s["policy_version"])
         self.next_eval, self.seeded, self.acting_state = int(s["next_eval"]), int(s["seeded"]), s["acting"]
+        self.wall_s_before, self._clock_start = float(s.get("wall_s", 0.0)), time.monotonic()
+        self.reached_target = s.get("reached_target")
         self.next_checkpoint = (self.env_steps // self.checkpoint_every + 1) * self.checkpoint_every
         if "replay" in s and not self.on_policy:
             self.replay.load_state(s["replay"])
@@ -302,7 +331,7 @@ class Trainer:
         self.finished = True
         self.checkpoint(transport)
         self.write_progress()
-        self.note(f"finished at env step {self.env_steps}")
+        self.note(f"finished at env step {self.env_steps}" + (" (stop_at_return reached)" if self.reached_target else ""))
         return self.summary(transport)
 
     # --- what a run directory tells its readers ---
@@ -310,11 +339,20 @@ class Trainer:
         """transport: what the driver knows of where the data came from (batch counts, actors)."""
         cfg = self.cfg
         eval_steps, eval_return = self.last_eval or (0, math.nan)
+        best_steps, best_return = self.best_eval or (0, math.nan)
         return {"algo": cfg.algo, "weighting": cfg.ensemble.weighting, "k": cfg.ensemble.k, "env": cfg.env,
                 "seed": cfg.seed, "runner": self.runner, "update_step": self.learner.update_step,
                 "env_steps": self.env_steps, "policy_version": self.policy_version, "finished": self.finished,
-                "eval_return": eval_return, "eval_env_steps": eval_steps, "seeded_transitions": self.seeded,
+                "stopped_at_target": self.reached_target, "wall_s": round(self.wall_s(), 2),
+                "eval_return": eval_return, "eval_env_steps": eval_steps,
+                "best_eval_return": best_return, "best_eval_env_steps": best_steps, "seeded_transitions": self.seeded,
                 "transport": transport or {}, "update_timing": self.update_timing}
+
+    def progress(self, env_steps_per_s: float, updates_per_s: float) -> Progress:
+        eval_return = self.last_eval[1] if self.last_eval else math.nan
+        best_steps, best_return = self.best_eval or (0, math.nan)
+        return Progress(self.env_steps, self.cfg.total_env_steps, self.learner.update_step, env_steps_per_s,
+                        updates_per_s, eval_return, best_return, best_steps, self.cfg.stop_at_return)
 
     def write_summary(self, transport: dict | None = None) -> None:
         write_json_atomic(self.run_dir / SUMMARY, self.summary(transport))
@@ -324,4 +362,6 @@ class Trainer:
             "env_steps": self.env_steps, "total_env_steps": self.cfg.total_env_steps,
             "update_step": self.learner.update_step,
             "eval_return": self.last_eval[1] if self.last_eval else None,
+            "best_eval_return": self.best_eval[1] if self.best_eval else None,
+            "stop_at_return": self.cfg.stop_at_return, "wall_s": round(self.wall_s(), 2),
             "env_steps_per_s": env_steps_per_s, "time": time.time()})

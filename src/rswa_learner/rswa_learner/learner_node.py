@@ -52,7 +52,7 @@ PARAMETERS = {  # name: (default, description)
 STATS_RECORD = ("update_step", "env_steps", "policy_version", "updates_per_s", "env_steps_per_s",
                 "update_to_data_ratio", "replay_size", "critic_loss", "actor_loss", "alpha", "td_error_mean",
                 "num_actors", "batches_accepted", "batches_rejected", "sequence_gaps", "eval_return",
-                "eval_env_steps")
+                "eval_env_steps", "eval_best_return", "eval_best_env_steps")
 
 
 class LearnerNode(Node):
@@ -226,6 +226,8 @@ class LearnerNode(Node):
         msg.refused_counts = [self.trust.refused[r] for r in msg.refused_reasons]
         msg.sequence_gaps = intake.sequence_gaps
         msg.eval_env_steps, msg.eval_return = trainer.last_eval or (0, math.nan)
+        msg.eval_best_env_steps, msg.eval_best_return = trainer.best_eval or (0, math.nan)
+        msg.stop_at_return = math.nan if cfg.stop_at_return is None else cfg.stop_at_return
         self.stats_pub.publish(msg)
         record = {k: getattr(msg, k) for k in STATS_RECORD}
         record["time"] = time.time()

@@ -31,3 +31,6 @@ float64 eval_return           # mean return of the last evaluation; NaN before t
 uint64 eval_env_steps         # env_steps at which eval_return was measured
 string[] refused_reasons      # TransitionBatch and ActorStatus messages refused by signing, per reason
 uint64[] refused_counts       # (unsigned, bad_signature, replayed, wrong_run, no_key); the same index in both
+float64 eval_best_return      # highest evaluation return so far; NaN before the first
+uint64 eval_best_env_steps    # env_steps at which eval_best_return was measured
+float64 stop_at_return        # the run ends after an evaluation >= this; NaN: it runs its whole budget

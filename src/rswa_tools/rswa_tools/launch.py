@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 from rswa_core.config import TrainConfig
+from rswa_core.progress import Progress, RecentRate, progress_line, summary_line
 from rswa_core.run_dir import CHECKPOINT, SUMMARY, read_config
 from rswa_tools.supervise import spawn, stop_in_order
 
@@ -73,13 +74,14 @@ def train(run_dir: Path, actors: int, record: bool = True, seed_from: str | None
     last: list[LearnerStats] = []
     node.create_subscription(LearnerStats, topics.STATS, lambda m: last.append(m), topics.TELEMETRY_QOS)
     interrupted = stop_on_signals()
-    printed = 0.0
+    printed, rate = 0.0, RecentRate()
     try:
         while not interrupted.is_set() and procs["learner"].poll() is None:
             rclpy.spin_once(node, timeout_sec=0.2)
             if last and time.monotonic() - printed > 5.0:
                 printed = time.monotonic()
-                print(progress_line(last[-1], cfg.total_env_steps), flush=True)
+                print(progress_line(stats_progress(last[-1], cfg.total_env_steps, rate.add(last[-1].env_steps))),
+                      flush=True)
                 del last[:-1]
             dead = [n for n, p in procs.items() if n.startswith("actor") and p.poll() is not None]
             if dead and len(dead) == actors:
@@ -94,9 +96,7 @@ def train(run_dir: Path, actors: int, record: bool = True, seed_from: str | None
     summary_path = run_dir / SUMMARY
     if summary_path.exists():
         summary = json.loads(summary_path.read_text())
-        print(f"rswa train: {'finished' if summary['finished'] else 'stopped'} after {summary['env_steps']} env "
-              f"steps and {summary['update_step']} updates; eval return {summary['eval_return']:.1f}; "
-              f"run dir {run_dir}", flush=True)
+        print(f"rswa train: {summary_line(summary)}; run dir {run_dir}", flush=True)
     code = procs["learner"].returncode
     if code not in (0, None) and not interrupted.is_set():
         print(f"rswa train: the learner exited with {code}; its log: {logs / 'learner.log'}", file=sys.stderr)
@@ -104,9 +104,8 @@ def train(run_dir: Path, actors: int, record: bool = True, seed_from: str | None
     return 130 if interrupted.is_set() else 0
 
 
-def progress_line(s, total: int) -> str:
-    pct = 100.0 * s.env_steps / max(total, 1)
-    ev = f"{s.eval_return:8.1f}" if not math.isnan(s.eval_return) else "       -"
-    return (f"  {pct:5.1f}%  env steps {s.env_steps:>8}  updates {s.update_step:>8}  "
-            f"{s.env_steps_per_s:6.0f} steps/s  {s.updates_per_s:6.0f} upd/s  ratio {s.update_to_data_ratio:5.2f}  "
-            f"actors {s.num_actors}  critic loss {s.critic_loss:8.3f}  eval {ev}  policy v{s.policy_version}")
+def stats_progress(s, total: int, env_steps_per_s: float) -> Progress:
+    """The progress line's view of a LearnerStats message."""
+    return Progress(s.env_steps, total, s.update_step, env_steps_per_s, s.updates_per_s, s.eval_return,
+                    s.eval_best_return, s.eval_best_env_steps, None if math.isnan(s.stop_at_return) else s.stop_at_return,
+                    extra=f"ratio {s.update_to_data_ratio:4.2f}  actors {s.num_actors}  policy v{s.policy_version}")

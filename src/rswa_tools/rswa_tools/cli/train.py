@@ -11,7 +11,8 @@ from rswa_core.run_dir import default_run_dir, new_run_dir, read_config
 from rswa_core.weighting import WEIGHTINGS
 
 FLAG_KEYS = (("env", "env"), ("algo", "algo"), ("weighting", "ensemble.weighting"), ("k", "ensemble.k"),
-             ("steps", "total_env_steps"), ("seed", "seed"), ("precision", "precision"), ("device", "device"))
+             ("steps", "total_env_steps"), ("seed", "seed"), ("precision", "precision"), ("device", "device"),
+             ("stop_at_return", "stop_at_return"))
 
 
 def add_parser(sub):
@@ -22,6 +23,8 @@ def add_parser(sub):
     p.add_argument("--weighting", choices=WEIGHTINGS)
     p.add_argument("--k", type=int, help="critics per ensemble")
     p.add_argument("--steps", type=int, help="total env steps")
+    p.add_argument("--stop-at-return", type=float, metavar="R",
+                   help="end the run after the first evaluation whose return is >= R (config key stop_at_return)")
     p.add_argument("--seed", type=int)
     p.add_argument("--precision", choices=PRECISIONS, help="bf16: the critic ensembles' matmuls in bfloat16")
     p.add_argument("--device", choices=["auto", "cpu", "cuda"], help="where the learner updates (default auto)")
@@ -111,6 +114,7 @@ def train_distributed(run_dir: Path, args) -> int:
 
 def train_local(run_dir: Path, args) -> int:
     from rswa_core.local import run_local
+    from rswa_core.progress import summary_line
     from rswa_core.trainer import Trainer
     from rswa_core.signals import stop_on_signals
 
@@ -123,7 +127,6 @@ def train_local(run_dir: Path, args) -> int:
 
         seed_trainer_from_bag(trainer, args.seed_from, log)
     summary = run_local(trainer, log=log, stop=stop_on_signals())  # Ctrl-C: checkpoint, then exit
-    print(f"rswa train --local: {'finished' if summary['finished'] else 'stopped'} after {summary['env_steps']} "
-          f"env steps and {summary['update_step']} updates; eval return {summary['eval_return']:.1f}"
+    print(f"rswa train --local: {summary_line(summary)}"
           + ("" if summary["finished"] else f"; continue with: rswa train --local --resume {run_dir}"), flush=True)
     return 0 if summary["finished"] else 130
