@@ -15,7 +15,7 @@ from conftest import wait_for
 
 from rswa_core.config import ConfigError
 from rswa_tools.experiment import load_spec
-from rswa_tools.report import area_under_curve, bootstrap_diff_ci, write_report
+from rswa_tools.report import area_under_curve, improvement_interval, iqm_interval, write_report
 
 STEPS, CHECKPOINT_EVERY = 1000, 200
 SPEC = {
@@ -95,23 +95,28 @@ def test_tiny_grid_resumes_after_a_killed_cell_and_reports_its_numbers(tmp_path)
         assert cell["seeds"] == [0, 1]
         assert cell["final_mean"] == pytest.approx(np.mean(finals)) and cell["final_std"] == pytest.approx(np.std(finals, ddof=1))
         assert cell["auc_mean"] == pytest.approx(np.mean(aucs)) and cell["auc_std"] == pytest.approx(np.std(aucs, ddof=1))
-        assert f"| {cell['label']} | {np.mean(finals):.1f} ± {np.std(finals, ddof=1):.1f} | " \
-               f"{np.mean(aucs):.1f} ± {np.std(aucs, ddof=1):.1f} | 0, 1 |" in table
+        assert cell["final_iqm"] == pytest.approx(np.mean(finals)), "the IQM of 2 seeds is their mean"
+        assert f"| {cell['label']} | 0, 1 | {np.mean(finals):.1f} ± {np.std(finals, ddof=1):.1f} | " in table
+        assert f"| {np.mean(aucs):.1f} ± {np.std(aucs, ddof=1):.1f} | " in table
     (pair,) = json.loads((out / "report" / "results.json").read_text())["comparisons"]
-    assert pair["final"]["diff"] == pytest.approx(reported["rswa"]["final_mean"] - reported["averaged"]["final_mean"])
+    a, b = reported["rswa"]["final"], reported["averaged"]["final"]
+    wins = sum((x > y) + 0.5 * (x == y) for x in a for y in b) / (len(a) * len(b))
+    assert pair["final"]["p_improvement"] == pytest.approx(wins)
+    assert "Each method has 2 seeds here" in table and "2,000 resamples" in table
 
 
-def test_bootstrap_interval_covers_a_known_difference():
+def test_rliable_intervals_cover_what_they_estimate():
     rng = np.random.default_rng(0)
-    diff, lo, hi = bootstrap_diff_ci(rng.normal(5.0, 1.0, 40), rng.normal(2.0, 1.0, 40))
-    assert lo < 3.0 < hi and lo > 0 and hi - lo < 1.5
-    # Coverage over repeated samples: a 95% interval holds the true difference most of the time
-    # (percentile bootstrap under-covers a little at n=20), and an interval for equal means holds 0.
-    covered = sum(lo < 3.0 < hi for lo, hi in (bootstrap_diff_ci(rng.normal(5, 1, 20), rng.normal(2, 1, 20),
-                                                                  resamples=2000, seed=i)[1:] for i in range(200)))
-    assert covered >= 0.88 * 200
-    _, lo, hi = bootstrap_diff_ci(rng.normal(0, 1, 30), rng.normal(0, 1, 30) + 1e-9)
-    assert lo < 0 < hi
+    # The IQM of normal scores is their mean; its 95% interval holds the true mean most of the time
+    # (a percentile bootstrap of 10 seeds under-covers a little).
+    covered = sum(lo < 5.0 < hi for lo, hi in (iqm_interval(rng.normal(5.0, 1.0, 10), resamples=500, seed=i)[1:]
+                                                for i in range(100)))
+    assert covered >= 80
+    p, lo, hi = improvement_interval(rng.normal(5.0, 1.0, 10), rng.normal(2.0, 1.0, 10), resamples=500)
+    assert p > 0.9 and lo > 0.5
+    p, lo, hi = improvement_interval([1.0, 2.0, 3.0], [1.0, 2.0, 3.0], resamples=500)
+    assert p == 0.5 and lo < 0.5 < hi
+    assert improvement_interval([1.0, 2.0, 3.0], [2.0, 3.0, 4.0], resamples=500)[0] == pytest.approx(2 / 9)
 
 
 def test_area_under_curve_is_the_trapezoidal_mean():
@@ -143,3 +148,115 @@ def test_shipped_specs_load():
     assert {"paper-fig1-td3", "small-td3-mujoco"} <= set(names)
     for name in names:
         assert cells(load_spec(name))
+
+
+def synthetic_run(path: Path, curve: list[tuple[int, float, float]], stopped: bool = False, **settings) -> Path:
+    """A finished run directory with the given evaluations (env steps, return, wall s), as a run writes it."""
+    from rswa_core.config import load_config
+    from rswa_core.run_dir import new_run_dir
+
+    over = {"total_env_steps": 10_000}
+    for key, value in settings.items():
+        node = over
+        *parents, leaf = key.split("__")
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = value
+    new_run_dir(path, load_config("default", over))
+    (path / "evaluations.jsonl").write_text("".join(
+        json.dumps({"env_steps": s, "return": r, "episodes": 5, "update_step": s, "wall_s": w}) + "\n"
+        for s, r, w in curve))
+    target = {"threshold": 900.0, "return": curve[-1][1], "env_steps": curve[-1][0], "update_step": curve[-1][0],
+              "wall_s": curve[-1][2]} if stopped else None
+    (path / "summary.json").write_text(json.dumps({"finished": True, "stopped_at_target": target}))
+    return path
+
+
+def test_the_report_times_every_seed_to_the_threshold_and_counts_those_that_never_reached(tmp_path):
+    exp = tmp_path / "exp"
+    (exp / "experiment.yaml").parent.mkdir(parents=True)
+    (exp / "experiment.yaml").write_text(yaml.safe_dump({"name": "timed", "threshold": 900, "reference": "rswa"}))
+    # TD3+RSWA reaches 900 at 3k and 5k env steps and never in its third seed; TD3 at 2k, 2k, 4k.
+    rswa = [[(1000, 10.0, 4.0), (3000, 950.0, 12.0)], [(1000, 10.0, 4.0), (3000, 500.0, 12.0), (5000, 920.0, 20.0)],
+            [(1000, 10.0, 4.0), (5000, 300.0, 20.0), (10000, 800.0, 40.0)]]
+    plain = [[(1000, 10.0, 2.0), (2000, 1000.0, 4.0)], [(1000, 10.0, 2.0), (2000, 990.0, 4.5)],
+             [(2000, 100.0, 5.0), (4000, 905.0, 9.0)]]
+    for seed, curve in enumerate(rswa):
+        synthetic_run(exp / f"rswa{seed}", curve, stopped=curve[-1][1] >= 900, seed=seed)
+    for seed, curve in enumerate(plain):
+        synthetic_run(exp / f"plain{seed}", curve, stopped=True, seed=seed, ensemble__weighting="none", ensemble__k=1)
+    synthetic_run(exp / "extra", plain[0], stopped=True, seed=3, ensemble__weighting="none", ensemble__k=1)
+
+    results = write_report(exp, resamples=500)
+    cells = {c["label"]: c for c in results["cells"]}
+    assert set(cells) == {"TD3+RSWA", "TD3"}
+    timed = cells["TD3+RSWA"]["time_to_threshold"]
+    assert (timed["reached"], timed["seeds"], timed["env_steps"]) == (2, 3, [3000, 5000, None])
+    assert timed["median_env_steps"] == 5000 and timed["wall_s"] == [12.0, 20.0, None] and timed["median_wall_s"] == 20.0
+    assert cells["TD3"]["time_to_threshold"]["env_steps"] == [2000, 2000, 4000, 2000]
+    (pair,) = results["comparisons"]
+    # TD3+RSWA is sooner only in its 3k seed against TD3's 4k one: 1 of 12 pairs.
+    assert pair["sooner"]["p_improvement"] == pytest.approx(1 / 12)
+    table = (exp / "report" / "results.md").read_text()
+    assert "| TD3+RSWA | 2/3 | 5k | 3k, 5k, never | 20 | 12, 20, never |" in table
+    assert "| TD3 | 4/4 | 2k | 2k, 2k, 4k, 2k |" in table
+    assert "Each method has 3 to 4 seeds here" in table and "500 resamples" in table
+    assert "6 runs stopped at their stop_at_return" in table
+    assert (exp / "report" / "time_to_threshold.png").exists()
+
+
+def test_labels_name_what_differs_between_runs():
+    from rswa_core.config import load_config, to_dict
+    from rswa_tools.plot import run_labels
+
+    def config(**over):
+        return to_dict(load_config("default", over))
+
+    sweep = [config(), config(network={"hidden": [64, 64]}), config(td3={"batch_size": 128}), config(algo="sac"),
+             config(ensemble={"weighting": "none", "k": 1}), config(ensemble={"k": 10})]
+    assert run_labels(sweep) == ["TD3+RSWA", "TD3+RSWA hidden=64x64", "TD3+RSWA batch_size=128", "SAC+RSWA", "TD3",
+                                 "TD3+RSWA K=10"]
+    grid = [config(network={"hidden": h}, td3={"batch_size": b}) for h in ([64, 64], [128, 128]) for b in (64, 128)]
+    assert run_labels(grid) == ["TD3+RSWA hidden=64x64 batch_size=64", "TD3+RSWA hidden=64x64 batch_size=128",
+                                "TD3+RSWA hidden=128x128 batch_size=64", "TD3+RSWA hidden=128x128 batch_size=128"]
+    assert run_labels([config(seed=0), config(seed=1)]) == ["TD3+RSWA", "TD3+RSWA"], "seeds are not methods"
+
+
+def test_a_spec_crosses_and_varies_any_config_key(tmp_path):
+    from rswa_tools.experiment import cell_config, cells
+
+    spec_path = tmp_path / "sweep.yaml"
+    spec_path.write_text(yaml.safe_dump({
+        "name": "sweep", "config": "default", "set": {"total_env_steps": 2000, "td3.batch_size": 256},
+        "grid": {"seed": [0, 1], "network.hidden": [[64, 64]]},
+        "vary": {"td3.batch_size": [128], "learning rates": [{"td3.actor_lr": 1e-3, "td3.critic_lr": 1e-3}],
+                 "weighting": ["none"]},
+        "threshold": {"InvertedPendulum-v5": 950}}))
+    spec = load_spec(str(spec_path))
+    grid = cells(spec)
+    assert len(grid) == 2 * 4 and spec.threshold_for("InvertedPendulum-v5") == 950
+    paths = sorted(str(c.path) for c in grid if c.seed == 0)
+    assert paths == ["InvertedPendulum-v5/td3-none/network.hidden=64x64/seed0",
+                     "InvertedPendulum-v5/td3-rswa/network.hidden=64x64,td3.actor_lr=0.001,td3.critic_lr=0.001/seed0",
+                     "InvertedPendulum-v5/td3-rswa/network.hidden=64x64,td3.batch_size=128/seed0",
+                     "InvertedPendulum-v5/td3-rswa/network.hidden=64x64/seed0"]
+    configs = {str(c.path): cell_config(spec, c) for c in grid if c.seed == 1}
+    lr = configs["InvertedPendulum-v5/td3-rswa/network.hidden=64x64,td3.actor_lr=0.001,td3.critic_lr=0.001/seed1"]
+    assert (lr.td3.actor_lr, lr.td3.critic_lr, lr.td3.batch_size, lr.network.hidden, lr.seed) == (1e-3, 1e-3, 256, [64, 64], 1)
+    plain = configs["InvertedPendulum-v5/td3-none/network.hidden=64x64/seed1"]
+    assert (plain.ensemble.weighting, plain.ensemble.k) == ("none", 1)
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"vary": {"network.hidden": [[64, 64]]}, "grid": {"seed": [0], "network.hidden": [[32, 32]]}},
+     "network.hidden is in both grid and vary"),
+    ({"vary": {"td3.nonsense": [1]}}, "unknown config key td3.nonsense"),
+    ({"vary": {"ensemble.k": [5]}}, "are the same run"),  # the default config's K
+    ({"threshold": "high"}, "threshold must be a number"),
+    ({"grid": {"env": ["Hopper-v5"]}}, "grid needs seed"),
+])
+def test_a_bad_sweep_is_refused_with_one_line(tmp_path, change, message):
+    spec_path = tmp_path / "bad.yaml"
+    spec_path.write_text(yaml.safe_dump({"name": "bad", "config": "default", "grid": {"seed": [0]}, **change}))
+    with pytest.raises(ConfigError, match=message):
+        load_spec(str(spec_path))

@@ -1,5 +1,5 @@
-"""`rswa experiment SPEC.yaml`: a grid of training runs (env x algo x weighting x seed), N at a time,
-resumable, with one progress view over the whole grid.
+"""`rswa experiment SPEC.yaml`: a grid of training runs (any config keys, crossed in `grid:` and
+varied one at a time in `vary:`), N at a time, resumable, with one progress view over the whole grid.
 
 Each cell is a `rswa train --local` run in its own process and run directory. A finished cell
 (summary.json says finished) is never rerun; an unfinished one continues from its checkpoint.
@@ -13,18 +13,22 @@ import os
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
 
-from rswa_core.config import ConfigError, load_config, merge, overrides_from_items, resolve_shipped
+from rswa_core.config import (ConfigError, load_config, merge, overrides_from_items, resolve_shipped, set_dotted,
+                              to_dict)
 from rswa_core.run_dir import CHECKPOINT, PROGRESS, SUMMARY, new_run_dir
 from rswa_core.signals import stop_on_signals
 from rswa_tools.supervise import spawn, stop_in_order
 
 SPEC_DIR = Path(__file__).resolve().parent / "experiments"
-GRID_KEYS = ("env", "algo", "weighting", "seed")
+SPEC_KEYS = ("name", "description", "config", "set", "grid", "vary", "parallel", "checkpoint_every", "reference",
+             "threshold")
+KEY_ALIASES = {"weighting": "ensemble.weighting", "k": "ensemble.k"}  # grid and vary may use the short names
+CELL_FIELDS = {"env": "env", "algo": "algo", "ensemble.weighting": "weighting", "seed": "seed"}  # in every path
 
 
 @dataclass
@@ -33,14 +37,40 @@ class ExperimentSpec:
     description: str
     config: str  # base run config: a shipped name or a path, may use {env} {algo} {weighting} {seed}
     overrides: dict  # applied to every cell (nested, from the spec's `set:`)
-    grid: dict[str, list]  # env, algo, weighting, seed
+    grid: dict[str, list]  # dotted config key -> values; the cells are their product (seed is required)
+    vary: dict[str, list] = field(default_factory=dict)  # one factor at a time: each value is a variant of the base
+    # (a value may be a mapping of several settings that change together; its key then only names them)
     parallel: int = 1
     checkpoint_every: int = 5000
-    reference: str = "rswa"  # the weighting the report compares with each other one
+    reference: str = "rswa"  # the weighting (or the label) the report compares with each other method
+    threshold: float | dict[str, float] | None = None  # the return the report times each run to
+
+    def threshold_for(self, env: str) -> float | None:
+        return self.threshold.get(env) if isinstance(self.threshold, dict) else self.threshold
 
 
 def resolve_spec_path(name_or_path: str) -> Path:
     return resolve_shipped(name_or_path, SPEC_DIR, "experiment spec")
+
+
+def _factor_lists(path: Path, section: str, data) -> dict[str, list]:
+    """grid: / vary: as {dotted config key: non-empty list of values}."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: {section} must be a mapping of config keys to lists of values")
+    out = {}
+    for key, values in data.items():
+        if not isinstance(values, list) or not values:
+            raise ConfigError(f"{path}: {section}.{key} must be a non-empty list")
+        out[KEY_ALIASES.get(key, key)] = values
+    return out
+
+
+def _threshold(path: Path, value):
+    if value is None or (isinstance(value, (int, float)) and not isinstance(value, bool)):
+        return value
+    if isinstance(value, dict) and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value.values()):
+        return {str(k): float(v) for k, v in value.items()}
+    raise ConfigError(f"{path}: threshold must be a number or a mapping env -> number, not {value!r}")
 
 
 def load_spec(name_or_path: str) -> ExperimentSpec:
@@ -51,29 +81,42 @@ def load_spec(name_or_path: str) -> ExperimentSpec:
         raise ConfigError(f"{path}: not valid YAML: {e}") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: the top level must be a mapping")
-    unknown = set(data) - {"name", "description", "config", "set", "grid", "parallel", "checkpoint_every",
-                           "reference"}
+    unknown = set(data) - set(SPEC_KEYS)
     if unknown:
-        raise ConfigError(f"{path}: unknown keys {sorted(unknown)}")
-    grid = data.get("grid") or {}
-    if set(grid) != set(GRID_KEYS):
-        raise ConfigError(f"{path}: grid needs exactly the keys {list(GRID_KEYS)}, has {sorted(grid)}")
-    for key, values in grid.items():
-        if not isinstance(values, list) or not values:
-            raise ConfigError(f"{path}: grid.{key} must be a non-empty list")
+        raise ConfigError(f"{path}: unknown keys {sorted(unknown)}; a spec has {', '.join(SPEC_KEYS)}")
+    grid = _factor_lists(path, "grid", data.get("grid") or {})
+    if "seed" not in grid:
+        raise ConfigError(f"{path}: grid needs seed (a list of seeds); it has {sorted(grid)}")
+    vary = _factor_lists(path, "vary", data.get("vary") or {})
+    both = sorted(set(grid) & set(vary))
+    if both:
+        raise ConfigError(f"{path}: {both[0]} is in both grid and vary; a factor is crossed or varied, not both")
     settings = data.get("set") or {}
     if not isinstance(settings, dict):
         raise ConfigError(f"{path}: set must be a mapping of config keys (dotted keys allowed)")
     overrides = overrides_from_items(f"{k}={json.dumps(v)}" for k, v in settings.items())
     spec = ExperimentSpec(name=str(data.get("name") or path.stem), description=str(data.get("description", "")),
-                          config=str(data.get("config", "default")), overrides=overrides, grid=grid,
+                          config=str(data.get("config", "default")), overrides=overrides, grid=grid, vary=vary,
                           parallel=int(data.get("parallel", 1)), checkpoint_every=int(data.get("checkpoint_every", 5000)),
-                          reference=str(data.get("reference", "rswa")))
+                          reference=str(data.get("reference", "rswa")), threshold=_threshold(path, data.get("threshold")))
     if spec.parallel < 1 or spec.checkpoint_every < 1:
         raise ConfigError(f"{path}: parallel and checkpoint_every must be >= 1")
+    seen: dict[str, Cell] = {}
     for cell in cells(spec):  # every cell's config is checked before anything runs
-        cell_config(spec, cell)
+        key = json.dumps(to_dict(cell_config(spec, cell)), sort_keys=True)
+        if key in seen:
+            raise ConfigError(f"{path}: cells {seen[key]} and {cell} are the same run")
+        seen[key] = cell
     return spec
+
+
+def _value_text(value) -> str:
+    """A setting's value in a path or a line: [64, 64] -> 64x64, 0.001 -> 0.001."""
+    if isinstance(value, list):
+        return "x".join(_value_text(v) for v in value)
+    if isinstance(value, float):
+        return f"{value:g}"
+    return str(value).lower() if isinstance(value, bool) else str(value)
 
 
 @dataclass(frozen=True)
@@ -82,30 +125,79 @@ class Cell:
     algo: str
     weighting: str
     seed: int
+    extra: tuple[tuple[str, str], ...] = ()  # (dotted key, JSON value): what the cell sets beyond the four
+
+    @property
+    def settings(self) -> dict:
+        return {key: json.loads(value) for key, value in self.extra}
 
     @property
     def path(self) -> Path:
-        return Path(self.env.replace(":", "_").replace("/", "_")) / f"{self.algo}-{self.weighting}" / f"seed{self.seed}"
+        parts = [self.env.replace(":", "_").replace("/", "_"), f"{self.algo}-{self.weighting}"]
+        if self.extra:
+            parts.append(",".join(f"{k}={_value_text(v)}" for k, v in self.settings.items()).replace("/", "_"))
+        return Path(*parts) / f"seed{self.seed}"
+
+    def short(self) -> str:
+        extra = "".join(f" {k.rsplit('.', 1)[-1]}={_value_text(v)}" for k, v in self.settings.items())
+        return f"{self.algo}+{self.weighting}{extra}"
 
     def __str__(self) -> str:
-        return f"{self.env} {self.algo}+{self.weighting} seed {self.seed}"
+        return f"{self.env} {self.short()} seed {self.seed}"
 
 
 def cells(spec: ExperimentSpec) -> list[Cell]:
-    g = spec.grid
-    return [Cell(str(e), str(a), str(w), int(s))
-            for e, a, w, s in itertools.product(g["env"], g["algo"], g["weighting"], g["seed"])]
+    """The grid's product, each point once as the base and once per varied value (one factor at a time)."""
+    variants = [{}] + [_variant(key, value) for key, values in spec.vary.items() for value in values]
+    out = []
+    for point in itertools.product(*spec.grid.values()):
+        for variant in variants:
+            chosen = {**dict(zip(spec.grid, point)), **variant}
+            base = _base_settings(spec, chosen)
+            fixed = {name: chosen[key] if key in chosen else base[key] for key, name in CELL_FIELDS.items()}
+            extra = tuple((k, json.dumps(v)) for k, v in chosen.items() if k not in CELL_FIELDS)
+            out.append(Cell(str(fixed["env"]), str(fixed["algo"]), str(fixed["weighting"]), int(fixed["seed"]), extra))
+    return out
+
+
+def _variant(key: str, value) -> dict:
+    """vary: {network.hidden: [[64, 64]]} -> {network.hidden: [64, 64]}; vary: {lr: [{td3.actor_lr: 1e-3,
+    td3.critic_lr: 1e-3}]} -> both settings."""
+    if isinstance(value, dict):
+        return {KEY_ALIASES.get(k, k): v for k, v in value.items()}
+    return {key: value}
+
+
+def _base_settings(spec: ExperimentSpec, chosen: dict) -> dict:
+    """The four path fields as the spec's config and set give them, where the cell does not choose them."""
+    missing = [k for k in CELL_FIELDS if k not in chosen]
+    if not missing:
+        return {}
+    try:
+        cfg = load_config(_config_name(spec, chosen), spec.overrides)
+    except (ConfigError, KeyError):
+        cfg = None
+    if cfg is None:
+        raise ConfigError(f"the spec's config and set give no valid {', '.join(missing)}; put them in grid")
+    return {"env": cfg.env, "algo": cfg.algo, "ensemble.weighting": cfg.ensemble.weighting, "seed": cfg.seed}
+
+
+def _config_name(spec: ExperimentSpec, chosen: dict) -> str:
+    """config may name the cell's fields, e.g. "{algo}-{weighting}" for the paper-scale configs."""
+    return spec.config.format(**{name: chosen[key] for key, name in CELL_FIELDS.items() if key in chosen})
 
 
 def cell_config(spec: ExperimentSpec, cell: Cell):
-    over = merge(spec.overrides, {"env": cell.env, "algo": cell.algo, "seed": cell.seed,
-                                  "ensemble": {"weighting": cell.weighting}})
-    if cell.weighting == "none":  # the plain algorithm has no ensemble
-        over = merge(over, {"ensemble": {"k": 1}})
-    try:  # config may name the cell's fields, e.g. "{algo}-{weighting}" for the paper-scale configs
-        return load_config(spec.config.format(env=cell.env, algo=cell.algo, weighting=cell.weighting,
-                                              seed=cell.seed), over)
-    except ConfigError as e:
+    over = spec.overrides
+    chosen = {"env": cell.env, "algo": cell.algo, "ensemble.weighting": cell.weighting, "seed": cell.seed,
+              **cell.settings}
+    if cell.weighting == "none" and "ensemble.k" not in chosen:  # the plain algorithm has no ensemble
+        chosen["ensemble.k"] = 1
+    for key, value in chosen.items():
+        over = merge(over, set_dotted({}, key, value))
+    try:
+        return load_config(_config_name(spec, chosen), over)
+    except (ConfigError, KeyError) as e:
         raise ConfigError(f"cell {cell}: {e}") from None
 
 
@@ -203,8 +295,7 @@ def _progress_line(out, total, done, running, failed, todo, finished_times, para
     parts = [f"[{time.strftime('%H:%M:%S')}] {done}/{total} done"]
     if failed:
         parts.append(f"{len(failed)} failed")
-    cells_now = ", ".join(f"{c.env} {c.algo}+{c.weighting} s{c.seed} {100 * _progress_of(out / c.path):.0f}%"
-                          for c in running)
+    cells_now = ", ".join(f"{c.env} {c.short()} s{c.seed} {100 * _progress_of(out / c.path):.0f}%" for c in running)
     if cells_now:
         parts.append(f"running: {cells_now}")
     if finished_times:

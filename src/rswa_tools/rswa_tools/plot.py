@@ -24,10 +24,64 @@ class Curve:
     steps: np.ndarray
     returns: np.ndarray
     source: str
+    stopped: bool = False  # ended by stop_at_return: drawn at its last return after it stopped
 
 
 def label(algo: str, weighting: str) -> str:
     return algo.upper() if weighting == "none" else f"{algo.upper()}+{weighting.upper() if weighting in ('rswa', 'rswu') else weighting.capitalize()}"
+
+
+ALGO_SECTIONS = ("td3", "sac", "ppo")
+IN_BASE_LABEL = ("env", "seed", "algo", "ensemble.weighting")  # panels, seeds, and label()'s own words
+
+
+def flat_settings(cfg: dict, prefix: str = "") -> dict:
+    """A config as {dotted key: value}: {'ensemble': {'k': 5}} -> {'ensemble.k': 5}."""
+    out = {}
+    for key, value in cfg.items():
+        if isinstance(value, dict):
+            out.update(flat_settings(value, f"{prefix}{key}."))
+        else:
+            out[prefix + key] = value
+    return out
+
+
+def _applies(key: str, cfg: dict) -> bool:
+    """Whether a setting reaches the run: another algorithm's section, or K of the plain algorithm, does not."""
+    section = key.split(".", 1)[0]
+    if section in ALGO_SECTIONS and section != cfg["algo"]:
+        return False
+    return not (section == "ensemble" and cfg["ensemble.weighting"] == "none")
+
+
+def _setting_text(key: str, value) -> str:
+    name = "K" if key == "ensemble.k" else key.rsplit(".", 1)[-1]
+    if isinstance(value, list):
+        value = "x".join(map(str, value))
+    elif isinstance(value, float):
+        value = f"{value:g}"
+    return f"{name}={value}"
+
+
+def run_labels(configs: list[dict]) -> list[str]:
+    """Each run's label within this set of runs: ALGO+WEIGHTING, then every setting in which it departs
+    from the rest. A setting's common value is the one more runs hold than any other (the base of a
+    one-factor-at-a-time sweep), and a run that holds it does not name it; where no value leads, every
+    run names its own. So a sweep reads "TD3+RSWA" and "TD3+RSWA hidden=64x64", and a 2x2 grid names
+    both settings in every label."""
+    flat = [flat_settings(c) for c in configs]
+    differing: dict[str, str | None] = {}  # key -> the common value (as JSON), None where no value leads
+    for key in sorted({k for f in flat for k in f} - set(IN_BASE_LABEL)):
+        values = [json.dumps(f.get(key), sort_keys=True) for f in flat if _applies(key, f)]
+        counts = sorted(((values.count(v), v) for v in set(values)), reverse=True)
+        if len(counts) > 1:
+            differing[key] = counts[0][1] if counts[0][0] > counts[1][0] else None
+    labels = []
+    for f in flat:
+        words = [_setting_text(k, f.get(k)) for k, common in differing.items()
+                 if _applies(k, f) and json.dumps(f.get(k), sort_keys=True) != common]
+        labels.append(" ".join([label(f["algo"], f["ensemble.weighting"]), *words]))
+    return labels
 
 
 def _points(records) -> tuple[np.ndarray, np.ndarray]:
@@ -48,6 +102,8 @@ def load_run(run: Path) -> Curve:
         from rswa_core.run_dir import read_jsonl
 
         curve.steps, curve.returns = _points((r["env_steps"], r["return"]) for r in read_jsonl(evaluations))
+        summary = run / "summary.json"
+        curve.stopped = summary.exists() and bool(json.loads(summary.read_text()).get("stopped_at_target"))
         return curve
     # Older run directories: evaluations only inside the periodic stats, the final one in the summary.
     records = [json.loads(line) for line in (run / "stats.jsonl").read_text().splitlines() if line.strip()]
@@ -79,6 +135,16 @@ def load_bag(bag: Path) -> Curve:
     return Curve(env, name or "?", hash(str(bag)) % 10_000, steps, returns, str(bag))
 
 
+def load_all(paths) -> list[Curve]:
+    """Curves of several runs or bags; the runs are labelled by what differs between them (run_labels)."""
+    curves = [load(Path(p)) for p in paths]
+    runs = [i for i, c in enumerate(curves) if (Path(c.source) / "config.yaml").exists()]
+    configs = [yaml.safe_load((Path(curves[i].source) / "config.yaml").read_text()) for i in runs]
+    for i, text in zip(runs, run_labels(configs)):
+        curves[i].label = text
+    return curves
+
+
 def load(path: Path) -> Curve:
     path = Path(path)
     if (path / "config.yaml").exists() and ((path / "evaluations.jsonl").exists() or (path / "stats.jsonl").exists()):
@@ -90,7 +156,8 @@ def load(path: Path) -> Curve:
 
 def aggregate(curves: list[Curve]):
     """(env, label) -> (grid, mean, std, seeds). Each seed's curve is interpolated on the union of
-    evaluation steps, within its own range only."""
+    evaluation steps, within the range all seeds ran; a seed that stopped at stop_at_return counts at
+    its last return after it stopped, since it ended solved."""
     groups: dict[tuple[str, str], list[Curve]] = defaultdict(list)
     for c in curves:
         if len(c.steps):
@@ -98,10 +165,11 @@ def aggregate(curves: list[Curve]):
     out = {}
     for key, members in groups.items():
         lo = max(c.steps.min() for c in members)
-        hi = min(c.steps.max() for c in members)
+        running = [c for c in members if not c.stopped]
+        hi = min(c.steps.max() for c in running) if running else max(c.steps.max() for c in members)
         grid = np.unique(np.concatenate([c.steps for c in members]))
         grid = grid[(grid >= lo) & (grid <= hi)]
-        values = np.stack([np.interp(grid, c.steps, c.returns) for c in members])
+        values = np.stack([np.interp(grid, c.steps, c.returns) for c in members])  # holds the last value beyond it
         out[key] = (grid, values.mean(0), values.std(0), len(members))
     return out
 
@@ -112,7 +180,7 @@ def make_figure(paths):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    curves = [load(Path(p)) for p in paths]
+    curves = load_all(paths)
     groups = aggregate(curves)
     if not groups:
         raise ValueError("no evaluation returns in these runs")
@@ -131,6 +199,39 @@ def make_figure(paths):
         ax.legend(fontsize=8)
     fig.tight_layout()
     return fig, groups
+
+
+def time_to_threshold_figure(cells: list[dict]):
+    """Env steps to the threshold, one row per method and one dot per seed; a seed that never
+    reached it is an x at its budget. cells: rswa report's cells with time_to_threshold."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    envs = sorted({c["env"] for c in cells})
+    rows = max(sum(c["env"] == env for c in cells) for env in envs)
+    fig, axes = plt.subplots(1, len(envs), figsize=(6.5 * len(envs), 0.45 * rows + 1.6), squeeze=False)
+    for ax, env in zip(axes[0], envs):
+        mine = [c for c in cells if c["env"] == env]
+        for y, c in enumerate(mine):
+            t = c["time_to_threshold"]
+            reached = [s for s in t["env_steps"] if s is not None]
+            ax.scatter(reached, [y] * len(reached), color="tab:blue", zorder=3)
+            missed = len(t["env_steps"]) - len(reached)
+            if missed:
+                ax.scatter([c["env_steps"]] * missed, [y] * missed, marker="x", color="tab:red", zorder=3)
+            if t["median_env_steps"] is not None:
+                ax.plot([t["median_env_steps"]] * 2, [y - 0.3, y + 0.3], color="black")
+        ax.set_yticks(range(len(mine)), [f"{c['label']} ({c['time_to_threshold']['reached']}/"
+                                         f"{c['time_to_threshold']['seeds']})" for c in mine], fontsize=8)
+        ax.invert_yaxis()
+        ax.set_xlabel(f"env steps to a return of {mine[0]['time_to_threshold']['threshold']:g} "
+                      "(dot: a seed; bar: median; x: never, at the budget)")
+        ax.set_title(env)
+        ax.grid(alpha=0.3, axis="x")
+    fig.tight_layout()
+    return fig
 
 
 def save(fig, output: str) -> list[str]:

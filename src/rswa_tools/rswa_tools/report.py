@@ -1,9 +1,10 @@
-"""`rswa report EXPERIMENT_DIR`: the results of an experiment as a Markdown table, a JSON file with the
-same numbers, learning curves (PNG and SVG), and, per pair (the reference weighting vs each other
-one), the difference of means with a bootstrap confidence interval.
+"""`rswa report EXPERIMENT_DIR`: an experiment's results as Markdown tables, a JSON file with the same
+numbers and every seed's value, and learning curves (PNG and SVG).
 
 Numbers come from each run directory's evaluations.jsonl only: every E env steps, the deterministic
-policy's return averaged over the configured evaluation episodes.
+policy's return averaged over the configured evaluation episodes. The statistics are rliable's
+(Agarwal et al., 2021): the interquartile mean (IQM) with stratified bootstrap intervals, and the
+probability of improvement of the reference method over each other one.
 """
 
 from __future__ import annotations
@@ -17,8 +18,11 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from rswa_core.run_dir import read_jsonl
-from rswa_tools.plot import label
+from rswa_core.run_dir import CONFIG, EVALUATIONS, SUMMARY, read_jsonl
+from rswa_tools.plot import run_labels
+
+RESAMPLES = 2000  # bootstrap resamples per interval (rliable's default, 50,000, takes minutes per report)
+LEVEL = 0.95
 
 
 @dataclass
@@ -27,10 +31,13 @@ class RunResult:
     algo: str
     weighting: str
     seed: int
+    label: str  # what the run is within its experiment (plot.run_labels)
     total_env_steps: int
     steps: np.ndarray  # evaluation points
     returns: np.ndarray
+    wall_s: list  # training wall seconds at each evaluation (None where the run directory predates them)
     finished: bool
+    stopped_at_target: dict | None
     path: Path
 
     @property
@@ -42,6 +49,11 @@ class RunResult:
     def auc(self) -> float:
         return area_under_curve(self.steps, self.returns)
 
+    def first_reaching(self, threshold: float) -> int | None:
+        """Index of the first evaluation whose return is >= threshold, or None."""
+        hits = np.flatnonzero(self.returns >= threshold)
+        return int(hits[0]) if len(hits) else None
+
 
 def area_under_curve(steps, returns) -> float:
     """Trapezoidal area under the evaluation curve divided by its span: the mean return over
@@ -52,34 +64,57 @@ def area_under_curve(steps, returns) -> float:
     return float(np.sum((returns[1:] + returns[:-1]) / 2 * np.diff(steps)) / (steps[-1] - steps[0]))
 
 
-def bootstrap_diff_ci(a, b, resamples: int = 10_000, level: float = 0.95, seed: int = 0) -> tuple[float, float, float]:
-    """mean(a) - mean(b) and its percentile bootstrap interval, resampling each sample (e.g. the
-    seeds of one method) with replacement independently."""
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    if len(a) == 0 or len(b) == 0:
-        raise ValueError("bootstrap_diff_ci needs two non-empty samples")
-    rng = np.random.default_rng(seed)
-    means_a = a[rng.integers(0, len(a), (resamples, len(a)))].mean(1)
-    means_b = b[rng.integers(0, len(b), (resamples, len(b)))].mean(1)
-    tail = (1 - level) / 2 * 100
-    lo, hi = np.percentile(means_a - means_b, [tail, 100 - tail])
-    return float(a.mean() - b.mean()), float(lo), float(hi)
-
-
 def load_runs(exp_dir: Path) -> list[RunResult]:
     """Every run directory under exp_dir (one holding config.yaml), with its evaluations."""
-    runs = []
-    for config in sorted(Path(exp_dir).rglob("config.yaml")):
-        run = config.parent
-        cfg = yaml.safe_load(config.read_text())
-        evals = read_jsonl(run / "evaluations.jsonl")
-        summary = {}
-        if (run / "summary.json").exists():
-            summary = json.loads((run / "summary.json").read_text())
-        runs.append(RunResult(cfg["env"], cfg["algo"], cfg["ensemble"]["weighting"], int(cfg["seed"]),
+    runs, configs = [], []
+    for run in sorted(config.parent for config in Path(exp_dir).rglob(CONFIG)):
+        cfg = yaml.safe_load((run / CONFIG).read_text())
+        evals = read_jsonl(run / EVALUATIONS)
+        summary = json.loads((run / SUMMARY).read_text()) if (run / SUMMARY).exists() else {}
+        configs.append(cfg)
+        runs.append(RunResult(cfg["env"], cfg["algo"], cfg["ensemble"]["weighting"], int(cfg["seed"]), "",
                               int(cfg["total_env_steps"]), np.asarray([e["env_steps"] for e in evals], float),
-                              np.asarray([e["return"] for e in evals], float), bool(summary.get("finished")), run))
+                              np.asarray([e["return"] for e in evals], float), [e.get("wall_s") for e in evals],
+                              bool(summary.get("finished")), summary.get("stopped_at_target"), run))
+    # Labelled among the runs reported (finished, with evaluations), as `rswa plot` labels the same runs.
+    reported = [i for i, r in enumerate(runs) if r.finished and len(r.steps)]
+    for i, text in zip(reported, run_labels([configs[i] for i in reported])):
+        runs[i].label = text
     return runs
+
+
+# --- rliable's estimates, on one task: scores are [runs, 1] ---
+def _interval(scores, func, resamples: int, seed: int) -> tuple[float, float, float]:
+    """rliable's point estimate and percentile interval of func over scores (an array, or a pair
+    of arrays resampled independently)."""
+    import warnings
+
+    from rliable import library as rly
+
+    with warnings.catch_warnings():  # arch's notice that rliable's RandomState argument will change
+        warnings.simplefilter("ignore", FutureWarning)
+        point, interval = rly.get_interval_estimates({"x": scores}, func, reps=resamples,
+                                                     confidence_interval_size=LEVEL,
+                                                     random_state=np.random.RandomState(seed))
+    lo, hi = np.ravel(interval["x"])
+    return float(np.ravel(point["x"])[0]), float(lo), float(hi)
+
+
+def iqm_interval(scores, resamples: int = RESAMPLES, seed: int = 0) -> tuple[float, float, float]:
+    """The interquartile mean of the scores and its stratified bootstrap interval."""
+    from rliable import metrics
+
+    return _interval(np.asarray(scores, float).reshape(-1, 1), lambda s: np.array([metrics.aggregate_iqm(s)]),
+                     resamples, seed)
+
+
+def improvement_interval(x, y, resamples: int = RESAMPLES, seed: int = 0) -> tuple[float, float, float]:
+    """P(X > Y) for a random run of each (ties count half), and its bootstrap interval, the runs of
+    each resampled independently."""
+    from rliable import metrics
+
+    pair = (np.asarray(x, float).reshape(-1, 1), np.asarray(y, float).reshape(-1, 1))
+    return _interval(pair, metrics.probability_of_improvement, resamples, seed)
 
 
 def _mean_std(values: list[float]) -> tuple[float, float]:
@@ -87,84 +122,190 @@ def _mean_std(values: list[float]) -> tuple[float, float]:
     return float(v.mean()), float(v.std(ddof=1)) if len(v) > 1 else 0.0
 
 
-def summarize(runs: list[RunResult], reference: str = "rswa", resamples: int = 10_000) -> dict:
-    """Per (env, algo, weighting): final and AUC mean and std over seeds (finished runs only); per
-    (env, algo): reference weighting minus each other weighting, with 95% bootstrap intervals."""
-    groups: dict[tuple[str, str, str], list[RunResult]] = defaultdict(list)
+def _time_to(members: list[RunResult], threshold: float) -> dict:
+    """Env steps and wall seconds to the first evaluation >= threshold, per seed (None: never)."""
+    steps, walls = [], []
+    for r in members:
+        i = r.first_reaching(threshold)
+        steps.append(None if i is None else int(r.steps[i]))
+        walls.append(None if i is None else r.wall_s[i])
+    reached = [s for s in steps if s is not None]
+    return {"threshold": threshold, "reached": len(reached), "seeds": len(members), "env_steps": steps,
+            "wall_s": walls, "median_env_steps": _censored_median(steps),
+            "median_wall_s": _censored_median(walls) if all(w is not None for s, w in zip(steps, walls) if s) else None}
+
+
+def _censored_median(values: list) -> float | None:
+    """The median where a seed that never reached counts as later than every one that did; None
+    when half or more never reached (the median is then not known)."""
+    ranked = sorted(math.inf if v is None else v for v in values)
+    median = float(np.median(ranked)) if ranked else math.inf
+    return None if math.isinf(median) else median
+
+
+def _sooner_scores(steps: list, budget: float) -> list[float]:
+    """Steps to the threshold as scores where higher is better: a seed that never reached ranks
+    below every seed that did (and ties with the others that never did)."""
+    return [-(budget * 10.0) if s is None else -float(s) for s in steps]
+
+
+def summarize(runs: list[RunResult], reference: str = "rswa", thresholds: dict[str, float] | None = None,
+              resamples: int = RESAMPLES) -> dict:
+    """Per (env, label): final return and AUC, mean ± std and IQM with its interval over seeds, and
+    the time to each env's threshold (finished runs only); per env: the reference method against
+    each other one, as probabilities of improvement with intervals."""
+    thresholds = thresholds or {}
+    groups: dict[tuple[str, str], list[RunResult]] = defaultdict(list)
     unfinished = []
     for r in runs:
         if r.finished and len(r.steps):
-            groups[(r.env, r.algo, r.weighting)].append(r)
+            groups[(r.env, r.label)].append(r)
         else:
             unfinished.append(str(r.path))
-    order = {w: i for i, w in enumerate(("none", reference, "rswa", "rswu", "averaged", "bootstrapped"))}
     cells = []
-    for (env, algo, weighting), members in sorted(groups.items(), key=lambda kv: (kv[0][0], kv[0][1],
-                                                                                  order.get(kv[0][2], 99))):
+    for (env, text), members in sorted(groups.items()):
         members.sort(key=lambda r: r.seed)
-        final_mean, final_std = _mean_std([r.final for r in members])
-        auc_mean, auc_std = _mean_std([r.auc for r in members])
-        cells.append({"env": env, "algo": algo, "weighting": weighting, "label": label(algo, weighting),
-                      "seeds": [r.seed for r in members], "env_steps": members[0].total_env_steps,
-                      "final": [r.final for r in members], "auc": [r.auc for r in members],
-                      "final_mean": final_mean, "final_std": final_std, "auc_mean": auc_mean, "auc_std": auc_std})
+        cell = {"env": env, "label": text, "algo": members[0].algo, "weighting": members[0].weighting,
+                "seeds": [r.seed for r in members], "env_steps": members[0].total_env_steps,
+                "stopped_at_target": sum(bool(r.stopped_at_target) for r in members)}
+        for metric in ("final", "auc"):
+            values = [getattr(r, metric) for r in members]
+            mean, std = _mean_std(values)
+            iqm, lo, hi = iqm_interval(values, resamples)
+            cell.update({metric: values, f"{metric}_mean": mean, f"{metric}_std": std, f"{metric}_iqm": iqm,
+                         f"{metric}_iqm_ci95": [lo, hi]})
+        if env in thresholds:
+            cell["time_to_threshold"] = _time_to(members, thresholds[env])
+        cells.append(cell)
     comparisons = []
-    by_key = {(c["env"], c["algo"], c["weighting"]): c for c in cells}
-    for (env, algo, weighting), ref in by_key.items():
-        if weighting != reference:
+    for env in sorted({c["env"] for c in cells}):
+        in_env = [c for c in cells if c["env"] == env]
+        ref = reference_cell(in_env, reference)
+        if ref is None:
             continue
-        for (e2, a2, w2), other in by_key.items():
-            if (e2, a2) != (env, algo) or w2 == reference:
+        for other in in_env:
+            if other is ref:
                 continue
-            row = {"env": env, "algo": algo, "reference": ref["label"], "baseline": other["label"],
+            row = {"env": env, "reference": ref["label"], "baseline": other["label"],
                    "seeds": [len(ref["seeds"]), len(other["seeds"])]}
             for metric in ("final", "auc"):
-                diff, lo, hi = bootstrap_diff_ci(ref[metric], other[metric], resamples)
-                row[metric] = {"diff": diff, "ci95": [lo, hi], "excludes_zero": bool(lo > 0 or hi < 0)}
+                p, lo, hi = improvement_interval(ref[metric], other[metric], resamples)
+                row[metric] = {"p_improvement": p, "ci95": [lo, hi], "excludes_half": bool(lo > 0.5 or hi < 0.5)}
+            if "time_to_threshold" in ref:
+                budget = max(ref["env_steps"], other["env_steps"])
+                p, lo, hi = improvement_interval(_sooner_scores(ref["time_to_threshold"]["env_steps"], budget),
+                                                 _sooner_scores(other["time_to_threshold"]["env_steps"], budget),
+                                                 resamples)
+                row["sooner"] = {"p_improvement": p, "ci95": [lo, hi], "excludes_half": bool(lo > 0.5 or hi < 0.5)}
             comparisons.append(row)
-    return {"cells": cells, "comparisons": comparisons, "unfinished": unfinished, "reference": reference}
+    return {"cells": cells, "comparisons": comparisons, "unfinished": unfinished, "reference": reference,
+            "resamples": resamples, "thresholds": thresholds}
 
 
-def _fmt(x: float) -> str:
-    return f"{x:.1f}" if math.isfinite(x) else "-"
+def reference_cell(cells: list[dict], reference: str) -> dict | None:
+    """The cell whose label is `reference`, else, of those with the weighting `reference`, the one
+    with the shortest label (the base of a sweep)."""
+    for c in cells:
+        if c["label"] == reference:
+            return c
+    candidates = [c for c in cells if c["weighting"] == reference]
+    return min(candidates, key=lambda c: (len(c["label"]), c["label"])) if candidates else None
 
 
-def markdown(results: dict, title: str, protocol: str) -> str:
-    lines = [f"# {title}", "", protocol, ""]
-    envs = sorted({c["env"] for c in results["cells"]})
-    for env in envs:
+def _fmt(x: float | None, digits: int = 1) -> str:
+    return f"{x:.{digits}f}" if x is not None and math.isfinite(x) else "-"
+
+
+def _steps(x) -> str:
+    return "never" if x is None else f"{x / 1000:g}k" if x >= 1000 else str(int(x))
+
+
+def _seconds(x) -> str:
+    return "never" if x is None else f"{x:.0f}"
+
+
+def _probability(m: dict) -> str:
+    return f"{m['p_improvement']:.2f} [{m['ci95'][0]:.2f}, {m['ci95'][1]:.2f}]" + (" *" if m["excludes_half"] else "")
+
+
+def protocol_text(results: dict) -> str:
+    """The protocol, with the seed counts and resamples of the data read."""
+    counts = sorted({len(c["seeds"]) for c in results["cells"]})
+    seeds = f"{counts[0]}" if len(counts) == 1 else f"{counts[0]} to {counts[-1]}"
+    text = ("Evaluation protocol: every `eval_every` env steps and at the end of the run, the deterministic "
+            "policy (no exploration noise; SAC and PPO use the mean action) runs `eval_episodes` episodes on a "
+            "separate env seeded `seed + 10000 + i`; the mean return is one evaluation. *Final* is the last "
+            "evaluation; *AUC* (area under the curve) is the trapezoidal mean of all evaluations over env steps. "
+            f"Each method has {seeds} seeds here. Mean ± standard deviation (ddof 1) over seeds; IQM is the "
+            f"interquartile mean (with fewer than 4 seeds, the plain mean). Intervals are {LEVEL:.0%} "
+            f"percentile intervals of rliable's stratified bootstrap over seeds, {results['resamples']:,} "
+            "resamples: with this few seeds they are coarse, and an IQM interval cannot be wider than the "
+            "seeds' own range.")
+    stopped = sum(c["stopped_at_target"] for c in results["cells"])
+    if stopped:
+        text += (f" {stopped} runs stopped at their stop_at_return: their final return is the evaluation that met "
+                 "it, and their AUC spans only the steps they ran.")
+    return text
+
+
+def markdown(results: dict, title: str) -> str:
+    lines = [f"# {title}", "", protocol_text(results), ""]
+    for env in sorted({c["env"] for c in results["cells"]}):
         rows = [c for c in results["cells"] if c["env"] == env]
-        lines += [f"## {env}", "", "| method | final return | area under curve | seeds |", "|---|---:|---:|---|"]
+        lines += [f"## {env}", "", "| method | seeds | final: mean ± std | final: IQM [95% CI] | AUC: mean ± std | "
+                                   "AUC: IQM [95% CI] |", "|---|---|---:|---:|---:|---:|"]
         for c in rows:
-            lines.append(f"| {c['label']} | {_fmt(c['final_mean'])} ± {_fmt(c['final_std'])} | "
-                         f"{_fmt(c['auc_mean'])} ± {_fmt(c['auc_std'])} | {', '.join(map(str, c['seeds']))} |")
+            lines.append(f"| {c['label']} | {', '.join(map(str, c['seeds']))} | {_fmt(c['final_mean'])} ± "
+                         f"{_fmt(c['final_std'])} | {_fmt(c['final_iqm'])} [{_fmt(c['final_iqm_ci95'][0])}, "
+                         f"{_fmt(c['final_iqm_ci95'][1])}] | {_fmt(c['auc_mean'])} ± {_fmt(c['auc_std'])} | "
+                         f"{_fmt(c['auc_iqm'])} [{_fmt(c['auc_iqm_ci95'][0])}, {_fmt(c['auc_iqm_ci95'][1])}] |")
+        timed = [c for c in rows if "time_to_threshold" in c]
+        if timed:
+            threshold = timed[0]["time_to_threshold"]["threshold"]
+            lines += ["", f"Time to a return of {threshold:g} (the first evaluation at or above it). A seed that "
+                          "never reached it counts as later than every seed that did; the median is `-` when half "
+                          "or more never did.", "",
+                      "| method | reached | env steps: median | env steps, per seed | wall s: median | wall s, per seed |",
+                      "|---|---:|---:|---|---:|---|"]
+            for c in timed:
+                t = c["time_to_threshold"]
+                lines.append(f"| {c['label']} | {t['reached']}/{t['seeds']} | {_steps(t['median_env_steps']) if t['median_env_steps'] is not None else '-'} | "
+                             f"{', '.join(map(_steps, t['env_steps']))} | {_fmt(t['median_wall_s'], 0)} | "
+                             f"{', '.join(_seconds(w) if s is not None else 'never' for s, w in zip(t['env_steps'], t['wall_s']))} |")
         lines.append("")
     if results["comparisons"]:
-        lines += ["## Pairwise: difference of means with a 95% bootstrap interval", "",
-                  "Positive: the reference weighting did better. * marks an interval that excludes 0.", "",
-                  "| env | pair | Δ final return [95% CI] | Δ area under curve [95% CI] |", "|---|---|---:|---:|"]
+        timed = any("sooner" in row for row in results["comparisons"])
+        lines += ["## The reference against each other method", "",
+                  "P(higher) is the probability that a random seed of the reference beats a random seed of the "
+                  "other (ties count half), with its 95% interval; 0.5 is no difference, and * marks an interval "
+                  "that excludes 0.5." + (" P(sooner) is the probability that it reaches the threshold in fewer "
+                                          "env steps." if timed else ""), "",
+                  "| env | reference vs method | seeds | P(final higher) | P(AUC higher) |" + (" P(sooner) |" if timed else ""),
+                  "|---|---|---|---:|---:|" + ("---:|" if timed else "")]
         for row in results["comparisons"]:
-            cols = []
-            for metric in ("final", "auc"):
-                m = row[metric]
-                cols.append(f"{m['diff']:+.1f} [{m['ci95'][0]:+.1f}, {m['ci95'][1]:+.1f}]"
-                            + (" *" if m["excludes_zero"] else ""))
-            lines.append(f"| {row['env']} | {row['reference']} − {row['baseline']} | {cols[0]} | {cols[1]} |")
+            cols = [_probability(row["final"]), _probability(row["auc"])]
+            if timed:
+                cols.append(_probability(row["sooner"]) if "sooner" in row else "-")
+            lines.append(f"| {row['env']} | {row['reference']} vs {row['baseline']} | {row['seeds'][0]} vs "
+                         f"{row['seeds'][1]} | " + " | ".join(cols) + " |")
         lines.append("")
     if results["unfinished"]:
         lines += [f"Left out, not finished: {len(results['unfinished'])} runs.", ""]
     return "\n".join(lines)
 
 
-PROTOCOL = ("Evaluation protocol: every `eval_every` env steps and at the end of the run, the deterministic "
-            "policy (no exploration noise; SAC and PPO use the mean action) runs `eval_episodes` episodes "
-            "on a separate env seeded `seed + 10000 + i`; the mean return is one evaluation. *Final return* is "
-            "the last evaluation; *area under curve* is the trapezoidal mean of all evaluations over env "
-            "steps. Mean ± standard deviation (ddof 1) over seeds. Intervals: percentile bootstrap over "
-            "seeds, 10,000 resamples; with 3 seeds per method they are coarse.")
+def spec_thresholds(spec: dict, envs) -> dict[str, float]:
+    """The spec's `threshold:`, a number for every env or a mapping env -> number."""
+    value = spec.get("threshold")
+    if value is None:
+        return {}
+    if isinstance(value, dict):
+        return {env: float(value[env]) for env in envs if env in value}
+    return {env: float(value) for env in envs}
 
 
-def write_report(exp_dir: Path, out_dir: Path | None = None, figure: bool = True) -> dict:
+def write_report(exp_dir: Path, out_dir: Path | None = None, figure: bool = True,
+                 resamples: int = RESAMPLES) -> dict:
     """Writes results.md, results.json and curves.png/.svg into out_dir (default EXPERIMENT_DIR/report)."""
     exp_dir = Path(exp_dir)
     out_dir = Path(out_dir) if out_dir else exp_dir / "report"
@@ -173,13 +314,13 @@ def write_report(exp_dir: Path, out_dir: Path | None = None, figure: bool = True
         spec = yaml.safe_load((exp_dir / "experiment.yaml").read_text()) or {}
     runs = load_runs(exp_dir)
     if not runs:
-        raise ValueError(f"{exp_dir}: no run directories (config.yaml) under it")
-    results = summarize(runs, spec.get("reference", "rswa"))
+        raise ValueError(f"{exp_dir}: no run directories ({CONFIG}) under it")
+    results = summarize(runs, str(spec.get("reference", "rswa")), spec_thresholds(spec, {r.env for r in runs}),
+                        resamples)
     if not results["cells"]:
         raise ValueError(f"{exp_dir}: no finished run with evaluations yet")
     out_dir.mkdir(parents=True, exist_ok=True)
-    title = f"Experiment {spec.get('name', exp_dir.name)}"
-    text = markdown(results, title, PROTOCOL)
+    text = markdown(results, f"Experiment {spec.get('name', exp_dir.name)}")
     written = []
     if figure:
         from rswa_tools import plot
@@ -187,6 +328,10 @@ def write_report(exp_dir: Path, out_dir: Path | None = None, figure: bool = True
         fig, _ = plot.make_figure([r.path for r in runs if r.finished and len(r.steps)])
         written = plot.save(fig, str(out_dir / "curves.png"))
         text += "\n![learning curves](curves.png)\n"
+        timed = [c for c in results["cells"] if "time_to_threshold" in c]
+        if timed:
+            written += plot.save(plot.time_to_threshold_figure(timed), str(out_dir / "time_to_threshold.png"))
+            text += "\n![env steps to the threshold](time_to_threshold.png)\n"
     (out_dir / "results.md").write_text(text)
     (out_dir / "results.json").write_text(json.dumps(results, indent=2))
     results["written"] = [str(out_dir / "results.md"), str(out_dir / "results.json"), *written]

@@ -1,25 +1,30 @@
-"""rswa report: an experiment's table, curves and bootstrap intervals (rswa_tools.report)."""
+"""rswa report: an experiment's tables, curves and rliable intervals (rswa_tools.report)."""
 
 from __future__ import annotations
 
 import sys
 from pathlib import Path
 
-from rswa_tools.report import write_report
+from rswa_tools.report import RESAMPLES, write_report
 
 
 def add_parser(sub):
-    p = sub.add_parser("report", help="results of an experiment: Markdown table, curves, bootstrap CIs")
+    p = sub.add_parser("report", help="results of an experiment: Markdown tables, curves, IQM and "
+                                      "probability-of-improvement intervals (rliable)")
     p.add_argument("experiment_dir")
     p.add_argument("--out", help="output directory (default EXPERIMENT_DIR/report)")
     p.add_argument("--no-figure", action="store_true", help="skip the curves")
+    p.add_argument("--resamples", type=int, default=RESAMPLES,
+                   help=f"bootstrap resamples per interval (default {RESAMPLES})")
     return p
 
 
 def run(args) -> int:
     try:
+        if args.resamples < 100:
+            raise ValueError(f"--resamples {args.resamples}: at least 100 make an interval")
         results = write_report(Path(args.experiment_dir), Path(args.out) if args.out else None,
-                               figure=not args.no_figure)
+                               figure=not args.no_figure, resamples=args.resamples)
     except (ValueError, FileNotFoundError) as e:
         print(f"rswa report: {e}", file=sys.stderr)
         return 2
