@@ -14,10 +14,16 @@ from rswa_core.reference import LoopCriticUpdate, LoopMLPs
 from rswa_core.weighting import Weighting, allocate_by_td_error, mix, random_simplex_weights
 
 
-@pytest.mark.parametrize("members, shared_input", [(1, True), (7, True), (7, False)])
-def test_vectorised_ensemble_matches_loop_forward_and_gradients(members, shared_input):
+@pytest.mark.parametrize("members, shared_input, layer_norm", [(1, True, False), (7, True, False), (7, False, False),
+                                                               (7, True, True), (20, False, True)])
+def test_vectorised_ensemble_matches_loop_forward_and_gradients(members, shared_input, layer_norm):
     torch.manual_seed(0)
-    ens = EnsembleMLP(members, 9, [32, 16], 1).double()
+    ens = EnsembleMLP(members, 9, [32, 16], 1, layer_norm=layer_norm)
+    if layer_norm:  # not the identity init, so that a scale or shift given to the wrong member would show
+        for norm in ens.norms:
+            torch.nn.init.uniform_(norm.scale, 0.5, 1.5)
+            torch.nn.init.uniform_(norm.shift, -0.5, 0.5)
+    ens = ens.double()
     loop = LoopMLPs(ens).double()
     x = torch.randn(members, 13, 9, dtype=torch.float64) if not shared_input else torch.randn(13, 9, dtype=torch.float64)
     out_vec = ens(x)  # [M, B, 1]
@@ -28,10 +34,15 @@ def test_vectorised_ensemble_matches_loop_forward_and_gradients(members, shared_
     (out_vec.pow(2) * scale).sum().backward()
     (out_loop.pow(2) * scale).sum().backward()
     for li, layer in enumerate(ens.layers):
-        for m, member in enumerate(loop.members):
-            linear = member[2 * li]
+        for m in range(members):
+            linear = loop.linears(m)[li]
             torch.testing.assert_close(layer.weight.grad[m], linear.weight.grad.T, rtol=1e-10, atol=1e-12)
             torch.testing.assert_close(layer.bias.grad[m, 0], linear.bias.grad, rtol=1e-10, atol=1e-12)
+    for li, norm in enumerate(ens.norms or []):
+        for m in range(members):
+            reference = [x for x in loop.members[m] if isinstance(x, torch.nn.LayerNorm)][li]
+            torch.testing.assert_close(norm.scale.grad[m, 0], reference.weight.grad, rtol=1e-10, atol=1e-12)
+            torch.testing.assert_close(norm.shift.grad[m, 0], reference.bias.grad, rtol=1e-10, atol=1e-12)
 
 
 def test_member_slice_selects_one_group():

@@ -165,7 +165,7 @@ def records(run) -> dict:
                    and p.parts[len(run.parts)] not in ("bag", "logs", "tensorboard"))
     state = json.loads((run / "checkpoints" / "latest" / "state.json").read_text())
     fields = {name: sorted({k for r in read_jsonl(run / name) for k in r})
-              for name in ("evaluations.jsonl", "episodes.jsonl")}
+              for name in ("evaluations.jsonl", "episodes.jsonl", "stats.jsonl")}
     fields["progress.json"] = sorted(json.loads((run / "progress.json").read_text()))
     fields["summary.json"] = sorted(json.loads((run / "summary.json").read_text()))
     fields["checkpoint"] = sorted(k for k, _ in state["state"]["__dict__"])
@@ -181,11 +181,17 @@ def test_both_transports_write_the_same_run_directory(ros_env, tmp_path):
     finish(rswa_train(ros_env, distributed, steps=900, actors=1, extra=["eval_every=400"], save_replay=True))
     a, b = records(local), records(distributed)
     assert a["files"] == ["checkpoints/latest/state.json", "checkpoints/latest/tensors.safetensors", "config.yaml",
-                          "episodes.jsonl", "evaluations.jsonl", "progress.json", "runner.log", "summary.json"]
-    assert b["files"] == sorted(a["files"] + ["stats.jsonl"]), "the learner node adds its stats only"
+                          "episodes.jsonl", "evaluations.jsonl", "progress.json", "runner.log", "stats.jsonl",
+                          "summary.json"]
+    assert b["files"] == a["files"]
     for kind in a:
-        if kind != "files":
+        if kind not in ("files", "stats.jsonl"):
             assert a[kind] == b[kind], kind
+    node_only = {"policy_version", "update_to_data_ratio", "num_actors", "batches_accepted", "batches_rejected",
+                 "sequence_gaps", "eval_return", "eval_env_steps", "eval_best_return", "eval_best_env_steps",
+                 "rejected", "refused"}
+    assert set(b["stats.jsonl"]) == set(a["stats.jsonl"]) | node_only, "one stats schema, and the node's transport"
+    assert {"critic_weights", "critic_td_errors", "td_error_mean", "q_mean"} <= set(a["stats.jsonl"])
     for run in (local, distributed):
         summary = json.loads((run / "summary.json").read_text())
         assert summary["finished"] and summary["update_step"] == summary["env_steps"] - WARMUP

@@ -44,6 +44,8 @@ class EnsembleConfig:
 @dataclass
 class NetworkConfig:
     hidden: list = doc("hidden layer sizes of actor and critics (paper: two hidden layers)", [256, 256])
+    critic_layer_norm: bool = doc("LayerNorm after each hidden layer of the critics (beyond the paper: RLPD, DroQ)",
+                                  False)
 
 
 @dataclass

@@ -29,11 +29,11 @@ class WeightedCriticEnsemble:
     """G ensembles of K critics, their targets, their optimiser and the weighting that mixes them."""
 
     def __init__(self, cfg: EnsembleConfig, obs_dim: int, action_dim: int, hidden, lr: float, device,
-                 precision: str = "fp32"):
+                 precision: str = "fp32", layer_norm: bool = False):
         self.cfg = cfg
         self.groups = 2 if cfg.double_q else 1
         self.weighting = Weighting(cfg.weighting, cfg.k, cfg.allocation)
-        self.online = EnsembleQ(self.groups, cfg.k, obs_dim, action_dim, hidden, precision).to(device)
+        self.online = EnsembleQ(self.groups, cfg.k, obs_dim, action_dim, hidden, precision, layer_norm).to(device)
         self.target = copy.deepcopy(self.online)
         set_requires_grad(self.target, False)
         self.optimizer = adam(self.online.parameters(), lr)
@@ -81,6 +81,12 @@ class WeightedCriticEnsemble:
             return mix(self.online(obs, action, group), weights)
         finally:
             set_requires_grad(self.online, True)
+
+    @torch.no_grad()
+    def value(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """min_i mean_k Q^k_i(s, a) [B]: the clipped double estimate of the equally weighted mixture,
+        which is also the mean of the random mixtures (E[w_k] = 1/K)."""
+        return self.online(obs, action).mean(1).min(0).values
 
     def soft_update(self, tau: float) -> None:
         polyak_update(self.target.parameters(), self.online.parameters(), tau)

@@ -32,6 +32,15 @@ class EnsembleLinear(nn.Module):
         return torch.baddbmm(bias, x, weight)
 
 
+class EnsembleLayerNorm(nn.Module):
+    """LayerNorm over the features of each of M members, with a scale and shift per member [M, 1, F]."""
+
+    def __init__(self, members: int, features: int):
+        super().__init__()
+        self.scale = nn.Parameter(torch.ones(members, 1, features))
+        self.shift = nn.Parameter(torch.zeros(members, 1, features))
+
+
 class EnsembleMLP(nn.Module):
     """M MLPs with ReLU hidden layers; output [M, B, out].
 
@@ -41,14 +50,18 @@ class EnsembleMLP(nn.Module):
 
     precision "bf16": the matmuls (forward and backward) run in bfloat16 under autocast, on CPU
     (AMX) or CUDA; the parameters, their gradients and the output stay fp32.
+
+    layer_norm: LayerNorm after each hidden affine map, before the ReLU (beyond the paper; RLPD and
+    DroQ put it in their critics).
     """
 
     def __init__(self, members: int, in_features: int, hidden: Sequence[int], out_features: int,
-                 chunk: int = 16, precision: str = "fp32"):
+                 chunk: int = 16, precision: str = "fp32", layer_norm: bool = False):
         super().__init__()
         sizes = [in_features, *hidden, out_features]
         self.members, self.chunk, self.precision = members, chunk, precision
         self.layers = nn.ModuleList(EnsembleLinear(members, a, b) for a, b in zip(sizes[:-1], sizes[1:]))
+        self.norms = nn.ModuleList(EnsembleLayerNorm(members, h) for h in hidden) if layer_norm else None
 
     def forward(self, x: torch.Tensor, members: slice | None = None) -> torch.Tensor:
         if self.precision == "fp32":
@@ -57,24 +70,30 @@ class EnsembleMLP(nn.Module):
             return self._members(x, members).float()
 
     def _members(self, x: torch.Tensor, members: slice | None) -> torch.Tensor:
+        """Each layer's tensors, all [M, ...]: (weight, bias) or, with layer_norm, (weight, bias, scale, shift)."""
         params = [(layer.weight, layer.bias) for layer in self.layers]
+        if self.norms is not None:
+            params = [(*p, n.scale, n.shift) for p, n in zip(params, self.norms)] + params[len(self.norms):]
         if members is not None:
-            params = [(w[members], b[members]) for w, b in params]
+            params = [tuple(t[members] for t in p) for p in params]
         count = params[0][0].shape[0]
         if count <= self.chunk:
             return self._mlp(x, params)
-        pieces = [(w.split(self.chunk), b.split(self.chunk)) for w, b in params]
+        pieces = [[t.split(self.chunk) for t in p] for p in params]
         xs = x.split(self.chunk) if x.dim() == 3 else [x] * len(pieces[0][0])
-        return torch.cat([self._mlp(xc, [(ws[c], bs[c]) for ws, bs in pieces]) for c, xc in enumerate(xs)])
+        return torch.cat([self._mlp(xc, [tuple(t[c] for t in p) for p in pieces]) for c, xc in enumerate(xs)])
 
     @staticmethod
     def _mlp(x: torch.Tensor, params) -> torch.Tensor:
-        for i, (weight, bias) in enumerate(params):
+        for i, (weight, bias, *norm) in enumerate(params):
             if x.dim() == 2:
                 x = x.expand(weight.shape[0], *x.shape)  # a view: the shared input is not copied per member
             x = torch.baddbmm(bias, x, weight)
+            if norm:
+                scale, shift = norm
+                x = torch.addcmul(shift, nn.functional.layer_norm(x, x.shape[-1:]), scale)
             if i < len(params) - 1:
-                x = x.relu_()  # in place: baddbmm's backward does not need its output
+                x = x.relu_()  # in place: baddbmm's (and addcmul's) backward does not need its output
         return x
 
 
@@ -82,10 +101,10 @@ class EnsembleQ(nn.Module):
     """G groups of K critics Q^k_i(s, a) (G=2: the two ensembles of eq. 5's clipped double Q)."""
 
     def __init__(self, groups: int, k: int, obs_dim: int, action_dim: int, hidden: Sequence[int],
-                 precision: str = "fp32"):
+                 precision: str = "fp32", layer_norm: bool = False):
         super().__init__()
         self.groups, self.k = groups, k
-        self.net = EnsembleMLP(groups * k, obs_dim + action_dim, hidden, 1, precision=precision)
+        self.net = EnsembleMLP(groups * k, obs_dim + action_dim, hidden, 1, precision=precision, layer_norm=layer_norm)
 
     def forward(self, obs: torch.Tensor, action: torch.Tensor, group: int | None = None) -> torch.Tensor:
         """obs [B, obs_dim], action [B, act_dim] -> Q [G, K, B] (or [1, K, B] for one group)."""

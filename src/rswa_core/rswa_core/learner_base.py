@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from .config import ConfigError, TrainConfig
@@ -35,6 +36,14 @@ class Learner:
                                hidden=tuple(cfg.network.hidden), action_low=tuple(map(float, action_low)),
                                action_high=tuple(map(float, action_high)), algorithm=self.algorithm)
         self.actor: torch.nn.Module
+
+    def value_estimate(self, obs) -> np.ndarray:
+        """The learner's value of its deterministic policy at these states [N, obs_dim] -> [N]."""
+        with torch.no_grad():
+            return self._value(torch.as_tensor(obs, dtype=torch.float32, device=self.device)).cpu().numpy()
+
+    def _value(self, obs: torch.Tensor) -> torch.Tensor:
+        raise NotImplementedError
 
     def policy_state(self) -> dict[str, torch.Tensor]:
         return {k: v.detach().cpu().contiguous() for k, v in self.actor.state_dict().items()}

@@ -58,6 +58,7 @@ def run_local(trainer: Trainer, env=None, until: int | None = None, progress_eve
     obs, _ = env.reset(seed=cfg.seed + trainer.env_steps)  # a resumed run starts a fresh episode
     clock = (time.monotonic(), trainer.env_steps)
     step_rate, update_rate, printed = RecentRate(), RecentRate(), clock[0]
+    rates = {"updates_per_s": float("nan"), "env_steps_per_s": float("nan")}
     while trainer.env_steps < until and not trainer.done() and not (stop is not None and stop.is_set()):
         a_norm, a_env, log_prob = actor.act(obs, random=trainer.warming_up())
         # Stored: the env-unit action of the unclipped sample, as actors send it (PPO's log-prob is of it).
@@ -81,10 +82,13 @@ def run_local(trainer: Trainer, env=None, until: int | None = None, progress_eve
         if now - clock[0] >= progress_every:
             trainer.write_progress((trainer.env_steps - clock[1]) / (now - clock[0]))
             clock = (now, trainer.env_steps)
-            steps_per_s, updates_per_s = step_rate.add(trainer.env_steps, now), update_rate.add(trainer.learner.update_step, now)
+            rates = {"updates_per_s": update_rate.add(trainer.learner.update_step, now),
+                     "env_steps_per_s": step_rate.add(trainer.env_steps, now)}
+            trainer.record_stats(trainer.last_stats, **rates)
             if now - printed >= print_every:
                 printed = now
-                log(progress_line(trainer.progress(steps_per_s, updates_per_s)))
+                log(progress_line(trainer.progress(rates["env_steps_per_s"], rates["updates_per_s"])))
+    trainer.record_stats(trainer.last_stats, **rates)  # the last updates' stats, however short the run
     trainer.acting_state = {"rng": actor.rng.bit_generator.state, "episodes": episodes}
     if trainer.env_steps >= cfg.total_env_steps or trainer.done():
         return trainer.finish(transport)

@@ -117,6 +117,10 @@ class SquashedGaussianActor(nn.Module):
         log_det = (2 * (math.log(2) - u - nn.functional.softplus(-2 * u))).sum(-1)
         return torch.tanh(u), log_prob_u - log_det, torch.tanh(mean)
 
+    def mean_action(self, obs: torch.Tensor) -> torch.Tensor:
+        """tanh(mean): the deterministic action, without drawing a sample."""
+        return torch.tanh(self.net(obs).chunk(2, dim=-1)[0])
+
     def act(self, obs: torch.Tensor, deterministic: bool, generator=None):
         action, log_prob, mean_action = self(obs, generator)
         return (mean_action, None) if deterministic else (action, log_prob)

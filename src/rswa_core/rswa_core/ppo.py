@@ -23,7 +23,7 @@ class PPOLearner(Learner):
         hidden = cfg.network.hidden
         self.actor = GaussianActor(obs_dim, action_dim, hidden).to(self.device)
         self.values = EnsembleMLP(cfg.ensemble.k, obs_dim, hidden, 1,  # V^k, k = 1..K
-                                  precision=cfg.precision).to(self.device)
+                                  precision=cfg.precision, layer_norm=cfg.network.critic_layer_norm).to(self.device)
         self.weighting = Weighting(cfg.ensemble.weighting, cfg.ensemble.k, cfg.ensemble.allocation)
         self.optimizer = adam([*self.actor.parameters(), *self.values.parameters()], cfg.ppo.lr)
         self.iterations = 0
@@ -86,6 +86,9 @@ class PPOLearner(Learner):
                 "td_error_mean": float(td.mean()), "td_error_std": float(td.std()) if td.numel() > 1 else 0.0,
                 "td_error_min": float(td.min()), "td_error_max": float(td.max()),
                 "weights": weights[:, 0].cpu(), "td_errors": td.cpu()}
+
+    def _value(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.value(obs).mean(0)  # the equally weighted mixture of the V^k
 
     def _module_state(self) -> dict:
         return {"actor": self.actor.state_dict(), "values": self.values.state_dict(),

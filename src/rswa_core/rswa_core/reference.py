@@ -24,9 +24,18 @@ class LoopMLPs(nn.Module):
                     linear.bias.copy_(layer.bias[m, 0])
                 layers.append(linear)
                 if i < len(ensemble.layers) - 1:
+                    if ensemble.norms is not None:
+                        norm = nn.LayerNorm(layer.out_features)
+                        with torch.no_grad():
+                            norm.weight.copy_(ensemble.norms[i].scale[m, 0])
+                            norm.bias.copy_(ensemble.norms[i].shift[m, 0])
+                        layers.append(norm)
                     layers.append(nn.ReLU())
             members.append(nn.Sequential(*layers))
         self.members = nn.ModuleList(members)
+
+    def linears(self, member: int) -> list[nn.Linear]:
+        return [m for m in self.members[member] if isinstance(m, nn.Linear)]
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """x [B, in] -> [M, B, out]."""

@@ -1,7 +1,10 @@
 """A run directory and its files, one schema for every way of training:
 
     config.yaml        the TrainConfig the run started with
-    evaluations.jsonl  {env_steps, return, episodes, update_step} per evaluation
+    evaluations.jsonl  {env_steps, return, episodes, update_step, wall_s, value_estimate, discounted_return}
+                       per evaluation (value_estimate: the learner's value of the episodes' first
+                       states; discounted_return: what they then got)
+    stats.jsonl        the learner every few seconds: counters, losses, per-critic |TD errors| and weights
     episodes.jsonl     {env_steps, actor_id, episode_id, return, length, policy_version} per training episode
     progress.json      {env_steps, total_env_steps, update_step, eval_return, env_steps_per_s, time}
     summary.json       written at every checkpoint and at the end (see Trainer.summary)
@@ -23,7 +26,7 @@ import yaml
 
 from .config import ConfigError, TrainConfig, from_dict, to_dict
 
-CONFIG, EVALUATIONS, EPISODES = "config.yaml", "evaluations.jsonl", "episodes.jsonl"
+CONFIG, EVALUATIONS, EPISODES, STATS = "config.yaml", "evaluations.jsonl", "episodes.jsonl", "stats.jsonl"
 PROGRESS, SUMMARY, CHECKPOINT = "progress.json", "summary.json", Path("checkpoints") / "latest"
 RUNNER_LOG = "runner.log"
 

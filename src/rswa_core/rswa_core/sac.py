@@ -23,7 +23,7 @@ class SACLearner(Learner):
         self.actor = SquashedGaussianActor(obs_dim, action_dim, hidden).to(self.device)
         self.actor_optimizer = adam(self.actor.parameters(), p.actor_lr)
         self.critics = WeightedCriticEnsemble(cfg.ensemble, obs_dim, action_dim, hidden, p.critic_lr, self.device,
-                                              cfg.precision)
+                                              cfg.precision, cfg.network.critic_layer_norm)
         self.log_alpha = torch.tensor(math.log(p.init_alpha), device=self.device, requires_grad=True)
         self.alpha_optimizer = adam([self.log_alpha], p.alpha_lr)
         self.target_entropy = -float(action_dim)
@@ -57,6 +57,9 @@ class SACLearner(Learner):
         self.update_step += 1
         return {**critic_stats(step), "actor_loss": float(actor_loss.detach()), "alpha": self.alpha,
                 "weights": step.weights[:, 0].cpu(), "td_errors": step.td_abs.cpu()}
+
+    def _value(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.critics.value(obs, self.actor.mean_action(obs))  # as the evaluation acts
 
     def _module_state(self) -> dict:
         return {"actor": self.actor.state_dict(), "actor_optimizer": self.actor_optimizer.state_dict(),

@@ -27,7 +27,7 @@ class TD3Learner(Learner):
         set_requires_grad(self.actor_target, False)
         self.actor_optimizer = adam(self.actor.parameters(), p.actor_lr)
         self.critics = WeightedCriticEnsemble(cfg.ensemble, obs_dim, action_dim, hidden, p.critic_lr, self.device,
-                                              cfg.precision)
+                                              cfg.precision, cfg.network.critic_layer_norm)
         self.last_actor_loss = float("nan")
 
     def update(self, batch: dict[str, torch.Tensor]) -> dict:
@@ -52,6 +52,9 @@ class TD3Learner(Learner):
 
         return {**critic_stats(step), "actor_loss": self.last_actor_loss, "alpha": float("nan"),
                 "weights": step.weights[:, 0].cpu(), "td_errors": step.td_abs.cpu()}
+
+    def _value(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.critics.value(obs, self.actor(obs))
 
     def _module_state(self) -> dict:
         return {"actor": self.actor.state_dict(), "actor_target": self.actor_target.state_dict(),

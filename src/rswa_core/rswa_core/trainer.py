@@ -28,12 +28,14 @@ from .envs import make_env
 from .factory import make_learner
 from .networks import ActionScale
 from .progress import Progress
-from .run_dir import (CHECKPOINT, EPISODES, EVALUATIONS, PROGRESS, RUNNER_LOG, SUMMARY, append_jsonl, append_line,
+from .run_dir import (CHECKPOINT, EPISODES, EVALUATIONS, PROGRESS, RUNNER_LOG, STATS, SUMMARY, append_jsonl, append_line,
                       keep_until,
                       new_run_dir, read_config, read_jsonl, write_json_atomic)
 from .transitions import Transitions, episode_segments
 
 EVAL_SEED_OFFSET = 10_000  # evaluation episodes use seeds no training env uses
+UPDATE_STATS = ("critic_loss", "actor_loss", "alpha", "q_mean", "td_error_mean", "td_error_std", "td_error_min",
+                "td_error_max")  # the scalars every learner's update returns
 
 
 @dataclass
@@ -48,19 +50,39 @@ class Episode:
     env_steps: int  # the trainer's env steps at its end (so far, while open)
 
 
-def evaluate(actor: PolicyActor, env, episodes: int, seed: int) -> float:
-    """Mean undiscounted return of `episodes` deterministic-policy episodes."""
-    returns = []
+@dataclass
+class Evaluation:
+    returns: list[float]  # undiscounted, per episode
+    discounted_returns: list[float]  # from each episode's first state, with the algorithm's gamma
+    start_obs: np.ndarray  # [episodes, obs_dim]
+
+    @property
+    def mean_return(self) -> float:
+        return float(np.mean(self.returns))
+
+
+def run_episodes(actor: PolicyActor, env, episodes: int, seed: int, gamma: float = 0.99) -> Evaluation:
+    """`episodes` deterministic-policy episodes, episode i seeded seed + i."""
+    returns, discounted, starts = [], [], []
     for i in range(episodes):
         obs, _ = env.reset(seed=seed + i)
-        done, total = False, 0.0
+        starts.append(obs)
+        done, total, total_discounted, discount = False, 0.0, 0.0, 1.0
         while not done:
             _, env_action, _ = actor.act(obs, deterministic=True)
             obs, reward, terminated, truncated, _ = env.step(env_action)
             total += float(reward)
+            total_discounted += discount * float(reward)
+            discount *= gamma
             done = terminated or truncated
         returns.append(total)
-    return float(np.mean(returns))
+        discounted.append(total_discounted)
+    return Evaluation(returns, discounted, np.asarray(starts, np.float32))
+
+
+def evaluate(actor: PolicyActor, env, episodes: int, seed: int) -> float:
+    """Mean undiscounted return of `episodes` deterministic-policy episodes."""
+    return run_episodes(actor, env, episodes, seed).mean_return
 
 
 class Trainer:
@@ -272,15 +294,22 @@ class Trainer:
         return True
 
     def evaluate(self) -> float:
+        """The deterministic policy's mean return; the record also holds the learner's value of the
+        episodes' first states beside the discounted return they then got (its estimation bias)."""
         cfg = self.cfg
-        ret = evaluate(self.acting_policy(cfg.seed), self.eval_env, cfg.eval_episodes, cfg.seed + EVAL_SEED_OFFSET)
+        run = run_episodes(self.acting_policy(cfg.seed), self.eval_env, cfg.eval_episodes, cfg.seed + EVAL_SEED_OFFSET,
+                           cfg.algo_params().gamma)
+        ret = run.mean_return
+        value = self.learner.value_estimate(run.start_obs)
         wall_s = round(self.wall_s(), 2)
         self.last_eval, self.last_eval_update = (self.env_steps, ret), self.learner.update_step
         if self.best_eval is None or ret > self.best_eval[1]:
             self.best_eval = (self.env_steps, ret)
         append_jsonl(self.run_dir / EVALUATIONS, {"env_steps": self.env_steps, "return": ret,
                                                   "episodes": cfg.eval_episodes,
-                                                  "update_step": self.learner.update_step, "wall_s": wall_s})
+                                                  "update_step": self.learner.update_step, "wall_s": wall_s,
+                                                  "value_estimate": float(np.mean(value)),
+                                                  "discounted_return": float(np.mean(run.discounted_returns))})
         self.log(f"eval at {self.env_steps} env steps: return {ret:.1f}")
         target = cfg.stop_at_return
         if target is not None and ret >= target and self.reached_target is None:
@@ -353,6 +382,17 @@ class Trainer:
         best_steps, best_return = self.best_eval or (0, math.nan)
         return Progress(self.env_steps, self.cfg.total_env_steps, self.learner.update_step, env_steps_per_s,
                         updates_per_s, eval_return, best_return, best_steps, self.cfg.stop_at_return)
+
+    def record_stats(self, stats: dict, **driver: float | int | dict) -> None:
+        """A line of stats.jsonl: counters, the update stats (a snapshot of last_stats: the update
+        thread replaces it whole) with the K critics' |TD errors| and weights, and the driver's own."""
+        record = {"time": time.time(), "wall_s": round(self.wall_s(), 2), "update_step": self.learner.update_step,
+                  "env_steps": self.env_steps, "replay_size": len(self.rollout if self.on_policy else self.replay),
+                  **{key: float(stats.get(key, math.nan)) for key in UPDATE_STATS}}
+        if "weights" in stats:
+            record["critic_weights"] = [round(float(w), 6) for w in stats["weights"]]
+            record["critic_td_errors"] = [round(float(e), 6) for e in stats["td_errors"]]
+        append_jsonl(self.run_dir / STATS, {**record, **driver})
 
     def write_summary(self, transport: dict | None = None) -> None:
         write_json_atomic(self.run_dir / SUMMARY, self.summary(transport))

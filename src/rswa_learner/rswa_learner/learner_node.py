@@ -10,7 +10,6 @@ thread, so intake never waits behind an update.
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 import threading
@@ -49,10 +48,9 @@ PARAMETERS = {  # name: (default, description)
     "key_file": ("", "the run's HMAC key (rswa keygen): sign weights and flow control, accept only signed transitions"),
     "run_id": ("", "the run's id, the same on every node; needed with key_file"),
 }
-STATS_RECORD = ("update_step", "env_steps", "policy_version", "updates_per_s", "env_steps_per_s",
-                "update_to_data_ratio", "replay_size", "critic_loss", "actor_loss", "alpha", "td_error_mean",
-                "num_actors", "batches_accepted", "batches_rejected", "sequence_gaps", "eval_return",
-                "eval_env_steps", "eval_best_return", "eval_best_env_steps")
+NODE_STATS = ("policy_version", "updates_per_s", "env_steps_per_s", "update_to_data_ratio", "num_actors",
+              "batches_accepted", "batches_rejected", "sequence_gaps", "eval_return", "eval_env_steps",
+              "eval_best_return", "eval_best_env_steps")  # what stats.jsonl gets from LearnerStats beside the trainer's
 
 
 class LearnerNode(Node):
@@ -77,7 +75,6 @@ class LearnerNode(Node):
         self.intake = Intake(cfg.env, trainer.obs_dim, trainer.action_dim, p["heartbeat_timeout"])
         self.stop = stop
         self._stats_clock = (time.monotonic(), trainer.env_steps, trainer.learner.update_step)
-        self.stats_file = open(trainer.run_dir / "stats.jsonl", "a")
         self.tensorboard = EventWriter(trainer.run_dir / "tensorboard")
         self._logged_eval = trainer.last_eval
 
@@ -229,12 +226,9 @@ class LearnerNode(Node):
         msg.eval_best_env_steps, msg.eval_best_return = trainer.best_eval or (0, math.nan)
         msg.stop_at_return = math.nan if cfg.stop_at_return is None else cfg.stop_at_return
         self.stats_pub.publish(msg)
-        record = {k: getattr(msg, k) for k in STATS_RECORD}
-        record["time"] = time.time()
-        record["rejected"] = dict(intake.rejected)
-        record["refused"] = dict(self.trust.refused)
-        self.stats_file.write(json.dumps(record) + "\n")
-        self.stats_file.flush()
+        # The counters as the message has them, read once above: TensorBoard gets the same points.
+        trainer.record_stats(s, update_step=updates, env_steps=steps, **{k: getattr(msg, k) for k in NODE_STATS},
+                             rejected=dict(intake.rejected), refused=dict(self.trust.refused))
         trainer.write_progress(msg.env_steps_per_s)
         self.tensorboard.scalars(steps, {
             "train/updates_per_s": msg.updates_per_s, "train/env_steps_per_s": msg.env_steps_per_s,
@@ -257,7 +251,6 @@ class LearnerNode(Node):
         self.update_thread.join(timeout=30)
         if not self.trainer.finished:
             self.trainer.checkpoint(self.transport())
-        self.stats_file.close()
         self.tensorboard.close()
 
 

@@ -201,6 +201,37 @@ def make_figure(paths):
     return fig, groups
 
 
+def value_figure(runs):
+    """The learner's value estimate of the evaluation episodes' first states (solid) against the
+    discounted return they got (dashed), mean over seeds, one panel per env. runs: rswa report's
+    RunResults, with value estimates at every evaluation."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    envs = sorted({r.env for r in runs})
+    fig, axes = plt.subplots(1, len(envs), figsize=(6.5 * len(envs), 4.2), squeeze=False)
+    for ax, env in zip(axes[0], envs):
+        labels = sorted({r.label for r in runs if r.env == env})
+        for name in labels:
+            members = [r for r in runs if r.env == env and r.label == name]
+            lo, hi = max(r.steps.min() for r in members), min(r.steps.max() for r in members)
+            grid = np.unique(np.concatenate([r.steps for r in members]))
+            grid = grid[(grid >= lo) & (grid <= hi)]
+            estimate = np.mean([np.interp(grid, r.steps, np.asarray(r.value_estimates, float)) for r in members], 0)
+            actual = np.mean([np.interp(grid, r.steps, np.asarray(r.discounted_returns, float)) for r in members], 0)
+            line, = ax.plot(grid, estimate, label=f"{name}: estimate ({len(members)} seeds)")
+            ax.plot(grid, actual, linestyle="--", color=line.get_color(), label=f"{name}: discounted return")
+        ax.set_title(env)
+        ax.set_xlabel("env steps")
+        ax.set_ylabel("value of the evaluation start states")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
 def time_to_threshold_figure(cells: list[dict]):
     """Env steps to the threshold, one row per method and one dot per seed; a seed that never
     reached it is an x at its budget. cells: rswa report's cells with time_to_threshold."""

@@ -36,6 +36,8 @@ class RunResult:
     steps: np.ndarray  # evaluation points
     returns: np.ndarray
     wall_s: list  # training wall seconds at each evaluation (None where the run directory predates them)
+    value_estimates: list  # the learner's value of the evaluation episodes' first states (None: not recorded)
+    discounted_returns: list  # what those episodes then got, discounted
     finished: bool
     stopped_at_target: dict | None
     path: Path
@@ -75,6 +77,7 @@ def load_runs(exp_dir: Path) -> list[RunResult]:
         runs.append(RunResult(cfg["env"], cfg["algo"], cfg["ensemble"]["weighting"], int(cfg["seed"]), "",
                               int(cfg["total_env_steps"]), np.asarray([e["env_steps"] for e in evals], float),
                               np.asarray([e["return"] for e in evals], float), [e.get("wall_s") for e in evals],
+                              [e.get("value_estimate") for e in evals], [e.get("discounted_return") for e in evals],
                               bool(summary.get("finished")), summary.get("stopped_at_target"), run))
     # Labelled among the runs reported (finished, with evaluations), as `rswa plot` labels the same runs.
     reported = [i for i, r in enumerate(runs) if r.finished and len(r.steps)]
@@ -176,6 +179,9 @@ def summarize(runs: list[RunResult], reference: str = "rswa", thresholds: dict[s
                          f"{metric}_iqm_ci95": [lo, hi]})
         if env in thresholds:
             cell["time_to_threshold"] = _time_to(members, thresholds[env])
+        if all(r.value_estimates[-1] is not None for r in members):
+            cell["final_value"] = {"estimate": [r.value_estimates[-1] for r in members],
+                                   "discounted_return": [r.discounted_returns[-1] for r in members]}
         cells.append(cell)
     comparisons = []
     for env in sorted({c["env"] for c in cells}):
@@ -272,6 +278,18 @@ def markdown(results: dict, title: str) -> str:
                 lines.append(f"| {c['label']} | {t['reached']}/{t['seeds']} | {_steps(t['median_env_steps']) if t['median_env_steps'] is not None else '-'} | "
                              f"{', '.join(map(_steps, t['env_steps']))} | {_fmt(t['median_wall_s'], 0)} | "
                              f"{', '.join(_seconds(w) if s is not None else 'never' for s, w in zip(t['env_steps'], t['wall_s']))} |")
+        valued = [c for c in rows if "final_value" in c]
+        if valued:
+            lines += ["", "Value estimates at the final evaluation: the learner's value of the evaluation episodes' "
+                          "first states (min over the two ensembles of the mean over the K critics, at the policy's "
+                          "action) against the discounted return those episodes then got. Bias = estimate − return.",
+                      "", "| method | value estimate | discounted return | bias: mean ± std |", "|---|---:|---:|---:|"]
+            for c in valued:
+                v = c["final_value"]
+                bias = [e - d for e, d in zip(v["estimate"], v["discounted_return"])]
+                mean, std = _mean_std(bias)
+                lines.append(f"| {c['label']} | {_fmt(float(np.mean(v['estimate'])))} | "
+                             f"{_fmt(float(np.mean(v['discounted_return'])))} | {_fmt(mean)} ± {_fmt(std)} |")
         lines.append("")
     if results["comparisons"]:
         timed = any("sooner" in row for row in results["comparisons"])
@@ -328,6 +346,10 @@ def write_report(exp_dir: Path, out_dir: Path | None = None, figure: bool = True
         fig, _ = plot.make_figure([r.path for r in runs if r.finished and len(r.steps)])
         written = plot.save(fig, str(out_dir / "curves.png"))
         text += "\n![learning curves](curves.png)\n"
+        reported = [r for r in runs if r.finished and len(r.steps)]
+        if all(v is not None for r in reported for v in r.value_estimates):
+            written += plot.save(plot.value_figure(reported), str(out_dir / "values.png"))
+            text += "\n![value estimates against discounted returns](values.png)\n"
         timed = [c for c in results["cells"] if "time_to_threshold" in c]
         if timed:
             written += plot.save(plot.time_to_threshold_figure(timed), str(out_dir / "time_to_threshold.png"))
