@@ -1,21 +1,13 @@
-"""Shared fixtures. Every DDS test gets its own ROS_DOMAIN_ID and localhost-only discovery."""
+"""Fixtures. Every DDS test gets its own ROS_DOMAIN_ID and localhost-only discovery. The helpers the
+tests share are in the helpers package beside this file."""
 
 from __future__ import annotations
 
-import concurrent.futures
 import itertools
-import json
 import os
-import signal
-import subprocess
-import sys
-import time
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
-HELPERS = Path(__file__).resolve().parent / "helpers"
 # Linux leaves domain ids 0..101 usable; start from the pid so parallel runs rarely collide.
 _domains = itertools.count(os.getpid() % 50 + 1)
 
@@ -31,119 +23,6 @@ def ros_env(tmp_path):
     env["MUJOCO_GL"] = "egl"
     env["PYTHONUNBUFFERED"] = "1"
     return env
-
-
-def run_python(script: Path, *args: str, env: dict, timeout: float = 60) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, str(script), *args], env=env, capture_output=True, text=True,
-                          timeout=timeout)
-
-
-def spawn_python(script_or_module: str, *args: str, env: dict, module: bool = False) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", script_or_module] if module else [sys.executable, script_or_module]
-    return subprocess.Popen([*cmd, *args], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-
-
-# --- real processes: `rswa train`, single nodes, and waiting on what they write or publish ---
-# threads=1: at this size two OpenMP threads gain nothing, and on a loaded machine their spin-waits
-# stalled the learner for tens of seconds (docs/distributed.md, "Threads and cores").
-SMALL = ["network.hidden=[64,64]", "ensemble.k=3", "warmup_steps=300", "eval_episodes=2", "eval_every=100000",
-         "threads=1"]
-
-
-def rswa_train(env, out: Path, steps: int, actors: int, extra=(), resume: bool = False, save_replay=False,
-               no_record=False, key: Path | None = None, robots: str = ""):
-    cmd = [sys.executable, "-m", "rswa_tools.cli", "train", "--actors", str(actors)]
-    if robots:
-        cmd += ["--robots", robots]
-    if key is not None:
-        cmd += ["--key", str(key)]
-    if no_record:
-        cmd.append("--no-record")
-    if save_replay:
-        cmd.append("--save-replay")
-    if resume:
-        cmd += ["--resume", str(out)]
-    else:
-        cmd += ["--out", str(out), "--steps", str(steps)] + [a for kv in [*SMALL, *extra] for a in ("--set", kv)]
-    return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            start_new_session=True)
-
-
-def stats_records(out: Path) -> list[dict]:
-    path = out / "stats.jsonl"
-    return [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
-
-
-def wait_for(predicate, timeout: float, what: str, proc=None):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        if proc is not None and proc.poll() is not None:
-            raise AssertionError(f"process exited while waiting for {what}: {proc.stdout.read()[-3000:]}")
-        time.sleep(0.2)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-
-
-def finish(proc, timeout=240) -> str:
-    try:
-        output, _ = proc.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        # Ctrl-C first: `rswa train` stops its nodes, which run in sessions of their own and would
-        # outlive a SIGKILL of the launcher, feeding later tests on a reused domain id.
-        os.killpg(proc.pid, signal.SIGINT)
-        try:
-            proc.communicate(timeout=90)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-        raise
-    assert proc.returncode == 0, output[-4000:]
-    return output
-
-
-def read_until(proc, text: str, timeout: float) -> str:
-    """The first line proc prints that holds text, within timeout; proc runs on."""
-    def read() -> str:
-        for line in proc.stdout:
-            if text in line:
-                return line
-        raise AssertionError(f"exited (code {proc.wait()}) before printing {text!r}")
-
-    with concurrent.futures.ThreadPoolExecutor(1) as pool:
-        found = pool.submit(read)
-        try:
-            return found.result(timeout)
-        except concurrent.futures.TimeoutError:
-            proc.kill()  # ends the blocked read
-            raise AssertionError(f"no line with {text!r} in {timeout} s") from None
-
-
-def result_line(proc, timeout: float) -> str:
-    """The next line a helper prints (its result), within timeout; the helper is then stopped.
-    Its exit is not waited on: after printing, a helper's DDS teardown once hung past 40 s on a slow
-    CI machine, and that teardown is not what the tests assert."""
-    try:
-        return read_until(proc, "", timeout)
-    finally:
-        stop(proc)
-
-
-def start_node(module: str, params: list[str], env, log: Path):
-    args = [a for p in params for a in ("-p", p)]
-    return subprocess.Popen([sys.executable, "-m", module, "--ros-args", *args], env=env,
-                            stdout=open(log, "w"), stderr=subprocess.STDOUT, start_new_session=True)
-
-
-def stop(*procs):
-    for p in procs:
-        if p.poll() is None:
-            p.send_signal(signal.SIGINT)
-    for p in procs:
-        try:
-            p.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            p.kill()
 
 
 @pytest.fixture
@@ -163,17 +42,3 @@ def listener(ros_env, monkeypatch):
     yield node, executor
     node.destroy_node()
     rclpy.shutdown(context=context)
-
-
-def spin_until(executor, predicate, timeout, what):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.1)
-        if predicate():
-            return
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-
-
-def learner_params(out: Path, steps: int = 100000) -> list[str]:
-    overrides = "[" + ",".join(f"'{kv}'" for kv in [*SMALL, f"total_env_steps={steps}"]) + "]"
-    return [f"out:={out}", f"overrides:={overrides}", "publish_every:=20"]

@@ -13,7 +13,7 @@ import time
 import numpy as np
 import pytest
 import torch
-from conftest import ROOT
+from helpers import ROOT
 
 from rswa_core.config import load_config
 from rswa_core.export import PolicyFileError, export_policy, load_policy
@@ -74,7 +74,7 @@ def test_the_policy_node_acts_clips_and_falls_back_to_the_safe_action(trained_ru
     """Observations from this process, actions back: the exported policy's deterministic action,
     clipped to tighter configured bounds; NaN and a silent robot give the safe action (zero), each
     said once; acting resumes with the next good observation."""
-    from conftest import spin_until, start_node, stop
+    from helpers import spin_until, start_node, stop
     from std_msgs.msg import Float64MultiArray
 
     run_dir, _ = trained_run
@@ -165,7 +165,7 @@ def test_node_parameters_take_integers_for_numbers_and_refuse_other_kinds():
 def test_the_policy_node_is_brought_up_through_its_lifecycle(trained_run, tmp_path, ros_env, listener):
     """Without autostart it waits unconfigured; configure and activate over its change_state
     service make it act, deactivate stops it, and a configure that fails leaves it unconfigured."""
-    from conftest import spin_until, start_node, stop
+    from helpers import spin_until, start_node, stop
     from lifecycle_msgs.msg import Transition
     from lifecycle_msgs.srv import ChangeState, GetState
     from std_msgs.msg import Float64MultiArray

@@ -12,8 +12,8 @@ import time
 import numpy as np
 import psutil
 import pytest
-from rclpy._rclpy_pybind11 import RCLError
-from conftest import learner_params, rswa_train, spin_until, start_node, stats_records, stop, wait_for
+from rswa_ros.node import RCLError
+from helpers import learner_params, rswa_train, spin_until, start_node, stats_records, stop, wait_for
 
 pytestmark = pytest.mark.process  # real processes over real DDS
 

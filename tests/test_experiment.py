@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from conftest import wait_for
+from helpers import wait_for
 
 from rswa_core.config import ConfigError
 from rswa_tools.experiment import load_spec

@@ -22,6 +22,29 @@ def msg(actor="a", seq=0, n=4, version=1, obs_dim=3):
     return transitions_to_msg(transitions(n, obs_dim=obs_dim), actor, seq, version, "E-v5")
 
 
+class SimulatedActor:
+    """An actor node's sending side as the protocol tests play it: its SendBudget, the steps of its
+    unsent batch, its sequence, and the grants on their way to it."""
+
+    def __init__(self, name: str, batch: int):
+        from rswa_actor.flow import SendBudget
+
+        self.name, self.batch, self.budget = name, batch, SendBudget()
+        self.pending, self.sequence, self.grants = 0, 0, []
+
+    def turn(self, rng, to_learner: list) -> None:
+        """Maybe take a grant, step if the budget allows, and send a batch as the actor node flushes:
+        when it is full, or when the budget allows no more steps."""
+        if self.grants and rng.random() < 0.3:
+            self.budget.on_grant(*self.grants.pop(0))
+        if self.budget.allows(self.pending):
+            self.pending += 1
+        if self.pending and (self.pending == self.batch or not self.budget.allows(self.pending)):
+            to_learner.append(msg(actor=self.name, seq=self.sequence, n=self.pending))
+            self.budget.on_sent(self.sequence, self.pending)
+            self.sequence, self.pending = self.sequence + 1, 0
+
+
 def test_sequences_gaps_duplicates():
     intake = Intake("E-v5", 3, 1)
     intake.accept(msg(seq=10), 1, False, now=0.0)  # first batch: no gap, whatever its number
@@ -73,15 +96,11 @@ def test_flow_protocol_never_overshoots_with_messages_in_flight(seed):
     queues with random delays: the learner accepts exactly allowed_total steps, never more."""
     import random
 
-    from rswa_actor.flow import SendBudget
-
     rng = random.Random(seed)
     total, n_actors, batch = 1500, 3, 64
     intake = Intake("E-v5", 3, 1, heartbeat_timeout=1e9)
-    actors = {f"a{i}": SendBudget() for i in range(n_actors)}
-    pending = {a: 0 for a in actors}  # steps in the actor's unsent batch
-    sequence = {a: 0 for a in actors}
-    to_learner, to_actors = [], {a: [] for a in actors}  # in-flight batches / grants
+    actors = {f"a{i}": SimulatedActor(f"a{i}", batch) for i in range(n_actors)}
+    to_learner = []  # in-flight batches
     for a in actors:
         intake.heard_from(a, now=0.0)
     for _ in range(200_000):
@@ -91,23 +110,14 @@ def test_flow_protocol_never_overshoots_with_messages_in_flight(seed):
         if event < 0.05:  # the learner publishes FlowControl (grants grow as it "updates")
             allowed = min(total, intake.accepted_steps + rng.randint(0, 300))
             for a, (seq, granted) in flow_budget(intake, allowed, intake.accepted_steps, now=0.0).items():
-                to_actors[a].append((seq, granted))
+                actors[a].grants.append((seq, granted))
         elif event < 0.25 and to_learner:  # a batch arrives, out of order between actors only
             a = rng.choice(sorted({m.actor_id for m in to_learner}))
             m = next(m for m in to_learner if m.actor_id == a)
             to_learner.remove(m)
             intake.accept(m, 1, False, now=0.0)
         else:
-            a = rng.choice(sorted(actors))
-            budget = actors[a]
-            if to_actors[a] and rng.random() < 0.3:
-                budget.on_grant(*to_actors[a].pop(0))
-            elif budget.allows(pending[a]):
-                pending[a] += 1
-            if pending[a] and (pending[a] == batch or not budget.allows(pending[a])):
-                to_learner.append(msg(actor=a, seq=sequence[a], n=pending[a]))
-                budget.on_sent(sequence[a], pending[a])
-                sequence[a], pending[a] = sequence[a] + 1, 0
+            actors[rng.choice(sorted(actors))].turn(rng, to_learner)
         assert intake.accepted_steps <= total
     assert intake.accepted_steps == total
 
@@ -180,14 +190,11 @@ def test_a_learner_bound_run_sends_full_batches_and_exactly_its_total(seed, lead
     total, also with a lead below one batch (no deadlock: exact grants once it waits on data)."""
     import random
 
-    from rswa_actor.flow import SendBudget
-
     rng = random.Random(seed)
     total, warmup, batch = 3000, 500, 64
     intake = Intake("E-v5", 3, 1, heartbeat_timeout=1e9)
-    actors = {f"a{i}": SendBudget() for i in range(2)}
-    pending, sequence, sizes = dict.fromkeys(actors, 0), dict.fromkeys(actors, 0), []
-    to_learner, to_actors = [], {a: [] for a in actors}
+    actors = {f"a{i}": SimulatedActor(f"a{i}", batch) for i in range(2)}
+    sizes, to_learner = [], []
     for a in actors:
         intake.heard_from(a, now=0.0, batch_size=batch)
     updates = 0
@@ -201,21 +208,12 @@ def test_a_learner_bound_run_sends_full_batches_and_exactly_its_total(seed, lead
             waiting = updates >= intake.accepted_steps - warmup and not any(r.granted for r in intake.actors.values())
             exact = allowed >= total or waiting  # as the learner node decides
             for a, grant in flow_budget(intake, allowed, intake.accepted_steps, exact, now=0.0).items():
-                to_actors[a].append(grant)
+                actors[a].grants.append(grant)
         if to_learner and rng.random() < 0.3:
             m = to_learner.pop(0)
             sizes.append(len(m.reward))
             intake.accept(m, 1, False, now=0.0)
-        a = rng.choice(sorted(actors))
-        budget = actors[a]
-        if to_actors[a] and rng.random() < 0.3:
-            budget.on_grant(*to_actors[a].pop(0))
-        if budget.allows(pending[a]):
-            pending[a] += 1
-        if pending[a] and (pending[a] == batch or not budget.allows(pending[a])):  # as the actor node flushes
-            to_learner.append(msg(actor=a, seq=sequence[a], n=pending[a]))
-            budget.on_sent(sequence[a], pending[a])
-            sequence[a], pending[a] = sequence[a] + 1, 0
+        actors[rng.choice(sorted(actors))].turn(rng, to_learner)
         assert intake.accepted_steps <= total
     assert intake.accepted_steps == total
     full = sum(n for n in sizes if n == batch) / total

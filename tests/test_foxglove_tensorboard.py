@@ -13,7 +13,7 @@ import time
 
 import pytest
 
-from conftest import finish, learner_params, read_until, rswa_train, start_node, stop, wait_for
+from helpers import finish, learner_params, read_until, rswa_train, start_node, stop, wait_for
 
 pytestmark = pytest.mark.process  # real processes over real DDS
 

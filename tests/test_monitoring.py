@@ -11,7 +11,7 @@ import pytest
 import yaml
 from rich.console import Console
 
-from conftest import (finish, learner_params, rswa_train, spin_until, start_node,
+from helpers import (finish, learner_params, rswa_train, spin_until, start_node,
                               stop, wait_for)
 
 pytestmark = pytest.mark.process  # real processes over real DDS

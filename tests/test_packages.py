@@ -9,7 +9,7 @@ import re
 import xml.etree.ElementTree as ET
 
 import pytest
-from conftest import ROOT
+from helpers import ROOT
 
 SRC = ROOT / "src"
 PYTHON_PACKAGES = ["rswa_core", "rswa_ros", "rswa_recorder", "rswa_learner", "rswa_actor", "rswa_sim", "rswa_tools"]
@@ -55,8 +55,7 @@ def test_every_rswa_import_is_declared(package):
     assert ros <= exec_deps | {"ament_index_python"}, f"{package} imports undeclared ROS packages {ros - exec_deps}"
 
 
-def test_the_package_graph_has_no_cycle():
-    graph = {p: {m for m in imported_top_modules(p) if m in PYTHON_PACKAGES and m != p} for p in PYTHON_PACKAGES}
+def assert_acyclic(graph: dict[str, set[str]]) -> None:
     done, visiting = set(), []
 
     def visit(p):
@@ -64,13 +63,48 @@ def test_the_package_graph_has_no_cycle():
         if p in done:
             return
         visiting.append(p)
-        for q in graph[p]:
+        for q in sorted(graph[p]):
             visit(q)
         visiting.pop()
         done.add(p)
 
-    for p in PYTHON_PACKAGES:
+    for p in graph:
         visit(p)
+
+
+def module_graph(package: str) -> dict[str, set[str]]:
+    """module -> the modules of the same package it imports (relative or absolute, anywhere in the file)."""
+    root = SRC / package / package
+    modules = {".".join(p.relative_to(root).with_suffix("").parts): p for p in root.rglob("*.py")}
+    graph = {}
+    for name, path in modules.items():
+        here = name.split(".")[:-1]
+        edges = set()
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.ImportFrom):
+                base = here[:len(here) - node.level + 1] if node.level else None
+                target = (node.module or "").split(".") if node.level else (node.module or "").split(".")
+                if node.level:
+                    parts = [*base, *filter(None, target)]
+                elif target[0] == package:
+                    parts = target[1:]
+                else:
+                    continue
+                for candidate in [".".join(parts), *(".".join([*parts, a.name]) for a in node.names)]:
+                    if candidate in modules and candidate != name:
+                        edges.add(candidate)
+        graph[name] = edges
+    return graph
+
+
+@pytest.mark.parametrize("package", PYTHON_PACKAGES)
+def test_no_module_circle_inside_a_package(package):
+    assert_acyclic(module_graph(package))
+
+
+def test_the_package_graph_has_no_cycle():
+    graph = {p: {m for m in imported_top_modules(p) if m in PYTHON_PACKAGES and m != p} for p in PYTHON_PACKAGES}
+    assert_acyclic(graph)
     # The layering the docs draw (docs/architecture.md).
     assert graph["rswa_core"] == set()
     assert graph["rswa_ros"] == {"rswa_core"}

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import yaml
 
-from conftest import finish, result_line, rswa_train, start_node, stop, wait_for
+from helpers import finish, result_line, rswa_train, start_node, stop, wait_for
 
 pytestmark = pytest.mark.process  # real processes over real DDS
 

@@ -9,11 +9,12 @@ import threading
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from helpers import ROOT
 
 from rswa_core.config import ConfigError, TrainConfig
-from rswa_core.envs import EnvError, make_env
-from rswa_core.topic_spec import SpecError, load_spec
+from rswa_core.envs import make_env
+from rswa_core.errors import EnvError, SpecError
+from rswa_core.topic_spec import load_spec
 
 PENDULUM = ROOT / "src" / "rswa_sim" / "config" / "inverted_pendulum.yaml"
 PENDULUM_ID = f"ros:{PENDULUM}"
@@ -62,8 +63,8 @@ def test_the_shipped_pendulum_config_has_inverted_pendulums_spaces():
     (lambda c: c["action"].update(high=[-4.0]), "every low must be below its high"),
     (lambda c: c["action"].update(low=[-3.0, -1.0]), "action.low/high: finite lists of one length"),
     (lambda c: c["action"].update(type="trajectory_msgs/msg/JointTrajectory"), "action.joints"),
-    (lambda c: c.update(reward="rswa_sim.tasks:no_such_function"), "has no function 'no_such_function'"),
-    (lambda c: c.update(reward="no_such_module:f"), "cannot import 'no_such_module'"),
+    (lambda c: c.update(reward="rswa_sim.tasks"), "reward: module:function or"),
+    (lambda c: c.update(reward="no such:f()"), "reward: module:function or"),
     (lambda c: c.pop("reward"), "reward: needs module:function"),
     (lambda c: c.update(reset={"service": "reset", "type": "std_srvs/srv/SetBool"}), "reset.type"),
     (lambda c: c.update(timeout=0.01), "timeout: must be >= period"),
@@ -78,7 +79,25 @@ def test_a_bad_topic_env_config_names_the_key(tmp_path, change, message):
     path.write_text(yaml.safe_dump(config))
     with pytest.raises(SpecError, match=message) as e:
         make_env(f"ros:{path}")
-    assert str(e.value).startswith(f"ros:{path}: ") or "function" in str(e.value) or "import" in str(e.value)
+    assert str(e.value).startswith(f"ros:{path}: ")
+
+
+def test_task_functions_are_imported_only_where_they_run():
+    """The learner and `rswa train` read the config without importing its task module (rswa_sim is
+    no dependency of theirs); the actor's topic env resolves the functions, with one line for a bad one."""
+    import subprocess
+    import sys
+
+    from rswa_core.topic_spec import resolve_function
+
+    check = (f"import sys; from rswa_core.envs import make_env; make_env('{PENDULUM_ID}'); "
+             "print(sorted(m for m in sys.modules if m.startswith('rswa_sim')))")
+    assert subprocess.run([sys.executable, "-c", check], capture_output=True, text=True, timeout=60).stdout.strip() == "[]"
+    assert callable(resolve_function("rswa_sim.tasks:pendulum_upright"))
+    with pytest.raises(SpecError, match="has no function 'no_such_function'"):
+        resolve_function("rswa_sim.tasks:no_such_function")
+    with pytest.raises(SpecError, match="cannot import 'no_such_module'"):
+        resolve_function("no_such_module:f")
 
 
 def test_a_missing_or_broken_topic_env_config_is_one_line(tmp_path):
@@ -117,7 +136,7 @@ def test_the_topic_env_on_the_robot_node_is_inverted_pendulum(ros_env, tmp_path,
     import dataclasses
 
     import gymnasium as gym
-    from conftest import stop
+    from helpers import stop
 
     spec = load_spec(str(PENDULUM))
     spec = dataclasses.replace(spec, timeout=30.0, action=dataclasses.replace(
@@ -157,7 +176,7 @@ def test_bad_robot_input_is_one_line_naming_the_topic_and_field(ros_env, tmp_pat
     message is a RobotUnavailable that names the topic and the field, and a good one works after it."""
     import dataclasses
 
-    from conftest import spin_until, wait_for
+    from helpers import spin_until, wait_for
     from rswa_actor.topic_env import RobotUnavailable
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
@@ -218,7 +237,7 @@ def test_bad_robot_input_is_one_line_naming_the_topic_and_field(ros_env, tmp_pat
 
 @pytest.mark.process
 def test_the_robot_node_refuses_a_bad_command_once_and_holds(ros_env, tmp_path, listener):
-    from conftest import spin_until, stop
+    from helpers import spin_until, stop
     from rswa_sim.robot import SimRobot
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
@@ -255,7 +274,7 @@ def test_two_actors_train_on_two_robot_nodes_and_one_survives_its_robots_restart
     import os
     import signal
 
-    from conftest import rswa_train, spin_until, stats_records, stop
+    from helpers import rswa_train, spin_until, stats_records, stop
     from rswa_core.checkpoint import load_checkpoint
     from rswa_msgs.msg import ActorStatus
     from rswa_ros import topics
@@ -341,7 +360,7 @@ def returns_on_a_robot(ros_env, listener, tmp_path, name: str, act, episodes: in
     """Episode returns with act(obs) -> action through the topic env, on a fresh lockstep robot."""
     import dataclasses
 
-    from conftest import stop
+    from helpers import stop
     from rswa_actor.topic_env import TopicEnv
 
     node, _ = listener
@@ -376,7 +395,7 @@ def test_the_policy_node_on_the_robot_node_acts_as_exported_and_outlasts_random(
     answers each state with the exported policy's deterministic action; the robot's control loop runs
     at 100 Hz (4x real time), holding the newest command. A learned policy keeps the pole up for 400
     steps after a reset; random actions on a lockstep robot drop it within a few dozen."""
-    from conftest import spin_until, start_node, stop
+    from helpers import spin_until, start_node, stop
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rswa_core.export import load_policy
     from sensor_msgs.msg import JointState

@@ -20,7 +20,7 @@ from rswa_recorder.bag import BagWriter, read_messages
 from rswa_recorder.bag_io import verify_bag
 from rswa_ros import topics
 from rswa_ros.convert import transitions_to_msg, weights_to_msg
-from rswa_ros.signing import KeyFileError, Signer, Verifier, read_key, write_key
+from rswa_ros.signing import EXPLAIN, KeyFileError, Signer, Verifier, read_key, write_key
 
 
 @pytest.fixture
@@ -107,7 +107,16 @@ def test_refusals_are_counted_by_reason(key, tmp_path):
     # Nonces are per sender: another actor's first message is not a replay.
     assert verifier.check(Signer(key, "run-a").sign(batch("actor-1"), topics.TRANSITIONS), topics.TRANSITIONS) is None
     assert dict(verifier.refused) == {"replayed": 1, "unsigned": 1, "bad_signature": 1, "wrong_run": 1}
-    assert verifier.first_time("actor-0", "unsigned") and not verifier.first_time("actor-0", "unsigned")
+    # A node's callback: every refusal counted, one log line per sender and reason.
+    lines = []
+    for sequence in (5, 6):
+        assert not verifier.accept(batch(sequence=sequence), topics.TRANSITIONS, lines.append, "LearnerStats")
+    assert not verifier.accept(batch("actor-1", sequence=7), topics.TRANSITIONS, lines.append, "LearnerStats")
+    assert verifier.refused["unsigned"] == 4 and len(lines) == 2
+    assert lines[0] == (f"refused {topics.TRANSITIONS} from 'actor-0': {EXPLAIN['unsigned']} (counted in "
+                        "LearnerStats; logged once per sender and reason)")
+    assert verifier.accept(Signer(key, "run-a").sign(batch("actor-1", sequence=8), topics.TRANSITIONS),
+                           topics.TRANSITIONS, lines.append, "LearnerStats")
 
 
 def test_a_node_without_a_key_refuses_signed_messages(key):
@@ -182,7 +191,7 @@ def test_a_signed_run_trains_and_refuses_an_attacker(ros_env, tmp_path, listener
     import json
     import signal
 
-    from conftest import HELPERS, rswa_train, spawn_python, spin_until, start_node, stats_records, stop
+    from helpers import HELPERS, rswa_train, spawn_python, spin_until, start_node, stats_records, stop
     from rclpy.serialization import deserialize_message
 
     key_file, other_key = write_key(tmp_path / "run.key"), write_key(tmp_path / "other.key")
@@ -291,7 +300,7 @@ def test_a_signed_run_trains_and_refuses_an_attacker(ros_env, tmp_path, listener
 def test_replay_keeps_the_signatures_or_re_signs_for_a_new_run(ros_env, key, tmp_path):
     import json
 
-    from conftest import HELPERS, result_line
+    from helpers import HELPERS, result_line
 
     actor = Signer(key, "run-a")
     write_bag(tmp_path / "bag", [(topics.TRANSITIONS, actor.sign(batch(sequence=i), topics.TRANSITIONS))

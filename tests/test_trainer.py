@@ -12,7 +12,7 @@ import sys
 import numpy as np
 import pytest
 import torch
-from conftest import ROOT, SMALL, finish, rswa_train, stats_records, wait_for
+from helpers import ROOT, SMALL, finish, rswa_train, stats_records, wait_for
 
 from rswa_core.checkpoint import load_checkpoint
 from rswa_core.config import ConfigError, load_config, overrides_from_items
@@ -93,7 +93,7 @@ def test_checkpoint_holds_one_schema_and_resumes_exactly(tmp_path):
                     "runner": "local"}
     resumed = Trainer.resume(run, "local", log=lambda _: None)
     assert (resumed.env_steps, resumed.learner.update_step, resumed.next_eval) == (600, 300, 800)
-    assert resumed.last_eval == trainer.last_eval and len(resumed.replay) == 600
+    assert resumed.last_eval == trainer.last_eval and len(resumed.buffer) == 600
     for (name, a), b in zip(trainer.learner.policy_state().items(), resumed.learner.policy_state().values()):
         assert torch.equal(a, b), name
     with pytest.raises(ConfigError, match="already holds a run"):
@@ -204,7 +204,7 @@ def test_a_local_run_continues_distributed(ros_env, tmp_path, listener):
     commands, the actors started once this test holds that broadcast, as actors on another machine
     may start. Started together, they could make versions 2-9 before this reader matched the latched
     (depth 1) topic, and it would never see version 1 (seen in CI)."""
-    from conftest import spin_until, stop
+    from helpers import spin_until, stop
     from rswa_core.run_dir import read_config
     from rswa_msgs.msg import PolicyWeights
     from rswa_ros import topics

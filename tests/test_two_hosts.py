@@ -5,13 +5,14 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import time
 
 import pytest
 
-from conftest import learner_params, stats_records, wait_for
+from helpers import learner_params, stats_records, wait_for
 
 pytestmark = pytest.mark.process  # real processes over real DDS
 
@@ -95,7 +96,7 @@ def test_two_hosts_survive_a_cut_link(two_hosts, ros_env, tmp_path):
         assert any(r["num_actors"] == 0 for r in during), "the actor counts as gone while the link is down"
     finally:
         for p in (actor, learner):
-            p.send_signal(2)
+            p.send_signal(signal.SIGINT)
         for p in (actor, learner):
             try:
                 p.wait(timeout=30)

@@ -7,7 +7,7 @@
   <maintainer email="rswa@example.org">rswa developers</maintainer>
   <license>Apache-2.0</license>
 
-  <!-- Python libraries from pip (requirements.txt): torch, numpy, gymnasium, mujoco, dm-control, safetensors, pyyaml. -->
+  <!-- Python libraries from pip (requirements.txt): torch, numpy, gymnasium, mujoco, dm-control, safetensors, pyyaml, tensorboard. -->
 
   <test_depend>python3-pytest</test_depend>
 

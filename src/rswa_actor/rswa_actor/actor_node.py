@@ -25,10 +25,10 @@ from rclpy.node import Node
 from rswa_core.transitions import Transitions
 from rswa_msgs.msg import ActorStatus, FlowControl, PolicyWeights, TransitionBatch
 from rswa_ros import topics
-from rswa_ros.convert import msg_to_weights, transitions_to_msg
+from rswa_ros.convert import BATCH_SIZE, msg_to_weights, transitions_to_msg
 from rswa_ros.node import node_main, publish_with_retry
 from rswa_ros.params import declare_parameters
-from rswa_ros.signing import EXPLAIN, trust_from_params
+from rswa_ros.signing import trust_from_params
 
 from .adder import TransitionAdder
 from .flow import FlowGate, Grant
@@ -45,7 +45,7 @@ PARAMETERS = {
     "robot_namespace": ("", "ros: envs: the namespace of the robot's topics and services (e.g. robot0)"),
     "seed": (0, "env and exploration seed"),
     "actor_id": ("", "unique id (default: actor-<host>-<pid>, unique across containers too)"),
-    "batch_size": (64, "transitions per TransitionBatch message"),
+    "batch_size": (BATCH_SIZE, "transitions per TransitionBatch message"),
     "status_period": (1.0, "seconds between ActorStatus heartbeats"),
     "flow_timeout": (3.0, "seconds without FlowControl after which the actor pauses (no learner)"),
     "min_subscribers": (1, "transition subscribers (learner, recorder) to wait for before stepping"),
@@ -113,12 +113,7 @@ class ActorNode(Node):
         self._wake.set()
 
     def trusted(self, msg, topic: str) -> bool:
-        """The signature check: a refusal is counted always and logged once per reason."""
-        reason = self.trust.check(msg, topic)
-        if reason is not None and self.trust.first_time(topic, reason):
-            self.get_logger().error(f"refused a message on {topic}: {EXPLAIN[reason]} (counted in ActorStatus "
-                                    f"refused_counts; logged once)")
-        return reason is None
+        return self.trust.accept(msg, topic, self.get_logger().error, "ActorStatus refused_counts")
 
     def refresh(self) -> None:
         """What does not change from step to step, made every 10 ms and after each message, so the

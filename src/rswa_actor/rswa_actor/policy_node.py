@@ -40,7 +40,7 @@ from rswa_ros import topics
 from rswa_ros.convert import msg_to_weights
 from rswa_ros.node import node_main, spin_until
 from rswa_ros.params import declare_parameters
-from rswa_ros.signing import EXPLAIN, trust_from_params
+from rswa_ros.signing import trust_from_params
 
 from .topic_env import MESSAGE_TYPES, action_message, observation_vector
 from .weights_client import WeightsClient
@@ -188,10 +188,7 @@ class PolicyNode(LifecycleNode):
 
     # --- policies from rswa/policy (follow mode) ---
     def on_weights(self, msg: PolicyWeights) -> None:
-        reason = self.trust.check(msg, topics.POLICY)
-        if reason is not None:
-            if self.trust.first_time(topics.POLICY, reason):
-                self.get_logger().error(f"refused a policy on {topics.POLICY}: {EXPLAIN[reason]} (logged once)")
+        if not self.trust.accept(msg, topics.POLICY, self.get_logger().error):
             return
         pin = self.params["pin_version"]
         if pin and msg.version != pin:

@@ -22,7 +22,8 @@ from std_msgs.msg import Bool, Float32MultiArray, Float64, Float64MultiArray
 from std_srvs.srv import Empty, Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from rswa_core.envs import EnvError, make_env
+from rswa_core.envs import make_env
+from rswa_core.errors import EnvError
 from rswa_core.topic_spec import ActionSink, ObservationSource, TopicEnvSpec, load_spec, resolve_function, robot_topic
 from rswa_ros.topics import first_unmatched
 

@@ -1,9 +1,16 @@
-"""Experience storage: a preallocated ring replay buffer (off-policy) and a GAE rollout buffer (PPO)."""
+"""Experience storage: a preallocated ring replay buffer (off-policy) and a GAE rollout buffer (PPO).
+
+Both serve the trainer through one interface: add_transitions(t, action_norm, stream), len(),
+next_batch(batch_size, device) (a sampled minibatch, or the whole rollout), and state() /
+load_state() for checkpoints (None: nothing worth keeping).
+"""
 
 from __future__ import annotations
 
 import numpy as np
 import torch
+
+from .transitions import Transitions
 
 TRANSITION_FIELDS = ("obs", "action", "reward", "next_obs", "terminated")
 
@@ -14,6 +21,8 @@ class ReplayBuffer:
     Actions are stored normalised to [-1, 1]. With bootstrap_k > 0 every transition also gets a
     Bernoulli(p) mask over the K critics, drawn once at insert (Bootstrapped DQN).
     """
+
+    on_policy = False
 
     def __init__(self, capacity: int, obs_dim: int, action_dim: int, seed: int = 0,
                  bootstrap_k: int = 0, bootstrap_p: float = 0.5):
@@ -49,6 +58,12 @@ class ReplayBuffer:
         self.next_index = (self.next_index + n) % self.capacity
         self.size = min(self.size + n, self.capacity)
 
+    def add_transitions(self, t: Transitions, action_norm: np.ndarray, stream: str = "") -> None:
+        self.add(t.obs, action_norm, t.reward, t.next_obs, t.terminated.astype(np.float32))
+
+    def next_batch(self, batch_size: int, device: torch.device | str = "cpu") -> dict[str, torch.Tensor]:
+        return self.sample(batch_size, device)
+
     def sample(self, batch_size: int, device: torch.device | str = "cpu") -> dict[str, torch.Tensor]:
         if self.size == 0:
             raise RuntimeError("cannot sample from an empty replay buffer")
@@ -78,6 +93,8 @@ class ReplayBuffer:
 class RolloutBuffer:
     """On-policy transitions of one policy version, kept per actor stream so GAE runs over contiguous steps."""
 
+    on_policy = True
+
     def __init__(self):
         self.streams: dict[str, list[dict[str, np.ndarray]]] = {}
         self.size = 0
@@ -92,6 +109,22 @@ class RolloutBuffer:
             terminated=np.asarray(terminated, np.float32), truncated=np.asarray(truncated, np.float32),
             log_prob=np.asarray(log_prob, np.float32)))
         self.size += len(reward)
+
+    def add_transitions(self, t: Transitions, action_norm: np.ndarray, stream: str) -> None:
+        self.add(stream, t.obs, action_norm, t.reward, t.next_obs, t.terminated, t.truncated, t.log_prob)
+
+    def next_batch(self, batch_size: int = 0, device=None) -> dict[str, np.ndarray]:
+        """The whole rollout, which then starts afresh (batch_size and device: the replay buffer's)."""
+        batch = self.concatenated()
+        self.clear()
+        return batch
+
+    def state(self) -> None:
+        """Nothing: a partial rollout is on-policy data of a policy a resumed run may not reproduce."""
+        return None
+
+    def load_state(self, state) -> None:
+        pass
 
     def clear(self) -> None:
         self.streams.clear()

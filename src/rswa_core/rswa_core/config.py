@@ -49,12 +49,17 @@ class NetworkConfig:
 
 
 @dataclass
-class TD3Config:
+class OffPolicyConfig:
+    """What TD3 and SAC share."""
     actor_lr: float = doc("actor learning rate (paper: 3e-4)", 3e-4)
     critic_lr: float = doc("critic learning rate (paper: 3e-4)", 3e-4)
     batch_size: int = doc("minibatch size (paper: 256)", 256)
     gamma: float = doc("discount (paper: 0.99)", 0.99)
     tau: float = doc("Polyak rate of the target networks", 0.005)
+
+
+@dataclass
+class TD3Config(OffPolicyConfig):
     policy_delay: int = doc("critic updates per actor and target update", 2)
     policy_noise: float = doc("std of target policy smoothing noise, in normalised action units", 0.2)
     noise_clip: float = doc("clip of the target smoothing noise", 0.5)
@@ -62,13 +67,8 @@ class TD3Config:
 
 
 @dataclass
-class SACConfig:
-    actor_lr: float = doc("actor learning rate (paper: 3e-4)", 3e-4)
-    critic_lr: float = doc("critic learning rate (paper: 3e-4)", 3e-4)
+class SACConfig(OffPolicyConfig):
     alpha_lr: float = doc("entropy temperature learning rate", 3e-4)
-    batch_size: int = doc("minibatch size (paper: 256)", 256)
-    gamma: float = doc("discount (paper: 0.99)", 0.99)
-    tau: float = doc("Polyak rate of the target critics", 0.005)
     init_alpha: float = doc("initial entropy temperature", 1.0)
     autotune_alpha: bool = doc("tune alpha to the target entropy -|A| (standard SAC)", True)
 

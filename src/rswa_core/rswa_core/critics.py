@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import torch
 
-from .config import EnsembleConfig
+from .config import EnsembleConfig, TrainConfig
 from .ensemble import EnsembleQ, polyak_update, set_requires_grad
 from .weighting import Weighting, mix
 
@@ -37,6 +37,12 @@ class WeightedCriticEnsemble:
         self.target = copy.deepcopy(self.online)
         set_requires_grad(self.target, False)
         self.optimizer = adam(self.online.parameters(), lr)
+
+    @classmethod
+    def for_run(cls, cfg: TrainConfig, obs_dim: int, action_dim: int, device) -> "WeightedCriticEnsemble":
+        """The critics of a TD3 or SAC run, as its config sizes them."""
+        return cls(cfg.ensemble, obs_dim, action_dim, cfg.network.hidden, cfg.algo_params().critic_lr, device,
+                   cfg.precision, cfg.network.critic_layer_norm)
 
     def update(self, batch: dict[str, torch.Tensor], next_action: torch.Tensor, next_entropy: torch.Tensor | float,
                gamma: float, generator: torch.Generator) -> CriticStep:

@@ -10,7 +10,8 @@ from torch import nn
 
 
 class EnsembleLinear(nn.Module):
-    """M independent affine maps, weight [M, in, out], bias [M, 1, out]."""
+    """The parameters of M independent affine maps, weight [M, in, out], bias [M, 1, out];
+    EnsembleMLP applies them, a chunk of members at a time."""
 
     def __init__(self, members: int, in_features: int, out_features: int):
         super().__init__()
@@ -21,15 +22,6 @@ class EnsembleLinear(nn.Module):
         bound = 1.0 / math.sqrt(in_features)
         nn.init.uniform_(self.weight, -bound, bound)
         nn.init.uniform_(self.bias, -bound, bound)
-
-    def forward(self, x: torch.Tensor, members: slice | None = None) -> torch.Tensor:
-        """x: [B, in] (shared by all members) or [M, B, in] -> [M, B, out]."""
-        weight, bias = self.weight, self.bias
-        if members is not None:
-            weight, bias = weight[members], bias[members]
-        if x.dim() == 2:
-            x = x.expand(weight.shape[0], *x.shape)  # a view: the shared input is not copied per member
-        return torch.baddbmm(bias, x, weight)
 
 
 class EnsembleLayerNorm(nn.Module):

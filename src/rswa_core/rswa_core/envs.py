@@ -12,11 +12,12 @@ import os
 
 import numpy as np
 
+from .errors import EnvError
+from .topic_spec import SpacesOnly, load_spec
+
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless; also silences dm_control's GLFW warning
 
-
-class EnvError(ValueError):
-    """A bad env id or an env rswa cannot train on; the message says which and why."""
+__all__ = ["EnvError", "DMCEnv", "make_env"]
 
 
 class DMCEnv:
@@ -59,8 +60,6 @@ class DMCEnv:
 def make_env(env_id: str, seed: int | None = None):
     """Build an env by id; raises EnvError with a clear message for a bad id or an unsupported space."""
     if env_id.startswith("ros:"):
-        from .topic_spec import SpacesOnly, load_spec
-
         return SpacesOnly(load_spec(env_id[4:]))  # the spec checked its spaces; nothing here to seed
     if env_id.startswith("dmc:"):
         name = env_id[4:]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from . import seeds
 from .config import ConfigError, TrainConfig
 from .networks import PolicySpec
 
@@ -30,7 +31,7 @@ class Learner:
         if cfg.threads:
             torch.set_num_threads(cfg.threads)
         torch.manual_seed(cfg.seed)  # network initialisation
-        self.generator = torch.Generator(device=self.device).manual_seed(cfg.seed + 1)  # all sampling in updates
+        self.generator = torch.Generator(device=self.device).manual_seed(cfg.seed + seeds.LEARNER)
         self.update_step = 0
         self.spec = PolicySpec(kind=self.policy_kind, obs_dim=obs_dim, action_dim=action_dim,
                                hidden=tuple(cfg.network.hidden), action_low=tuple(map(float, action_low)),

@@ -13,6 +13,7 @@ from typing import Callable
 
 import numpy as np
 
+from . import seeds
 from .envs import make_env
 from .progress import RecentRate, progress_line
 from .trainer import Trainer
@@ -32,7 +33,7 @@ def run_local(trainer: Trainer, env=None, until: int | None = None, progress_eve
     cfg = trainer.cfg
     env = make_env(cfg.env, cfg.seed) if env is None else env
     until = cfg.total_env_steps if until is None else min(until, cfg.total_env_steps)
-    actor = trainer.acting_policy(seed=cfg.seed + 2)  # PPO acts with its initial policy from step 1
+    actor = trainer.acting_policy(seed=cfg.seed + seeds.LOCAL_ACTING)  # PPO acts with its initial policy from step 1
     if "rng" in trainer.acting_state:
         actor.rng.bit_generator.state = trainer.acting_state["rng"]
     episodes = int(trainer.acting_state.get("episodes", 0))

@@ -1,16 +1,23 @@
-"""A run directory and its files, one schema for every way of training:
+"""A run directory and its files, one schema for every way of training. Every name is written here
+once; readers and writers use these constants.
 
-    config.yaml        the TrainConfig the run started with
-    evaluations.jsonl  {env_steps, return, episodes, update_step, wall_s, value_estimate, discounted_return}
-                       per evaluation (value_estimate: the learner's value of the episodes' first
-                       states; discounted_return: what they then got)
-    stats.jsonl        the learner every few seconds: counters, losses, per-critic |TD errors| and weights
-    episodes.jsonl     {env_steps, actor_id, episode_id, return, length, policy_version} per training episode
-    progress.json      {env_steps, total_env_steps, update_step, eval_return, env_steps_per_s, time}
-    summary.json       written at every checkpoint and at the end (see Trainer.summary)
-    checkpoints/latest the trainer's state (see Trainer.state)
-    runner.log         one line per start, resume and finish, with the driver (local or distributed)
+    config.yaml         the TrainConfig the run started with
+    evaluations.jsonl   {env_steps, return, episodes, update_step, wall_s, value_estimate,
+                        discounted_return} per evaluation (value_estimate: the learner's value of the
+                        episodes' first states; discounted_return: what they then got)
+    stats.jsonl         the learner every few seconds: counters, losses, per-critic |TD errors| and
+                        weights, and the driver's own fields (Trainer.record_stats)
+    episodes.jsonl      {env_steps, actor_id, episode_id, return, length, policy_version} per training episode
+    progress.json       {env_steps, total_env_steps, update_step, eval_return, best_eval_return, ...}
+    summary.json        written at every checkpoint and at the end (see Trainer.summary)
+    checkpoints/latest  the trainer's state (see Trainer.state; rswa_core.checkpoint's two files)
+    runner.log          one line per start, resume and finish, with the driver (local or distributed)
+    tensorboard/        the distributed learner's TensorBoard scalars
+    bag/                the run recorded by `rswa train` (bag-resumed-TIME/ for each resume)
+    logs/NODE.log       each node's output under `rswa train`
+    train.log           an experiment cell's output under `rswa experiment`
 
+An experiment directory holds experiment.yaml (its spec), a run directory per cell, and report/.
 `rswa plot`, `rswa report` and `rswa experiment` read these files.
 """
 
@@ -28,7 +35,28 @@ from .config import ConfigError, TrainConfig, from_dict, to_dict
 
 CONFIG, EVALUATIONS, EPISODES, STATS = "config.yaml", "evaluations.jsonl", "episodes.jsonl", "stats.jsonl"
 PROGRESS, SUMMARY, CHECKPOINT = "progress.json", "summary.json", Path("checkpoints") / "latest"
-RUNNER_LOG = "runner.log"
+RUNNER_LOG, TENSORBOARD, BAG, LOGS, CELL_LOG = "runner.log", "tensorboard", "bag", "logs", "train.log"
+EXPERIMENT_SPEC, REPORT = "experiment.yaml", "report"  # in an experiment directory
+
+
+def node_log(run_dir: str | Path, node: str) -> Path:
+    """Where `rswa train` writes a node's output: logs/learner.log, logs/actor-0.log, ..."""
+    return Path(run_dir) / LOGS / f"{node}.log"
+
+
+def resumed_bag(run_dir: str | Path) -> Path:
+    """The bag of a resumed run's new part: the first part's bag/ is never appended to."""
+    return Path(run_dir) / f"{BAG}-resumed-{time.strftime('%Y%m%d-%H%M%S')}"
+
+
+def read_summary(run_dir: str | Path) -> dict:
+    return json.loads((Path(run_dir) / SUMMARY).read_text())
+
+
+def is_run_dir(path: str | Path) -> bool:
+    """A run directory that has something to plot: its config and evaluations or stats."""
+    path = Path(path)
+    return (path / CONFIG).exists() and ((path / EVALUATIONS).exists() or (path / STATS).exists())
 
 
 def default_run_dir(cfg: TrainConfig) -> Path:

@@ -19,11 +19,9 @@ class SACLearner(Learner):
     def __init__(self, cfg: TrainConfig, obs_dim: int, action_dim: int, action_low, action_high):
         super().__init__(cfg, obs_dim, action_dim, action_low, action_high)
         p = cfg.sac
-        hidden = cfg.network.hidden
-        self.actor = SquashedGaussianActor(obs_dim, action_dim, hidden).to(self.device)
+        self.actor = SquashedGaussianActor(obs_dim, action_dim, cfg.network.hidden).to(self.device)
         self.actor_optimizer = adam(self.actor.parameters(), p.actor_lr)
-        self.critics = WeightedCriticEnsemble(cfg.ensemble, obs_dim, action_dim, hidden, p.critic_lr, self.device,
-                                              cfg.precision, cfg.network.critic_layer_norm)
+        self.critics = WeightedCriticEnsemble.for_run(cfg, obs_dim, action_dim, self.device)
         self.log_alpha = torch.tensor(math.log(p.init_alpha), device=self.device, requires_grad=True)
         self.alpha_optimizer = adam([self.log_alpha], p.alpha_lr)
         self.target_entropy = -float(action_dim)

@@ -19,15 +19,12 @@ class TD3Learner(Learner):
 
     def __init__(self, cfg: TrainConfig, obs_dim: int, action_dim: int, action_low, action_high):
         super().__init__(cfg, obs_dim, action_dim, action_low, action_high)
-        p = cfg.td3
-        hidden = cfg.network.hidden
-        self.spec.extra["exploration_noise"] = p.exploration_noise
-        self.actor = DeterministicActor(obs_dim, action_dim, hidden).to(self.device)
+        self.spec.extra["exploration_noise"] = cfg.td3.exploration_noise
+        self.actor = DeterministicActor(obs_dim, action_dim, cfg.network.hidden).to(self.device)
         self.actor_target = copy.deepcopy(self.actor)
         set_requires_grad(self.actor_target, False)
-        self.actor_optimizer = adam(self.actor.parameters(), p.actor_lr)
-        self.critics = WeightedCriticEnsemble(cfg.ensemble, obs_dim, action_dim, hidden, p.critic_lr, self.device,
-                                              cfg.precision, cfg.network.critic_layer_norm)
+        self.actor_optimizer = adam(self.actor.parameters(), cfg.td3.actor_lr)
+        self.critics = WeightedCriticEnsemble.for_run(cfg, obs_dim, action_dim, self.device)
         self.last_actor_loss = float("nan")
 
     def update(self, batch: dict[str, torch.Tensor]) -> dict:

@@ -34,17 +34,13 @@ from typing import Callable
 import numpy as np
 import yaml
 
-from .envs import EnvError
+from .errors import EnvError, SpecError
 
 OBSERVATION_TYPES = ("sensor_msgs/msg/JointState", "std_msgs/msg/Float32MultiArray", "std_msgs/msg/Float64MultiArray")
 JOINT_FIELDS = ("position", "velocity", "effort")
 ACTION_TYPES = ("std_msgs/msg/Float64MultiArray", "trajectory_msgs/msg/JointTrajectory")
 RESET_TYPES = ("std_srvs/srv/Trigger", "std_srvs/srv/Empty")
 REWARD_TYPE, TERMINATED_TYPE = "std_msgs/msg/Float64", "std_msgs/msg/Bool"
-
-
-class SpecError(EnvError):
-    """A bad topic env config; the message names the file and the key."""
 
 
 @dataclass(frozen=True)
@@ -143,8 +139,7 @@ def load_spec(path: str) -> TopicEnvSpec:
     need(isinstance(a, dict) and isinstance(a.get("topic"), str) and a["topic"], "action", "needs a topic")
     need(a.get("type") in ACTION_TYPES, "action.type", f"must be one of {', '.join(ACTION_TYPES)}")
     low, high = a.get("low"), a.get("high")
-    numbers = lambda v: isinstance(v, list) and v and all(isinstance(x, (int, float)) and math.isfinite(x) for x in v)
-    need(numbers(low) and numbers(high) and len(low) == len(high), "action.low/high",
+    need(_finite_list(low) and _finite_list(high) and len(low) == len(high), "action.low/high",
          "finite lists of one length (the bounds rswa scales actions to)")
     need(all(lo < hi for lo, hi in zip(low, high)), "action.low/high", "every low must be below its high")
     joints = a.get("joints", [])
@@ -170,6 +165,10 @@ def load_spec(path: str) -> TopicEnvSpec:
                         reset_type, steps, float(period), float(timeout))
 
 
+def _finite_list(v) -> bool:
+    return isinstance(v, list) and bool(v) and all(isinstance(x, (int, float)) and math.isfinite(x) for x in v)
+
+
 def _signal(value, key: str, need) -> Signal | None:
     if value is None:
         return None
@@ -177,9 +176,10 @@ def _signal(value, key: str, need) -> Signal | None:
         need(isinstance(value.get("topic"), str) and value["topic"] and set(value) == {"topic"}, key,
              "a topic signal is {topic: NAME}")
         return Signal(topic=value["topic"])
-    need(isinstance(value, str) and ":" in value, key, "module:function or {topic: NAME}")
-    resolve_function(value)  # a missing module or name fails now, not at the first step
-    return Signal(function=value)
+    module, _, function = value.partition(":") if isinstance(value, str) else ("", "", "")
+    need(all(part.isidentifier() for part in module.split(".")) and function.isidentifier(), key,
+         "module:function or {topic: NAME}")
+    return Signal(function=value)  # imported where it runs: the actor's topic env (resolve_function)
 
 
 def robot_topic(name: str, namespace: str) -> str:

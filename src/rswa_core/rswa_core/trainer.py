@@ -26,6 +26,7 @@ from .checkpoint import load_checkpoint, save_checkpoint
 from .config import TrainConfig
 from .envs import make_env
 from .factory import make_learner
+from . import seeds
 from .networks import ActionScale
 from .progress import Progress
 from .run_dir import (CHECKPOINT, EPISODES, EVALUATIONS, PROGRESS, RUNNER_LOG, STATS, SUMMARY, append_jsonl, append_line,
@@ -33,7 +34,6 @@ from .run_dir import (CHECKPOINT, EPISODES, EVALUATIONS, PROGRESS, RUNNER_LOG, S
                       new_run_dir, read_config, read_jsonl, write_json_atomic)
 from .transitions import Transitions, episode_segments
 
-EVAL_SEED_OFFSET = 10_000  # evaluation episodes use seeds no training env uses
 UPDATE_STATS = ("critic_loss", "actor_loss", "alpha", "q_mean", "td_error_mean", "td_error_std", "td_error_min",
                 "td_error_max")  # the scalars every learner's update returns
 
@@ -92,18 +92,18 @@ class Trainer:
                  save_replay: bool = True, log: Callable[[str], None] = print):
         self.cfg, self.run_dir, self.runner, self.log = cfg, Path(run_dir), runner, log
         self.checkpoint_every, self.save_replay = checkpoint_every, save_replay
-        self.eval_env = make_env(cfg.env, cfg.seed + EVAL_SEED_OFFSET)
+        self.eval_env = make_env(cfg.env, cfg.seed + seeds.EVALUATION)
         obs_space, action_space = self.eval_env.observation_space, self.eval_env.action_space
         self.obs_dim, self.action_dim = obs_space.shape[0], action_space.shape[0]
         self.scale = ActionScale(action_space.low, action_space.high)
         self.learner = make_learner(cfg, self.obs_dim, self.action_dim, action_space.low, action_space.high)
-        self.on_policy = cfg.algo == "ppo"
-        if self.on_policy:
-            self.rollout = RolloutBuffer()
+        if cfg.algo == "ppo":
+            self.buffer: ReplayBuffer | RolloutBuffer = RolloutBuffer()
         else:
             masks = cfg.ensemble.k if cfg.ensemble.weighting == "bootstrapped" else 0
-            self.replay = ReplayBuffer(cfg.replay_size, self.obs_dim, self.action_dim, cfg.seed + 3, masks,
-                                       cfg.ensemble.bootstrap_p)
+            self.buffer = ReplayBuffer(cfg.replay_size, self.obs_dim, self.action_dim, cfg.seed + seeds.REPLAY,
+                                       masks, cfg.ensemble.bootstrap_p)
+        self.on_policy = self.buffer.on_policy
         self.batch_size = 0 if self.on_policy else cfg.algo_params().batch_size
         self.lock = threading.Lock()
         # The state a checkpoint holds (see state()).
@@ -149,7 +149,7 @@ class Trainer:
                 trainer.best_eval = (best["env_steps"], best["return"])
             message = (f"resumed at env step {trainer.env_steps} (update {trainer.learner.update_step}, "
                        f"policy version {trainer.policy_version}"
-                       + ("" if trainer.on_policy or len(trainer.replay) else ", empty replay buffer") + ")")
+                       + ("" if trainer.on_policy or len(trainer.buffer) else ", empty replay buffer") + ")")
         else:
             message = "started"
         trainer.note(message)
@@ -172,10 +172,7 @@ class Trainer:
         that these transitions ended, as written to episodes.jsonl."""
         action = self.scale.to_norm(t.action)
         with self.lock:
-            if self.on_policy:
-                self.rollout.add(stream, t.obs, action, t.reward, t.next_obs, t.terminated, t.truncated, t.log_prob)
-            else:
-                self.replay.add(t.obs, action, t.reward, t.next_obs, t.terminated.astype(np.float32))
+            self.buffer.add_transitions(t, action, stream)
             steps_before = self.env_steps
             self.env_steps += len(t)
         return self._end_episodes(t, stream, policy_version, steps_before)
@@ -208,9 +205,14 @@ class Trainer:
         if self.on_policy:
             raise ValueError("seed_from needs an off-policy algorithm: PPO learns from its own policy only")
         with self.lock:
-            self.replay.add(t.obs, self.scale.to_norm(t.action), t.reward, t.next_obs,
-                            t.terminated.astype(np.float32))
+            self.buffer.add_transitions(t, self.scale.to_norm(t.action))
             self.seeded += len(t)
+
+    def next_policy_version(self) -> int:
+        """A new version for the policy a driver hands out (the learner node's broadcasts)."""
+        with self.lock:
+            self.policy_version += 1
+            return self.policy_version
 
     # --- the update schedule ---
     def target_updates(self) -> int:
@@ -222,19 +224,15 @@ class Trainer:
         if self.reached_target is not None:
             return False
         if self.on_policy:
-            return len(self.rollout) >= self.cfg.ppo.rollout_steps
-        return self.learner.update_step < self.target_updates() and len(self.replay) > 0
+            return len(self.buffer) >= self.cfg.ppo.rollout_steps
+        return self.learner.update_step < self.target_updates() and len(self.buffer) > 0
 
     def update(self) -> bool:
         """One update if one is due (PPO: one iteration over a full rollout). False: none was due."""
         if not self.update_due():
             return False
         with self.lock:
-            if self.on_policy:
-                batch = self.rollout.concatenated()
-                self.rollout.clear()
-            else:
-                batch = self.replay.sample(self.batch_size, self.learner.device)
+            batch = self.buffer.next_batch(self.batch_size, self.learner.device)
         self.last_stats = self.learner.update(batch)
         self._time_update()
         return True
@@ -259,9 +257,9 @@ class Trainer:
         if self.reached_target is not None:
             return self.env_steps
         if self.on_policy:
-            return min(self.env_steps + max(cfg.ppo.rollout_steps - len(self.rollout), 0), cfg.total_env_steps)
+            return min(self.env_steps + max(cfg.ppo.rollout_steps - len(self.buffer), 0), cfg.total_env_steps)
         allowed = cfg.warmup_steps + int(self.learner.update_step / cfg.updates_per_step) + lead
-        if len(self.replay) == 0:
+        if len(self.buffer) == 0:
             # Resumed without the replay buffer: updates wait for data, so data must not wait for
             # updates (a run stopped with `lead` steps not yet learned from deadlocked here).
             allowed = max(allowed, self.env_steps + lead)
@@ -297,7 +295,7 @@ class Trainer:
         """The deterministic policy's mean return; the record also holds the learner's value of the
         episodes' first states beside the discounted return they then got (its estimation bias)."""
         cfg = self.cfg
-        run = run_episodes(self.acting_policy(cfg.seed), self.eval_env, cfg.eval_episodes, cfg.seed + EVAL_SEED_OFFSET,
+        run = run_episodes(self.acting_policy(cfg.seed), self.eval_env, cfg.eval_episodes, cfg.seed + seeds.EVALUATION,
                            cfg.algo_params().gamma)
         ret = run.mean_return
         value = self.learner.value_estimate(run.start_obs)
@@ -329,8 +327,9 @@ class Trainer:
         s = {"learner": self.learner.state(), "env_steps": self.env_steps, "policy_version": self.policy_version,
              "next_eval": self.next_eval, "seeded": self.seeded, "acting": self.acting_state,
              "wall_s": self.wall_s(), "reached_target": self.reached_target}
-        if self.save_replay and not self.on_policy:
-            s["replay"] = self.replay.state()
+        buffer_state = self.buffer.state() if self.save_replay else None
+        if buffer_state is not None:
+            s["replay"] = buffer_state
         return s
 
     def load_state(self, s: dict) -> None:
@@ -340,8 +339,8 @@ class Trainer:
         self.wall_s_before, self._clock_start = float(s.get("wall_s", 0.0)), time.monotonic()
         self.reached_target = s.get("reached_target")
         self.next_checkpoint = (self.env_steps // self.checkpoint_every + 1) * self.checkpoint_every
-        if "replay" in s and not self.on_policy:
-            self.replay.load_state(s["replay"])
+        if "replay" in s:
+            self.buffer.load_state(s["replay"])
 
     def checkpoint(self, transport: dict | None = None) -> None:
         with self.lock:
@@ -387,7 +386,7 @@ class Trainer:
         """A line of stats.jsonl: counters, the update stats (a snapshot of last_stats: the update
         thread replaces it whole) with the K critics' |TD errors| and weights, and the driver's own."""
         record = {"time": time.time(), "wall_s": round(self.wall_s(), 2), "update_step": self.learner.update_step,
-                  "env_steps": self.env_steps, "replay_size": len(self.rollout if self.on_policy else self.replay),
+                  "env_steps": self.env_steps, "replay_size": len(self.buffer),
                   **{key: float(stats.get(key, math.nan)) for key in UPDATE_STATS}}
         if "weights" in stats:
             record["critic_weights"] = [round(float(w), 6) for w in stats["weights"]]

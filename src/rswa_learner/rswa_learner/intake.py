@@ -9,7 +9,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 
 from rswa_core.transitions import Transitions
-from rswa_ros.convert import BatchError, msg_to_transitions
+from rswa_ros.convert import BATCH_SIZE, BatchError, msg_to_transitions
 
 
 @dataclass
@@ -91,6 +91,10 @@ class Intake:
     def live_actors(self, now: float | None = None) -> list[str]:
         now = time.monotonic() if now is None else now
         return sorted(a for a, r in self.actors.items() if now - r.last_seen <= self.heartbeat_timeout)
+
+    def lead_steps(self, batches: int, now: float | None = None) -> int:
+        """`batches` full batches of every live actor: how far they may run ahead of the learner."""
+        return batches * max(sum(self.actors[a].batch_size for a in self.live_actors(now)), BATCH_SIZE)
 
     def take_version_lag(self) -> float:
         lags, self.version_lags = self.version_lags, []

@@ -18,8 +18,8 @@ import time
 from rclpy.node import Node
 
 from rswa_core.config import load_config, merge, overrides_from_items
-from rswa_core.run_dir import default_run_dir
-from rswa_core.tensorboard import EventWriter
+from rswa_core.run_dir import TENSORBOARD, default_run_dir
+from rswa_core.tensorboard import ScalarWriter
 from rswa_core.trainer import Trainer
 from rswa_msgs.msg import ActorStatus, EpisodeReturn, FlowControl, LearnerStats, PolicyWeights, TransitionBatch
 from rswa_recorder.bag_io import seed_trainer_from_bag
@@ -27,10 +27,11 @@ from rswa_ros import topics
 from rswa_ros.convert import BatchError, weights_to_msg
 from rswa_ros.node import node_main, spin_until
 from rswa_ros.params import declare_parameters
-from rswa_ros.signing import EXPLAIN, trust_from_params
+from rswa_ros.signing import trust_from_params
 
 from .intake import Intake, flow_budget
 
+LEAD_BATCHES = 4  # the default lead: enough for an actor to step while its last batches are learned from
 PARAMETERS = {  # name: (default, description)
     "config": ("default", "YAML file or shipped config name"),
     "overrides": ([""], "config overrides as KEY=VALUE, e.g. ensemble.k=10"),
@@ -41,7 +42,8 @@ PARAMETERS = {  # name: (default, description)
     "publish_every": (50, "updates between policy broadcasts"),
     "checkpoint_every": (5000, "env steps between checkpoints (also written on shutdown)"),
     "stats_period": (1.0, "seconds between LearnerStats messages"),
-    "max_lead_steps": (0, "env steps actors may run ahead of the update-to-data ratio (0: 4 batches per actor)"),
+    "max_lead_steps": (0, f"env steps actors may run ahead of the update-to-data ratio (0: {LEAD_BATCHES} batches "
+                          "per live actor)"),
     "heartbeat_timeout": (5.0, "seconds of silence after which an actor counts as gone"),
     "save_replay": (False, "also checkpoint the replay buffer, so --resume continues with it"),
     "seed_from": ("", "bag whose recorded transitions fill the replay buffer before training"),
@@ -75,7 +77,7 @@ class LearnerNode(Node):
         self.intake = Intake(cfg.env, trainer.obs_dim, trainer.action_dim, p["heartbeat_timeout"])
         self.stop = stop
         self._stats_clock = (time.monotonic(), trainer.env_steps, trainer.learner.update_step)
-        self.tensorboard = EventWriter(trainer.run_dir / "tensorboard")
+        self.tensorboard = ScalarWriter(trainer.run_dir / TENSORBOARD)
         self._logged_eval = trainer.last_eval
 
         self.weights_pub = self.create_publisher(PolicyWeights, topics.POLICY, topics.LATCHED_QOS)
@@ -114,12 +116,7 @@ class LearnerNode(Node):
             self.intake.heard_from(msg.actor_id, batch_size=msg.batch_size)
 
     def trusted(self, msg, topic: str) -> bool:
-        """The signature check: a refusal is counted always and logged once per sender and reason."""
-        reason = self.trust.check(msg, topic)
-        if reason is not None and self.trust.first_time(msg.actor_id, reason):
-            self.get_logger().error(f"refused {topic} from {msg.actor_id!r}: {EXPLAIN[reason]} (counted in "
-                                    f"LearnerStats refused_counts; logged once per sender and reason)")
-        return reason is None
+        return self.trust.accept(msg, topic, self.get_logger().error, "LearnerStats refused_counts")
 
     # --- flow control: actors may send what keeps the trainer's update-to-data ratio ---
     def publish_flow(self) -> None:
@@ -127,7 +124,7 @@ class LearnerNode(Node):
         msg = FlowControl()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.update_step, msg.env_steps = trainer.learner.update_step, trainer.env_steps
-        lead = self.params["max_lead_steps"] or 4 * 64 * max(len(self.intake.live_actors()), 1)
+        lead = self.params["max_lead_steps"] or self.intake.lead_steps(LEAD_BATCHES)
         msg.env_steps_allowed = trainer.env_steps_allowed(lead)
         msg.warmup_steps = 0 if trainer.on_policy else trainer.cfg.warmup_steps
         msg.total_env_steps = trainer.cfg.total_env_steps
@@ -168,9 +165,9 @@ class LearnerNode(Node):
     # --- outputs ---
     def publish_weights(self) -> None:
         trainer = self.trainer
-        trainer.policy_version += 1
+        version = trainer.next_policy_version()
         cfg = trainer.cfg
-        msg = weights_to_msg(trainer.learner.policy_state(), trainer.policy_version, trainer.learner.update_step,
+        msg = weights_to_msg(trainer.learner.policy_state(), version, trainer.learner.update_step,
                              cfg.algo, cfg.ensemble.weighting, trainer.learner.spec.to_json(),
                              self.get_clock().now().to_msg())
         self.weights_pub.publish(self.signed(msg, topics.POLICY))
@@ -208,7 +205,7 @@ class LearnerNode(Node):
         msg.env_steps_per_s = (steps - s0) / max(now - t0, 1e-9)
         learning_steps = steps - (0 if trainer.on_policy else cfg.warmup_steps)
         msg.update_to_data_ratio = updates / learning_steps if learning_steps > 0 and not trainer.on_policy else math.nan
-        msg.replay_size = len(trainer.rollout) if trainer.on_policy else len(trainer.replay)
+        msg.replay_size = len(trainer.buffer)
         for key in ("critic_loss", "actor_loss", "alpha", "q_mean", "td_error_mean", "td_error_std",
                     "td_error_min", "td_error_max"):
             setattr(msg, key, float(s.get(key, math.nan)))

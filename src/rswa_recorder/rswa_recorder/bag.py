@@ -25,6 +25,14 @@ PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "in
               "uint32", "int64", "uint64", "string", "wstring"}
 
 
+METADATA = "metadata.yaml"  # rosbag2's index of a bag directory
+
+
+def is_bag(path: str | Path) -> bool:
+    path = Path(path)
+    return (path / METADATA).exists() or path.suffix == ".mcap"
+
+
 class BagError(ValueError):
     """A bag that cannot be read as asked; the message is one line for the user."""
 
@@ -186,9 +194,9 @@ def write_metadata(directory: Path, topics: list[TopicInfo], files: list[FileInf
         "files": [{"path": f.path, "starting_time": {"nanoseconds_since_epoch": f.start_ns},
                    "duration": {"nanoseconds": f.end_ns - f.start_ns}, "message_count": f.count} for f in files],
     }}
-    tmp = directory / "metadata.yaml.tmp"
+    tmp = directory / f"{METADATA}.tmp"
     tmp.write_text(yaml.safe_dump(doc, sort_keys=False))
-    os.replace(tmp, directory / "metadata.yaml")
+    os.replace(tmp, directory / METADATA)
 
 
 @dataclass
@@ -212,7 +220,7 @@ def _mcap_files(bag: Path) -> list[Path]:
         return [bag]
     if not bag.is_dir():
         raise BagError(f"{bag}: no such bag (a rosbag2 directory or an .mcap file)")
-    meta = bag / "metadata.yaml"
+    meta = bag / METADATA
     if meta.exists():
         try:
             info = yaml.safe_load(meta.read_text())["rosbag2_bagfile_information"]
@@ -224,7 +232,7 @@ def _mcap_files(bag: Path) -> list[Path]:
         return [f for f in files if f.exists()] or sorted(bag.glob("*.mcap"))
     files = sorted(bag.glob("*.mcap"))
     if not files:
-        raise BagError(f"{bag}: no metadata.yaml and no .mcap files")
+        raise BagError(f"{bag}: no {METADATA} and no .mcap files")
     return files
 
 
@@ -240,7 +248,7 @@ def read_messages(bag: str | Path, topics: set[str] | None = None, report: ReadR
     for path in _mcap_files(Path(bag)):
         report.files += 1
         schemas: dict[int, str] = {}
-        channels: dict[int, tuple[str, str]] = {}
+        channels: dict[int, tuple[str, str, str]] = {}  # id -> (topic, type, offered QoS)
         with open(path, "rb") as f:
             if f.read(8) != b"\x89MCAP0\r\n":
                 raise BagError(f"{path}: not an MCAP file")
@@ -312,7 +320,7 @@ def reindex(bag: str | Path) -> ReadReport:
 
 def _qos_from_metadata(bag: Path) -> dict[str, str]:
     try:
-        info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        info = yaml.safe_load((bag / METADATA).read_text())["rosbag2_bagfile_information"]
         return {t["topic_metadata"]["name"]: t["topic_metadata"].get("offered_qos_profiles", "")
                 for t in info["topics_with_message_count"]}
     except Exception:  # no or broken metadata: reindex is what rebuilds it

@@ -13,7 +13,7 @@ from rclpy.serialization import deserialize_message
 from .bag import BagError, ReadReport, read_messages
 from rswa_ros.convert import BatchError, msg_to_transitions
 from rswa_ros.signing import Verifier, sender_of
-from rswa_ros.topics import SIGNED
+from rswa_ros.topics import SIGNED, STATS, TRANSITIONS, qualified
 
 
 def message_class(msgtype: str):
@@ -68,7 +68,7 @@ class LoadReport:
 
 
 def transitions_from_bag(bag, env_id: str, obs_dim: int, action_dim: int, report: LoadReport,
-                         topic: str = "/rswa/transitions"):
+                         topic: str = qualified(TRANSITIONS)):
     """Yield (msg, Transitions) for every batch of the bag that fits env_id and the dims; count the rest."""
     for m in read_messages(bag, {topic}, report.read):
         cls = message_class(m.msgtype)
@@ -86,7 +86,7 @@ def transitions_from_bag(bag, env_id: str, obs_dim: int, action_dim: int, report
         yield msg, t
 
 
-def batch_lengths(bag, topic: str = "/rswa/transitions") -> list[int]:
+def batch_lengths(bag, topic: str = qualified(TRANSITIONS)) -> list[int]:
     """Steps per recorded TransitionBatch, in order (how full the batches travelled)."""
     from rswa_msgs.msg import TransitionBatch
 
@@ -145,7 +145,8 @@ def bag_info(bag) -> dict:
     return info
 
 
-SIGNED_TOPICS = tuple("/" + topic for topic in SIGNED)
+SIGNED_TOPICS = tuple(map(qualified, SIGNED))
+RECORDED_STATS, RECORDED_TRANSITIONS = qualified(STATS), qualified(TRANSITIONS)
 
 
 def verify_bag(bag, key: bytes) -> dict:

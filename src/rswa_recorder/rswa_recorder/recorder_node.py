@@ -63,15 +63,15 @@ class RecorderNode(Node):
         for topic in p["topics"]:
             cls, qos = RECORDABLE[topic]
             durability = qos.durability.name.lower() == "transient_local"
-            self.writer.add_topic("/" + topic, _type_name(cls),
+            self.writer.add_topic(topics.qualified(topic), _type_name(cls),
                                   qos_yaml(True, durability, qos.depth))
-            self.create_subscription(cls, topic, lambda data, t="/" + topic: self.on_message(t, data), qos, raw=True)
+            self.create_subscription(cls, topic, lambda data, t=topics.qualified(topic): self.on_message(t, data), qos, raw=True)
         self.thread = threading.Thread(target=self._write_loop, name="rswa-bag-writer", daemon=True)
         self.thread.start()
         self.get_logger().info(f"recording {', '.join(p['topics'])} to {self.writer.dir}")
 
     def on_message(self, topic: str, data: bytes) -> None:
-        if topic == "/" + topics.POLICY:
+        if topic == topics.qualified(topics.POLICY):
             self.weights_seen += 1
             if (self.weights_seen - 1) % self.weights_every:
                 return

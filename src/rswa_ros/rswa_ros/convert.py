@@ -12,6 +12,9 @@ from rswa_core.transitions import Transitions
 from rswa_msgs.msg import PolicyWeights, TransitionBatch
 
 
+BATCH_SIZE = 64  # transitions per TransitionBatch an actor sends by default (its batch_size parameter)
+
+
 def _f32(values: np.ndarray) -> array.array:
     return array.array("f", np.ascontiguousarray(values, dtype=np.float32).tobytes())
 

@@ -13,12 +13,16 @@ import time
 from typing import Callable
 
 import rclpy
-from rclpy._rclpy_pybind11 import RCLError
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
 
 from rswa_core.signals import stop_on_signals
+
+# rclpy exports no public name for its C layer's error (a publish refused by a full history); its
+# own modules reach it through this singleton.
+RCLError = _rclpy.RCLError
 
 
 def node_main(program: str, make_node: Callable[[threading.Event], object], args=None) -> int:

@@ -18,6 +18,7 @@ import struct
 import time
 from collections import Counter
 from pathlib import Path
+from typing import Callable
 
 KEY_BYTES = 32
 EXPLAIN = {  # refusal reason -> what it means, for the one log line per sender and reason
@@ -184,12 +185,19 @@ class Verifier:
         self.newest[stream] = msg.nonce
         return None
 
-    def first_time(self, sender: str, reason: str) -> bool:
-        """True once per sender and reason: a refusal is logged once, and counted always."""
-        if (sender, reason) in self._told:
-            return False
-        self._told.add((sender, reason))
-        return True
+    def accept(self, msg, topic: str, log: Callable[[str], None], counted_in: str = "") -> bool:
+        """check(), for a node's callback: True to act on msg. A refusal is counted always and logged
+        once per sender and reason; counted_in names where a user sees the counts."""
+        reason = self.check(msg, topic)
+        if reason is None:
+            return True
+        told = (sender_of(msg), reason)
+        if told not in self._told:
+            self._told.add(told)
+            counted = f"counted in {counted_in}; " if counted_in else ""
+            log(f"refused {topic} from {sender_of(msg)!r}: {EXPLAIN[reason]} ({counted}logged once per sender and "
+                "reason)")
+        return False
 
 
 def trust_from_params(key_file: str, run_id: str) -> tuple[Signer | None, Verifier]:

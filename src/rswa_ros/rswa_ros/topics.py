@@ -34,6 +34,11 @@ RECORDABLE = {  # topic: (type, QoS), what the recorder, replay and the topic to
 SIGNED = (TRANSITIONS, POLICY, FLOW, ACTOR_STATUS)  # what a node with a key signs and checks (rswa_ros.signing)
 
 
+def qualified(topic: str) -> str:
+    """The fully qualified name, as a bag, `ros2 topic` and Foxglove show it: rswa/stats -> /rswa/stats."""
+    return "/" + topic.lstrip("/")
+
+
 def first_unmatched(endpoints, timeout: float, stopped=lambda: False) -> str | None:
     """Wait until every endpoint (name, match count function) has matched: DDS gives a volatile
     reader nothing sent before it matched. The first name still unmatched after timeout seconds or

@@ -20,7 +20,7 @@ import yaml
 
 from rswa_core.config import (ConfigError, load_config, merge, overrides_from_items, resolve_shipped, set_dotted,
                               to_dict)
-from rswa_core.run_dir import CHECKPOINT, PROGRESS, SUMMARY, new_run_dir
+from rswa_core.run_dir import CELL_LOG, CHECKPOINT, EXPERIMENT_SPEC, PROGRESS, SUMMARY, new_run_dir
 from rswa_core.signals import stop_on_signals
 from rswa_tools.supervise import spawn, stop_in_order
 
@@ -227,7 +227,7 @@ def run_experiment(spec_name: str, out: Path | None = None, parallel: int | None
     spec = load_spec(spec_name)
     out = Path(out) if out else Path("runs") / "experiments" / spec.name
     out.mkdir(parents=True, exist_ok=True)
-    spec_copy = out / "experiment.yaml"
+    spec_copy = out / EXPERIMENT_SPEC
     text = resolve_spec_path(spec_name).read_text()
     if spec_copy.exists():  # the grid may grow (more seeds, envs); the runs' settings may not change
         before, now = yaml.safe_load(spec_copy.read_text()) or {}, yaml.safe_load(text) or {}
@@ -263,7 +263,7 @@ def run_experiment(spec_name: str, out: Path | None = None, parallel: int | None
                 run_dir = out / cell.path
                 cmd = [sys.executable, "-m", "rswa_tools.cli", "train", "--local", "--resume", str(run_dir),
                        "--checkpoint-every", str(spec.checkpoint_every)]
-                running[cell] = (spawn(cmd, run_dir / "train.log", dict(os.environ, PYTHONUNBUFFERED="1"),
+                running[cell] = (spawn(cmd, run_dir / CELL_LOG, dict(os.environ, PYTHONUNBUFFERED="1"),
                                        append=True), time.monotonic())
             for cell, (proc, t0) in list(running.items()):
                 code = proc.poll()
@@ -274,7 +274,7 @@ def run_experiment(spec_name: str, out: Path | None = None, parallel: int | None
                     finished_times.append(time.monotonic() - t0)
                 else:
                     failed.append((cell, code))
-                    log(f"  cell {cell} failed (exit {code}); its log: {out / cell.path / 'train.log'}")
+                    log(f"  cell {cell} failed (exit {code}); its log: {out / cell.path / CELL_LOG}")
             now = time.monotonic()
             if now - printed >= progress_every or not (todo or running):
                 printed = now

@@ -8,6 +8,7 @@ import math
 import time
 
 from rswa_ros import topics
+from rswa_ros.topics import qualified
 from rswa_tools.topic_tools import message_to_dict
 
 BRIDGED = (topics.STATS, topics.ACTOR_STATUS, topics.EPISODES)
@@ -31,13 +32,13 @@ def run_bridge(host: str = "127.0.0.1", port: int = 8765, duration: float | None
 
     classes = {topics.STATS: LearnerStats, topics.ACTOR_STATUS: ActorStatus, topics.EPISODES: EpisodeReturn}
     server = foxglove.start_server(name="rswa", host=host, port=port)
-    channels = {t: foxglove.Channel("/" + t, schema={"type": "object"}, message_encoding="json") for t in BRIDGED}
+    channels = {t: foxglove.Channel(qualified(t), schema={"type": "object"}, message_encoding="json") for t in BRIDGED}
     rclpy.init(args=[])
     node = rclpy.create_node("rswa_foxglove_bridge")
     for t in BRIDGED:
         node.create_subscription(classes[t], t, lambda msg, t=t: channels[t].log(_json_safe(message_to_dict(msg, 0))),
                                  topics.TELEMETRY_QOS)
-    print(f"rswa foxglove: serving {', '.join('/' + t for t in BRIDGED)} on ws://{host}:{server.port}", flush=True)
+    print(f"rswa foxglove: serving {', '.join(map(qualified, BRIDGED))} on ws://{host}:{server.port}", flush=True)
     if ready is not None:
         ready(server.port)
     start = time.monotonic()

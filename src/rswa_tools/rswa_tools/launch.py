@@ -3,7 +3,6 @@ learner's stats topic, and a clean shutdown of all of them on completion or Ctrl
 
 from __future__ import annotations
 
-import json
 import math
 import secrets
 import sys
@@ -11,8 +10,9 @@ import time
 from pathlib import Path
 
 from rswa_core.config import TrainConfig
+from rswa_core.seeds import actor_seed
 from rswa_core.progress import Progress, RecentRate, progress_line, summary_line
-from rswa_core.run_dir import CHECKPOINT, SUMMARY, read_config
+from rswa_core.run_dir import BAG, CHECKPOINT, LOGS, SUMMARY, node_log, read_config, read_summary, resumed_bag
 from rswa_tools.supervise import spawn, stop_in_order
 
 
@@ -39,7 +39,7 @@ def node_commands(run_dir: Path, actors: int, cfg: TrainConfig, record: bool, ba
         cmds.append(("foxglove", [py, "-m", "rswa_tools.cli", "foxglove"]))
     for i in range(actors):
         cmds.append((f"actor-{i}", [py, "-m", "rswa_actor.actor_node", "--ros-args", "-p", f"env:={cfg.env}",
-                                    "-p", f"seed:={cfg.seed + 1000 * (i + 1)}", "-p", f"actor_id:=actor-{i}",
+                                    "-p", f"seed:={actor_seed(cfg.seed, i)}", "-p", f"actor_id:=actor-{i}",
                                     "-p", f"min_subscribers:={2 if record else 1}", *signing,
                                     *(["-p", f"robot_namespace:={robots[i]}"] if robots else [])]))
     return cmds
@@ -58,14 +58,14 @@ def train(run_dir: Path, actors: int, record: bool = True, seed_from: str | None
 
     cfg = read_config(run_dir)
     resumed = (run_dir / CHECKPOINT).exists()
-    bag = run_dir / (f"bag-resumed-{time.strftime('%Y%m%d-%H%M%S')}" if resumed else "bag")
-    logs = run_dir / "logs"
+    bag = resumed_bag(run_dir) if resumed else run_dir / BAG
+    logs = run_dir / LOGS
     logs.mkdir(parents=True, exist_ok=True)
     run_id = f"{run_dir.name}-{secrets.token_hex(4)}"  # new per start: a resumed run refuses the old one's messages
     print(f"rswa train: {cfg.algo} + {cfg.ensemble.weighting} (K={cfg.ensemble.k}) on {cfg.env}, "
           f"{actors} actors, {cfg.total_env_steps} env steps -> {run_dir}"
           + (f"; signed, run id {run_id}" if key_file else ""), flush=True)
-    procs = {name: spawn(cmd, logs / f"{name}.log", own_session=True)
+    procs = {name: spawn(cmd, node_log(run_dir, name), own_session=True)
              for name, cmd in node_commands(run_dir, actors, cfg, record, bag, seed_from, save_replay, foxglove,
                                                  checkpoint_every, key_file, run_id, robots)}
 
@@ -93,13 +93,11 @@ def train(run_dir: Path, actors: int, record: bool = True, seed_from: str | None
         stop_in_order([procs[name] for name in order if name in procs], timeout=60)
         node.destroy_node()
         rclpy.try_shutdown()
-    summary_path = run_dir / SUMMARY
-    if summary_path.exists():
-        summary = json.loads(summary_path.read_text())
-        print(f"rswa train: {summary_line(summary)}; run dir {run_dir}", flush=True)
+    if (run_dir / SUMMARY).exists():
+        print(f"rswa train: {summary_line(read_summary(run_dir))}; run dir {run_dir}", flush=True)
     code = procs["learner"].returncode
     if code not in (0, None) and not interrupted.is_set():
-        print(f"rswa train: the learner exited with {code}; its log: {logs / 'learner.log'}", file=sys.stderr)
+        print(f"rswa train: the learner exited with {code}; its log: {node_log(run_dir, 'learner')}", file=sys.stderr)
         return 1
     return 130 if interrupted.is_set() else 0
 

@@ -15,6 +15,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from rswa_core.run_dir import CONFIG, EVALUATIONS, STATS, SUMMARY, is_run_dir, read_jsonl
+
 
 @dataclass
 class Curve:
@@ -94,21 +96,16 @@ def _points(records) -> tuple[np.ndarray, np.ndarray]:
 
 
 def load_run(run: Path) -> Curve:
-    cfg = yaml.safe_load((run / "config.yaml").read_text())
+    cfg = yaml.safe_load((run / CONFIG).read_text())
     curve = Curve(cfg["env"], label(cfg["algo"], cfg["ensemble"]["weighting"]), int(cfg["seed"]), np.zeros(0),
                   np.zeros(0), str(run))
-    evaluations = run / "evaluations.jsonl"
-    if evaluations.exists():  # one record per evaluation, final one included
-        from rswa_core.run_dir import read_jsonl
-
-        curve.steps, curve.returns = _points((r["env_steps"], r["return"]) for r in read_jsonl(evaluations))
-        summary = run / "summary.json"
+    summary = run / SUMMARY
+    if (run / EVALUATIONS).exists():  # one record per evaluation, final one included
+        curve.steps, curve.returns = _points((r["env_steps"], r["return"]) for r in read_jsonl(run / EVALUATIONS))
         curve.stopped = summary.exists() and bool(json.loads(summary.read_text()).get("stopped_at_target"))
         return curve
     # Older run directories: evaluations only inside the periodic stats, the final one in the summary.
-    records = [json.loads(line) for line in (run / "stats.jsonl").read_text().splitlines() if line.strip()]
-    points = [(r["eval_env_steps"], r["eval_return"]) for r in records]
-    summary = run / "summary.json"
+    points = [(r["eval_env_steps"], r["eval_return"]) for r in read_jsonl(run / STATS)]
     if summary.exists():
         s = json.loads(summary.read_text())
         if s.get("eval_return") is not None and not math.isnan(s["eval_return"]):
@@ -121,11 +118,11 @@ def load_bag(bag: Path) -> Curve:
     from rswa_msgs.msg import LearnerStats, TransitionBatch
 
     from rswa_recorder.bag import read_messages
-    from rswa_recorder.bag_io import decode
+    from rswa_recorder.bag_io import RECORDED_STATS, RECORDED_TRANSITIONS, decode
 
     points, name, env = [], None, "?"
-    for m in read_messages(bag, {"/rswa/stats", "/rswa/transitions"}):
-        if m.topic == "/rswa/stats":
+    for m in read_messages(bag, {RECORDED_STATS, RECORDED_TRANSITIONS}):
+        if m.topic == RECORDED_STATS:
             s = decode(m.data, LearnerStats)
             name = label(s.algorithm, s.weighting)
             points.append((s.eval_env_steps, s.eval_return))
@@ -138,8 +135,8 @@ def load_bag(bag: Path) -> Curve:
 def load_all(paths) -> list[Curve]:
     """Curves of several runs or bags; the runs are labelled by what differs between them (run_labels)."""
     curves = [load(Path(p)) for p in paths]
-    runs = [i for i, c in enumerate(curves) if (Path(c.source) / "config.yaml").exists()]
-    configs = [yaml.safe_load((Path(curves[i].source) / "config.yaml").read_text()) for i in runs]
+    runs = [i for i, c in enumerate(curves) if (Path(c.source) / CONFIG).exists()]
+    configs = [yaml.safe_load((Path(curves[i].source) / CONFIG).read_text()) for i in runs]
     for i, text in zip(runs, run_labels(configs)):
         curves[i].label = text
     return curves
@@ -147,11 +144,13 @@ def load_all(paths) -> list[Curve]:
 
 def load(path: Path) -> Curve:
     path = Path(path)
-    if (path / "config.yaml").exists() and ((path / "evaluations.jsonl").exists() or (path / "stats.jsonl").exists()):
+    if is_run_dir(path):
         return load_run(path)
-    if (path / "metadata.yaml").exists() or path.suffix == ".mcap":
+    from rswa_recorder.bag import is_bag
+
+    if is_bag(path):
         return load_bag(path)
-    raise ValueError(f"{path} is neither a run directory (stats.jsonl) nor a bag")
+    raise ValueError(f"{path} is neither a run directory (config and evaluations) nor a bag")
 
 
 def aggregate(curves: list[Curve]):
@@ -164,39 +163,55 @@ def aggregate(curves: list[Curve]):
             groups[(c.env, c.label)].append(c)
     out = {}
     for key, members in groups.items():
-        lo = max(c.steps.min() for c in members)
-        running = [c for c in members if not c.stopped]
-        hi = min(c.steps.max() for c in running) if running else max(c.steps.max() for c in members)
-        grid = np.unique(np.concatenate([c.steps for c in members]))
-        grid = grid[(grid >= lo) & (grid <= hi)]
+        running = [c.steps.max() for c in members if not c.stopped]
+        grid = common_grid([c.steps for c in members], min(running) if running else max(c.steps.max() for c in members))
         values = np.stack([np.interp(grid, c.steps, c.returns) for c in members])  # holds the last value beyond it
         out[key] = (grid, values.mean(0), values.std(0), len(members))
     return out
 
 
-def make_figure(paths):
+def common_grid(steps: list[np.ndarray], hi: float | None = None) -> np.ndarray:
+    """The union of the runs' evaluation steps, from where all have begun up to hi (default: where
+    the first has ended)."""
+    lo = max(s.min() for s in steps)
+    hi = min(s.max() for s in steps) if hi is None else hi
+    grid = np.unique(np.concatenate(steps))
+    return grid[(grid >= lo) & (grid <= hi)]
+
+
+def label_axes(ax, title: str, ylabel: str, legend_size: int = 8) -> None:
+    ax.set_title(title)
+    ax.set_xlabel("env steps")
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=legend_size)
+
+
+def panels(count: int, width: float, height: float):
+    """A figure of `count` panels side by side, drawn without a display: (figure, axes)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    fig, axes = plt.subplots(1, count, figsize=(width * count, height), squeeze=False)
+    return fig, axes[0]
+
+
+def make_figure(paths):
     curves = load_all(paths)
     groups = aggregate(curves)
     if not groups:
         raise ValueError("no evaluation returns in these runs")
     envs = sorted({env for env, _ in groups})
-    fig, axes = plt.subplots(1, len(envs), figsize=(5.5 * len(envs), 4), squeeze=False)
-    for ax, env in zip(axes[0], envs):
+    fig, axes = panels(len(envs), 5.5, 4)
+    for ax, env in zip(axes, envs):
         for (e, label), (grid, mean, std, n) in sorted(groups.items()):
             if e != env:
                 continue
             line, = ax.plot(grid, mean, label=f"{label} ({n} seed{'s' if n > 1 else ''})")
             ax.fill_between(grid, mean - std, mean + std, color=line.get_color(), alpha=0.2)
-        ax.set_title(env)
-        ax.set_xlabel("env steps")
-        ax.set_ylabel("mean evaluation return")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        label_axes(ax, env, "mean evaluation return")
     fig.tight_layout()
     return fig, groups
 
@@ -205,29 +220,18 @@ def value_figure(runs):
     """The learner's value estimate of the evaluation episodes' first states (solid) against the
     discounted return they got (dashed), mean over seeds, one panel per env. runs: rswa report's
     RunResults, with value estimates at every evaluation."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     envs = sorted({r.env for r in runs})
-    fig, axes = plt.subplots(1, len(envs), figsize=(6.5 * len(envs), 4.2), squeeze=False)
-    for ax, env in zip(axes[0], envs):
+    fig, axes = panels(len(envs), 6.5, 4.2)
+    for ax, env in zip(axes, envs):
         labels = sorted({r.label for r in runs if r.env == env})
         for name in labels:
             members = [r for r in runs if r.env == env and r.label == name]
-            lo, hi = max(r.steps.min() for r in members), min(r.steps.max() for r in members)
-            grid = np.unique(np.concatenate([r.steps for r in members]))
-            grid = grid[(grid >= lo) & (grid <= hi)]
+            grid = common_grid([r.steps for r in members])
             estimate = np.mean([np.interp(grid, r.steps, np.asarray(r.value_estimates, float)) for r in members], 0)
             actual = np.mean([np.interp(grid, r.steps, np.asarray(r.discounted_returns, float)) for r in members], 0)
             line, = ax.plot(grid, estimate, label=f"{name}: estimate ({len(members)} seeds)")
             ax.plot(grid, actual, linestyle="--", color=line.get_color(), label=f"{name}: discounted return")
-        ax.set_title(env)
-        ax.set_xlabel("env steps")
-        ax.set_ylabel("value of the evaluation start states")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        label_axes(ax, env, "value of the evaluation start states", legend_size=7)
     fig.tight_layout()
     return fig
 
@@ -235,15 +239,10 @@ def value_figure(runs):
 def time_to_threshold_figure(cells: list[dict]):
     """Env steps to the threshold, one row per method and one dot per seed; a seed that never
     reached it is an x at its budget. cells: rswa report's cells with time_to_threshold."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     envs = sorted({c["env"] for c in cells})
     rows = max(sum(c["env"] == env for c in cells) for env in envs)
-    fig, axes = plt.subplots(1, len(envs), figsize=(6.5 * len(envs), 0.45 * rows + 1.6), squeeze=False)
-    for ax, env in zip(axes[0], envs):
+    fig, axes = panels(len(envs), 6.5, 0.45 * rows + 1.6)
+    for ax, env in zip(axes, envs):
         mine = [c for c in cells if c["env"] == env]
         for y, c in enumerate(mine):
             t = c["time_to_threshold"]

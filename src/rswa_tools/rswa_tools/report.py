@@ -18,7 +18,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from rswa_core.run_dir import CONFIG, EVALUATIONS, SUMMARY, read_jsonl
+from rswa_core import seeds
+from rswa_core.run_dir import CONFIG, EVALUATIONS, EXPERIMENT_SPEC, REPORT, SUMMARY, read_jsonl
 from rswa_tools.plot import run_labels
 
 RESAMPLES = 2000  # bootstrap resamples per interval (rliable's default, 50,000, takes minutes per report)
@@ -237,12 +238,12 @@ def _probability(m: dict) -> str:
 def protocol_text(results: dict) -> str:
     """The protocol, with the seed counts and resamples of the data read."""
     counts = sorted({len(c["seeds"]) for c in results["cells"]})
-    seeds = f"{counts[0]}" if len(counts) == 1 else f"{counts[0]} to {counts[-1]}"
+    seed_counts = f"{counts[0]}" if len(counts) == 1 else f"{counts[0]} to {counts[-1]}"
     text = ("Evaluation protocol: every `eval_every` env steps and at the end of the run, the deterministic "
             "policy (no exploration noise; SAC and PPO use the mean action) runs `eval_episodes` episodes on a "
-            "separate env seeded `seed + 10000 + i`; the mean return is one evaluation. *Final* is the last "
-            "evaluation; *AUC* (area under the curve) is the trapezoidal mean of all evaluations over env steps. "
-            f"Each method has {seeds} seeds here. Mean ± standard deviation (ddof 1) over seeds; IQM is the "
+            f"separate env seeded `seed + {seeds.EVALUATION} + i`; the mean return is one evaluation. *Final* is the "
+            "last evaluation; *AUC* (area under the curve) is the trapezoidal mean of all evaluations over env steps. "
+            f"Each method has {seed_counts} seeds here. Mean ± standard deviation (ddof 1) over seeds; IQM is the "
             f"interquartile mean (with fewer than 4 seeds, the plain mean). Intervals are {LEVEL:.0%} "
             f"percentile intervals of rliable's stratified bootstrap over seeds, {results['resamples']:,} "
             "resamples: with this few seeds they are coarse, and an IQM interval cannot be wider than the "
@@ -326,10 +327,10 @@ def write_report(exp_dir: Path, out_dir: Path | None = None, figure: bool = True
                  resamples: int = RESAMPLES) -> dict:
     """Writes results.md, results.json and curves.png/.svg into out_dir (default EXPERIMENT_DIR/report)."""
     exp_dir = Path(exp_dir)
-    out_dir = Path(out_dir) if out_dir else exp_dir / "report"
+    out_dir = Path(out_dir) if out_dir else exp_dir / REPORT
     spec = {}
-    if (exp_dir / "experiment.yaml").exists():
-        spec = yaml.safe_load((exp_dir / "experiment.yaml").read_text()) or {}
+    if (exp_dir / EXPERIMENT_SPEC).exists():
+        spec = yaml.safe_load((exp_dir / EXPERIMENT_SPEC).read_text()) or {}
     runs = load_runs(exp_dir)
     if not runs:
         raise ValueError(f"{exp_dir}: no run directories ({CONFIG}) under it")

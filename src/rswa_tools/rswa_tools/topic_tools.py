@@ -10,6 +10,8 @@ import time
 
 import yaml
 
+from rswa_ros import topics
+
 
 def message_to_dict(msg, truncate: int = 128):
     """A ROS message as plain data, the way `ros2 topic echo` shows it (arrays cut to `truncate`; 0: never)."""
@@ -30,7 +32,7 @@ def message_to_yaml(msg, truncate: int = 128) -> str:
 
 def resolve_type(node, topic: str, wait: float = 3.0):
     """The message class of a topic, from the ROS graph (waits up to `wait` s for discovery)."""
-    name = "/" + topic.lstrip("/")
+    name = topics.qualified(topic)
     deadline = time.monotonic() + wait
     while time.monotonic() < deadline:
         for t, types in node.get_topic_names_and_types():

@@ -13,6 +13,7 @@ from __future__ import annotations
 import gc
 import math
 import os
+import signal
 import statistics
 import subprocess
 import sys
@@ -113,7 +114,7 @@ def main(rate_hz: float, seconds: float, log) -> dict:
     finally:
         node.destroy_node()
         rclpy.shutdown()
-        node_proc.send_signal(2)
+        node_proc.send_signal(signal.SIGINT)
         try:
             node_proc.wait(timeout=20)
         except subprocess.TimeoutExpired:

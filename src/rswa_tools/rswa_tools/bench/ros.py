@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import signal
 import statistics
 import subprocess
 import sys
@@ -249,7 +250,7 @@ def actor(env_id: str, steps: int, log, repeats: int = 9) -> dict:
     rclpy.init(args=["--ros-args", "-p", f"env:={env_id}", "-p", "actor_id:=bench", "-p", "flow_timeout:=1e9"])
     node = ActorNode(threading.Event())
     node.on_weights(weights_to_msg(learner.policy_state(), 1, 0, "td3", "rswa", learner.spec.to_json()))
-    sink = _spawn(["sink", str(10**9)])  # a real subscriber, so every batch really goes out
+    sink = _spawn(["sink"])  # a real subscriber, so every batch really goes out
     topics.wait_for_subscriber(node.batch_pub, math.inf)
 
     def node_loop(random: bool) -> float:
@@ -281,7 +282,8 @@ def actor(env_id: str, steps: int, log, repeats: int = 9) -> dict:
             "actor_node_loss_vs_bare_env": round(loss_random, 4),
             "actor_node_loss_vs_env_with_policy": round(loss_policy, 4)}
 
-def sink_main(count: int) -> None:
+def sink_main() -> None:
+    """A subscriber that takes every batch and keeps none, until it is stopped."""
     import rclpy
 
     from rswa_msgs.msg import TransitionBatch
@@ -306,7 +308,7 @@ def record(seconds: float, batch: int, log) -> dict:
         rec.stdout.readline()  # "ready"
         pub = _spawn(["pub", str(batch), str(seconds), "bench-rec", "-"])
         sent = int(pub.communicate(timeout=seconds + 60)[0].strip())
-        rec.send_signal(2)
+        rec.send_signal(signal.SIGINT)
         rec.wait(timeout=60)
         report = ReadReport()
         recorded = sum(1 for _ in read_messages(bag, report=report))
@@ -325,4 +327,4 @@ if __name__ == "__main__":  # helper processes of the benchmarks
     elif role == "weights":
         weights_listener_main(int(sys.argv[2]), sys.argv[3])
     elif role == "sink":
-        sink_main(int(sys.argv[2]))
+        sink_main()

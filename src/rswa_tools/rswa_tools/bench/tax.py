@@ -5,7 +5,6 @@ per update (Trainer.update_timing), and the distributed run's bag how its transi
 
 from __future__ import annotations
 
-import json
 import os
 import statistics
 import subprocess
@@ -14,8 +13,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from rswa_actor.actor_node import PARAMETERS as ACTOR_PARAMETERS
+from rswa_core.run_dir import BAG, read_summary
 from rswa_recorder.bag_io import batch_lengths
+from rswa_ros.convert import BATCH_SIZE
 
 
 def train(config: str, steps: int | None, out: Path, local: bool, sets: list[str], log) -> dict:
@@ -31,13 +31,13 @@ def train(config: str, steps: int | None, out: Path, local: bool, sets: list[str
     wall = time.monotonic() - start
     if done.returncode != 0:
         raise RuntimeError(f"{kind} run failed ({done.returncode}): {done.stdout.strip().splitlines()[-1:]}")
-    summary = json.loads((out / "summary.json").read_text())
+    summary = read_summary(out)
     timing = summary["update_timing"]
     run = {"wall_s": round(wall, 1), "updates": summary["update_step"], "eval_return": summary["eval_return"],
            "updates_per_s": timing["updates_per_s"], "cpu_s_per_update": timing["cpu_s_per_update"]}
     if not local:
-        sizes = batch_lengths(out / "bag")
-        full = ACTOR_PARAMETERS["batch_size"][0]
+        sizes = batch_lengths(out / BAG)
+        full = BATCH_SIZE
         bag_bytes = sum(f.stat().st_size for f in (out / "bag").iterdir())
         run.update(messages=len(sizes), transitions=sum(sizes),
                    transitions_in_full_batches=round(sum(n for n in sizes if n >= full) / max(sum(sizes), 1), 4),

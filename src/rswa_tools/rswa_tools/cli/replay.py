@@ -28,6 +28,7 @@ def run(args) -> int:
     from rswa_recorder.bag import BagError
     from rswa_recorder.replay import replay
     from rswa_core.signals import stop_on_signals
+    from rswa_ros.topics import qualified
     from rswa_ros.signing import Signer, read_key
 
     if (args.key is None) != (args.run_id is None):
@@ -41,7 +42,7 @@ def run(args) -> int:
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
     stop = stop_on_signals()
     try:
-        topics = {"/" + t.lstrip("/") for t in args.topics} if args.topics else None
+        topics = {qualified(t) for t in args.topics} if args.topics else None
         if args.rate <= 0 or args.wait_for_subscribers < 0 or args.ack_timeout <= 0:
             raise BagError("--rate and --ack-timeout must be > 0, --wait-for-subscribers >= 0")
         replay(args.bag, args.rate, topics, args.loop, stop, wait_for_subscribers=args.wait_for_subscribers,

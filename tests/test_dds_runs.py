@@ -8,7 +8,7 @@ import os
 import signal
 
 import pytest
-from conftest import finish, learner_params, rswa_train, spin_until, start_node, stats_records, stop, wait_for
+from helpers import finish, learner_params, rswa_train, spin_until, start_node, stats_records, stop, wait_for
 
 from rswa_recorder.bag_io import batch_lengths
 

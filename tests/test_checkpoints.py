@@ -1,0 +1,76 @@
+"""Checkpoints: a learner's next update is identical after a round trip, and a checkpoint is never pickle."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from helpers import small_config
+from rswa_core.buffers import ReplayBuffer
+from rswa_core.checkpoint import load_checkpoint, save_checkpoint
+from rswa_core.factory import make_learner
+
+
+def _batch(algo, learner, seed=0):
+    rng = np.random.default_rng(seed)
+    if algo == "ppo":
+        n = 128
+        end = np.zeros(n, np.float32)
+        end[-1] = 1
+        return {"obs": rng.standard_normal((n, 4), np.float32), "action": rng.standard_normal((n, 1), np.float32),
+                "reward": rng.standard_normal(n, np.float32), "next_obs": rng.standard_normal((n, 4), np.float32),
+                "terminated": np.zeros(n, np.float32), "truncated": np.zeros(n, np.float32),
+                "log_prob": rng.standard_normal(n, np.float32) - 1, "segment_end": end}
+    rb = ReplayBuffer(1000, 4, 1, seed=seed, bootstrap_k=3, bootstrap_p=0.5)
+    rb.add(rng.standard_normal((500, 4), np.float32), rng.uniform(-1, 1, (500, 1)).astype(np.float32),
+           rng.standard_normal(500, np.float32), rng.standard_normal((500, 4), np.float32), np.zeros(500, np.float32))
+    return rb.sample(64)
+
+
+@pytest.mark.parametrize("algo, weighting", [("td3", "rswa"), ("sac", "rswa"), ("ppo", "rswa"),
+                                             ("td3", "bootstrapped")])
+def test_checkpoint_round_trip_next_update_identical(algo, weighting, tmp_path):
+    cfg = small_config(algo, weighting)
+    first = make_learner(cfg, 4, 1, [-3.0], [3.0])
+    for i in range(3):  # move optimisers, counters and RNGs off their initial state
+        first.update(_batch(algo, first, i))
+    save_checkpoint(tmp_path / "ckpt", first.state(), {"algo": algo})
+    torch.manual_seed(123)  # a fresh process would have another global RNG state
+    second = make_learner(cfg, 4, 1, [-3.0], [3.0])
+    state, meta = load_checkpoint(tmp_path / "ckpt")
+    second.load_state(state)
+    assert meta == {"algo": algo} and second.update_step == first.update_step
+    batch = _batch(algo, first, 99)
+    s1, s2 = first.update(batch), second.update(batch)
+    assert s1["critic_loss"] == s2["critic_loss"] and torch.equal(s1["weights"], s2["weights"])
+    for (name, a), b in zip(first.state()["actor"].items(), second.state()["actor"].values()):
+        assert torch.equal(a, b), name
+
+
+def test_checkpoint_is_not_pickle_and_rejects_garbage(tmp_path):
+    learner = make_learner(small_config("td3", "rswa"), 4, 1, [-3.0], [3.0])
+    path = save_checkpoint(tmp_path / "c", learner.state())
+    assert sorted(p.name for p in path.iterdir()) == ["state.json", "tensors.safetensors"]
+    (path / "tensors.safetensors").write_bytes(b"\x80\x04garbage")
+    with pytest.raises(ValueError, match="corrupt checkpoint"):
+        load_checkpoint(path)
+    with pytest.raises(FileNotFoundError, match="not an rswa checkpoint"):
+        load_checkpoint(tmp_path / "missing")
+
+
+def test_interrupted_checkpoint_write_keeps_the_previous_one(tmp_path, monkeypatch):
+    """A kill during a checkpoint write (simulated: the tensor write dies) leaves `latest` intact."""
+    from rswa_core import checkpoint as ckpt
+
+    learner = make_learner(small_config("td3", "rswa"), 4, 1, [-3.0], [3.0])
+    save_checkpoint(tmp_path / "latest", learner.state(), {"update_step": 1})
+    learner.update(_batch("td3", learner))
+
+    def dies(*args, **kwargs):
+        raise KeyboardInterrupt("killed mid-write")
+
+    monkeypatch.setattr(ckpt, "save_file", dies)
+    with pytest.raises(KeyboardInterrupt):
+        save_checkpoint(tmp_path / "latest", learner.state(), {"update_step": 2})
+    state, meta = load_checkpoint(tmp_path / "latest")
+    assert meta == {"update_step": 1} and state["update_step"] == 0
