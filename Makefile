@@ -3,7 +3,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 export MUJOCO_GL ?= egl
 
-.PHONY: run test test-fast bootstrap bench clean
+.PHONY: run test test-fast lint bootstrap bench clean
 
 bootstrap:
 	@bash scripts/bootstrap.sh
@@ -11,11 +11,14 @@ bootstrap:
 run: bootstrap
 	$(VENV)/bin/rswa train --config default
 
-test: bootstrap
+test: bootstrap lint
 	$(PY) -m pytest tests
 
+lint: bootstrap
+	$(VENV)/bin/ruff check src tests
+
 # The edit loop: what runs in this process in seconds (no DDS, no child processes, no long training).
-test-fast: bootstrap
+test-fast: bootstrap lint
 	$(PY) -m pytest tests -m "not process and not slow"
 
 bench: bootstrap

@@ -25,7 +25,7 @@ def test_vectorised_ensemble_matches_loop_forward_and_gradients(members, shared_
             torch.nn.init.uniform_(norm.shift, -0.5, 0.5)
     ens = ens.double()
     loop = LoopMLPs(ens).double()
-    x = torch.randn(members, 13, 9, dtype=torch.float64) if not shared_input else torch.randn(13, 9, dtype=torch.float64)
+    x = torch.randn(13, 9, dtype=torch.float64) if shared_input else torch.randn(members, 13, 9, dtype=torch.float64)
     out_vec = ens(x)  # [M, B, 1]
     out_loop = torch.stack([m(x if shared_input else x[i]) for i, m in enumerate(loop.members)])
     torch.testing.assert_close(out_vec, out_loop, rtol=1e-12, atol=1e-12)

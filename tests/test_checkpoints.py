@@ -7,7 +7,7 @@ import pytest
 import torch
 from helpers import small_config
 from rswa_core.buffers import ReplayBuffer
-from rswa_core.checkpoint import load_checkpoint, save_checkpoint
+from rswa_core.checkpoint import STATE_FILE, TENSORS_FILE, load_checkpoint, save_checkpoint
 from rswa_core.factory import make_learner
 
 
@@ -50,8 +50,8 @@ def test_checkpoint_round_trip_next_update_identical(algo, weighting, tmp_path):
 def test_checkpoint_is_not_pickle_and_rejects_garbage(tmp_path):
     learner = make_learner(small_config("td3", "rswa"), 4, 1, [-3.0], [3.0])
     path = save_checkpoint(tmp_path / "c", learner.state())
-    assert sorted(p.name for p in path.iterdir()) == ["state.json", "tensors.safetensors"]
-    (path / "tensors.safetensors").write_bytes(b"\x80\x04garbage")
+    assert sorted(p.name for p in path.iterdir()) == [STATE_FILE, TENSORS_FILE]
+    (path / TENSORS_FILE).write_bytes(b"\x80\x04garbage")
     with pytest.raises(ValueError, match="corrupt checkpoint"):
         load_checkpoint(path)
     with pytest.raises(FileNotFoundError, match="not an rswa checkpoint"):

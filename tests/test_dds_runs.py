@@ -11,23 +11,25 @@ import pytest
 from helpers import finish, learner_params, rswa_train, spin_until, start_node, stats_records, stop, wait_for
 
 from rswa_recorder.bag_io import batch_lengths
+from rswa_core.run_dir import BAG, CHECKPOINT, CONFIG, EPISODES, STATS, SUMMARY, node_log, read_summary
+from rswa_core.checkpoint import STATE_FILE, TENSORS_FILE
 
 pytestmark = pytest.mark.process  # real processes over real DDS
 
 def test_learner_and_two_actors_train(ros_env, tmp_path):
     out = tmp_path / "run"
     output = finish(rswa_train(ros_env, out, steps=1800, actors=2))
-    summary = json.loads((out / "summary.json").read_text())
+    summary = read_summary(out)
     # Grants are rounded up, so the actors may overshoot the budget by less than one step each.
     assert summary["finished"] and 1800 <= summary["env_steps"] < 1800 + 2
     actors = summary["transport"]["actors"]
     assert set(actors) == {"actor-0", "actor-1"} and min(actors.values()) > 200
     assert summary["update_step"] == summary["env_steps"] - 300 and summary["transport"]["batches_rejected"] == {}
-    for name in ("config.yaml", "stats.jsonl", "episodes.jsonl", "summary.json", "logs/learner.log",
-                 "logs/actor-0.log", "logs/actor-1.log", "checkpoints/latest/state.json",
-                 "checkpoints/latest/tensors.safetensors"):
-        assert (out / name).is_file(), name
-    episodes = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
+    for path in [out / name for name in (CONFIG, STATS, EPISODES, SUMMARY)] + [
+            node_log(out, node) for node in ("learner", "actor-0", "actor-1")] + [
+            out / CHECKPOINT / name for name in (STATE_FILE, TENSORS_FILE)]:
+        assert path.is_file(), path
+    episodes = [json.loads(line) for line in (out / EPISODES).read_text().splitlines()]
     # The learner sums them from the transitions: InvertedPendulum pays 1 per step, 0 on the terminal one.
     assert episodes and all(e["return"] in (e["length"] - 1, e["length"]) for e in episodes), episodes[:3]
     for actor in ("actor-0", "actor-1"):
@@ -36,7 +38,7 @@ def test_learner_and_two_actors_train(ros_env, tmp_path):
     records = stats_records(out)
     assert len(records) >= 3 and records[-1]["update_step"] > records[0]["update_step"]
     assert "finished after" in output
-    sizes = batch_lengths(out / "bag")  # grants in whole batches: full batches but for the last steps
+    sizes = batch_lengths(out / BAG)  # grants in whole batches: full batches but for the last steps
     assert sum(sizes) == summary["env_steps"] and sum(n for n in sizes if n == 64) >= 0.9 * sum(sizes), sizes
 
 
@@ -80,7 +82,6 @@ def test_late_actor_gets_current_policy(ros_env, tmp_path, listener):
 
 
 def test_bad_batches_are_rejected_and_counted(ros_env, tmp_path, listener):
-    import numpy as np
 
     from rswa_ros import topics
     from rswa_core.transitions import Transitions
@@ -98,11 +99,8 @@ def test_bad_batches_are_rejected_and_counted(ros_env, tmp_path, listener):
         spin_until(executor, lambda: stats and stats[-1].update_step > 50, 90, "training to start")
 
         def batch(obs_dim=4, reward=0.5, seq=0, n=8):
-            rng = np.random.default_rng(seq)
-            t = Transitions(obs=rng.standard_normal((n, obs_dim), np.float32), action=np.zeros((n, 1), np.float32),
-                            reward=np.full(n, reward, np.float32), next_obs=rng.standard_normal((n, obs_dim), np.float32),
-                            terminated=np.zeros(n, bool), truncated=np.zeros(n, bool), log_prob=np.zeros(0, np.float32),
-                            episode_id=np.zeros(n, np.uint64))
+            t = Transitions.random(n, obs_dim, 1, seed=seq)
+            t.action[:], t.reward[:] = 0.0, reward
             return transitions_to_msg(t, "crafted", seq, 1, "InvertedPendulum-v5")
 
         wrong_dim = batch(obs_dim=5, seq=0)
@@ -121,7 +119,7 @@ def test_bad_batches_are_rejected_and_counted(ros_env, tmp_path, listener):
         stop(actor, learner)
     reasons = stats_records(tmp_path / "run")[-1]["rejected"]
     assert reasons == {"dim_mismatch": 1, "non_finite": 1, "duplicate_or_stale_sequence": 1, "bad_length": 1}
-    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    summary = read_summary(tmp_path / "run")
     assert summary["transport"]["actors"]["crafted"] == 8, "the one good crafted batch is accepted"
 
 
@@ -131,16 +129,16 @@ def test_resume_continues_counters_and_policy(ros_env, tmp_path):
     wait_for(lambda: any(r["update_step"] >= 500 for r in stats_records(out)), 120, "500 updates", proc)
     os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C: the learner checkpoints on its way out
     proc.communicate(timeout=60)
-    stopped = json.loads((out / "summary.json").read_text())
+    stopped = read_summary(out)
     assert not stopped["finished"] and stopped["update_step"] >= 500
     records_before = len(stats_records(out))
-    state = json.loads((out / "checkpoints" / "latest" / "state.json").read_text())
+    state = json.loads((out / CHECKPOINT / STATE_FILE).read_text())
     assert state["meta"]["update_step"] == stopped["update_step"]
 
     finish(rswa_train(ros_env, out, steps=0, actors=1, resume=True))
-    log = (out / "logs" / "learner.log").read_text()
+    log = node_log(out, "learner").read_text()
     assert f"resumed at env step {stopped['env_steps']} (update {stopped['update_step']}," in log
-    resumed = json.loads((out / "summary.json").read_text())
+    resumed = read_summary(out)
     assert resumed["finished"] and 2000 <= resumed["env_steps"] < 2001
     assert resumed["update_step"] == resumed["env_steps"] - 300
     assert resumed["policy_version"] > stopped["policy_version"]

@@ -214,7 +214,8 @@ def test_the_policy_node_is_brought_up_through_its_lifecycle(trained_run, tmp_pa
         assert actions == [], "an inactive node publishes nothing"
         bad_change = node.create_client(ChangeState, "rswa_policy_bad/change_state")
         spin_until(executor, bad_change.service_is_ready, 60, "the other node's service")
-        assert not call(bad_change, ChangeState.Request(transition=Transition(id=Transition.TRANSITION_CONFIGURE))).success
+        configure = ChangeState.Request(transition=Transition(id=Transition.TRANSITION_CONFIGURE))
+        assert not call(bad_change, configure).success
     finally:
         stop(good, bad)
     assert "configure refused" in (tmp_path / "bad.log").read_text()

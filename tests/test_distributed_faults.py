@@ -9,11 +9,12 @@ import pickle
 import signal
 import time
 
-import numpy as np
 import psutil
 import pytest
 from rswa_ros.node import RCLError
 from helpers import learner_params, rswa_train, spin_until, start_node, stats_records, stop, wait_for
+from rswa_core.run_dir import CHECKPOINT, STATS
+from rswa_core.checkpoint import STATE_FILE
 
 pytestmark = pytest.mark.process  # real processes over real DDS
 
@@ -98,7 +99,7 @@ def test_killed_learner_pauses_actors_and_resumes(ros_env, tmp_path, listener):
         # SIGKILL left no chance for a checkpoint on the way out: this one is periodic (every 100 env
         # steps). Batches arrive 64 steps at a time, about one per 64 updates, so the newest can be
         # up to ~128 updates older than the kill.
-        meta = json.loads((out / "checkpoints" / "latest" / "state.json").read_text())["meta"]
+        meta = json.loads((out / CHECKPOINT / STATE_FILE).read_text())["meta"]
         assert meta["update_step"] >= 150 and meta["env_steps"] >= meta["update_step"] + 300
 
         restarted = start_node("rswa_learner.learner_node", [f"resume:={out}"], ros_env,
@@ -180,11 +181,8 @@ def test_flood_cannot_stop_training(ros_env, tmp_path, listener):
         spin_until(executor, lambda: seen["stats"] and seen["stats"][-1].update_step > 100, 90, "training")
         rss_before = rss_bytes(learner.pid)
         n = 256
-        rng = np.random.default_rng(0)
-        valid = Transitions(obs=rng.standard_normal((n, 4), np.float32), action=np.zeros((n, 1), np.float32),
-                            reward=np.zeros(n, np.float32), next_obs=rng.standard_normal((n, 4), np.float32),
-                            terminated=np.zeros(n, bool), truncated=np.zeros(n, bool),
-                            log_prob=np.zeros(0, np.float32), episode_id=np.zeros(n, np.uint64))
+        valid = Transitions.random(n, 4, 1, seed=0)
+        valid.action[:], valid.reward[:] = 0.0, 0.0
         start_update = seen["stats"][-1].update_step
         end = time.monotonic() + 10
         seq = refused = 0
@@ -262,7 +260,7 @@ def test_killed_launcher_takes_its_nodes_with_it(ros_env, tmp_path):
     proc = rswa_train(ros_env, out, steps=100_000, actors=1)
     nodes = []
     try:
-        wait_for(lambda: (out / "stats.jsonl").exists(), 120, "the learner's first stats", proc)
+        wait_for(lambda: (out / STATS).exists(), 120, "the learner's first stats", proc)
         nodes = psutil.Process(proc.pid).children()
         assert len(nodes) == 3, [n.cmdline() for n in nodes]  # recorder, learner, actor
         proc.kill()

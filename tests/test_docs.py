@@ -14,7 +14,8 @@ NARRATION = re.compile(r"sessions? [0-9]|this session|this VM|lent to|CI ran|dev
 def test_readme_names_exactly_the_ci_commands():
     readme = (ROOT / "README.md").read_text()
     ci = (ROOT / ".ci" / "run").read_text()
-    ci_commands = [ln.strip() for ln in ci.splitlines() if ln.strip() and not ln.strip().startswith(("#", "set ", "cd "))]
+    ci_commands = [ln.strip() for ln in ci.splitlines()
+                   if ln.strip() and not ln.strip().startswith(("#", "set ", "cd "))]
     assert ci_commands == ["make test"], ci_commands
     quick_start = readme.split("## Quick start", 1)[1].split("\n## ", 1)[0]
     commands = re.findall(r"^\s*(make \w+)\s*$", quick_start, re.M)

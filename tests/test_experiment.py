@@ -16,6 +16,8 @@ from helpers import wait_for
 from rswa_core.config import ConfigError
 from rswa_tools.experiment import load_spec
 from rswa_tools.report import area_under_curve, improvement_interval, iqm_interval, write_report
+from rswa_core.run_dir import (CHECKPOINT, EVALUATIONS, EXPERIMENT_SPEC, PROGRESS, RUNNER_LOG, SUMMARY, read_jsonl,
+                               read_summary)
 
 STEPS, CHECKPOINT_EVERY = 1000, 200
 SPEC = {
@@ -45,8 +47,8 @@ def test_tiny_grid_resumes_after_a_killed_cell_and_reports_its_numbers(tmp_path)
     proc = experiment(spec_path, out)
     try:
         # Kill the whole experiment while its second run is between two checkpoints.
-        wait_for(lambda: (second / "checkpoints" / "latest").exists(), 300, "the second run's first checkpoint")
-        summary = second / "summary.json"  # written with each checkpoint, finished at the end
+        wait_for(lambda: (second / CHECKPOINT).exists(), 300, "the second run's first checkpoint")
+        summary = second / SUMMARY  # written with each checkpoint, finished at the end
         assert not (summary.exists() and json.loads(summary.read_text())["finished"]), \
             "the second run finished before it could be killed"
         os.killpg(proc.pid, signal.SIGKILL)
@@ -57,26 +59,26 @@ def test_tiny_grid_resumes_after_a_killed_cell_and_reports_its_numbers(tmp_path)
     # Its cell process dies with it (PR_SET_PDEATHSIG), not only the experiment.
     wait_for(lambda: str(second) not in subprocess.run(["ps", "-eo", "args"], capture_output=True, text=True).stdout,
              10, "the killed cell's process to go")
-    first_summary = (first / "summary.json").stat().st_mtime_ns
-    killed_at = json.loads((second / "progress.json").read_text())["env_steps"]
+    first_summary = (first / SUMMARY).stat().st_mtime_ns
+    killed_at = json.loads((second / PROGRESS).read_text())["env_steps"]
     assert 0 < killed_at < STEPS
 
     proc = experiment(spec_path, out)
     output, _ = proc.communicate(timeout=600)
     assert proc.returncode == 0, output
     assert "4 cells (1 already finished, 1 to continue from a checkpoint)" in output
-    assert (first / "summary.json").stat().st_mtime_ns == first_summary, "a finished cell was rerun"
-    assert [line.split(" ", 1)[1] for line in (first / "runner.log").read_text().splitlines()] == [
+    assert (first / SUMMARY).stat().st_mtime_ns == first_summary, "a finished cell was rerun"
+    assert [line.split(" ", 1)[1] for line in (first / RUNNER_LOG).read_text().splitlines()] == [
         "started (local)", f"finished at env step {STEPS} (local)"]
-    log = [line.split(" ", 1)[1] for line in (second / "runner.log").read_text().splitlines()]
+    log = [line.split(" ", 1)[1] for line in (second / RUNNER_LOG).read_text().splitlines()]
     assert log[0] == "started (local)" and log[1].startswith("resumed at env step ")
     assert log[-1] == f"finished at env step {STEPS} (local)"
     resumed_at = int(log[1].split()[4])
     assert 0 < resumed_at <= killed_at and resumed_at % CHECKPOINT_EVERY == 0
     for run in RUNS:
-        summary = json.loads((out / run / "summary.json").read_text())
+        summary = read_summary(out / run)
         assert summary["finished"] and summary["env_steps"] == STEPS
-        steps = [e["env_steps"] for e in map(json.loads, (out / run / "evaluations.jsonl").read_text().splitlines())]
+        steps = [e["env_steps"] for e in map(json.loads, (out / run / EVALUATIONS).read_text().splitlines())]
         assert steps == list(range(200, STEPS + 1, 200)), f"{run}: evaluations lost or repeated across the kill"
 
     results = write_report(out)
@@ -87,14 +89,15 @@ def test_tiny_grid_resumes_after_a_killed_cell_and_reports_its_numbers(tmp_path)
     for weighting, cell in reported.items():
         finals, aucs = [], []
         for seed in (0, 1):  # recomputed here from the raw files, independently of the report code
-            evals = [json.loads(line) for line in
-                     (out / f"InvertedPendulum-v5/td3-{weighting}/seed{seed}/evaluations.jsonl").read_text().splitlines()]
+            evals = read_jsonl(out / f"InvertedPendulum-v5/td3-{weighting}/seed{seed}" / EVALUATIONS)
             x, y = np.array([e["env_steps"] for e in evals], float), np.array([e["return"] for e in evals])
             finals.append(y[-1])
             aucs.append(np.trapezoid(y, x) / (x[-1] - x[0]))
         assert cell["seeds"] == [0, 1]
-        assert cell["final_mean"] == pytest.approx(np.mean(finals)) and cell["final_std"] == pytest.approx(np.std(finals, ddof=1))
-        assert cell["auc_mean"] == pytest.approx(np.mean(aucs)) and cell["auc_std"] == pytest.approx(np.std(aucs, ddof=1))
+        assert cell["final_mean"] == pytest.approx(np.mean(finals))
+        assert cell["final_std"] == pytest.approx(np.std(finals, ddof=1))
+        assert cell["auc_mean"] == pytest.approx(np.mean(aucs))
+        assert cell["auc_std"] == pytest.approx(np.std(aucs, ddof=1))
         assert cell["final_iqm"] == pytest.approx(np.mean(finals)), "the IQM of 2 seeds is their mean"
         assert f"| {cell['label']} | 0, 1 | {np.mean(finals):.1f} ± {np.std(finals, ddof=1):.1f} | " in table
         assert f"| {np.mean(aucs):.1f} ± {np.std(aucs, ddof=1):.1f} | " in table
@@ -163,19 +166,19 @@ def synthetic_run(path: Path, curve: list[tuple[int, float, float]], stopped: bo
             node = node.setdefault(part, {})
         node[leaf] = value
     new_run_dir(path, load_config("default", over))
-    (path / "evaluations.jsonl").write_text("".join(
+    (path / EVALUATIONS).write_text("".join(
         json.dumps({"env_steps": s, "return": r, "episodes": 5, "update_step": s, "wall_s": w}) + "\n"
         for s, r, w in curve))
     target = {"threshold": 900.0, "return": curve[-1][1], "env_steps": curve[-1][0], "update_step": curve[-1][0],
               "wall_s": curve[-1][2]} if stopped else None
-    (path / "summary.json").write_text(json.dumps({"finished": True, "stopped_at_target": target}))
+    (path / SUMMARY).write_text(json.dumps({"finished": True, "stopped_at_target": target}))
     return path
 
 
 def test_the_report_times_every_seed_to_the_threshold_and_counts_those_that_never_reached(tmp_path):
     exp = tmp_path / "exp"
-    (exp / "experiment.yaml").parent.mkdir(parents=True)
-    (exp / "experiment.yaml").write_text(yaml.safe_dump({"name": "timed", "threshold": 900, "reference": "rswa"}))
+    (exp / EXPERIMENT_SPEC).parent.mkdir(parents=True)
+    (exp / EXPERIMENT_SPEC).write_text(yaml.safe_dump({"name": "timed", "threshold": 900, "reference": "rswa"}))
     # TD3+RSWA reaches 900 at 3k and 5k env steps and never in its third seed; TD3 at 2k, 2k, 4k.
     rswa = [[(1000, 10.0, 4.0), (3000, 950.0, 12.0)], [(1000, 10.0, 4.0), (3000, 500.0, 12.0), (5000, 920.0, 20.0)],
             [(1000, 10.0, 4.0), (5000, 300.0, 20.0), (10000, 800.0, 40.0)]]
@@ -192,7 +195,8 @@ def test_the_report_times_every_seed_to_the_threshold_and_counts_those_that_neve
     assert set(cells) == {"TD3+RSWA", "TD3"}
     timed = cells["TD3+RSWA"]["time_to_threshold"]
     assert (timed["reached"], timed["seeds"], timed["env_steps"]) == (2, 3, [3000, 5000, None])
-    assert timed["median_env_steps"] == 5000 and timed["wall_s"] == [12.0, 20.0, None] and timed["median_wall_s"] == 20.0
+    assert timed["median_env_steps"] == 5000 and timed["median_wall_s"] == 20.0
+    assert timed["wall_s"] == [12.0, 20.0, None]
     assert cells["TD3"]["time_to_threshold"]["env_steps"] == [2000, 2000, 4000, 2000]
     (pair,) = results["comparisons"]
     # TD3+RSWA is sooner only in its 3k seed against TD3's 4k one: 1 of 12 pairs.
@@ -242,7 +246,8 @@ def test_a_spec_crosses_and_varies_any_config_key(tmp_path):
                      "InvertedPendulum-v5/td3-rswa/network.hidden=64x64/seed0"]
     configs = {str(c.path): cell_config(spec, c) for c in grid if c.seed == 1}
     lr = configs["InvertedPendulum-v5/td3-rswa/network.hidden=64x64,td3.actor_lr=0.001,td3.critic_lr=0.001/seed1"]
-    assert (lr.td3.actor_lr, lr.td3.critic_lr, lr.td3.batch_size, lr.network.hidden, lr.seed) == (1e-3, 1e-3, 256, [64, 64], 1)
+    assert (lr.td3.actor_lr, lr.td3.critic_lr, lr.td3.batch_size) == (1e-3, 1e-3, 256)
+    assert (lr.network.hidden, lr.seed) == ([64, 64], 1)
     plain = configs["InvertedPendulum-v5/td3-none/network.hidden=64x64/seed1"]
     assert (plain.ensemble.weighting, plain.ensemble.k) == ("none", 1)
 

@@ -51,7 +51,8 @@ def test_sequences_gaps_duplicates():
     intake.accept(msg(seq=13), 1, False, now=0.0)  # 11 and 12 missing
     with pytest.raises(BatchError, match="duplicate"):
         intake.accept(msg(seq=13), 1, False, now=0.0)
-    assert intake.sequence_gaps == 2 and intake.accepted_steps == 8 and intake.rejected["duplicate_or_stale_sequence"] == 1
+    assert intake.sequence_gaps == 2 and intake.accepted_steps == 8
+    assert intake.rejected["duplicate_or_stale_sequence"] == 1
 
 
 def test_ppo_rejects_other_policy_versions():
@@ -72,10 +73,12 @@ def test_flow_budget_hands_out_exactly_the_budget(accepted, allowed, actors, exp
     assert sorted(budget) == [f"a{i}" for i in range(actors)]
     assert sorted(granted for _, granted in budget.values()) == expect_grants
     assert all(seq == -1 for seq, _ in budget.values())
-    assert flow_budget(intake, allowed, intake.accepted_steps, now=1.0) == budget, "a repeated grant hands out nothing new"
+    assert flow_budget(intake, allowed, intake.accepted_steps, now=1.0) == budget, \
+        "a repeated grant hands out nothing new"
     assert flow_budget(intake, allowed, intake.accepted_steps, now=100.0) == {}, "silent actors get no budget"
     intake.heard_from("a0", now=100.0)
-    assert flow_budget(intake, allowed, intake.accepted_steps, now=100.0) == {"a0": (-1, allowed - accepted)}, "their grants return"
+    assert flow_budget(intake, allowed, intake.accepted_steps, now=100.0) == {"a0": (-1, allowed - accepted)}, \
+        "their grants return"
 
 
 def test_rejected_batches_use_up_the_grant_and_free_the_budget():

@@ -14,6 +14,7 @@ import time
 import pytest
 
 from helpers import finish, learner_params, read_until, rswa_train, start_node, stop, wait_for
+from rswa_core.run_dir import STATS, TENSORBOARD, read_summary
 
 pytestmark = pytest.mark.process  # real processes over real DDS
 
@@ -72,11 +73,11 @@ def test_tensorboard_reads_the_learner_curves(ros_env, tmp_path):
     out = tmp_path / "run"
     finish(rswa_train(ros_env, out, steps=1200, actors=1, no_record=True,
                       extra=["eval_every=400", "eval_episodes=1"]))
-    acc = EventAccumulator(str(out / "tensorboard"))
+    acc = EventAccumulator(str(out / TENSORBOARD))
     acc.Reload()
     tags = acc.Tags()["scalars"]
     assert {"loss/critic", "train/updates_per_s", "critics/td_error_mean", "eval/return"} <= set(tags)
-    ours = [json.loads(line) for line in (out / "stats.jsonl").read_text().splitlines()]
+    ours = [json.loads(line) for line in (out / STATS).read_text().splitlines()]
     # One TensorBoard point per stats record with a critic loss, in the same order and at its env step.
     expected = [(r["env_steps"], r["critic_loss"]) for r in ours if r["critic_loss"] == r["critic_loss"]]
     got = [(e.step, e.value) for e in acc.Scalars("loss/critic")]
@@ -84,5 +85,5 @@ def test_tensorboard_reads_the_learner_curves(ros_env, tmp_path):
     for (step, value), (want_step, want) in zip(got, expected):
         assert step == want_step and value == pytest.approx(want, rel=1e-6)
     evals = acc.Scalars("eval/return")
-    summary = json.loads((out / "summary.json").read_text())
+    summary = read_summary(out)
     assert evals and evals[-1].step <= summary["env_steps"]

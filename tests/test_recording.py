@@ -16,6 +16,7 @@ import pytest
 import yaml
 
 from helpers import finish, result_line, rswa_train, start_node, stop, wait_for
+from rswa_core.run_dir import BAG, CHECKPOINT, read_summary
 
 pytestmark = pytest.mark.process  # real processes over real DDS
 
@@ -63,7 +64,7 @@ def rosbags_transitions(bag: Path):
 def test_recorded_run_matches_what_the_learner_received(ros_env, tmp_path):
     out = tmp_path / "run"
     finish(rswa_train(ros_env, out, steps=1500, actors=2, extra=["warmup_steps=1500"], save_replay=True))
-    bag = out / "bag"
+    bag = out / BAG
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert meta["version"] >= 5 and meta["storage_identifier"] == "mcap"
     assert meta["relative_file_paths"] == ["bag_0.mcap"] and meta["files"][0]["path"] == "bag_0.mcap"
@@ -76,15 +77,16 @@ def test_recorded_run_matches_what_the_learner_received(ros_env, tmp_path):
 
     batches, bag_data = rosbags_transitions(bag)
     assert batches == topics[TRANSITIONS]["message_count"]
-    summary = json.loads((out / "summary.json").read_text())
-    assert batches == summary["transport"]["batches_accepted"] and len(bag_data["reward"]) == summary["env_steps"] == 1500
+    summary = read_summary(out)
+    assert batches == summary["transport"]["batches_accepted"]
+    assert len(bag_data["reward"]) == summary["env_steps"] == 1500
 
     # What the learner received is what its replay buffer holds (all warm-up: nothing overwritten).
     from rswa_core.envs import make_env
     from rswa_core.checkpoint import load_checkpoint
     from rswa_core.networks import ActionScale
 
-    state, _ = load_checkpoint(out / "checkpoints" / "latest")
+    state, _ = load_checkpoint(out / CHECKPOINT)
     replay = state["replay"]["arrays"]
     space = make_env("InvertedPendulum-v5").action_space
     # The learner stores actions normalised; map back to the env units the bag holds.
@@ -100,7 +102,7 @@ def test_recorded_run_matches_what_the_learner_received(ros_env, tmp_path):
 def test_learner_seeded_from_bag_holds_the_recorded_transitions(ros_env, tmp_path):
     out = tmp_path / "run"
     finish(rswa_train(ros_env, out, steps=1000, actors=2, extra=["warmup_steps=1000"]))
-    _, bag_data = rosbags_transitions(out / "bag")
+    _, bag_data = rosbags_transitions(out / BAG)
 
     seeded = tmp_path / "seeded"
     learner = start_node("rswa_learner.learner_node",
@@ -113,7 +115,7 @@ def test_learner_seeded_from_bag_holds_the_recorded_transitions(ros_env, tmp_pat
     from rswa_core.networks import ActionScale
     from rswa_core.envs import make_env
 
-    state, _ = load_checkpoint(seeded / "checkpoints" / "latest")
+    state, _ = load_checkpoint(seeded / CHECKPOINT)
     replay = state["replay"]["arrays"]
     space = make_env("InvertedPendulum-v5").action_space
     action_env = ActionScale(space.low, space.high).to_env(replay["action"])

@@ -4,7 +4,6 @@ each on its own robot."""
 
 from __future__ import annotations
 
-import json
 import threading
 
 import numpy as np
@@ -15,6 +14,7 @@ from rswa_core.config import ConfigError, TrainConfig
 from rswa_core.envs import make_env
 from rswa_core.errors import EnvError, SpecError
 from rswa_core.topic_spec import load_spec
+from rswa_core.run_dir import CHECKPOINT, node_log, read_summary
 
 PENDULUM = ROOT / "src" / "rswa_sim" / "config" / "inverted_pendulum.yaml"
 PENDULUM_ID = f"ros:{PENDULUM}"
@@ -92,7 +92,8 @@ def test_task_functions_are_imported_only_where_they_run():
 
     check = (f"import sys; from rswa_core.envs import make_env; make_env('{PENDULUM_ID}'); "
              "print(sorted(m for m in sys.modules if m.startswith('rswa_sim')))")
-    assert subprocess.run([sys.executable, "-c", check], capture_output=True, text=True, timeout=60).stdout.strip() == "[]"
+    loaded = subprocess.run([sys.executable, "-c", check], capture_output=True, text=True, timeout=60).stdout
+    assert loaded.strip() == "[]"
     assert callable(resolve_function("rswa_sim.tasks:pendulum_upright"))
     with pytest.raises(SpecError, match="has no function 'no_such_function'"):
         resolve_function("rswa_sim.tasks:no_such_function")
@@ -200,7 +201,8 @@ def test_bad_robot_input_is_one_line_naming_the_topic_and_field(ros_env, tmp_pat
     sender.start()
     cases = [
         (None, "no message on /bad/joint_states within 1 s after the reset"),
-        (JointState(name=["slider"], position=[0.0], velocity=[0.0]), "/bad/joint_states: JointState has no joint 'hinge'"),
+        (JointState(name=["slider"], position=[0.0], velocity=[0.0]),
+         "/bad/joint_states: JointState has no joint 'hinge'"),
         (JointState(name=["slider", "hinge"], position=[0.0, 0.0], velocity=[0.0]),
          "/bad/joint_states: JointState.velocity has 1 values for 2 names"),
         (JointState(name=["hinge", "slider"], position=[0.0, float("nan")], velocity=[0.0, 0.0]),
@@ -269,8 +271,9 @@ def test_the_robot_node_refuses_a_bad_command_once_and_holds(ros_env, tmp_path, 
 @pytest.mark.process
 def test_two_actors_train_on_two_robot_nodes_and_one_survives_its_robots_restart(ros_env, tmp_path, listener):
     """The whole loop over DDS: `rswa train --robots robot0,robot1`, a learner and two actors with
-    ros: envs, each on its own lockstep robot node. The learner's replay holds exactly what the robots published; killing one robot pauses its
-    actor, which makes up no step, and it acts again once a new robot node is up."""
+    ros: envs, each on its own lockstep robot node. The learner's replay holds exactly what the robots
+    published; killing one robot pauses its actor, which makes up no step, and it acts again once a new
+    robot node is up."""
     import os
     import signal
 
@@ -305,7 +308,7 @@ def test_two_actors_train_on_two_robot_nodes_and_one_survives_its_robots_restart
 
         os.kill(robots["robot1"].pid, signal.SIGKILL)
         robots["robot1"].wait()
-        actor1_log = out / "logs" / "actor-1.log"
+        actor1_log = node_log(out, "actor-1")
         spin_until(executor, lambda: "no usable robot" in actor1_log.read_text(), 60, "actor-1 to miss its robot")
         seen = len(statuses["actor-1"])
         spin_until(executor, lambda: len(statuses["actor-1"]) >= seen + 2, 30, "two more heartbeats of actor-1")
@@ -331,7 +334,7 @@ def test_two_actors_train_on_two_robot_nodes_and_one_survives_its_robots_restart
     log1 = actor1_log.read_text()
     assert "Traceback" not in log1 and log1.count("no usable robot") == 1, log1[-3000:]  # once per outage
 
-    state, _ = load_checkpoint(out / "checkpoints" / "latest")
+    state, _ = load_checkpoint(out / CHECKPOINT)
     replay = state["replay"]["arrays"]
     assert len(replay["reward"]) >= paused_at + 400
     rows = {row.tobytes() for column in ("obs", "next_obs") for row in replay[column].astype(np.float32)}
@@ -341,16 +344,19 @@ def test_two_actors_train_on_two_robot_nodes_and_one_survives_its_robots_restart
         raise AssertionError(f"{len(rows - published)} of {len(rows)} replay observations no robot published") from None
     for obs, next_obs, reward, terminated in zip(replay["obs"], replay["next_obs"], replay["reward"],
                                                  replay["terminated"]):
-        assert reward == pendulum_upright(obs, None, next_obs) and bool(terminated) == pendulum_fell(obs, None, next_obs)
-    summary = json.loads((out / "summary.json").read_text())
-    assert set(summary["transport"]["actors"]) == {"actor-0", "actor-1"} and summary["transport"]["batches_rejected"] == {}
+        assert reward == pendulum_upright(obs, None, next_obs)
+        assert bool(terminated) == pendulum_fell(obs, None, next_obs)
+    summary = read_summary(out)
+    assert set(summary["transport"]["actors"]) == {"actor-0", "actor-1"}
+    assert summary["transport"]["batches_rejected"] == {}
 
     # It learned: the exported policy's deterministic return on a fresh robot beats random actions'.
     from rswa_core.export import export_policy, load_policy
 
     export_policy(out, tmp_path / "policy.safetensors")
     policy, _ = load_policy(str(tmp_path / "policy.safetensors"))
-    learned = returns_on_a_robot(ros_env, listener, tmp_path, "eval", lambda obs: policy.act(obs, deterministic=True)[1], 3)
+    learned = returns_on_a_robot(ros_env, listener, tmp_path, "eval",
+                                 lambda obs: policy.act(obs, deterministic=True)[1], 3)
     rng = np.random.default_rng(0)
     random = returns_on_a_robot(ros_env, listener, tmp_path, "eval", lambda obs: rng.uniform(-3.0, 3.0, 1), 5)
     assert np.mean(learned) > max(random), (learned, random)

@@ -10,7 +10,6 @@ import stat
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 from rclpy.serialization import serialize_message
 
@@ -21,6 +20,7 @@ from rswa_recorder.bag_io import verify_bag
 from rswa_ros import topics
 from rswa_ros.convert import transitions_to_msg, weights_to_msg
 from rswa_ros.signing import EXPLAIN, KeyFileError, Signer, Verifier, read_key, write_key
+from rswa_core.run_dir import BAG, node_log, read_summary
 
 
 @pytest.fixture
@@ -29,12 +29,8 @@ def key(tmp_path):
 
 
 def batch(actor="actor-0", sequence=0) -> TransitionBatch:
-    rng = np.random.default_rng(sequence)
-    n = 8
-    t = Transitions(obs=rng.standard_normal((n, 4), np.float32), action=rng.uniform(-1, 1, (n, 1)).astype(np.float32),
-                    reward=np.ones(n, np.float32), next_obs=rng.standard_normal((n, 4), np.float32),
-                    terminated=np.zeros(n, bool), truncated=np.zeros(n, bool), log_prob=np.zeros(0, np.float32),
-                    episode_id=np.zeros(n, np.uint64))
+    t = Transitions.random(8, 4, 1, seed=sequence)
+    t.reward[:] = 1.0
     return transitions_to_msg(t, actor, sequence, 3, "InvertedPendulum-v5")
 
 
@@ -240,7 +236,7 @@ def test_a_signed_run_trains_and_refuses_an_attacker(ros_env, tmp_path, listener
     sent = json.loads(attack_log.splitlines()[-1])["sent"]
 
     # It trains as the unsigned run does (test_learner_and_two_actors_train).
-    summary = json.loads((out / "summary.json").read_text())
+    summary = read_summary(out)
     transport = summary["transport"]
     assert not summary["finished"] and summary["update_step"] >= after_attack + 300
     assert summary["env_steps"] >= summary["update_step"] + 300
@@ -255,7 +251,7 @@ def test_a_signed_run_trains_and_refuses_an_attacker(ros_env, tmp_path, listener
     # The learner refused the attacker's batches and heartbeat, and the keyless actor's heartbeats.
     refused = transport["refused"]
     assert refused["bad_signature"] == 1 and refused["wrong_run"] == 1 and refused["unsigned"] >= 2, refused
-    learner_log = (out / "logs" / "learner.log").read_text()
+    learner_log = node_log(out, "learner").read_text()
     assert learner_log.count("'attacker-other-key'") == 1 and learner_log.count("'keyless'") == 1  # logged once
     # The actors refused the replay and the forgery, and never acted on either. Each counted each
     # attack at least once, and no more often than it was sent (a resend may reach one that counted it).
@@ -272,11 +268,11 @@ def test_a_signed_run_trains_and_refuses_an_attacker(ros_env, tmp_path, listener
     assert "no key" in (tmp_path / "keyless.log").read_text()
 
     # The bag: every message of the run's own nodes verifies; what fails is exactly the rest.
-    report = verify_bag(out / "bag", read_key(key_file))
+    report = verify_bag(out / BAG, read_key(key_file))
     keyless_beats = sum(deserialize_message(m.data, ActorStatus).actor_id == "keyless"
-                        for m in read_messages(out / "bag", {"/rswa/actor_status"}))
+                        for m in read_messages(out / BAG, {"/rswa/actor_status"}))
     # The recorder keeps every 10th policy (weights_every): the replay and the forgery may be among them.
-    versions = [deserialize_message(m.data, PolicyWeights).version for m in read_messages(out / "bag", {"/rswa/policy"})]
+    versions = [deserialize_message(m.data, PolicyWeights).version for m in read_messages(out / BAG, {"/rswa/policy"})]
     expected = {"bad_signature": 1, "unsigned": keyless_beats + 1 + versions.count(10**6),
                 "replayed": len(versions) - len(set(versions))}
     assert report["failed"] == {reason: n for reason, n in expected.items() if n}, (report, versions)
@@ -285,7 +281,7 @@ def test_a_signed_run_trains_and_refuses_an_attacker(ros_env, tmp_path, listener
     flipped = tmp_path / "flipped"
     writer = BagWriter(flipped, compression="none")
     done = False
-    for m in read_messages(out / "bag"):
+    for m in read_messages(out / BAG):
         data = m.data
         if not done and m.topic == "/rswa/transitions" and b"actor-0" in data:
             data, done = bytearray(data), True

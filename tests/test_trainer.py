@@ -14,10 +14,11 @@ import pytest
 import torch
 from helpers import ROOT, SMALL, finish, rswa_train, stats_records, wait_for
 
-from rswa_core.checkpoint import load_checkpoint
+from rswa_core.checkpoint import STATE_FILE, TENSORS_FILE, load_checkpoint
 from rswa_core.config import ConfigError, load_config, overrides_from_items
 from rswa_core.local import run_local
-from rswa_core.run_dir import new_run_dir, read_jsonl
+from rswa_core.run_dir import (BAG, CHECKPOINT, CONFIG, EPISODES, EVALUATIONS, LOGS, PROGRESS, RUNNER_LOG, STATS,
+                               SUMMARY, TENSORBOARD, new_run_dir, read_jsonl, read_summary)
 from rswa_core.trainer import Trainer
 from rswa_core.transitions import Transitions
 
@@ -34,11 +35,7 @@ def quiet_start(cfg, run_dir, **kw) -> Trainer:
 
 
 def random_transitions(n: int, seed: int = 0) -> Transitions:
-    rng = np.random.default_rng(seed)
-    return Transitions(obs=rng.standard_normal((n, 4), np.float32), action=rng.uniform(-3, 3, (n, 1)).astype(np.float32),
-                       reward=rng.standard_normal(n).astype(np.float32), next_obs=rng.standard_normal((n, 4), np.float32),
-                       terminated=np.zeros(n, bool), truncated=np.zeros(n, bool), log_prob=np.zeros(0, np.float32),
-                       episode_id=np.zeros(n, np.uint64))
+    return Transitions.random(n, 4, 1, seed, action_bound=3.0)
 
 
 def test_update_schedule_and_flow_budget(tmp_path):
@@ -76,7 +73,7 @@ def test_episodes_come_from_the_transitions_across_batches_and_streams(tmp_path)
                for e in b_ended + a_ended]
     assert summary == [("b", 7, 30.0, 2, 0, 5), ("a", 0, 10.0, 4, 3, 7), ("a", 1, 2.0, 2, 3, 9)]
     trainer.add(batch([5], [8], [0]), "b")  # b's episode 8 continues, then ends
-    records = read_jsonl(trainer.run_dir / "episodes.jsonl")
+    records = read_jsonl(trainer.run_dir / EPISODES)
     assert [(r["actor_id"], r["episode_id"], r["return"], r["length"]) for r in records] == [
         ("b", 7, 30.0, 2), ("a", 0, 10.0, 4), ("a", 1, 2.0, 2), ("b", 8, 10.0, 2)]
 
@@ -86,7 +83,7 @@ def test_checkpoint_holds_one_schema_and_resumes_exactly(tmp_path):
     trainer = quiet_start(small(1000), run, checkpoint_every=400)
     summary = run_local(trainer, until=600, log=lambda _: None)
     assert not summary["finished"] and summary["env_steps"] == 600 and summary["update_step"] == 300
-    state, meta = load_checkpoint(run / "checkpoints" / "latest")
+    state, meta = load_checkpoint(run / CHECKPOINT)
     assert set(state) == {"learner", "env_steps", "policy_version", "next_eval", "seeded", "acting", "replay",
                           "wall_s", "reached_target"}
     assert meta == {"update_step": 300, "env_steps": 600, "algo": "td3", "env": "InvertedPendulum-v5",
@@ -103,26 +100,26 @@ def test_checkpoint_holds_one_schema_and_resumes_exactly(tmp_path):
 def test_the_final_policy_is_always_evaluated(tmp_path):
     trainer = quiet_start(small(700, eval_every=350), tmp_path / "run")
     run_local(trainer, log=lambda _: None)
-    evaluations = read_jsonl(tmp_path / "run" / "evaluations.jsonl")
+    evaluations = read_jsonl(tmp_path / "run" / EVALUATIONS)
     assert [e["env_steps"] for e in evaluations] == [350, 700]
     assert evaluations[-1]["update_step"] == trainer.learner.update_step == 400
     # An evaluation at the last env step, made before the last updates (a distributed learner whose
     # updates lag its data), is not the final policy's: finish evaluates again.
     trainer.learner.update_step += 1
     trainer.finish()
-    assert read_jsonl(tmp_path / "run" / "evaluations.jsonl")[-1]["update_step"] == 401
+    assert read_jsonl(tmp_path / "run" / EVALUATIONS)[-1]["update_step"] == 401
 
 
 def test_stop_at_return_ends_the_run_at_the_first_evaluation_that_meets_it(tmp_path):
     # Any return is >= -1: the first evaluation (at 400 env steps) meets it.
     trainer = quiet_start(small(5000, stop_at_return=-1.0), tmp_path / "run")
     summary = run_local(trainer, log=lambda _: None)
-    (evaluation,) = read_jsonl(tmp_path / "run" / "evaluations.jsonl")
+    (evaluation,) = read_jsonl(tmp_path / "run" / EVALUATIONS)
     assert evaluation["env_steps"] == 400 and 0 < evaluation["wall_s"] <= summary["wall_s"]
     assert summary["finished"] and summary["env_steps"] == 400 and summary["update_step"] == 400 - WARMUP
     assert summary["stopped_at_target"] == {"threshold": -1.0, "return": evaluation["return"], "env_steps": 400,
                                             "update_step": 400 - WARMUP, "wall_s": evaluation["wall_s"]}
-    assert json.loads((tmp_path / "run" / "summary.json").read_text()) == summary
+    assert read_summary(tmp_path / "run") == summary
     # A threshold never met: the whole budget, and the summary says no target was met.
     summary = run_local(quiet_start(small(800, stop_at_return=1e9), tmp_path / "never"), log=lambda _: None)
     assert summary["finished"] and summary["env_steps"] == 800 and summary["stopped_at_target"] is None
@@ -142,7 +139,7 @@ def test_stop_at_return_holds_across_a_resume(tmp_path):
     # A run that met its target stays stopped: resuming it trains and evaluates no more.
     again = run_local(Trainer.resume(run, "local", log=lambda _: None), log=lambda _: None)
     assert (again["env_steps"], again["update_step"], again["stopped_at_target"]) == (400, 400 - WARMUP, target)
-    assert len(read_jsonl(run / "evaluations.jsonl")) == 1
+    assert len(read_jsonl(run / EVALUATIONS)) == 1
 
 
 def test_the_progress_line_gives_the_time_left_and_the_best_evaluation():
@@ -162,12 +159,12 @@ def test_the_progress_line_gives_the_time_left_and_the_best_evaluation():
 def records(run) -> dict:
     """What a reader of the run directory sees: files, and the fields of each kind of record."""
     files = sorted(str(p.relative_to(run)) for p in run.rglob("*") if p.is_file()
-                   and p.parts[len(run.parts)] not in ("bag", "logs", "tensorboard"))
-    state = json.loads((run / "checkpoints" / "latest" / "state.json").read_text())
+                   and p.parts[len(run.parts)] not in (BAG, LOGS, TENSORBOARD))
+    state = json.loads((run / CHECKPOINT / STATE_FILE).read_text())
     fields = {name: sorted({k for r in read_jsonl(run / name) for k in r})
-              for name in ("evaluations.jsonl", "episodes.jsonl", "stats.jsonl")}
-    fields["progress.json"] = sorted(json.loads((run / "progress.json").read_text()))
-    fields["summary.json"] = sorted(json.loads((run / "summary.json").read_text()))
+              for name in (EVALUATIONS, EPISODES, STATS)}
+    fields[PROGRESS] = sorted(json.loads((run / PROGRESS).read_text()))
+    fields[SUMMARY] = sorted(read_summary(run))
     fields["checkpoint"] = sorted(k for k, _ in state["state"]["__dict__"])
     fields["checkpoint meta"] = sorted(state["meta"])
     return {"files": files, **fields}
@@ -180,20 +177,19 @@ def test_both_transports_write_the_same_run_directory(ros_env, tmp_path):
     distributed = tmp_path / "distributed"
     finish(rswa_train(ros_env, distributed, steps=900, actors=1, extra=["eval_every=400"], save_replay=True))
     a, b = records(local), records(distributed)
-    assert a["files"] == ["checkpoints/latest/state.json", "checkpoints/latest/tensors.safetensors", "config.yaml",
-                          "episodes.jsonl", "evaluations.jsonl", "progress.json", "runner.log", "stats.jsonl",
-                          "summary.json"]
+    assert a["files"] == sorted([str(CHECKPOINT / STATE_FILE), str(CHECKPOINT / TENSORS_FILE), CONFIG, EPISODES,
+                                 EVALUATIONS, PROGRESS, RUNNER_LOG, STATS, SUMMARY])
     assert b["files"] == a["files"]
     for kind in a:
-        if kind not in ("files", "stats.jsonl"):
+        if kind not in ("files", STATS):
             assert a[kind] == b[kind], kind
     node_only = {"policy_version", "update_to_data_ratio", "num_actors", "batches_accepted", "batches_rejected",
                  "sequence_gaps", "eval_return", "eval_env_steps", "eval_best_return", "eval_best_env_steps",
                  "rejected", "refused"}
-    assert set(b["stats.jsonl"]) == set(a["stats.jsonl"]) | node_only, "one stats schema, and the node's transport"
-    assert {"critic_weights", "critic_td_errors", "td_error_mean", "q_mean"} <= set(a["stats.jsonl"])
+    assert set(b[STATS]) == set(a[STATS]) | node_only, "one stats schema, and the node's transport"
+    assert {"critic_weights", "critic_td_errors", "td_error_mean", "q_mean"} <= set(a[STATS])
     for run in (local, distributed):
-        summary = json.loads((run / "summary.json").read_text())
+        summary = read_summary(run)
         assert summary["finished"] and summary["update_step"] == summary["env_steps"] - WARMUP
 
 
@@ -214,11 +210,11 @@ def test_a_local_run_continues_distributed(ros_env, tmp_path, listener):
 
     run = tmp_path / "run"
     run_local(quiet_start(small(1200), run, checkpoint_every=600), until=600, log=lambda _: None)
-    state, _ = load_checkpoint(run / "checkpoints" / "latest")
+    state, _ = load_checkpoint(run / CHECKPOINT)
     node, executor = listener
     policies = []
     node.create_subscription(PolicyWeights, topics.POLICY, policies.append, topics.LATCHED_QOS)
-    commands = dict(node_commands(run, 2, read_config(run), record=False, bag=run / "bag", seed_from=None,
+    commands = dict(node_commands(run, 2, read_config(run), record=False, bag=run / BAG, seed_from=None,
                                   save_replay=False, foxglove=False, checkpoint_every=5000))
     learner_log = tmp_path / "learner.log"
     learner, actors = spawn(commands["learner"], learner_log, env=ros_env, own_session=True), []
@@ -235,17 +231,17 @@ def test_a_local_run_continues_distributed(ros_env, tmp_path, listener):
     assert first.version == 1 and first.update_step == 300
     for name, tensor in msg_to_weights(first).items():
         assert torch.equal(tensor, state["learner"]["actor"][name]), name
-    summary = json.loads((run / "summary.json").read_text())
+    summary = read_summary(run)
     assert summary["finished"] and summary["runner"] == "distributed"
     assert 1200 <= summary["env_steps"] < 1202 and summary["update_step"] == summary["env_steps"] - WARMUP
-    runs = [line.split(" ", 1)[1] for line in (run / "runner.log").read_text().splitlines()]
+    runs = [line.split(" ", 1)[1] for line in (run / RUNNER_LOG).read_text().splitlines()]
     assert runs[0] == "started (local)" and runs[1].startswith("resumed at env step 600 (update 300,")
     assert runs[1].endswith("(distributed)") and runs[-1].startswith("finished at env step 12")
-    evaluations = read_jsonl(run / "evaluations.jsonl")
+    evaluations = read_jsonl(run / EVALUATIONS)
     steps = [e["env_steps"] for e in evaluations]
     assert steps[0] == 400 and steps == sorted(steps) and steps[-1] >= 1200, steps
     assert min(r["update_step"] for r in stats_records(run)) >= 300, "no counter went back"
-    episodes = read_jsonl(run / "episodes.jsonl")
+    episodes = read_jsonl(run / EPISODES)
     assert {e["actor_id"] for e in episodes} == {"local", "actor-0", "actor-1"}
 
 
@@ -255,19 +251,19 @@ def test_a_distributed_run_stops_at_its_target_also_after_a_resume(ros_env, tmp_
     after 400 env steps, then stops the run: checkpoint, summary, and `rswa train` says so."""
     run = tmp_path / "run"
     output = finish(rswa_train(ros_env, run, steps=1_000_000, actors=2, extra=["eval_every=400", "stop_at_return=-1"]))
-    summary = json.loads((run / "summary.json").read_text())
+    summary = read_summary(run)
     target = summary["stopped_at_target"]
     assert summary["finished"] and target["threshold"] == -1.0 and 400 <= target["env_steps"] < 400 + 4 * 64 * 2
     assert summary["update_step"] == target["update_step"] and summary["eval_env_steps"] == target["env_steps"]
     assert summary["env_steps"] < 2000, "the actors were stopped at the target, not at the budget"
     assert "rswa train: reached stop_at_return -1" in output, output[-2000:]
-    assert [e["env_steps"] for e in read_jsonl(run / "evaluations.jsonl")] == [target["env_steps"]]
+    assert [e["env_steps"] for e in read_jsonl(run / EVALUATIONS)] == [target["env_steps"]]
     # Started local, continued distributed: the target is met after the resume, on both clocks.
     run = tmp_path / "resumed"
     first = run_local(quiet_start(small(1_000_000, stop_at_return=-1.0, eval_every=600), run, checkpoint_every=400),
                       until=400, log=lambda _: None)
     finish(rswa_train(ros_env, run, steps=0, actors=1, resume=True))
-    summary = json.loads((run / "summary.json").read_text())
+    summary = read_summary(run)
     target = summary["stopped_at_target"]
     assert summary["finished"] and summary["runner"] == "distributed" and 600 <= target["env_steps"] < 1000
     assert target["wall_s"] > first["wall_s"]
@@ -280,19 +276,19 @@ def test_a_distributed_run_continues_local(ros_env, tmp_path):
     wait_for(lambda: any(r["update_step"] >= 300 for r in stats_records(run)), 120, "300 updates", proc)
     os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C: the learner checkpoints on its way out
     proc.communicate(timeout=90)
-    stopped = json.loads((run / "summary.json").read_text())
+    stopped = read_summary(run)
     assert not stopped["finished"] and stopped["update_step"] >= 300
-    state, _ = load_checkpoint(run / "checkpoints" / "latest")
+    state, _ = load_checkpoint(run / CHECKPOINT)
     assert len(state["replay"]["arrays"]["reward"]) == stopped["env_steps"]
 
     local = subprocess.run([sys.executable, "-m", "rswa_tools.cli", "train", "--local", "--resume", str(run)],
                            env=ros_env, capture_output=True, text=True, timeout=300)
     assert local.returncode == 0, local.stdout[-2000:] + local.stderr[-2000:]
     assert f"resumed at env step {stopped['env_steps']} (update {stopped['update_step']}," in local.stdout
-    summary = json.loads((run / "summary.json").read_text())
+    summary = read_summary(run)
     assert summary["finished"] and summary["runner"] == "local" and summary["env_steps"] == 1500
     assert summary["update_step"] == 1500 - WARMUP and summary["policy_version"] == stopped["policy_version"]
-    evaluations = read_jsonl(run / "evaluations.jsonl")
+    evaluations = read_jsonl(run / EVALUATIONS)
     steps = [e["env_steps"] for e in evaluations]
     assert steps == sorted(steps) and steps[-1] == 1500 and any(s <= stopped["env_steps"] for s in steps)
     assert all(e["update_step"] >= stopped["update_step"] for e in evaluations if e["env_steps"] > stopped["env_steps"])
@@ -338,7 +334,7 @@ def test_json_written_from_two_threads_at_once_stays_whole(tmp_path):
 
     from rswa_core.run_dir import write_json_atomic
 
-    path, errors = tmp_path / "progress.json", []
+    path, errors = tmp_path / PROGRESS, []
 
     def write(i):
         try:
@@ -353,4 +349,4 @@ def test_json_written_from_two_threads_at_once_stays_whole(tmp_path):
     for t in threads:
         t.join()
     assert errors == [] and json.loads(path.read_text())["n"] == 299
-    assert [p.name for p in tmp_path.iterdir()] == ["progress.json"]
+    assert [p.name for p in tmp_path.iterdir()] == [PROGRESS]

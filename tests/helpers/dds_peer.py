@@ -27,7 +27,8 @@ def main(role, path):
     if role == "pub":
         rng = np.random.default_rng(7)
         n, od, ad = 300, 17, 6
-        t = Transitions(obs=rng.standard_normal((n, od), np.float32), action=rng.uniform(-1, 1, (n, ad)).astype(np.float32),
+        t = Transitions(obs=rng.standard_normal((n, od), np.float32),
+                        action=rng.uniform(-1, 1, (n, ad)).astype(np.float32),
                         reward=rng.standard_normal(n, np.float32), next_obs=rng.standard_normal((n, od), np.float32),
                         terminated=rng.random(n) < 0.1, truncated=rng.random(n) < 0.1,
                         log_prob=rng.standard_normal(n, np.float32), episode_id=rng.integers(0, 2**63, n, np.uint64))

@@ -28,7 +28,8 @@ from rswa_core.topic_spec import ActionSink, ObservationSource, TopicEnvSpec, lo
 from rswa_ros.topics import first_unmatched
 
 MESSAGE_TYPES = {"sensor_msgs/msg/JointState": JointState, "std_msgs/msg/Float32MultiArray": Float32MultiArray,
-                 "std_msgs/msg/Float64MultiArray": Float64MultiArray, "trajectory_msgs/msg/JointTrajectory": JointTrajectory}
+                 "std_msgs/msg/Float64MultiArray": Float64MultiArray,
+                 "trajectory_msgs/msg/JointTrajectory": JointTrajectory}
 SERVICE_TYPES = {"std_srvs/srv/Trigger": Trigger, "std_srvs/srv/Empty": Empty}
 
 

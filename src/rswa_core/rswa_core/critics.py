@@ -78,7 +78,8 @@ class WeightedCriticEnsemble:
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         self.optimizer.step()
-        return CriticStep(weights=weights, td_abs=td_abs.mean(1), q_mean=float(q.detach().mean()), loss=float(loss.detach()))
+        return CriticStep(weights=weights, td_abs=td_abs.mean(1), q_mean=float(q.detach().mean()),
+                          loss=float(loss.detach()))
 
     def mixed_q(self, obs: torch.Tensor, action: torch.Tensor, weights: torch.Tensor, group: int | None = None):
         """sum_k w_k Q^k(s, a) per ensemble: [G, B] (or [1, B] for one group). Gradients flow to the action only."""

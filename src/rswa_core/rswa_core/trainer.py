@@ -29,9 +29,8 @@ from .factory import make_learner
 from . import seeds
 from .networks import ActionScale
 from .progress import Progress
-from .run_dir import (CHECKPOINT, EPISODES, EVALUATIONS, PROGRESS, RUNNER_LOG, STATS, SUMMARY, append_jsonl, append_line,
-                      keep_until,
-                      new_run_dir, read_config, read_jsonl, write_json_atomic)
+from .run_dir import (CHECKPOINT, EPISODES, EVALUATIONS, PROGRESS, RUNNER_LOG, STATS, SUMMARY, append_jsonl,
+                      append_line, keep_until, new_run_dir, read_config, read_jsonl, write_json_atomic)
 from .transitions import Transitions, episode_segments
 
 UPDATE_STATS = ("critic_loss", "actor_loss", "alpha", "q_mean", "td_error_mean", "td_error_std", "td_error_min",
@@ -359,7 +358,8 @@ class Trainer:
         self.finished = True
         self.checkpoint(transport)
         self.write_progress()
-        self.note(f"finished at env step {self.env_steps}" + (" (stop_at_return reached)" if self.reached_target else ""))
+        reached = " (stop_at_return reached)" if self.reached_target else ""
+        self.note(f"finished at env step {self.env_steps}{reached}")
         return self.summary(transport)
 
     # --- what a run directory tells its readers ---

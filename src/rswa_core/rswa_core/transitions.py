@@ -23,6 +23,17 @@ class Transitions:
     def __len__(self) -> int:
         return len(self.reward)
 
+    @classmethod
+    def random(cls, n: int, obs_dim: int, action_dim: int, seed: int = 0, action_bound: float = 1.0) -> "Transitions":
+        """n random steps of one open episode without log-probs, for benchmarks and tests."""
+        rng = np.random.default_rng(seed)
+        return cls(obs=rng.standard_normal((n, obs_dim), np.float32),
+                   action=rng.uniform(-action_bound, action_bound, (n, action_dim)).astype(np.float32),
+                   reward=rng.standard_normal(n).astype(np.float32),
+                   next_obs=rng.standard_normal((n, obs_dim), np.float32),
+                   terminated=np.zeros(n, bool), truncated=np.zeros(n, bool), log_prob=np.zeros(0, np.float32),
+                   episode_id=np.zeros(n, np.uint64))
+
 
 def episode_segments(done: np.ndarray) -> list[tuple[int, int, bool]]:
     """A batch's steps split at episode ends: (start, stop, ended) per segment; the last one is open

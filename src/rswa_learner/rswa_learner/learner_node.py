@@ -153,7 +153,8 @@ class LearnerNode(Node):
                 elif trainer.done():
                     self.publish_weights()
                     trainer.finish(self.transport())
-                    self.get_logger().info(f"done: {trainer.learner.update_step} updates, {trainer.env_steps} env steps")
+                    self.get_logger().info(f"done: {trainer.learner.update_step} updates, "
+                                           f"{trainer.env_steps} env steps")
                     self.stop.set()
                 else:
                     time.sleep(0.001)
@@ -204,7 +205,8 @@ class LearnerNode(Node):
         msg.updates_per_s = (updates - u0) / max(now - t0, 1e-9)
         msg.env_steps_per_s = (steps - s0) / max(now - t0, 1e-9)
         learning_steps = steps - (0 if trainer.on_policy else cfg.warmup_steps)
-        msg.update_to_data_ratio = updates / learning_steps if learning_steps > 0 and not trainer.on_policy else math.nan
+        off_policy_learning = learning_steps > 0 and not trainer.on_policy
+        msg.update_to_data_ratio = updates / learning_steps if off_policy_learning else math.nan
         msg.replay_size = len(trainer.buffer)
         for key in ("critic_loss", "actor_loss", "alpha", "q_mean", "td_error_mean", "td_error_std",
                     "td_error_min", "td_error_max"):

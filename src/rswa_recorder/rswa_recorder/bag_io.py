@@ -108,7 +108,8 @@ def seed_trainer_from_bag(trainer, bag, log=print) -> LoadReport:
         raise BagError(f"seed_from {bag}: no transitions for {trainer.cfg.env} (obs {trainer.obs_dim}, action "
                        f"{trainer.action_dim}); skipped {dict(report.skipped)}")
     log(f"seeded the replay buffer from {bag}: {report.transitions} transitions in {report.batches} batches; "
-        f"skipped {dict(report.skipped) or 'none'}" + (f"; truncated: {report.read.truncated}" if report.read.truncated else ""))
+        f"skipped {dict(report.skipped) or 'none'}"
+        + (f"; truncated: {report.read.truncated}" if report.read.truncated else ""))
     return report
 
 

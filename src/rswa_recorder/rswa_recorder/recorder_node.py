@@ -65,7 +65,8 @@ class RecorderNode(Node):
             durability = qos.durability.name.lower() == "transient_local"
             self.writer.add_topic(topics.qualified(topic), _type_name(cls),
                                   qos_yaml(True, durability, qos.depth))
-            self.create_subscription(cls, topic, lambda data, t=topics.qualified(topic): self.on_message(t, data), qos, raw=True)
+            self.create_subscription(cls, topic, lambda data, t=topics.qualified(topic): self.on_message(t, data), qos,
+                                     raw=True)
         self.thread = threading.Thread(target=self._write_loop, name="rswa-bag-writer", daemon=True)
         self.thread.start()
         self.get_logger().info(f"recording {', '.join(p['topics'])} to {self.writer.dir}")

@@ -97,8 +97,10 @@ def load_spec(name_or_path: str) -> ExperimentSpec:
     overrides = overrides_from_items(f"{k}={json.dumps(v)}" for k, v in settings.items())
     spec = ExperimentSpec(name=str(data.get("name") or path.stem), description=str(data.get("description", "")),
                           config=str(data.get("config", "default")), overrides=overrides, grid=grid, vary=vary,
-                          parallel=int(data.get("parallel", 1)), checkpoint_every=int(data.get("checkpoint_every", 5000)),
-                          reference=str(data.get("reference", "rswa")), threshold=_threshold(path, data.get("threshold")))
+                          parallel=int(data.get("parallel", 1)),
+                          checkpoint_every=int(data.get("checkpoint_every", 5000)),
+                          reference=str(data.get("reference", "rswa")),
+                          threshold=_threshold(path, data.get("threshold")))
     if spec.parallel < 1 or spec.checkpoint_every < 1:
         raise ConfigError(f"{path}: parallel and checkpoint_every must be >= 1")
     seen: dict[str, Cell] = {}

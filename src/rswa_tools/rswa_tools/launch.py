@@ -104,6 +104,7 @@ def train(run_dir: Path, actors: int, record: bool = True, seed_from: str | None
 
 def stats_progress(s, total: int, env_steps_per_s: float) -> Progress:
     """The progress line's view of a LearnerStats message."""
+    target = None if math.isnan(s.stop_at_return) else s.stop_at_return
     return Progress(s.env_steps, total, s.update_step, env_steps_per_s, s.updates_per_s, s.eval_return,
-                    s.eval_best_return, s.eval_best_env_steps, None if math.isnan(s.stop_at_return) else s.stop_at_return,
+                    s.eval_best_return, s.eval_best_env_steps, target,
                     extra=f"ratio {s.update_to_data_ratio:4.2f}  actors {s.num_actors}  policy v{s.policy_version}")

@@ -41,7 +41,8 @@ class MonitorState:
 
     def on_stats(self, msg, now: float | None = None) -> None:
         self.stats, self.stats_time = msg, time.monotonic() if now is None else now
-        if not math.isnan(msg.eval_return) and (not self.eval_history or self.eval_history[-1][0] != msg.eval_env_steps):
+        new_eval = not self.eval_history or self.eval_history[-1][0] != msg.eval_env_steps
+        if not math.isnan(msg.eval_return) and new_eval:
             self.eval_history.append((msg.eval_env_steps, msg.eval_return))
 
     def on_status(self, msg, now: float | None = None) -> None:

@@ -30,7 +30,9 @@ class Curve:
 
 
 def label(algo: str, weighting: str) -> str:
-    return algo.upper() if weighting == "none" else f"{algo.upper()}+{weighting.upper() if weighting in ('rswa', 'rswu') else weighting.capitalize()}"
+    if weighting == "none":
+        return algo.upper()
+    return f"{algo.upper()}+{weighting.upper() if weighting in ('rswa', 'rswu') else weighting.capitalize()}"
 
 
 ALGO_SECTIONS = ("td3", "sac", "ppo")

@@ -272,13 +272,16 @@ def markdown(results: dict, title: str) -> str:
             lines += ["", f"Time to a return of {threshold:g} (the first evaluation at or above it). A seed that "
                           "never reached it counts as later than every seed that did; the median is `-` when half "
                           "or more never did.", "",
-                      "| method | reached | env steps: median | env steps, per seed | wall s: median | wall s, per seed |",
+                      "| method | reached | env steps: median | env steps, per seed | wall s: median "
+                      "| wall s, per seed |",
                       "|---|---:|---:|---|---:|---|"]
             for c in timed:
                 t = c["time_to_threshold"]
-                lines.append(f"| {c['label']} | {t['reached']}/{t['seeds']} | {_steps(t['median_env_steps']) if t['median_env_steps'] is not None else '-'} | "
-                             f"{', '.join(map(_steps, t['env_steps']))} | {_fmt(t['median_wall_s'], 0)} | "
-                             f"{', '.join(_seconds(w) if s is not None else 'never' for s, w in zip(t['env_steps'], t['wall_s']))} |")
+                median = _steps(t["median_env_steps"]) if t["median_env_steps"] is not None else "-"
+                walls = ", ".join(_seconds(w) if s is not None else "never"
+                                  for s, w in zip(t["env_steps"], t["wall_s"]))
+                lines.append(f"| {c['label']} | {t['reached']}/{t['seeds']} | {median} | "
+                             f"{', '.join(map(_steps, t['env_steps']))} | {_fmt(t['median_wall_s'], 0)} | {walls} |")
         valued = [c for c in rows if "final_value" in c]
         if valued:
             lines += ["", "Value estimates at the final evaluation: the learner's value of the evaluation episodes' "
@@ -299,7 +302,8 @@ def markdown(results: dict, title: str) -> str:
                   "other (ties count half), with its 95% interval; 0.5 is no difference, and * marks an interval "
                   "that excludes 0.5." + (" P(sooner) is the probability that it reaches the threshold in fewer "
                                           "env steps." if timed else ""), "",
-                  "| env | reference vs method | seeds | P(final higher) | P(AUC higher) |" + (" P(sooner) |" if timed else ""),
+                  "| env | reference vs method | seeds | P(final higher) | P(AUC higher) |"
+                  + (" P(sooner) |" if timed else ""),
                   "|---|---|---|---:|---:|" + ("---:|" if timed else "")]
         for row in results["comparisons"]:
             cols = [_probability(row["final"]), _probability(row["auc"])]

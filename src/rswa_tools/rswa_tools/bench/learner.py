@@ -9,7 +9,6 @@ import statistics
 import sys
 import time
 
-import numpy as np
 import torch
 
 from rswa_core.buffers import ReplayBuffer
@@ -18,6 +17,7 @@ from rswa_core.critics import WeightedCriticEnsemble
 from rswa_core.factory import make_learner
 from rswa_core.learner_base import pick_device
 from rswa_core.reference import LoopCriticUpdate, LoopMLPs
+from rswa_core.transitions import Transitions
 
 OBS_DIM, ACTION_DIM, BATCH = 17, 6, 256  # HalfCheetah-v5 sizes, the paper's batch
 
@@ -60,7 +60,8 @@ def critic_update_flops(members: int, hidden: list[int], target_td: bool) -> flo
 
 def random_batch(device: str = "cpu"):
     g = torch.Generator().manual_seed(0)
-    batch = {"obs": torch.randn(BATCH, OBS_DIM, generator=g), "action": torch.rand(BATCH, ACTION_DIM, generator=g) * 2 - 1,
+    batch = {"obs": torch.randn(BATCH, OBS_DIM, generator=g),
+             "action": torch.rand(BATCH, ACTION_DIM, generator=g) * 2 - 1,
              "reward": torch.randn(BATCH, generator=g), "next_obs": torch.randn(BATCH, OBS_DIM, generator=g),
              "terminated": torch.zeros(BATCH)}
     next_action = torch.rand(BATCH, ACTION_DIM, generator=g) * 2 - 1
@@ -78,10 +79,8 @@ def td3_updates_per_s(k: int, precision: str, device: str, seconds: float) -> fl
     cfg = load_config("td3-rswa", {"ensemble": {"k": k}, "precision": precision, "device": device})
     learner = make_learner(cfg, OBS_DIM, ACTION_DIM, [-1.0] * ACTION_DIM, [1.0] * ACTION_DIM)
     replay = ReplayBuffer(10_000, OBS_DIM, ACTION_DIM, seed=0)
-    rng = np.random.default_rng(0)
-    replay.add(rng.standard_normal((10_000, OBS_DIM), np.float32), rng.uniform(-1, 1, (10_000, ACTION_DIM)).astype(np.float32),
-               rng.standard_normal(10_000).astype(np.float32), rng.standard_normal((10_000, OBS_DIM), np.float32),
-               np.zeros(10_000, np.float32))
+    t = Transitions.random(10_000, OBS_DIM, ACTION_DIM)
+    replay.add_transitions(t, t.action)
     delay = cfg.td3.policy_delay  # timed in runs of `delay` updates: one of them updates the actor too
 
     def updates():
@@ -116,7 +115,8 @@ def run(ks: list[int], seconds: float, log, device: str = "cpu") -> dict:
         loop_s = timed(lambda: loop.update(batch, next_action, 0.99, gen), seconds, warmup=1, device=device)
         flops = critic_update_flops(members, [256, 256], target_td=True)
         gflops = flops / vec_s / 1e9
-        result[f"k{k}"] = {"critics": members, "vectorised_ms": round(vec_s * 1e3, 3), "bf16_ms": round(bf16_s * 1e3, 3),
+        result[f"k{k}"] = {"critics": members, "vectorised_ms": round(vec_s * 1e3, 3),
+                           "bf16_ms": round(bf16_s * 1e3, 3),
                            "loop_ms": round(loop_s * 1e3, 3), "vectorised_gflops": round(gflops, 1),
                            "bf16_gflops": round(flops / bf16_s / 1e9, 1), "gflop_per_update": round(flops / 1e9, 3)}
         result[f"vectorised_vs_loop_speedup_k{k}"] = round(loop_s / vec_s, 3)

@@ -15,7 +15,6 @@ import tempfile
 import threading
 import time
 
-import numpy as np
 
 OBS_DIM, ACTION_DIM = 17, 6  # HalfCheetah-v5
 
@@ -24,12 +23,7 @@ def _batch(n: int, seq: int, actor: str):
     from rswa_core.transitions import Transitions
     from rswa_ros.convert import transitions_to_msg
 
-    rng = np.random.default_rng(seq)
-    t = Transitions(obs=rng.standard_normal((n, OBS_DIM), np.float32), action=rng.uniform(-1, 1, (n, ACTION_DIM)).astype(np.float32),
-                    reward=rng.standard_normal(n, np.float32), next_obs=rng.standard_normal((n, OBS_DIM), np.float32),
-                    terminated=np.zeros(n, bool), truncated=np.zeros(n, bool), log_prob=np.zeros(0, np.float32),
-                    episode_id=np.zeros(n, np.uint64))
-    return transitions_to_msg(t, actor, seq, 1, "HalfCheetah-v5")
+    return transitions_to_msg(Transitions.random(n, OBS_DIM, ACTION_DIM, seed=seq), actor, seq, 1, "HalfCheetah-v5")
 
 
 def _trust(key_file: str):

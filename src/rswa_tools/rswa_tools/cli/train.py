@@ -45,7 +45,7 @@ def add_parser(sub):
                    help="checkpoint the replay buffer too (always on with --local)")
     p.add_argument("--foxglove", action="store_true", help="also serve the topics to Foxglove on ws://127.0.0.1:8765")
     p.add_argument("--key", metavar="FILE", help="sign weights, transitions and flow control with this HMAC key "
-                                                 "(rswa keygen FILE); every node refuses what is not signed for this run")
+                   "(rswa keygen FILE); every node refuses what is not signed for this run")
     return p
 
 
@@ -107,9 +107,9 @@ def train_distributed(run_dir: Path, args) -> int:
     from rswa_tools.launch import train
 
     robots = args.robots.split(",") if args.robots else []
-    return train(run_dir, len(robots) or args.actors, record=not args.no_record, robots=robots, seed_from=args.seed_from,
-                 save_replay=args.save_replay, foxglove=args.foxglove, checkpoint_every=args.checkpoint_every,
-                 key_file=args.key)
+    return train(run_dir, len(robots) or args.actors, record=not args.no_record, robots=robots,
+                 seed_from=args.seed_from, save_replay=args.save_replay, foxglove=args.foxglove,
+                 checkpoint_every=args.checkpoint_every, key_file=args.key)
 
 
 def train_local(run_dir: Path, args) -> int:
