@@ -25,6 +25,7 @@ def test_readme_names_exactly_the_ci_commands():
 def test_the_docs_speak_of_the_product():
     files = [ROOT / "README.md", *(ROOT / "docs").rglob("*.md"), *(ROOT / "src").rglob("*.py"),
              *(ROOT / "src").rglob("*.yaml"), *(ROOT / "tests").rglob("*.py")]
-    hits = [f"{path.relative_to(ROOT)}:{number}: {line.strip()}" for path in files if path != Path(__file__)
+    this = Path(__file__).resolve()
+    hits = [f"{path.relative_to(ROOT)}:{number}: {line.strip()}" for path in files if path.resolve() != this
             for number, line in enumerate(path.read_text().splitlines(), 1) if NARRATION.search(line)]
     assert not hits, "\n".join(hits)

@@ -239,9 +239,10 @@ def test_foreign_schema_and_other_env_are_refused(tmp_path, ros_env):
 
 
 def test_bags_from_before_the_signing_fields_still_read(tmp_path):
-    """Bags written before fields were appended to TransitionBatch and LearnerStats (session 6's
-    signing fields): the messages, made here by rosbags from the old definitions, decode with the
-    new fields at their defaults, for `rswa bag info`, `--seed-from`, `rswa plot` and `bag verify`."""
+    """Bags written before fields were appended to TransitionBatch and LearnerStats (the signing
+    fields; LearnerStats' best evaluation and target): the messages, made here by rosbags from the
+    old definitions, decode with the new fields at their defaults, for `rswa bag info`,
+    `--seed-from`, `rswa plot` and `bag verify`."""
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     from rswa_recorder.bag import BagWriter, qos_yaml

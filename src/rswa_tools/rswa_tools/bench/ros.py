@@ -65,7 +65,7 @@ def _spawn(args: list[str]) -> subprocess.Popen:
 
 
 def transport(batch_sizes: list[int], publishers: list[int], seconds: float, log, signing=(False, True)) -> dict:
-    """Each cell runs once per signing mode, back to back, so that on this drifting VM the signed and
+    """Each cell runs once per signing mode, back to back, so that on a drifting machine the signed and
     unsigned rates of a cell compare (signed_vs_unsigned)."""
     import rclpy
     from rclpy.experimental import EventsExecutor

@@ -1,7 +1,8 @@
-"""`rswa bench tax`: the distribution tax. The same config trained `--local` (one process) and
-distributed (learner, actors and recorder over DDS, as `make run` does), interleaved `repeats`
-times so the VM's drift hits both; each run's own summary.json gives its updates/s and CPU seconds
-per update (Trainer.update_timing), and the distributed run's bag how its transitions travelled."""
+"""`rswa bench tax`: the distribution tax, and what signing adds to it. The same config trained
+`--local` (one process), distributed (learner, actors and recorder over DDS, as `make run` does),
+and distributed and signed (`--key`), interleaved `repeats` times so the machine's drift hits all
+three; each run's own summary.json gives its updates/s and CPU seconds per update
+(Trainer.update_timing), and a distributed run's bag how its transitions travelled."""
 
 from __future__ import annotations
 
@@ -18,13 +19,16 @@ from rswa_recorder.bag_io import batch_lengths
 from rswa_ros.convert import BATCH_SIZE
 
 
-def train(config: str, steps: int | None, out: Path, local: bool, sets: list[str], log) -> dict:
+KINDS = ("local", "distributed", "signed")
+
+
+def train(config: str, steps: int | None, out: Path, kind: str, sets: list[str], log, key: Path) -> dict:
     cmd = [sys.executable, "-m", "rswa_tools.cli", "train", "--config", config, "--out", str(out)]
-    cmd += ["--local"] if local else []
+    cmd += {"local": ["--local"], "distributed": [], "signed": ["--key", str(key)]}[kind]
     cmd += ["--steps", str(steps)] if steps else []
     for s in sets:
         cmd += ["--set", s]
-    kind = "local" if local else "distributed"
+    local = kind == "local"
     log(f"{kind}: {' '.join(cmd[3:])}")
     start = time.monotonic()
     done = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -38,7 +42,7 @@ def train(config: str, steps: int | None, out: Path, local: bool, sets: list[str
     if not local:
         sizes = batch_lengths(out / BAG)
         full = BATCH_SIZE
-        bag_bytes = sum(f.stat().st_size for f in (out / "bag").iterdir())
+        bag_bytes = sum(f.stat().st_size for f in (out / BAG).iterdir())
         run.update(messages=len(sizes), transitions=sum(sizes),
                    transitions_in_full_batches=round(sum(n for n in sizes if n >= full) / max(sum(sizes), 1), 4),
                    bag_bytes_per_transition=round(bag_bytes / max(sum(sizes), 1), 1))
@@ -49,22 +53,23 @@ def train(config: str, steps: int | None, out: Path, local: bool, sets: list[str
 
 
 def main(config: str, steps: int | None, repeats: int, sets: list[str], log) -> dict:
-    runs: dict[str, list[dict]] = {"local": [], "distributed": []}
+    from rswa_ros.signing import write_key
+
+    runs: dict[str, list[dict]] = {kind: [] for kind in KINDS}
     with tempfile.TemporaryDirectory(prefix="rswa-bench-tax-") as tmp:
+        key = write_key(Path(tmp) / "run.key")
         for i in range(repeats):
-            for kind in ("local", "distributed"):
-                runs[kind].append(train(config, steps, Path(tmp) / f"{kind}-{i}", kind == "local", sets, log))
+            for kind in KINDS:
+                runs[kind].append(train(config, steps, Path(tmp) / f"{kind}-{i}", kind, sets, log, key))
 
-    def median(kind, key):
-        return statistics.median(r[key] for r in runs[kind])
+    def ratio(kind, base, key):
+        return round(statistics.median(r[key] for r in runs[kind]) / statistics.median(r[key] for r in runs[base]), 3)
 
-    result = {"config": config, "steps": steps, "sets": sets, "repeats": repeats, "cpus": os.cpu_count(), "runs": runs,
-              "distributed_vs_local_updates_per_s": round(median("distributed", "updates_per_s") /
-                                                          median("local", "updates_per_s"), 3),
-              "distributed_vs_local_cpu_s_per_update": round(median("distributed", "cpu_s_per_update") /
-                                                             median("local", "cpu_s_per_update"), 3),
-              "distributed_vs_local_wall_s": round(median("distributed", "wall_s") / median("local", "wall_s"), 3)}
-    log(f"distributed / local: updates/s x{result['distributed_vs_local_updates_per_s']}, "
-        f"CPU per update x{result['distributed_vs_local_cpu_s_per_update']}, whole run's wall "
-        f"x{result['distributed_vs_local_wall_s']}")
+    result = {"config": config, "steps": steps, "sets": sets, "repeats": repeats, "cpus": os.cpu_count(), "runs": runs}
+    for kind, base in (("distributed", "local"), ("signed", "distributed")):
+        name = "signed_vs_unsigned" if kind == "signed" else "distributed_vs_local"
+        for key in ("updates_per_s", "cpu_s_per_update", "wall_s"):
+            result[f"{name}_{key}"] = ratio(kind, base, key)
+        log(f"{kind} / {base}: updates/s x{result[f'{name}_updates_per_s']}, CPU per update "
+            f"x{result[f'{name}_cpu_s_per_update']}, whole run's wall x{result[f'{name}_wall_s']}")
     return result
