@@ -265,3 +265,16 @@ def test_a_bad_sweep_is_refused_with_one_line(tmp_path, change, message):
     spec_path.write_text(yaml.safe_dump({"name": "bad", "config": "default", "grid": {"seed": [0]}, **change}))
     with pytest.raises(ConfigError, match=message):
         load_spec(str(spec_path))
+
+
+def test_critic_diagnostics_read_the_k_critics_of_stats_records():
+    from rswa_tools.report import critic_diagnostics
+
+    # Critic 2 always has the largest |TD error| and gets weight 0.4; the errors spread by 10%.
+    records = [{"critic_td_errors": [1.0, 0.9, 1.1 + 0.01 * i, 1.0, 0.9], "critic_weights": [0.1, 0.2, 0.4, 0.2, 0.1]}
+               for i in range(10)] + [{"update_step": 5}]  # a record before any update has no critics
+    d = critic_diagnostics(records, from_fraction=0.0)
+    assert (d["records"], d["k"], d["same_worst_critic"], d["weight_of_worst_critic"]) == (10, 5, 1.0, 0.4)
+    errors = np.array([r["critic_td_errors"] for r in records[:10]])
+    assert d["td_error_spread"] == pytest.approx(np.mean(errors.std(1) / errors.mean(1)))
+    assert critic_diagnostics([{"critic_td_errors": [1.0], "critic_weights": [1.0]}] * 5) is None, "K=1: no ensemble"

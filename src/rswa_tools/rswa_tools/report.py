@@ -19,7 +19,7 @@ import numpy as np
 import yaml
 
 from rswa_core import seeds
-from rswa_core.run_dir import CONFIG, EVALUATIONS, EXPERIMENT_SPEC, REPORT, SUMMARY, read_jsonl
+from rswa_core.run_dir import CONFIG, EVALUATIONS, EXPERIMENT_SPEC, REPORT, STATS, SUMMARY, read_jsonl
 from rswa_tools.plot import run_labels
 
 RESAMPLES = 2000  # bootstrap resamples per interval (rliable's default, 50,000, takes minutes per report)
@@ -42,6 +42,7 @@ class RunResult:
     finished: bool
     stopped_at_target: dict | None
     path: Path
+    critics: dict | None = None  # critic_diagnostics of its stats.jsonl (None: no per-critic records)
 
     @property
     def final(self) -> float:
@@ -79,12 +80,31 @@ def load_runs(exp_dir: Path) -> list[RunResult]:
                               int(cfg["total_env_steps"]), np.asarray([e["env_steps"] for e in evals], float),
                               np.asarray([e["return"] for e in evals], float), [e.get("wall_s") for e in evals],
                               [e.get("value_estimate") for e in evals], [e.get("discounted_return") for e in evals],
-                              bool(summary.get("finished")), summary.get("stopped_at_target"), run))
+                              bool(summary.get("finished")), summary.get("stopped_at_target"), run,
+                              critic_diagnostics(read_jsonl(run / STATS))))
     # Labelled among the runs reported (finished, with evaluations), as `rswa plot` labels the same runs.
     reported = [i for i, r in enumerate(runs) if r.finished and len(r.steps)]
     for i, text in zip(reported, run_labels([configs[i] for i in reported])):
         runs[i].label = text
     return runs
+
+
+def critic_diagnostics(records: list[dict], from_fraction: float = 0.5) -> dict | None:
+    """What the K critics' |TD errors| and weights did over the later part of training (records
+    from `from_fraction` of the run on): how far apart the critics' errors are (their std over mean,
+    per record), how often the critic with the largest error is the same one as at the record
+    before (1/K by chance), and the weight that critic got. None without an ensemble's records."""
+    rows = [r for r in records if len(r.get("critic_td_errors", ())) > 1]
+    rows = rows[int(len(rows) * from_fraction):]
+    if len(rows) < 2:
+        return None
+    errors = np.asarray([r["critic_td_errors"] for r in rows], float)  # [records, K]
+    weights = np.asarray([r["critic_weights"] for r in rows], float)
+    worst = errors.argmax(1)
+    return {"records": len(rows), "k": errors.shape[1],
+            "td_error_spread": float(np.mean(errors.std(1) / np.maximum(errors.mean(1), 1e-12))),
+            "same_worst_critic": float(np.mean(worst[1:] == worst[:-1])),
+            "weight_of_worst_critic": float(np.mean(weights[np.arange(len(rows)), worst]))}
 
 
 # --- rliable's estimates, on one task: scores are [runs, 1] ---
@@ -180,6 +200,11 @@ def summarize(runs: list[RunResult], reference: str = "rswa", thresholds: dict[s
                          f"{metric}_iqm_ci95": [lo, hi]})
         if env in thresholds:
             cell["time_to_threshold"] = _time_to(members, thresholds[env])
+        diagnostics = [r.critics for r in members if r.critics is not None]
+        if diagnostics:
+            cell["critics"] = {key: float(np.mean([d[key] for d in diagnostics]))
+                               for key in ("td_error_spread", "same_worst_critic", "weight_of_worst_critic")}
+            cell["critics"].update(k=diagnostics[0]["k"], seeds=len(diagnostics))
         if all(r.value_estimates[-1] is not None for r in members):
             cell["final_value"] = {"estimate": [r.value_estimates[-1] for r in members],
                                    "discounted_return": [r.discounted_returns[-1] for r in members]}
@@ -294,6 +319,18 @@ def markdown(results: dict, title: str) -> str:
                 mean, std = _mean_std(bias)
                 lines.append(f"| {c['label']} | {_fmt(float(np.mean(v['estimate'])))} | "
                              f"{_fmt(float(np.mean(v['discounted_return'])))} | {_fmt(mean)} ± {_fmt(std)} |")
+        inspected = [c for c in rows if "critics" in c]
+        if inspected:
+            lines += ["", "The critics over the second half of training, from `stats.jsonl` (a record every few "
+                          "seconds), mean over seeds: how far apart the K critics' |TD errors| are (std / mean), "
+                          "how often the critic with the largest error is the one that had it at the record before "
+                          "(1/K by chance), and the weight that critic got (1/K with equal weights).", "",
+                      "| method | K | TD-error spread | same largest-error critic | its weight |",
+                      "|---|---:|---:|---:|---:|"]
+            for c in inspected:
+                d = c["critics"]
+                lines.append(f"| {c['label']} | {d['k']} | {d['td_error_spread']:.4f} | "
+                             f"{d['same_worst_critic']:.2f} | {d['weight_of_worst_critic']:.3f} |")
         lines.append("")
     if results["comparisons"]:
         timed = any("sooner" in row for row in results["comparisons"])
