@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from rswa_core.run_dir import CONFIG, EVALUATIONS, STATS, SUMMARY, is_run_dir, read_jsonl
+from rswa_core.config import to_dict
+from rswa_core.run_dir import CONFIG, EVALUATIONS, STATS, SUMMARY, is_run_dir, read_config, read_jsonl
 
 
 @dataclass
@@ -72,7 +73,8 @@ def run_labels(configs: list[dict]) -> list[str]:
     from the rest. A setting's common value is the one more runs hold than any other (the base of a
     one-factor-at-a-time sweep), and a run that holds it does not name it; where no value leads, every
     run names its own. So a sweep reads "TD3+RSWA" and "TD3+RSWA hidden=64x64", and a 2x2 grid names
-    both settings in every label."""
+    both settings in every label. configs: whole TrainConfigs as dicts (to_dict(read_config(run)), so
+    a run directory from before a key existed reads with its default)."""
     flat = [flat_settings(c) for c in configs]
     differing: dict[str, str | None] = {}  # key -> the common value (as JSON), None where no value leads
     for key in sorted({k for f in flat for k in f} - set(IN_BASE_LABEL)):
@@ -138,7 +140,7 @@ def load_all(paths) -> list[Curve]:
     """Curves of several runs or bags; the runs are labelled by what differs between them (run_labels)."""
     curves = [load(Path(p)) for p in paths]
     runs = [i for i, c in enumerate(curves) if (Path(c.source) / CONFIG).exists()]
-    configs = [yaml.safe_load((Path(curves[i].source) / CONFIG).read_text()) for i in runs]
+    configs = [to_dict(read_config(curves[i].source)) for i in runs]
     for i, text in zip(runs, run_labels(configs)):
         curves[i].label = text
     return curves

@@ -19,7 +19,8 @@ import numpy as np
 import yaml
 
 from rswa_core import seeds
-from rswa_core.run_dir import CONFIG, EVALUATIONS, EXPERIMENT_SPEC, REPORT, STATS, SUMMARY, read_jsonl
+from rswa_core.config import to_dict
+from rswa_core.run_dir import CONFIG, EVALUATIONS, EXPERIMENT_SPEC, REPORT, STATS, SUMMARY, read_config, read_jsonl
 from rswa_tools.plot import run_labels
 
 RESAMPLES = 2000  # bootstrap resamples per interval (rliable's default, 50,000, takes minutes per report)
@@ -72,7 +73,7 @@ def load_runs(exp_dir: Path) -> list[RunResult]:
     """Every run directory under exp_dir (one holding config.yaml), with its evaluations."""
     runs, configs = [], []
     for run in sorted(config.parent for config in Path(exp_dir).rglob(CONFIG)):
-        cfg = yaml.safe_load((run / CONFIG).read_text())
+        cfg = to_dict(read_config(run))
         evals = read_jsonl(run / EVALUATIONS)
         summary = json.loads((run / SUMMARY).read_text()) if (run / SUMMARY).exists() else {}
         configs.append(cfg)
