@@ -183,12 +183,15 @@ def common_grid(steps: list[np.ndarray], hi: float | None = None) -> np.ndarray:
     return grid[(grid >= lo) & (grid <= hi)]
 
 
-def label_axes(ax, title: str, ylabel: str, legend_size: int = 8) -> None:
+def label_axes(ax, title: str, ylabel: str, legend_size: int = 8, legend_outside: bool = False) -> None:
     ax.set_title(title)
     ax.set_xlabel("env steps")
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=legend_size)
+    if legend_outside:
+        ax.legend(fontsize=legend_size - 1, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    else:
+        ax.legend(fontsize=legend_size)
 
 
 def panels(count: int, width: float, height: float):
@@ -208,16 +211,26 @@ def make_figure(paths):
     if not groups:
         raise ValueError("no evaluation returns in these runs")
     envs = sorted({env for env, _ in groups})
-    fig, axes = panels(len(envs), 5.5, 4)
+    lines = max(sum(e == env for e, _ in groups) for env in envs)
+    many = lines > 6  # then the legend goes beside the panel, and the colours come from a longer cycle
+    fig, axes = panels(len(envs), 9.5 if many else 5.5, max(4.0, 0.28 * lines) if many else 4.0)
     for ax, env in zip(axes, envs):
+        if many:
+            ax.set_prop_cycle(color=[plt_colors(i) for i in range(lines)])
         for (e, label), (grid, mean, std, n) in sorted(groups.items()):
             if e != env:
                 continue
             line, = ax.plot(grid, mean, label=f"{label} ({n} seed{'s' if n > 1 else ''})")
-            ax.fill_between(grid, mean - std, mean + std, color=line.get_color(), alpha=0.2)
-        label_axes(ax, env, "mean evaluation return")
+            ax.fill_between(grid, mean - std, mean + std, color=line.get_color(), alpha=0.12 if many else 0.2)
+        label_axes(ax, env, "mean evaluation return", legend_outside=many)
     fig.tight_layout()
     return fig, groups
+
+
+def plt_colors(i: int):
+    import matplotlib
+
+    return matplotlib.colormaps["tab20"](i % 20)
 
 
 def value_figure(runs):
@@ -241,31 +254,40 @@ def value_figure(runs):
 
 
 def time_to_threshold_figure(cells: list[dict]):
-    """Env steps to the threshold, one row per method and one dot per seed; a seed that never
-    reached it is an x at its budget. cells: rswa report's cells with time_to_threshold."""
+    """Env steps to the threshold, one row per method and one dot per seed (seeds at the same step
+    side by side); a seed that never reached it is an x at its budget. cells: rswa report's cells
+    with time_to_threshold."""
     envs = sorted({c["env"] for c in cells})
     rows = max(sum(c["env"] == env for c in cells) for env in envs)
-    fig, axes = panels(len(envs), 6.5, 0.45 * rows + 1.6)
+    fig, axes = panels(len(envs), 10.0, 0.42 * rows + 1.8)
     for ax, env in zip(axes, envs):
         mine = [c for c in cells if c["env"] == env]
         for y, c in enumerate(mine):
             t = c["time_to_threshold"]
-            reached = [s for s in t["env_steps"] if s is not None]
-            ax.scatter(reached, [y] * len(reached), color="tab:blue", zorder=3)
-            missed = len(t["env_steps"]) - len(reached)
-            if missed:
-                ax.scatter([c["env_steps"]] * missed, [y] * missed, marker="x", color="tab:red", zorder=3)
+            xs = [c["env_steps"] if s is None else s for s in t["env_steps"]]
+            for x, dy, never in _side_by_side(xs, [s is None for s in t["env_steps"]]):
+                ax.scatter([x], [y + dy], marker="x" if never else "o", color="tab:red" if never else "tab:blue",
+                           zorder=3)
             if t["median_env_steps"] is not None:
-                ax.plot([t["median_env_steps"]] * 2, [y - 0.3, y + 0.3], color="black")
+                ax.plot([t["median_env_steps"]] * 2, [y - 0.35, y + 0.35], color="black")
         ax.set_yticks(range(len(mine)), [f"{c['label']} ({c['time_to_threshold']['reached']}/"
                                          f"{c['time_to_threshold']['seeds']})" for c in mine], fontsize=8)
         ax.invert_yaxis()
-        ax.set_xlabel(f"env steps to a return of {mine[0]['time_to_threshold']['threshold']:g} "
-                      "(dot: a seed; bar: median; x: never, at the budget)")
-        ax.set_title(env)
+        ax.set_xlabel(f"env steps to a return of {mine[0]['time_to_threshold']['threshold']:g}")
+        ax.set_title(f"{env}: a dot per seed, the median's bar; x: never, drawn at the budget", fontsize=9)
         ax.grid(alpha=0.3, axis="x")
     fig.tight_layout()
     return fig
+
+
+def _side_by_side(xs: list[float], never: list[bool]) -> list[tuple[float, float, bool]]:
+    """(x, vertical offset, never) per seed: seeds at the same x are spread over the row."""
+    out, seen = [], {}
+    for x, n in zip(xs, never):
+        i = seen.get(x, 0)
+        seen[x] = i + 1
+        out.append((x, 0.12 * ((i + 1) // 2) * (1 if i % 2 else -1), n))
+    return out
 
 
 def save(fig, output: str) -> list[str]:
