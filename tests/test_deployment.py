@@ -25,8 +25,8 @@ from rswa_core.trainer import Trainer
 def trained_run(tmp_path_factory):
     """A short TD3 + RSWA run on InvertedPendulum-v5, with its checkpoint."""
     run_dir = tmp_path_factory.mktemp("deploy") / "run"
-    cfg = load_config("default", {"total_env_steps": 400, "warmup_steps": 200, "eval_episodes": 0,
-                                  "ensemble": {"k": 2}, "network": {"hidden": [32, 32]}})
+    cfg = load_config("default", {"algo": "td3", "total_env_steps": 400, "warmup_steps": 200, "eval_episodes": 0,
+                                  "stop_at_return": None, "ensemble": {"k": 2}, "network": {"hidden": [32, 32]}})
     trainer = Trainer.start(cfg, run_dir, "local", log=lambda _: None)
     run_local(trainer, log=lambda _: None)
     return run_dir, trainer

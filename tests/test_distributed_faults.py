@@ -135,7 +135,7 @@ def test_actor_refuses_crafted_weights(ros_env, tmp_path, listener):
     actor = start_node("rswa_actor.actor_node", ["actor_id:=a"], ros_env, tmp_path / "a.log")
     try:
         spin_until(executor, lambda: "a" in seen["status"], 60, "the actor's heartbeat")
-        cfg = load_config("default", {"network": {"hidden": [16]}})
+        cfg = load_config("default", {"algo": "td3", "network": {"hidden": [16]}})
         good = make_learner(cfg, 4, 1, [-3.0], [3.0])
         foreign = make_learner(cfg, 9, 2, [-1.0, -1.0], [1.0, 1.0])
 

@@ -23,8 +23,8 @@ STEPS, CHECKPOINT_EVERY = 1000, 200
 SPEC = {
     "name": "tiny",
     "config": "default",
-    "set": {"total_env_steps": STEPS, "warmup_steps": 200, "eval_every": 200, "eval_episodes": 2,
-            "network.hidden": [32, 32], "ensemble.k": 3, "td3.batch_size": 64, "threads": 1},
+    "set": {"stop_at_return": None, "total_env_steps": STEPS, "warmup_steps": 200, "eval_every": 200,
+            "eval_episodes": 2, "network.hidden": [32, 32], "ensemble.k": 3, "td3.batch_size": 64, "threads": 1},
     # 2 cells (TD3+RSWA, TD3+Averaged on one env) x 2 seeds
     "grid": {"env": ["InvertedPendulum-v5"], "algo": ["td3"], "weighting": ["rswa", "averaged"], "seed": [0, 1]},
     "parallel": 1,
@@ -158,7 +158,7 @@ def synthetic_run(path: Path, curve: list[tuple[int, float, float]], stopped: bo
     from rswa_core.config import load_config
     from rswa_core.run_dir import new_run_dir
 
-    over = {"total_env_steps": 10_000}
+    over = {"algo": "td3", "total_env_steps": 10_000}
     for key, value in settings.items():
         node = over
         *parents, leaf = key.split("__")
@@ -214,7 +214,7 @@ def test_labels_name_what_differs_between_runs():
     from rswa_tools.plot import run_labels
 
     def config(**over):
-        return to_dict(load_config("default", over))
+        return to_dict(load_config("default", {"algo": "td3", **over}))
 
     sweep = [config(), config(network={"hidden": [64, 64]}), config(td3={"batch_size": 128}), config(algo="sac"),
              config(ensemble={"weighting": "none", "k": 1}), config(ensemble={"k": 10})]
@@ -231,7 +231,7 @@ def test_a_spec_crosses_and_varies_any_config_key(tmp_path):
 
     spec_path = tmp_path / "sweep.yaml"
     spec_path.write_text(yaml.safe_dump({
-        "name": "sweep", "config": "default", "set": {"total_env_steps": 2000, "td3.batch_size": 256},
+        "name": "sweep", "config": "default", "set": {"algo": "td3", "total_env_steps": 2000, "td3.batch_size": 256},
         "grid": {"seed": [0, 1], "network.hidden": [[64, 64]]},
         "vary": {"td3.batch_size": [128], "learning rates": [{"td3.actor_lr": 1e-3, "td3.critic_lr": 1e-3}],
                  "weighting": ["none"]},
@@ -262,7 +262,8 @@ def test_a_spec_crosses_and_varies_any_config_key(tmp_path):
 ])
 def test_a_bad_sweep_is_refused_with_one_line(tmp_path, change, message):
     spec_path = tmp_path / "bad.yaml"
-    spec_path.write_text(yaml.safe_dump({"name": "bad", "config": "default", "grid": {"seed": [0]}, **change}))
+    spec_path.write_text(yaml.safe_dump({"name": "bad", "config": "default", "set": {"algo": "td3"},
+                                         "grid": {"seed": [0]}, **change}))
     with pytest.raises(ConfigError, match=message):
         load_spec(str(spec_path))
 

@@ -34,8 +34,9 @@ def spawn_python(script_or_module: str, *args: str, env: dict, module: bool = Fa
 # --- real processes: `rswa train`, single nodes, and waiting on what they write or publish ---
 # threads=1: at this size two OpenMP threads gain nothing, and on a loaded machine their spin-waits
 # stalled the learner for tens of seconds (docs/distributed.md, "Threads and cores").
-SMALL = ["network.hidden=[64,64]", "ensemble.k=3", "warmup_steps=300", "eval_episodes=2", "eval_every=100000",
-         "threads=1"]
+# TD3, whatever the product's default algorithm, and no early stop: what the tests assert is TD3's schedule.
+SMALL = ["algo=td3", "stop_at_return=null", "network.hidden=[64,64]", "ensemble.k=3", "warmup_steps=300",
+         "eval_episodes=2", "eval_every=100000", "threads=1"]
 
 
 def rswa_train(env, out: Path, steps: int, actors: int, extra=(), resume: bool = False, save_replay=False,

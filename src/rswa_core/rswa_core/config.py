@@ -133,9 +133,10 @@ class TrainConfig:
             (self.stop_at_return is None or math.isfinite(self.stop_at_return),
              f"stop_at_return must be a finite number or null, not {self.stop_at_return}"),
             (self.stop_at_return is None or self.eval_episodes > 0,
-             "stop_at_return needs evaluations to stop on: set eval_episodes > 0"),
+             "stop_at_return needs evaluations to stop on: set eval_episodes > 0, or stop_at_return=null"),
             (not (self.env.startswith("ros:") and self.eval_episodes), "a ros: env has no evaluation env at the "
-             "learner: set eval_episodes=0 and evaluate on the robot with the policy node (docs/robots.md)"),
+             "learner: set eval_episodes=0 and stop_at_return=null, and evaluate on the robot with the policy "
+             "node (docs/robots.md)"),
             (self.device in ("auto", "cpu", "cuda"), "device must be auto, cpu or cuda"),
             (self.precision in PRECISIONS, f"precision must be one of {PRECISIONS}, not {self.precision!r}"),
             (len(self.network.hidden) >= 1 and all(isinstance(h, int) and h > 0 for h in self.network.hidden),

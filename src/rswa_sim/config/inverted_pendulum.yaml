@@ -1,6 +1,6 @@
 # The topic env of the MuJoCo InvertedPendulum robot node (ros2 run rswa_sim mujoco_robot), the same
 # observation, reward and termination as Gymnasium's InvertedPendulum-v5. Train with
-#   --set env=ros:src/rswa_sim/config/inverted_pendulum.yaml --set eval_episodes=0
+#   --set env=ros:src/rswa_sim/config/inverted_pendulum.yaml --set eval_episodes=0 --set stop_at_return=null
 # Topic and service names are relative: an actor's robot_namespace parameter puts them under its robot.
 observation:
   - topic: joint_states
