@@ -38,6 +38,8 @@ vary:
   weighting: [none]
   ensemble.allocation: [sample]
   ensemble.td_error_source: [online]
+  sac.tau: [0.02, 0.05]                     # how fast the targets follow: the value's climb is tau-bound
+  network.critic_layer_norm: [true]         # beyond the paper (RLPD, DroQ)
 parallel: 2
 checkpoint_every: 5000
 reference: rswa
