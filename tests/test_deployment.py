@@ -48,6 +48,7 @@ def test_export_holds_the_runs_policy_and_no_pickle(trained_run, tmp_path):
     np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-5)
 
 
+@pytest.mark.process  # the policy node in its own process
 def test_a_policy_file_that_does_not_fit_is_refused(trained_run, tmp_path):
     run_dir, _ = trained_run
     path = tmp_path / "policy.safetensors"

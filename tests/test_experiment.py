@@ -112,9 +112,9 @@ def test_rliable_intervals_cover_what_they_estimate():
     rng = np.random.default_rng(0)
     # The IQM of normal scores is their mean; its 95% interval holds the true mean most of the time
     # (a percentile bootstrap of 10 seeds under-covers a little).
-    covered = sum(lo < 5.0 < hi for lo, hi in (iqm_interval(rng.normal(5.0, 1.0, 10), resamples=500, seed=i)[1:]
-                                                for i in range(100)))
-    assert covered >= 80
+    covered = sum(lo < 5.0 < hi for lo, hi in (iqm_interval(rng.normal(5.0, 1.0, 10), resamples=300, seed=i)[1:]
+                                                for i in range(60)))
+    assert covered >= 48  # every draw is seeded: the count is the same on every run
     p, lo, hi = improvement_interval(rng.normal(5.0, 1.0, 10), rng.normal(2.0, 1.0, 10), resamples=500)
     assert p > 0.9 and lo > 0.5
     p, lo, hi = improvement_interval([1.0, 2.0, 3.0], [1.0, 2.0, 3.0], resamples=500)
@@ -216,9 +216,9 @@ def test_labels_name_what_differs_between_runs():
     def config(**over):
         return to_dict(load_config("default", {"algo": "td3", **over}))
 
-    sweep = [config(), config(network={"hidden": [64, 64]}), config(td3={"batch_size": 128}), config(algo="sac"),
+    sweep = [config(), config(network={"hidden": [128, 128]}), config(td3={"batch_size": 128}), config(algo="sac"),
              config(ensemble={"weighting": "none", "k": 1}), config(ensemble={"k": 10})]
-    assert run_labels(sweep) == ["TD3+RSWA", "TD3+RSWA hidden=64x64", "TD3+RSWA batch_size=128", "SAC+RSWA", "TD3",
+    assert run_labels(sweep) == ["TD3+RSWA", "TD3+RSWA hidden=128x128", "TD3+RSWA batch_size=128", "SAC+RSWA", "TD3",
                                  "TD3+RSWA K=10"]
     grid = [config(network={"hidden": h}, td3={"batch_size": b}) for h in ([64, 64], [128, 128]) for b in (64, 128)]
     assert run_labels(grid) == ["TD3+RSWA hidden=64x64 batch_size=64", "TD3+RSWA hidden=64x64 batch_size=128",

@@ -82,6 +82,7 @@ def test_a_bad_topic_env_config_names_the_key(tmp_path, change, message):
     assert str(e.value).startswith(f"ros:{path}: ")
 
 
+@pytest.mark.process  # a fresh interpreter, to see what it imports
 def test_task_functions_are_imported_only_where_they_run():
     """The learner and `rswa train` read the config without importing its task module (rswa_sim is
     no dependency of theirs); the actor's topic env resolves the functions, with one line for a bad one."""

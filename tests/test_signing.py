@@ -123,6 +123,7 @@ def test_a_node_without_a_key_refuses_signed_messages(key):
         Verifier(key, "")
 
 
+@pytest.mark.process  # the CLI in its own process
 def test_keygen_writes_a_private_key_once(tmp_path):
     path = tmp_path / "k"
     cli = [sys.executable, "-m", "rswa_tools.cli", "keygen", str(path)]
@@ -151,6 +152,7 @@ def write_bag(directory, messages) -> None:
     writer.close()
 
 
+@pytest.mark.process  # the CLI in its own process
 def test_bag_verify_finds_one_flipped_byte(key, tmp_path):
     learner, actor = Signer(key, "run-a"), Signer(key, "run-a")
     messages = [(topics.POLICY, learner.sign(weights(1), topics.POLICY)),

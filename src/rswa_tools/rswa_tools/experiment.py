@@ -22,6 +22,7 @@ from rswa_core.config import (ConfigError, load_config, merge, overrides_from_it
                               to_dict)
 from rswa_core.run_dir import CELL_LOG, CHECKPOINT, EXPERIMENT_SPEC, PROGRESS, SUMMARY, new_run_dir
 from rswa_core.signals import stop_on_signals
+from rswa_tools.plot import setting_text, value_text
 from rswa_tools.supervise import spawn, stop_in_order
 
 SPEC_DIR = Path(__file__).resolve().parent / "experiments"
@@ -112,15 +113,6 @@ def load_spec(name_or_path: str) -> ExperimentSpec:
     return spec
 
 
-def _value_text(value) -> str:
-    """A setting's value in a path or a line: [64, 64] -> 64x64, 0.001 -> 0.001."""
-    if isinstance(value, list):
-        return "x".join(_value_text(v) for v in value)
-    if isinstance(value, float):
-        return f"{value:g}"
-    return str(value).lower() if isinstance(value, bool) else str(value)
-
-
 @dataclass(frozen=True)
 class Cell:
     env: str
@@ -137,11 +129,11 @@ class Cell:
     def path(self) -> Path:
         parts = [self.env.replace(":", "_").replace("/", "_"), f"{self.algo}-{self.weighting}"]
         if self.extra:
-            parts.append(",".join(f"{k}={_value_text(v)}" for k, v in self.settings.items()).replace("/", "_"))
+            parts.append(",".join(f"{k}={value_text(v)}" for k, v in self.settings.items()).replace("/", "_"))
         return Path(*parts) / f"seed{self.seed}"
 
     def short(self) -> str:
-        extra = "".join(f" {k.rsplit('.', 1)[-1]}={_value_text(v)}" for k, v in self.settings.items())
+        extra = "".join(f" {setting_text(k, v)}" for k, v in self.settings.items())
         return f"{self.algo}+{self.weighting}{extra}"
 
     def __str__(self) -> str:

@@ -59,13 +59,18 @@ def _applies(key: str, cfg: dict) -> bool:
     return not (section == "ensemble" and cfg["ensemble.weighting"] == "none")
 
 
-def _setting_text(key: str, value) -> str:
-    name = "K" if key == "ensemble.k" else key.rsplit(".", 1)[-1]
+def value_text(value) -> str:
+    """A setting's value in a label or a path: [64, 64] -> 64x64, 0.001 -> 0.001, True -> true."""
     if isinstance(value, list):
-        value = "x".join(map(str, value))
-    elif isinstance(value, float):
-        value = f"{value:g}"
-    return f"{name}={value}"
+        return "x".join(value_text(v) for v in value)
+    if isinstance(value, bool):
+        return str(value).lower()
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def setting_text(key: str, value) -> str:
+    """network.hidden, [64, 64] -> hidden=64x64; ensemble.k, 10 -> K=10."""
+    return f"{'K' if key == 'ensemble.k' else key.rsplit('.', 1)[-1]}={value_text(value)}"
 
 
 def run_labels(configs: list[dict]) -> list[str]:
@@ -84,7 +89,7 @@ def run_labels(configs: list[dict]) -> list[str]:
             differing[key] = counts[0][1] if counts[0][0] > counts[1][0] else None
     labels = []
     for f in flat:
-        words = [_setting_text(k, f.get(k)) for k, common in differing.items()
+        words = [setting_text(k, f.get(k)) for k, common in differing.items()
                  if _applies(k, f) and json.dumps(f.get(k), sort_keys=True) != common]
         labels.append(" ".join([label(f["algo"], f["ensemble.weighting"]), *words]))
     return labels

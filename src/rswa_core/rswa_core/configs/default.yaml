@@ -8,6 +8,8 @@
 # - Learning rates 1e-3, not 3e-4: at 3e-4 no seed solved within the budget.
 # - tau 0.05 (the paper gives none; 0.005 is the usual): a critic's value can climb by only about
 #   tau per target update, and on this task the policy waits for the value to climb (docs/algorithm.md).
+# - threads 1: the learner shares 2 cores with the actors and the recorder, and at this size two
+#   OpenMP threads halve its updates/s (docs/distributed.md, "Threads and cores").
 # Paper-scale configs: td3-rswa.yaml, sac-rswa.yaml, ...
 algo: sac
 env: InvertedPendulum-v5
@@ -18,6 +20,7 @@ warmup_steps: 1000
 replay_size: 100000
 eval_every: 1000
 eval_episodes: 5
+threads: 1
 ensemble:
   weighting: rswa
   k: 5

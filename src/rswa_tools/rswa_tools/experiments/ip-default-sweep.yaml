@@ -1,7 +1,8 @@
 # The sweep the default config (`make run`) was chosen from: InvertedPendulum-v5, one factor at a time
 # from a base, 3 seeds per cell, each cell stopped at a return of 950 (Gymnasium's reward_threshold
 # for the task) or at 20k env steps. Results and the command: docs/results.md ("The default run").
-# The base is SAC + RSWA K=5 on 2x64 networks with learning rates 1e-3 and a 1k-step warm-up.
+# The base is SAC + RSWA K=5 on 2x64 networks with learning rates 1e-3, tau 0.005 and a 1k-step
+# warm-up; every key it needs is set here, so that it does not follow the default config it chose.
 name: ip-default-sweep
 description: InvertedPendulum-v5, one factor at a time from SAC+RSWA K=5 2x64; time to a return of 950
 config: default
@@ -21,6 +22,7 @@ set:
   sac.critic_lr: 1.0e-3
   sac.alpha_lr: 1.0e-3
   sac.batch_size: 256
+  sac.tau: 0.005
   td3.actor_lr: 1.0e-3
   td3.critic_lr: 1.0e-3
   td3.batch_size: 256

@@ -6,6 +6,7 @@ name: small-td3-hopper-30k
 description: TD3 vs TD3+RSWA on Hopper-v5, K=5, 30k env steps
 config: default
 set:
+  stop_at_return: null          # every run takes its whole budget
   total_env_steps: 30000
   warmup_steps: 1000
   replay_size: 100000

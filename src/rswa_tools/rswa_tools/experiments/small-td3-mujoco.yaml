@@ -7,6 +7,7 @@ name: small-td3-mujoco
 description: TD3 vs TD3+RSWA/RSWU/Averaged/Bootstrapped, K=5, 15k env steps, Hopper and InvertedDoublePendulum
 config: default
 set:
+  stop_at_return: null          # every run takes its whole budget
   total_env_steps: 15000
   warmup_steps: 1000
   replay_size: 100000
