@@ -14,7 +14,7 @@ import yaml
 from helpers import wait_for
 
 from rswa_core.config import ConfigError
-from rswa_tools.experiment import load_spec
+from rswa_tools.experiment import cells, load_spec
 from rswa_tools.report import area_under_curve, improvement_interval, iqm_interval, write_report
 from rswa_core.run_dir import (CHECKPOINT, EVALUATIONS, EXPERIMENT_SPEC, PROGRESS, RUNNER_LOG, SUMMARY, read_jsonl,
                                read_summary)
@@ -42,7 +42,9 @@ def experiment(spec_path, out):
 def test_tiny_grid_resumes_after_a_killed_cell_and_reports_its_numbers(tmp_path):
     spec_path, out = tmp_path / "tiny.yaml", tmp_path / "exp"
     spec_path.write_text(yaml.safe_dump(SPEC))
-    first, second = out / RUNS[0], out / RUNS[1]
+    order = [str(cell.path) for cell in cells(load_spec(str(spec_path)))]  # the order the cells run in
+    assert sorted(order) == sorted(RUNS)
+    first, second = out / order[0], out / order[1]
 
     proc = experiment(spec_path, out)
     try:
@@ -82,7 +84,8 @@ def test_tiny_grid_resumes_after_a_killed_cell_and_reports_its_numbers(tmp_path)
         assert steps == list(range(200, STEPS + 1, 200)), f"{run}: evaluations lost or repeated across the kill"
 
     results = write_report(out)
-    assert {Path(p).name for p in results["written"]} == {"results.md", "results.json", "curves.png", "curves.svg"}
+    assert {Path(p).name for p in results["written"]} == {"results.md", "results.json", "curves.png", "curves.svg",
+                                                          "values.png", "values.svg"}
     table = (out / "report" / "results.md").read_text()
     reported = {(c["weighting"]): c for c in json.loads((out / "report" / "results.json").read_text())["cells"]}
     assert set(reported) == {"rswa", "averaged"}
@@ -129,7 +132,7 @@ def test_area_under_curve_is_the_trapezoidal_mean():
 
 @pytest.mark.parametrize("change, message", [
     ({"grid": {"env": ["Hopper-v5"], "algo": ["td3"], "weighting": ["magic"], "seed": [0]}}, "weighting"),
-    ({"grid": {"env": ["Hopper-v5"], "algo": ["td3"], "seed": [0]}}, "grid needs exactly"),
+    ({"grid": {"env": ["Hopper-v5"], "algo": ["td3"], "weighting": ["rswa"]}}, "grid needs seed"),
     ({"sett": {}}, "unknown keys"),
     ({"set": {"total_env_steps": -5}}, "total_env_steps"),
 ])
@@ -145,7 +148,7 @@ def test_bad_spec_is_refused_before_anything_runs(tmp_path, change, message):
 
 
 def test_shipped_specs_load():
-    from rswa_tools.experiment import SPEC_DIR, cells
+    from rswa_tools.experiment import SPEC_DIR
 
     names = sorted(p.stem for p in SPEC_DIR.glob("*.yaml"))
     assert {"paper-fig1-td3", "small-td3-mujoco"} <= set(names)
@@ -227,7 +230,7 @@ def test_labels_name_what_differs_between_runs():
 
 
 def test_a_spec_crosses_and_varies_any_config_key(tmp_path):
-    from rswa_tools.experiment import cell_config, cells
+    from rswa_tools.experiment import cell_config
 
     spec_path = tmp_path / "sweep.yaml"
     spec_path.write_text(yaml.safe_dump({

@@ -308,7 +308,7 @@ def test_a_distributed_run_continues_local(ros_env, tmp_path):
     (["--robots", "robot0,,robot1"], "--robots takes distinct namespaces"),
     (["--robots", "robot0,robot1", "--actors", "3"], "one actor runs per robot (2)"),
     (["--local", "--robots", "robot0"], "--robots apply to distributed runs only"),
-    (["--env", "ros:/nonexistent/robot.yaml", "--set", "eval_episodes=0"],
+    (["--env", "ros:/nonexistent/robot.yaml", "--set", "eval_episodes=0", "--set", "stop_at_return=null"],
      "ros:/nonexistent/robot.yaml: cannot read the topic env config"),
     (["--env", "ros:PENDULUM"], "set eval_episodes=0"),
     pytest.param(["--local", "--device", "cuda"], "device cuda: torch sees no CUDA device",
