@@ -125,6 +125,17 @@ def test_rliable_intervals_cover_what_they_estimate():
     assert improvement_interval([1.0, 2.0, 3.0], [2.0, 3.0, 4.0], resamples=500)[0] == pytest.approx(2 / 9)
 
 
+def test_rliable_intervals_repeat_exactly_and_leave_numpys_generator_alone():
+    scores = [110.0, 93.0, 140.0, 105.0, 100.0]
+    np.random.seed(123)
+    expected_next = np.random.random()
+    np.random.seed(123)
+    first = [iqm_interval(scores, resamples=200), improvement_interval(scores, scores[::-1], resamples=200)]
+    assert np.random.random() == expected_next
+    for _ in range(5):
+        assert [iqm_interval(scores, resamples=200), improvement_interval(scores, scores[::-1], resamples=200)] == first
+
+
 def test_area_under_curve_is_the_trapezoidal_mean():
     assert area_under_curve([0, 10, 20], [0.0, 10.0, 10.0]) == pytest.approx(7.5)
     assert area_under_curve([5], [3.0]) == 3.0

@@ -116,11 +116,17 @@ def _interval(scores, func, resamples: int, seed: int) -> tuple[float, float, fl
 
     from rliable import library as rly
 
-    with warnings.catch_warnings():  # arch's notice that rliable's RandomState argument will change
-        warnings.simplefilter("ignore", FutureWarning)
-        point, interval = rly.get_interval_estimates({"x": scores}, func, reps=resamples,
-                                                     confidence_interval_size=LEVEL,
-                                                     random_state=np.random.RandomState(seed))
+    # rliable draws its resampling indices from numpy's global generator, whatever random_state says
+    global_state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        with warnings.catch_warnings():  # arch's notice that rliable's RandomState argument will change
+            warnings.simplefilter("ignore", FutureWarning)
+            point, interval = rly.get_interval_estimates({"x": scores}, func, reps=resamples,
+                                                         confidence_interval_size=LEVEL,
+                                                         random_state=np.random.RandomState(seed))
+    finally:
+        np.random.set_state(global_state)
     lo, hi = np.ravel(interval["x"])
     return float(np.ravel(point["x"])[0]), float(lo), float(hi)
 
@@ -261,6 +267,27 @@ def _probability(m: dict) -> str:
     return f"{m['p_improvement']:.2f} [{m['ci95'][0]:.2f}, {m['ci95'][1]:.2f}]" + (" *" if m["excludes_half"] else "")
 
 
+def _table(intro: str, header: list[str], aligns: str, rows: list[list[str]]) -> list[str]:
+    """A paragraph and a markdown table under it; aligns has one l or r per column."""
+    rule = "|" + "|".join("---:" if a == "r" else "---" for a in aligns) + "|"
+    return ["", intro, "", "| " + " | ".join(header) + " |", rule] + ["| " + " | ".join(r) + " |" for r in rows]
+
+
+def _time_to_threshold_row(c: dict) -> list[str]:
+    t = c["time_to_threshold"]
+    median = _steps(t["median_env_steps"]) if t["median_env_steps"] is not None else "-"
+    walls = ", ".join(_seconds(w) if s is not None else "never" for s, w in zip(t["env_steps"], t["wall_s"]))
+    return [c["label"], f"{t['reached']}/{t['seeds']}", median, ", ".join(map(_steps, t["env_steps"])),
+            _fmt(t["median_wall_s"], 0), walls]
+
+
+def _value_row(c: dict) -> list[str]:
+    v = c["final_value"]
+    mean, std = _mean_std([e - d for e, d in zip(v["estimate"], v["discounted_return"])])
+    return [c["label"], _fmt(float(np.mean(v["estimate"]))), _fmt(float(np.mean(v["discounted_return"]))),
+            f"{_fmt(mean)} ± {_fmt(std)}"]
+
+
 def protocol_text(results: dict) -> str:
     """The protocol, with the seed counts and resamples of the data read."""
     counts = sorted({len(c["seeds"]) for c in results["cells"]})
@@ -294,44 +321,31 @@ def markdown(results: dict, title: str) -> str:
                          f"{_fmt(c['auc_iqm'])} [{_fmt(c['auc_iqm_ci95'][0])}, {_fmt(c['auc_iqm_ci95'][1])}] |")
         timed = [c for c in rows if "time_to_threshold" in c]
         if timed:
-            threshold = timed[0]["time_to_threshold"]["threshold"]
-            lines += ["", f"Time to a return of {threshold:g} (the first evaluation at or above it). A seed that "
-                          "never reached it counts as later than every seed that did; the median is `-` when half "
-                          "or more never did.", "",
-                      "| method | reached | env steps: median | env steps, per seed | wall s: median "
-                      "| wall s, per seed |",
-                      "|---|---:|---:|---|---:|---|"]
-            for c in timed:
-                t = c["time_to_threshold"]
-                median = _steps(t["median_env_steps"]) if t["median_env_steps"] is not None else "-"
-                walls = ", ".join(_seconds(w) if s is not None else "never"
-                                  for s, w in zip(t["env_steps"], t["wall_s"]))
-                lines.append(f"| {c['label']} | {t['reached']}/{t['seeds']} | {median} | "
-                             f"{', '.join(map(_steps, t['env_steps']))} | {_fmt(t['median_wall_s'], 0)} | {walls} |")
+            lines += _table(
+                f"Time to a return of {timed[0]['time_to_threshold']['threshold']:g} (the first evaluation at or "
+                "above it). A seed that never reached it counts as later than every seed that did; the median is "
+                "`-` when half or more never did.",
+                ["method", "reached", "env steps: median", "env steps, per seed", "wall s: median", "wall s, per seed"],
+                "lrrlrl", [_time_to_threshold_row(c) for c in timed])
         valued = [c for c in rows if "final_value" in c]
         if valued:
-            lines += ["", "Value estimates at the final evaluation: the learner's value of the evaluation episodes' "
-                          "first states (min over the two ensembles of the mean over the K critics, at the policy's "
-                          "action) against the discounted return those episodes then got. Bias = estimate − return.",
-                      "", "| method | value estimate | discounted return | bias: mean ± std |", "|---|---:|---:|---:|"]
-            for c in valued:
-                v = c["final_value"]
-                bias = [e - d for e, d in zip(v["estimate"], v["discounted_return"])]
-                mean, std = _mean_std(bias)
-                lines.append(f"| {c['label']} | {_fmt(float(np.mean(v['estimate'])))} | "
-                             f"{_fmt(float(np.mean(v['discounted_return'])))} | {_fmt(mean)} ± {_fmt(std)} |")
+            lines += _table(
+                "Value estimates at the final evaluation: the learner's value of the evaluation episodes' first "
+                "states (min over the two ensembles of the mean over the K critics, at the policy's action) against "
+                "the discounted return those episodes then got. Bias = estimate − return.",
+                ["method", "value estimate", "discounted return", "bias: mean ± std"],
+                "lrrr", [_value_row(c) for c in valued])
         inspected = [c for c in rows if "critics" in c]
         if inspected:
-            lines += ["", "The critics over the second half of training, from `stats.jsonl` (a record every few "
-                          "seconds), mean over seeds: how far apart the K critics' |TD errors| are (std / mean), "
-                          "how often the critic with the largest error is the one that had it at the record before "
-                          "(1/K by chance), and the weight that critic got (1/K with equal weights).", "",
-                      "| method | K | TD-error spread | same largest-error critic | its weight |",
-                      "|---|---:|---:|---:|---:|"]
-            for c in inspected:
-                d = c["critics"]
-                lines.append(f"| {c['label']} | {d['k']} | {d['td_error_spread']:.4f} | "
-                             f"{d['same_worst_critic']:.2f} | {d['weight_of_worst_critic']:.3f} |")
+            lines += _table(
+                "The critics over the second half of training, from `stats.jsonl` (a record every few seconds), mean "
+                "over seeds: how far apart the K critics' |TD errors| are (std / mean), how often the critic with the "
+                "largest error is the one that had it at the record before (1/K by chance), and the weight that "
+                "critic got (1/K with equal weights).",
+                ["method", "K", "TD-error spread", "same largest-error critic", "its weight"],
+                "lrrrr", [[c["label"], str(c["critics"]["k"]), f"{c['critics']['td_error_spread']:.4f}",
+                           f"{c['critics']['same_worst_critic']:.2f}", f"{c['critics']['weight_of_worst_critic']:.3f}"]
+                          for c in inspected])
         lines.append("")
     if results["comparisons"]:
         timed = any("sooner" in row for row in results["comparisons"])
