@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import re
-from pathlib import Path
 
 from helpers import ROOT
 
 # How a number came about (a work period, a CI run, a lent machine) is not a fact about the product.
-NARRATION = re.compile(r"sessions? [0-9]|this session|this VM|lent to|CI ran|device tool|not drawn", re.I)
+# Written with \s+ so that the phrases also match across a wrapped line, and this file does not match itself.
+NARRATION = re.compile(r"sessions?\s+[0-9]|this\s+session|this\s+VM|lent\s+to|CI\s+ran|device\s+tool|not\s+drawn",
+                       re.I)
 
 
 def test_readme_names_exactly_the_ci_commands():
@@ -25,7 +26,9 @@ def test_readme_names_exactly_the_ci_commands():
 def test_the_docs_speak_of_the_product():
     files = [ROOT / "README.md", *(ROOT / "docs").rglob("*.md"), *(ROOT / "src").rglob("*.py"),
              *(ROOT / "src").rglob("*.yaml"), *(ROOT / "tests").rglob("*.py")]
-    this = Path(__file__).resolve()
-    hits = [f"{path.relative_to(ROOT)}:{number}: {line.strip()}" for path in files if path.resolve() != this
-            for number, line in enumerate(path.read_text().splitlines(), 1) if NARRATION.search(line)]
+    hits = []
+    for path in files:
+        text = path.read_text()
+        hits += [f"{path.relative_to(ROOT)}:{text.count(chr(10), 0, m.start()) + 1}: {m.group(0)!r}"
+                 for m in NARRATION.finditer(text)]
     assert not hits, "\n".join(hits)

@@ -288,6 +288,34 @@ def _value_row(c: dict) -> list[str]:
             f"{_fmt(mean)} ± {_fmt(std)}"]
 
 
+
+def _critics_row(c: dict) -> list[str]:
+    d = c["critics"]
+    return [c["label"], str(d["k"]), f"{d['td_error_spread']:.4f}", f"{d['same_worst_critic']:.2f}",
+            f"{d['weight_of_worst_critic']:.3f}"]
+
+
+# The tables a cell gets when its runs have the data: (its key, the paragraph, header, alignment, row)
+_PER_METHOD_TABLES = (
+    ("time_to_threshold",
+     lambda cells: f"Time to a return of {cells[0]['time_to_threshold']['threshold']:g} (the first evaluation at or "
+                   "above it). A seed that never reached it counts as later than every seed that did; the median is "
+                   "`-` when half or more never did.",
+     ["method", "reached", "env steps: median", "env steps, per seed", "wall s: median", "wall s, per seed"],
+     "lrrlrl", _time_to_threshold_row),
+    ("final_value",
+     lambda cells: "Value estimates at the final evaluation: the learner's value of the evaluation episodes' first "
+                   "states (min over the two ensembles of the mean over the K critics, at the policy's action) "
+                   "against the discounted return those episodes then got. Bias = estimate − return.",
+     ["method", "value estimate", "discounted return", "bias: mean ± std"], "lrrr", _value_row),
+    ("critics",
+     lambda cells: "The critics over the second half of training, from `stats.jsonl` (a record every few seconds), "
+                   "mean over seeds: how far apart the K critics' |TD errors| are (std / mean), how often the critic "
+                   "with the largest error is the one that had it at the record before (1/K by chance), and the "
+                   "weight that critic got (1/K with equal weights).",
+     ["method", "K", "TD-error spread", "same largest-error critic", "its weight"], "lrrrr", _critics_row),
+)
+
 def protocol_text(results: dict) -> str:
     """The protocol, with the seed counts and resamples of the data read."""
     counts = sorted({len(c["seeds"]) for c in results["cells"]})
@@ -319,33 +347,10 @@ def markdown(results: dict, title: str) -> str:
                          f"{_fmt(c['final_std'])} | {_fmt(c['final_iqm'])} [{_fmt(c['final_iqm_ci95'][0])}, "
                          f"{_fmt(c['final_iqm_ci95'][1])}] | {_fmt(c['auc_mean'])} ± {_fmt(c['auc_std'])} | "
                          f"{_fmt(c['auc_iqm'])} [{_fmt(c['auc_iqm_ci95'][0])}, {_fmt(c['auc_iqm_ci95'][1])}] |")
-        timed = [c for c in rows if "time_to_threshold" in c]
-        if timed:
-            lines += _table(
-                f"Time to a return of {timed[0]['time_to_threshold']['threshold']:g} (the first evaluation at or "
-                "above it). A seed that never reached it counts as later than every seed that did; the median is "
-                "`-` when half or more never did.",
-                ["method", "reached", "env steps: median", "env steps, per seed", "wall s: median", "wall s, per seed"],
-                "lrrlrl", [_time_to_threshold_row(c) for c in timed])
-        valued = [c for c in rows if "final_value" in c]
-        if valued:
-            lines += _table(
-                "Value estimates at the final evaluation: the learner's value of the evaluation episodes' first "
-                "states (min over the two ensembles of the mean over the K critics, at the policy's action) against "
-                "the discounted return those episodes then got. Bias = estimate − return.",
-                ["method", "value estimate", "discounted return", "bias: mean ± std"],
-                "lrrr", [_value_row(c) for c in valued])
-        inspected = [c for c in rows if "critics" in c]
-        if inspected:
-            lines += _table(
-                "The critics over the second half of training, from `stats.jsonl` (a record every few seconds), mean "
-                "over seeds: how far apart the K critics' |TD errors| are (std / mean), how often the critic with the "
-                "largest error is the one that had it at the record before (1/K by chance), and the weight that "
-                "critic got (1/K with equal weights).",
-                ["method", "K", "TD-error spread", "same largest-error critic", "its weight"],
-                "lrrrr", [[c["label"], str(c["critics"]["k"]), f"{c['critics']['td_error_spread']:.4f}",
-                           f"{c['critics']['same_worst_critic']:.2f}", f"{c['critics']['weight_of_worst_critic']:.3f}"]
-                          for c in inspected])
+        for key, intro, header, aligns, row in _PER_METHOD_TABLES:
+            chosen = [c for c in rows if key in c]
+            if chosen:
+                lines += _table(intro(chosen), header, aligns, [row(c) for c in chosen])
         lines.append("")
     if results["comparisons"]:
         timed = any("sooner" in row for row in results["comparisons"])
