@@ -8,6 +8,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -108,6 +109,15 @@ def test_the_final_policy_is_always_evaluated(tmp_path):
     trainer.learner.update_step += 1
     trainer.finish()
     assert read_jsonl(tmp_path / "run" / EVALUATIONS)[-1]["update_step"] == 401
+
+
+def test_a_finished_runs_clock_has_stopped(tmp_path, monkeypatch):
+    trainer = quiet_start(small(600), tmp_path / "run")
+    summary = run_local(trainer, log=lambda _: None)
+    assert summary["finished"] and read_summary(tmp_path / "run") == summary
+    real_monotonic = time.monotonic
+    monkeypatch.setattr(time, "monotonic", lambda: real_monotonic() + 3600.0)
+    assert trainer.summary()["wall_s"] == summary["wall_s"]
 
 
 def test_stop_at_return_ends_the_run_at_the_first_evaluation_that_meets_it(tmp_path):

@@ -42,8 +42,9 @@ def run_local(trainer: Trainer, env=None, until: int | None = None, progress_eve
 
     def save():
         trainer.acting_state = {"rng": actor.rng.bit_generator.state, "episodes": episodes}
-        trainer.checkpoint(transport)
+        summary = trainer.checkpoint(transport)
         trainer.write_progress()
+        return summary
 
     def train_due():
         """Every update due (one per step in a steady run; a backlog after resuming a run whose
@@ -93,5 +94,4 @@ def run_local(trainer: Trainer, env=None, until: int | None = None, progress_eve
     trainer.acting_state = {"rng": actor.rng.bit_generator.state, "episodes": episodes}
     if trainer.env_steps >= cfg.total_env_steps or trainer.done():
         return trainer.finish(transport)
-    save()
-    return trainer.summary(transport)
+    return save()

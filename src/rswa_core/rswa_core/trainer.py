@@ -119,6 +119,7 @@ class Trainer:
         self.reached_target: dict | None = None  # the evaluation that met stop_at_return, once one has
         self.wall_s_before = 0.0  # training wall seconds of the run's earlier processes (a resumed run)
         self._clock_start = time.monotonic()
+        self._wall_s_at_finish: float | None = None  # the clock stops at finish: every file then says the same
         self.last_stats: dict = {}
         self.finished = False
         self._update_clock: tuple[int, float, float] | None = None  # (update, wall, process CPU) of the first update
@@ -274,6 +275,8 @@ class Trainer:
 
     def wall_s(self) -> float:
         """Wall seconds this run has trained, over all the processes that continued it."""
+        if self._wall_s_at_finish is not None:
+            return self._wall_s_at_finish
         return self.wall_s_before + time.monotonic() - self._clock_start
 
     # --- evaluations and checkpoints, each on its own env-step schedule ---
@@ -341,7 +344,8 @@ class Trainer:
         if "replay" in s:
             self.buffer.load_state(s["replay"])
 
-    def checkpoint(self, transport: dict | None = None) -> None:
+    def checkpoint(self, transport: dict | None = None) -> dict:
+        """Saves the state and writes the summary; returns the summary written."""
         with self.lock:
             state = self.state()
         save_checkpoint(self.run_dir / CHECKPOINT, state, {"update_step": self.learner.update_step,
@@ -349,18 +353,18 @@ class Trainer:
                                                            "env": self.cfg.env, "runner": self.runner})
         while self.next_checkpoint <= self.env_steps:
             self.next_checkpoint += self.checkpoint_every
-        self.write_summary(transport)
+        return self.write_summary(transport)
 
     def finish(self, transport: dict | None = None) -> dict:
         """The end of the run: the final policy is always evaluated, then checkpointed."""
         if self.cfg.eval_episodes and self.last_eval_update != self.learner.update_step:
             self.evaluate()
-        self.finished = True
-        self.checkpoint(transport)
+        self.finished, self._wall_s_at_finish = True, self.wall_s()
+        summary = self.checkpoint(transport)
         self.write_progress()
         reached = " (stop_at_return reached)" if self.reached_target else ""
         self.note(f"finished at env step {self.env_steps}{reached}")
-        return self.summary(transport)
+        return summary
 
     # --- what a run directory tells its readers ---
     def summary(self, transport: dict | None = None) -> dict:
@@ -393,8 +397,10 @@ class Trainer:
             record["critic_td_errors"] = [round(float(e), 6) for e in stats["td_errors"]]
         append_jsonl(self.run_dir / STATS, {**record, **driver})
 
-    def write_summary(self, transport: dict | None = None) -> None:
-        write_json_atomic(self.run_dir / SUMMARY, self.summary(transport))
+    def write_summary(self, transport: dict | None = None) -> dict:
+        summary = self.summary(transport)
+        write_json_atomic(self.run_dir / SUMMARY, summary)
+        return summary
 
     def write_progress(self, env_steps_per_s: float | None = None) -> None:
         write_json_atomic(self.run_dir / PROGRESS, {
