@@ -173,6 +173,54 @@ def test_the_topic_env_on_the_robot_node_is_inverted_pendulum(ros_env, tmp_path,
 
 
 @pytest.mark.process
+def test_a_latched_state_topic_is_read_latched_and_its_history_is_not_the_reset_state(ros_env, listener):
+    """A lockstep robot sends a state only at a reset or a command. The env reads a latched topic
+    latched, so a state sent before the robot's writer matched still arrives; the history it then
+    gets first (the state before the reset) is not taken for the reset's state."""
+    import dataclasses
+
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+    from std_srvs.srv import Trigger
+
+    node, executor = listener
+    state = lambda x: JointState(name=["slider", "hinge"], position=[x, 0.0], velocity=[0.0, 0.0])  # noqa: E731
+    pub = node.create_publisher(JointState, "/latched/joint_states",
+                                QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    pub.publish(state(0.5))  # before the env exists: only a latched reader gets it
+
+    def on_reset(request, response):
+        pub.publish(state(0.25))
+        response.success = True
+        return response
+
+    node.create_service(Trigger, "/latched/reset", on_reset)
+    node.create_subscription(Float64MultiArray, "/latched/command", lambda msg: None, 10)
+    spec = dataclasses.replace(load_spec(str(PENDULUM)), timeout=30.0)
+    env = topic_env(listener, spec, "latched")
+    spinning = threading.Event()
+
+    def spin():  # serves the reset while the env waits in this thread
+        while not spinning.is_set():
+            executor.spin_once(timeout_sec=0.02)
+
+    spinner = threading.Thread(target=spin)
+    spinner.start()
+    try:
+        env.connect()
+        reader = env.subscriptions["/latched/joint_states"]
+        assert reader.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+        assert env.latest["/latched/joint_states"].count == 1, "the history arrived before the reset"
+        obs, _ = env.reset()
+        assert obs[0] == pytest.approx(0.25), obs
+    finally:
+        spinning.set()
+        spinner.join()
+        env.close()
+
+
+@pytest.mark.process
 def test_bad_robot_input_is_one_line_naming_the_topic_and_field(ros_env, tmp_path, listener):
     """A topic env without a reset service on a JointState topic this test publishes: each bad
     message is a RobotUnavailable that names the topic and the field, and a good one works after it."""
@@ -196,6 +244,7 @@ def test_bad_robot_input_is_one_line_naming_the_topic_and_field(ros_env, tmp_pat
             if sending["msg"] is not None:
                 pub.publish(sending["msg"])
 
+    env.connect()
     spin_until(executor, lambda: env.subscriptions["/bad/joint_states"].get_publisher_count()
                and env.action_pub.get_subscription_count(), 30, "the matches")
     sender = threading.Thread(target=publish_loop, daemon=True)

@@ -17,6 +17,7 @@ import time
 import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, QoSProfile
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float32MultiArray, Float64, Float64MultiArray
 from std_srvs.srv import Empty, Trigger
@@ -110,6 +111,7 @@ class TopicEnv:
         self.changed = threading.Condition()
         self.latest: dict[str, _Latest] = {}
         self.subscriptions = {}
+        self._unopened: list[tuple[str, type, object]] = []  # (topic, type, parse): opened by connect()
         for source, topic in zip(spec.observation, self.observation_topics):
             self._subscribe(topic, MESSAGE_TYPES[source.type], lambda msg, s=source: observation_vector(msg, s))
         if self.reward_topic:
@@ -133,7 +135,47 @@ class TopicEnv:
                                            "last one ended")
 
     def _subscribe(self, name: str, msg_type, parse) -> None:
-        latest = self.latest.setdefault(name, _Latest())
+        self.latest.setdefault(name, _Latest())
+        self._unopened.append((name, msg_type, parse))
+
+    def connect(self) -> None:
+        """Opens the readers once the robot's publishers are in the graph; the first reset calls it.
+        A reader takes the latched history where every publisher of its topic offers one (as rosbag2
+        does): DDS matches each direction on its own, and a state a lockstep robot sent before its
+        writer had matched this reader is then still delivered. The history is awaited here, so that
+        it is not taken for the reset's state."""
+        unmatched = first_unmatched(
+            [(f"publisher on {name}", lambda name=name: len(self.node.get_publishers_info_by_topic(name)))
+             for name, _, _ in self._unopened], self.spec.timeout, lambda: not rclpy.ok(context=self.context))
+        if unmatched is not None:
+            raise RobotUnavailable(f"no {unmatched} within {self.spec.timeout:g} s (is the robot running?)")
+        counts, latched = self._counts(), []
+        for name, msg_type, parse in self._unopened:
+            offered = self.node.get_publishers_info_by_topic(name)
+            qos = QoSProfile(depth=10)
+            if all(info.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for info in offered):
+                qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
+                latched.append(name)
+            self.subscriptions[name] = self.node.create_subscription(msg_type, name, self._receiver(name, parse), qos)
+        self._unopened = []
+        if latched:
+            self._await_history(counts, latched)
+
+    def _await_history(self, counts: dict[str, int], topics: list[str]) -> None:
+        """A message on each topic after counts, then no new one for a control period (the history is
+        a burst), within the timeout. An empty history is no error: the reset's own wait reports a
+        robot that sends nothing."""
+        deadline = time.monotonic() + self.spec.timeout
+        with self.changed:
+            while any(self.latest[n].count <= counts[n] for n in topics):
+                if not self.changed.wait(max(0.0, deadline - time.monotonic())):
+                    return
+            before = -1
+            while before != (before := sum(self.latest[n].count for n in topics)) and time.monotonic() < deadline:
+                self.changed.wait(self.spec.period)
+
+    def _receiver(self, name: str, parse):
+        latest = self.latest[name]
 
         def on_message(msg):
             try:
@@ -144,7 +186,7 @@ class TopicEnv:
                 latest.count, latest.value, latest.error = latest.count + 1, value, error
                 self.changed.notify_all()
 
-        self.subscriptions[name] = self.node.create_subscription(msg_type, name, on_message, 10)
+        return on_message
 
     def _spin(self) -> None:
         while self._spinning and rclpy.ok(context=self.context):
@@ -178,6 +220,8 @@ class TopicEnv:
 
     # --- the Gymnasium API ---
     def reset(self, seed=None):
+        if self._unopened:
+            self.connect()
         endpoints = [(f"publisher on {name}", sub.get_publisher_count) for name, sub in self.subscriptions.items()]
         endpoints.append((f"subscriber to {self.action_pub.topic_name}", self.action_pub.get_subscription_count))
         unmatched = first_unmatched(endpoints, self.spec.timeout, lambda: not rclpy.ok(context=self.context))
