@@ -50,7 +50,7 @@ class RobotNode(Node):
         self.bad_command = ""
         self.lock = threading.Lock()  # the reset service and the command callback or timer
         # A deep, latched history: a slow reader (a logger, a bag) loses nothing a reliable writer would
-        # overwrite, and a late one gets the recent states; volatile readers (the actor) get new ones only.
+        # overwrite, and a late one gets the recent states (the topic env reads it latched, and awaits them).
         self.state_pub = self.create_publisher(JointState, "joint_states", STATE_QOS)
         self.create_subscription(COMMAND_TYPES[p["command_type"]], "command", self.on_command, 10)
         self.create_service(Trigger, "reset", self.on_reset)
