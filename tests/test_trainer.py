@@ -250,7 +250,9 @@ def test_a_local_run_continues_distributed(ros_env, tmp_path, listener):
     evaluations = read_jsonl(run / EVALUATIONS)
     steps = [e["env_steps"] for e in evaluations]
     assert steps[0] == 400 and steps == sorted(steps) and steps[-1] >= 1200, steps
-    assert min(r["update_step"] for r in stats_records(run)) >= 300, "no counter went back"
+    # The local part may write records before its last (at update 300); after it, none goes back.
+    updates = [r["update_step"] for r in stats_records(run)]
+    assert 300 in updates and updates == sorted(updates), f"a counter went back: {updates}"
     episodes = read_jsonl(run / EPISODES)
     assert {e["actor_id"] for e in episodes} == {"local", "actor-0", "actor-1"}
 
