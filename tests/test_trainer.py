@@ -253,8 +253,9 @@ def test_a_local_run_continues_distributed(ros_env, tmp_path, listener):
     # The local part may write records before its last (at update 300); after it, none goes back.
     updates = [r["update_step"] for r in stats_records(run)]
     assert 300 in updates and updates == sorted(updates), f"a counter went back: {updates}"
-    episodes = read_jsonl(run / EPISODES)
-    assert {e["actor_id"] for e in episodes} == {"local", "actor-0", "actor-1"}
+    # Episodes of both parts; which actor ends one in 600 steps depends on which started first.
+    streams = {e["actor_id"] for e in read_jsonl(run / EPISODES)}
+    assert "local" in streams and streams - {"local"} and streams <= {"local", "actor-0", "actor-1"}, streams
 
 
 @pytest.mark.process
