@@ -15,7 +15,7 @@
   <exec_depend>rswa_learner</exec_depend>
   <exec_depend>rswa_actor</exec_depend>
   <exec_depend>std_msgs</exec_depend>
-  <!-- Python libraries from pip (requirements.txt): matplotlib, rich, foxglove-sdk, numpy, pyyaml, rliable. -->
+  <!-- Python libraries from pip (requirements.txt): matplotlib, rich, foxglove-sdk, numpy, pyyaml, rliable, ray. -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -1,16 +1,16 @@
 """`rswa experiment SPEC.yaml`: a grid of training runs (any config keys, crossed in `grid:` and
-varied one at a time in `vary:`), N at a time, resumable, with one progress view over the whole grid.
+varied one at a time in `vary:`), resumable, with one progress view over the whole grid: N cells at a
+time on this machine, or (--ray) each cell wherever a Ray cluster has the resources it asks for.
 
 Each cell is a `rswa train --local` run in its own process and run directory. A finished cell
-(summary.json says finished) is never rerun; an unfinished one continues from its checkpoint.
+(summary.json says finished) is never rerun; an unfinished one continues from its checkpoint, also
+when Ray restarts it on another node because its node died.
 """
 
 from __future__ import annotations
 
 import itertools
 import json
-import os
-import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
@@ -22,12 +22,12 @@ from rswa_core.config import (ConfigError, load_config, merge, overrides_from_it
                               to_dict)
 from rswa_core.run_dir import CELL_LOG, CHECKPOINT, EXPERIMENT_SPEC, PROGRESS, SUMMARY, new_run_dir
 from rswa_core.signals import stop_on_signals
+from rswa_tools.placement import Local, RayCluster, Resources, connect, resources_from
 from rswa_tools.plot import setting_text, value_text
-from rswa_tools.supervise import spawn, stop_in_order
 
 SPEC_DIR = Path(__file__).resolve().parent / "experiments"
-SPEC_KEYS = ("name", "description", "config", "set", "grid", "vary", "parallel", "checkpoint_every", "reference",
-             "threshold")
+SPEC_KEYS = ("name", "description", "config", "set", "grid", "vary", "parallel", "resources", "checkpoint_every",
+             "reference", "threshold")
 KEY_ALIASES = {"weighting": "ensemble.weighting", "k": "ensemble.k"}  # grid and vary may use the short names
 CELL_FIELDS = {"env": "env", "algo": "algo", "ensemble.weighting": "weighting", "seed": "seed"}  # in every path
 
@@ -41,7 +41,8 @@ class ExperimentSpec:
     grid: dict[str, list]  # dotted config key -> values; the cells are their product (seed is required)
     vary: dict[str, list] = field(default_factory=dict)  # one factor at a time: each value is a variant of the base
     # (a value may be a mapping of several settings that change together; its key then only names them)
-    parallel: int = 1
+    parallel: int = 1  # cells at a time on this machine
+    resources: Resources = Resources()  # what each cell asks a Ray cluster for
     checkpoint_every: int = 5000
     reference: str = "rswa"  # the weighting (or the label) the report compares with each other method
     threshold: float | dict[str, float] | None = None  # the return the report times each run to
@@ -99,6 +100,7 @@ def load_spec(name_or_path: str) -> ExperimentSpec:
     spec = ExperimentSpec(name=str(data.get("name") or path.stem), description=str(data.get("description", "")),
                           config=str(data.get("config", "default")), overrides=overrides, grid=grid, vary=vary,
                           parallel=int(data.get("parallel", 1)),
+                          resources=resources_from(data.get("resources", {}), str(path)),
                           checkpoint_every=int(data.get("checkpoint_every", 5000)),
                           reference=str(data.get("reference", "rswa")),
                           threshold=_threshold(path, data.get("threshold")))
@@ -216,9 +218,14 @@ def _progress_of(run_dir: Path) -> float:
 
 
 def run_experiment(spec_name: str, out: Path | None = None, parallel: int | None = None,
-                   log=print, progress_every: float = 10.0) -> int:
-    """Runs the grid; returns 0 when every cell finished, 1 when some failed, 130 on Ctrl-C."""
+                   log=print, progress_every: float = 10.0, ray: str | None = None) -> int:
+    """Runs the grid; returns 0 when every cell finished, 1 when some failed, 130 on Ctrl-C.
+    ray: None runs `parallel` cells at a time here; an address (or '' for a local cluster) runs
+    every cell as a Ray actor with the spec's resources."""
     spec = load_spec(spec_name)
+    if ray is not None and parallel is not None:
+        raise ConfigError("--parallel and --ray: on Ray, the cluster's free resources decide how many cells run "
+                          "at once (the spec's resources: per cell)")
     out = Path(out) if out else Path("runs") / "experiments" / spec.name
     out.mkdir(parents=True, exist_ok=True)
     spec_copy = out / EXPERIMENT_SPEC
@@ -228,8 +235,6 @@ def run_experiment(spec_name: str, out: Path | None = None, parallel: int | None
         if any(before.get(k) != now.get(k) for k in ("config", "set")):
             raise ConfigError(f"{out} holds runs made with other settings (config/set in {spec_copy}); "
                               f"use another --out, or delete it to start over")
-    spec_copy.write_text(text)
-    parallel = parallel or spec.parallel
     grid = cells(spec)
     todo: list[Cell] = []
     for cell in grid:
@@ -240,25 +245,40 @@ def run_experiment(spec_name: str, out: Path | None = None, parallel: int | None
             new_run_dir(run_dir, cell_config(spec, cell))
         if state != "done":
             todo.append(cell)
+    hosts = connect(ray)
+    try:
+        if isinstance(hosts, RayCluster):
+            hosts.refuse_unmeetable({"each cell": spec.resources})
+            hosts.refuse_unshared(out)
+        spec_copy.write_text(text)
+        return _run_cells(spec, out, grid, todo, hosts, parallel or spec.parallel, log, progress_every)
+    finally:
+        hosts.close()
+
+
+def _run_cells(spec: ExperimentSpec, out: Path, grid: list[Cell], todo: list[Cell], hosts: Local | RayCluster,
+               parallel: int, log, progress_every: float) -> int:
+    on_ray = isinstance(hosts, RayCluster)
     done_before = len(grid) - len(todo)
+    at_once = f"{spec.resources} per cell on the {hosts.describe()}" if on_ray else f"{parallel} at a time"
     log(f"rswa experiment {spec.name}: {len(grid)} cells ({done_before} already finished, "
         f"{sum(cell_state(out / c.path) == 'partial' for c in todo)} to continue from a checkpoint), "
-        f"{parallel} at a time -> {out}")
-
-    running: dict[Cell, tuple[subprocess.Popen, float]] = {}
+        f"{at_once} -> {out}")
+    limit = len(todo) if on_ray else parallel  # Ray queues what does not fit yet
+    running: dict[Cell, tuple[object, float]] = {}
     failed: list[tuple[Cell, int]] = []
     finished_times: list[float] = []
     interrupted = stop_on_signals()
     start, printed = time.monotonic(), 0.0
     try:
         while (todo or running) and not interrupted.is_set():
-            while todo and len(running) < parallel:
+            while todo and len(running) < limit:
                 cell = todo.pop(0)
                 run_dir = out / cell.path
-                cmd = [sys.executable, "-m", "rswa_tools.cli", "train", "--local", "--resume", str(run_dir),
+                cmd = [sys.executable, "-m", "rswa_tools.cli", "train", "--local", "--resume", str(run_dir.resolve()),
                        "--checkpoint-every", str(spec.checkpoint_every)]
-                running[cell] = (spawn(cmd, run_dir / CELL_LOG, dict(os.environ, PYTHONUNBUFFERED="1"),
-                                       append=True), time.monotonic())
+                running[cell] = (hosts.start(str(cell), cmd, run_dir / CELL_LOG, resources=spec.resources,
+                                             append=True), time.monotonic())
             for cell, (proc, t0) in list(running.items()):
                 code = proc.poll()
                 if code is None:
@@ -273,10 +293,11 @@ def run_experiment(spec_name: str, out: Path | None = None, parallel: int | None
             if now - printed >= progress_every or not (todo or running):
                 printed = now
                 log(_progress_line(out, len(grid), done_before + len(finished_times), running, failed, todo,
-                                   finished_times, parallel, now - start))
+                                   finished_times, parallel, now - start, on_ray))
             time.sleep(0.2)
     finally:
-        stop_in_order([proc for proc, _ in running.values()], timeout=30)  # each checkpoints; a rerun continues
+        for proc, _ in running.values():  # each checkpoints; a rerun continues
+            proc.stop(timeout=30)
     if interrupted.is_set():
         log(f"rswa experiment: interrupted; run it again to continue ({out})")
         return 130
@@ -285,13 +306,20 @@ def run_experiment(spec_name: str, out: Path | None = None, parallel: int | None
     return 1 if failed else 0
 
 
-def _progress_line(out, total, done, running, failed, todo, finished_times, parallel, elapsed) -> str:
+def _progress_line(out, total, done, running, failed, todo, finished_times, parallel, elapsed, on_ray) -> str:
     parts = [f"[{time.strftime('%H:%M:%S')}] {done}/{total} done"]
     if failed:
         parts.append(f"{len(failed)} failed")
-    cells_now = ", ".join(f"{c.env} {c.short()} s{c.seed} {100 * _progress_of(out / c.path):.0f}%" for c in running)
+    where = {cell: proc.where() for cell, (proc, _) in running.items()} if on_ray else {}
+    placed = [c for c in running if where.get(c) != "queued"]
+    cells_now = ", ".join(f"{c.env} {c.short()} s{c.seed} {100 * _progress_of(out / c.path):.0f}%"
+                          + (f" on {where[c]}" if on_ray else "") for c in placed)
     if cells_now:
         parts.append(f"running: {cells_now}")
+    if len(placed) < len(running):
+        parts.append(f"{len(running) - len(placed)} queued")
+    if on_ray:
+        parallel = max(len(placed), 1)
     if finished_times:
         per_cell = sum(finished_times) / len(finished_times)
         left = len(todo) + sum(1 - _progress_of(out / c.path) for c in running)

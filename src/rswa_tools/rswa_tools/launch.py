@@ -1,9 +1,11 @@
-"""`rswa train`: one learner and N actor processes on this machine, with a progress line from the
-learner's stats topic, and a clean shutdown of all of them on completion or Ctrl-C."""
+"""`rswa train`: one learner and N actor processes, on this machine or placed by a Ray cluster, with a
+progress line from the learner's stats topic, and a clean shutdown of all of them on completion or
+Ctrl-C. DDS carries every message either way; Ray only places and supervises."""
 
 from __future__ import annotations
 
 import math
+import os
 import secrets
 import sys
 import time
@@ -13,7 +15,9 @@ from rswa_core.config import TrainConfig
 from rswa_core.seeds import actor_seed
 from rswa_core.progress import Progress, RecentRate, progress_line, summary_line
 from rswa_core.run_dir import BAG, CHECKPOINT, LOGS, SUMMARY, node_log, read_config, read_summary, resumed_bag
-from rswa_tools.supervise import spawn, stop_in_order
+from rswa_tools.placement import DISCOVERY_SERVER_PORT, Local, RayCluster, Resources, discovery_server_command
+
+ACTOR_CPUS = 0.5  # an actor steps one env: half a core leaves the learner its own on a 2-core node
 
 
 def node_commands(run_dir: Path, actors: int, cfg: TrainConfig, record: bool, bag: Path, seed_from: str | None,
@@ -47,8 +51,11 @@ def node_commands(run_dir: Path, actors: int, cfg: TrainConfig, record: bool, ba
 
 def train(run_dir: Path, actors: int, record: bool = True, seed_from: str | None = None,
           save_replay: bool = False, foxglove: bool = False, checkpoint_every: int = 5000,
-          key_file: str | None = None, robots: list[str] = ()) -> int:
-    """Runs the nodes of the run in run_dir (see node_commands) until the learner is done or Ctrl-C."""
+          key_file: str | None = None, robots: list[str] = (), hosts: Local | RayCluster | None = None,
+          discovery_server: bool = False, actor_cpus: float = ACTOR_CPUS) -> int:
+    """Runs the nodes of the run in run_dir (see node_commands) until the learner is done or Ctrl-C.
+    hosts: where they run (default this machine). On Ray, discovery_server (always on when the
+    cluster spans hosts) starts a Fast DDS discovery server beside the learner for every node."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
@@ -56,6 +63,7 @@ def train(run_dir: Path, actors: int, record: bool = True, seed_from: str | None
     from rswa_ros import topics
     from rswa_core.signals import stop_on_signals
 
+    hosts = hosts or Local()
     cfg = read_config(run_dir)
     resumed = (run_dir / CHECKPOINT).exists()
     bag = resumed_bag(run_dir) if resumed else run_dir / BAG
@@ -65,9 +73,12 @@ def train(run_dir: Path, actors: int, record: bool = True, seed_from: str | None
     print(f"rswa train: {cfg.algo} + {cfg.ensemble.weighting} (K={cfg.ensemble.k}) on {cfg.env}, "
           f"{actors} actors, {cfg.total_env_steps} env steps -> {run_dir}"
           + (f"; signed, run id {run_id}" if key_file else ""), flush=True)
-    procs = {name: spawn(cmd, node_log(run_dir, name), own_session=True)
-             for name, cmd in node_commands(run_dir, actors, cfg, record, bag, seed_from, save_replay, foxglove,
-                                                 checkpoint_every, key_file, run_id, robots)}
+    cmds = node_commands(run_dir, actors, cfg, record, bag, seed_from, save_replay, foxglove, checkpoint_every,
+                         key_file, run_id, robots)
+    if isinstance(hosts, RayCluster):
+        procs = place_on_ray(hosts, dict(cmds), run_dir, cfg, discovery_server, actor_cpus)
+    else:
+        procs = {name: hosts.start(name, cmd, node_log(run_dir, name), own_session=True) for name, cmd in cmds}
 
     rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("rswa_train_monitor")
@@ -75,9 +86,16 @@ def train(run_dir: Path, actors: int, record: bool = True, seed_from: str | None
     node.create_subscription(LearnerStats, topics.STATS, lambda m: last.append(m), topics.TELEMETRY_QOS)
     interrupted = stop_on_signals()
     printed, rate = 0.0, RecentRate()
+    placed: dict[str, str] = {}  # on Ray: the node of each process, printed when it is placed or moves
     try:
         while not interrupted.is_set() and procs["learner"].poll() is None:
             rclpy.spin_once(node, timeout_sec=0.2)
+            if isinstance(hosts, RayCluster):
+                moved = {n: w for n, w in ((n, p.where()) for n, p in procs.items())
+                         if w not in ("queued", placed.get(n))}
+                if moved:
+                    placed.update(moved)
+                    print("rswa train: " + ", ".join(f"{n} on {w}" for n, w in moved.items()), flush=True)
             if last and time.monotonic() - printed > 5.0:
                 printed = time.monotonic()
                 print(progress_line(stats_progress(last[-1], cfg.total_env_steps, rate.add(last[-1].env_steps))),
@@ -89,8 +107,10 @@ def train(run_dir: Path, actors: int, record: bool = True, seed_from: str | None
                 break
     finally:
         # Learner first (it checkpoints and writes the summary), then the actors, the recorder last.
-        order = ["learner", *[n for n in procs if n.startswith("actor")], "foxglove", "recorder"]
-        stop_in_order([procs[name] for name in order if name in procs], timeout=60)
+        order = ["learner", *[n for n in procs if n.startswith("actor")], "foxglove", "recorder", "discovery-server"]
+        for name in order:
+            if name in procs:
+                procs[name].stop(timeout=60)
         node.destroy_node()
         rclpy.try_shutdown()
     if (run_dir / SUMMARY).exists():
@@ -100,6 +120,40 @@ def train(run_dir: Path, actors: int, record: bool = True, seed_from: str | None
         print(f"rswa train: the learner exited with {code}; its log: {node_log(run_dir, 'learner')}", file=sys.stderr)
         return 1
     return 130 if interrupted.is_set() else 0
+
+
+def place_on_ray(cluster: RayCluster, cmds: dict[str, list[str]], run_dir: Path, cfg: TrainConfig,
+                 discovery_server: bool, actor_cpus: float) -> dict:
+    """The learner where its resources are (a GPU for device cuda), the recorder and the discovery
+    server beside it, the actors spread over the nodes and restarted elsewhere when theirs dies.
+    The learner is placed before any process starts, so that every process can be pointed at the
+    discovery server on its node."""
+    learner_needs = Resources(1.0, 1.0 if cfg.device == "cuda" else 0.0)
+    actor_names = [n for n in cmds if n.startswith("actor")]
+    cluster.refuse_unmeetable({"the learner": learner_needs, "each actor": Resources(actor_cpus)})
+    cluster.refuse_too_small({"the learner": learner_needs, f"{len(actor_names)} actors":
+                              Resources(actor_cpus * len(actor_names))})
+    cluster.refuse_unshared(run_dir)
+    learner = cluster.place("learner", learner_needs, restarts=0)
+    env = dict(os.environ)
+    learner_ip = learner.node(timeout=300)[1]
+    procs: dict = {}
+    if discovery_server or len(cluster.hosts()) > 1:
+        port = DISCOVERY_SERVER_PORT + int(os.environ.get("ROS_DOMAIN_ID", "0"))
+        procs["discovery-server"] = cluster.place("discovery-server", Resources(0.0), near=learner, restarts=0).run(
+            discovery_server_command(learner_ip, port), node_log(run_dir, "discovery-server"))
+        env.update(ROS_DISCOVERY_SERVER=f"{learner_ip}:{port}", ROS_AUTOMATIC_DISCOVERY_RANGE=None)
+        os.environ["ROS_DISCOVERY_SERVER"] = env["ROS_DISCOVERY_SERVER"]  # this process's monitor too
+        os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
+        print(f"rswa train: Fast DDS discovery server on {learner_ip}:{port}", flush=True)
+    procs["learner"] = learner.run(cmds["learner"], node_log(run_dir, "learner"), env)
+    if "recorder" in cmds:
+        procs["recorder"] = cluster.place("recorder", Resources(0.0), near=learner, restarts=0).run(
+            cmds["recorder"], node_log(run_dir, "recorder"), env)
+    for name in actor_names:
+        procs[name] = cluster.start(name, cmds[name], node_log(run_dir, name), env, Resources(actor_cpus),
+                                    spread=True)
+    return procs
 
 
 def stats_progress(s, total: int, env_steps_per_s: float) -> Progress:

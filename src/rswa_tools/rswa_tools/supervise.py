@@ -15,7 +15,11 @@ _PR_SET_PDEATHSIG = 1
 
 def die_with_parent() -> None:
     """preexec_fn for subprocess.Popen (Linux): the child gets SIGKILL when its parent dies, so a
-    killed launcher leaves no orphaned nodes or cells running."""
+    killed launcher leaves no orphaned nodes or cells running; and it takes SIGINT and SIGTERM
+    whatever its parent blocked or ignored (a Ray worker's threads block them)."""
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_DFL)
     try:
         ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
     except (OSError, AttributeError):  # not Linux: children may outlive a killed parent

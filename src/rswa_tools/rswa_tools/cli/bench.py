@@ -11,7 +11,7 @@ from .flags import add_flag, apply_flags
 # The flags each bench reads, with their defaults; a flag given to a bench that does not read it is refused.
 FLAGS = {
     "learner": {"threads": 2, "device": "cpu", "ks": "2,10,100", "seconds": 3.0},
-    "tax": {"config": "default", "steps": None, "repeats": 1, "set": []},
+    "tax": {"config": "default", "steps": None, "repeats": 1, "set": [], "kinds": "local,distributed,signed"},
     "transport": {"batch_sizes": "64,256,1024", "publishers": "1,3", "seconds": 3.0},
     "actor": {"env": "HalfCheetah-v5", "steps": 5000, "repeats": 9},
     "record": {"seconds": 3.0},
@@ -37,6 +37,8 @@ def add_parser(sub):
                                                      "tax": "interleaved pairs of runs"})
     add_flag(p, FLAGS, "--config", what="the config both runs train")
     add_flag(p, FLAGS, "--set", action="append", metavar="KEY=VALUE", what="config overrides")
+    add_flag(p, FLAGS, "--kinds", what="the runs to compare, of local, distributed, signed, ray (--ray: a local "
+                                        "Ray cluster places the distributed run's nodes)")
     return p
 
 
@@ -58,7 +60,8 @@ def _run(args) -> int:
     if args.target == "tax":
         from rswa_tools.bench import tax
 
-        print(json.dumps(tax.main(args.config, args.steps, args.repeats, args.set, log)), flush=True)
+        print(json.dumps(tax.main(args.config, args.steps, args.repeats, args.set, log,
+                                       args.kinds.split(","))), flush=True)
         return 0
     if args.target == "policy":
         from rswa_tools.bench import policy

@@ -14,14 +14,17 @@ def add_parser(sub):
     p = sub.add_parser("experiment", help="run a grid of training runs (env x algo x weighting x seed)")
     p.add_argument("spec", help="experiment YAML, or a shipped spec name: " + names)
     p.add_argument("--out", help="experiment directory (default runs/experiments/NAME)")
-    p.add_argument("--parallel", type=int, help="cells at a time (default: the spec's)")
+    p.add_argument("--parallel", type=int, help="cells at a time on this machine (default: the spec's)")
+    p.add_argument("--ray", nargs="?", const="", metavar="ADDRESS",
+                   help="run each cell on a Ray cluster, with the spec's resources: the cluster at ADDRESS "
+                        "(HOST:PORT or auto), or without one a local cluster (docs/cluster.md)")
     return p
 
 
 def run(args) -> int:
     try:
         return run_experiment(args.spec, Path(args.out) if args.out else None, args.parallel,
-                              lambda line: print(line, flush=True))
+                              lambda line: print(line, flush=True), ray=args.ray)
     except ConfigError as e:
         print(f"rswa experiment: {e}", file=sys.stderr)
         return 2

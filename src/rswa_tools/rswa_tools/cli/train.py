@@ -1,4 +1,5 @@
-"""rswa train: one run, distributed over DDS on this machine (default) or in one process (--local)."""
+"""rswa train: one run, distributed over DDS on this machine (default) or on a Ray cluster (--ray), or
+in one process (--local)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from rswa_core.config import ALGORITHMS, PRECISIONS, ConfigError, load_config, m
 from rswa_core.envs import make_env
 from rswa_core.run_dir import default_run_dir, new_run_dir, read_config
 from rswa_core.weighting import WEIGHTINGS
+from rswa_tools.launch import ACTOR_CPUS
 
 FLAG_KEYS = (("env", "env"), ("algo", "algo"), ("weighting", "ensemble.weighting"), ("k", "ensemble.k"),
              ("steps", "total_env_steps"), ("seed", "seed"), ("precision", "precision"), ("device", "device"),
@@ -44,6 +46,14 @@ def add_parser(sub):
     p.add_argument("--save-replay", action="store_true",
                    help="checkpoint the replay buffer too (always on with --local)")
     p.add_argument("--foxglove", action="store_true", help="also serve the topics to Foxglove on ws://127.0.0.1:8765")
+    p.add_argument("--ray", nargs="?", const="", metavar="ADDRESS",
+                   help="let a Ray cluster place the nodes: the cluster at ADDRESS (HOST:PORT or auto), or without "
+                        "one a local cluster (docs/cluster.md)")
+    p.add_argument("--actor-cpus", type=float, metavar="N",
+                   help=f"--ray: the CPUs each actor asks for (default {ACTOR_CPUS:g})")
+    p.add_argument("--discovery-server", action="store_true",
+                   help="--ray: start a Fast DDS discovery server beside the learner and point every node at it "
+                        "(always on when the cluster spans hosts)")
     p.add_argument("--key", metavar="FILE", help="sign weights, transitions and flow control with this HMAC key "
                    "(rswa keygen FILE); every node refuses what is not signed for this run")
     return p
@@ -65,6 +75,17 @@ def refuse_ignored_flags(args) -> None:
                               f"no DDS, and always checkpoints its replay buffer)")
     elif args.actors < 1:
         raise ConfigError("--actors must be >= 1")
+    if args.ray is None:
+        ray_only = ["--actor-cpus"] * (args.actor_cpus is not None) + ["--discovery-server"] * args.discovery_server
+        if ray_only:
+            raise ConfigError(f"{', '.join(ray_only)} apply to --ray runs only")
+    else:
+        cannot = ["--local"] * args.local + ["--robots"] * bool(args.robots) + ["--foxglove"] * args.foxglove
+        if cannot:
+            raise ConfigError(f"--ray cannot honour {', '.join(cannot)}: Ray places a distributed run's nodes on "
+                              f"any host (robots are bound to theirs; run `rswa foxglove` where you watch)")
+        if args.actor_cpus is not None and args.actor_cpus <= 0:
+            raise ConfigError("--actor-cpus must be > 0")
     if args.robots is not None:
         robots = args.robots.split(",")
         if not all(robots) or len(set(robots)) != len(robots):
@@ -105,11 +126,21 @@ def run(args) -> int:
 
 def train_distributed(run_dir: Path, args) -> int:
     from rswa_tools.launch import train
+    from rswa_tools.placement import connect
 
     robots = args.robots.split(",") if args.robots else []
-    return train(run_dir, len(robots) or args.actors, record=not args.no_record, robots=robots,
-                 seed_from=args.seed_from, save_replay=args.save_replay, foxglove=args.foxglove,
-                 checkpoint_every=args.checkpoint_every, key_file=args.key)
+    hosts = connect(args.ray)
+    if args.ray is not None:  # every node sees the same paths, wherever it was started from
+        run_dir = run_dir.resolve()
+        args.seed_from = args.seed_from and str(Path(args.seed_from).resolve())
+    try:
+        return train(run_dir, len(robots) or args.actors, record=not args.no_record, robots=robots,
+                     seed_from=args.seed_from,
+                     save_replay=args.save_replay, foxglove=args.foxglove, checkpoint_every=args.checkpoint_every,
+                     key_file=args.key, hosts=hosts, discovery_server=args.discovery_server,
+                     actor_cpus=args.actor_cpus or ACTOR_CPUS)
+    finally:
+        hosts.close()
 
 
 def train_local(run_dir: Path, args) -> int:
