@@ -99,8 +99,10 @@ def test_a_run_loses_an_actors_node_and_the_actor_rejoins_from_another(cluster, 
     proc = rswa(["train", "--ray", cluster.address, "--discovery-server", "--steps", "8000", "--set",
                  "stop_at_return=null", "--out", str(out)], ros_env, log)
 
-    def episodes_of(actor):
-        return [e for e in read_jsonl(out / EPISODES) if e["actor_id"] == actor] if (out / EPISODES).exists() else []
+    def episodes_of(actor):  # a restarted actor-0 joins as actor-0-rXXXX
+        if not (out / EPISODES).exists():
+            return []
+        return [e for e in read_jsonl(out / EPISODES) if e["actor_id"].split("-r")[0] == actor]
 
     wait_for(lambda: episodes_of("actor-0") and episodes_of("actor-1"), 300, "episodes from both actors", proc)
     output = log.read_text()
@@ -115,8 +117,11 @@ def test_a_run_loses_an_actors_node_and_the_actor_rejoins_from_another(cluster, 
     assert proc.returncode == 0, output
     summary = read_summary(out)
     assert summary["finished"] and summary["env_steps"] == 8000, summary
-    assert (out / "logs" / "actor-0.log").read_text().count("actor-0 on InvertedPendulum-v5") == 2, \
-        "actor-0's log holds both of its starts"
+    starts = re.findall(r"\]: (actor-0\S*) on InvertedPendulum-v5", (out / "logs" / "actor-0.log").read_text())
+    assert len(starts) == 2 and starts[0] == "actor-0" and re.fullmatch(r"actor-0-r[0-9a-f]{4}", starts[1]), \
+        f"actor-0's log holds both of its starts, the second under a new id: {starts}"
+    restarted = {e["actor_id"] for e in read_jsonl(out / EPISODES)} - {"actor-0", "actor-1"}
+    assert restarted == {starts[1]}, restarted
 
 
 def _marked(mark: str) -> list[str]:
