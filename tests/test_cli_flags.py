@@ -27,7 +27,8 @@ from rswa_tools.cli.flags import apply_flags
     (["topic", "list", "--wait", "1"], "rswa topic list: --wait applies to rswa topic echo and hz only"),
     (["topic", "list", "/rswa/stats"], "rswa topic list: list takes no TOPIC"),
     (["topic", "hz"], "rswa topic hz: hz needs a TOPIC"),
-    (["bag", "reindex", "some.bag", "--json"], "rswa bag reindex: --json applies to rswa bag info and verify only"),
+    (["bag", "reindex", "some.bag", "--json"],
+     "rswa bag reindex: --json applies to rswa bag info, verify and transitions only"),
     (["bag", "info", "some.bag", "--key", "run.key"], "rswa bag info: --key applies to rswa bag verify only"),
     (["bag", "verify", "some.bag"], "rswa bag verify: --key FILE is needed to verify"),
 ])

@@ -106,8 +106,9 @@ def test_learner_seeded_from_bag_holds_the_recorded_transitions(ros_env, tmp_pat
 
     seeded = tmp_path / "seeded"
     learner = start_node("rswa_learner.learner_node",
-                         [f"out:={seeded}", f"seed_from:={out / 'bag'}", "save_replay:=true",
-                          "overrides:=['total_env_steps=10','warmup_steps=10','network.hidden=[16]','ensemble.k=2']"],
+                         [f"out:={seeded}", "save_replay:=true",
+                          f"overrides:=['seed_from={out / 'bag'}','total_env_steps=10','warmup_steps=10',"
+                          "'network.hidden=[16]','ensemble.k=2']"],
                          ros_env, tmp_path / "learner.log")
     wait_for(lambda: "seeded the replay buffer" in (tmp_path / "learner.log").read_text(), 60, "seeding", learner)
     stop(learner)
@@ -226,7 +227,7 @@ def test_foreign_schema_and_other_env_are_refused(tmp_path, ros_env):
     w.write(TRANSITIONS, serialize_message(transitions_to_msg(t, "a", 0, 1, "HalfCheetah-v5")), time.time_ns())
     w.close()
     learner = subprocess.run([sys.executable, "-m", "rswa_learner.learner_node", "--ros-args",
-                              "-p", f"out:={tmp_path / 'run'}", "-p", f"seed_from:={bag}"],
+                              "-p", f"out:={tmp_path / 'run'}", "-p", f"overrides:=['seed_from={bag}']"],
                              env=ros_env, capture_output=True, text=True, timeout=60)
     assert learner.returncode == 2
     assert "no transitions for InvertedPendulum-v5" in learner.stderr and "env_mismatch" in learner.stderr

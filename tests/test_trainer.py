@@ -224,7 +224,7 @@ def test_a_local_run_continues_distributed(ros_env, tmp_path, listener):
     node, executor = listener
     policies = []
     node.create_subscription(PolicyWeights, topics.POLICY, policies.append, topics.LATCHED_QOS)
-    commands = dict(node_commands(run, 2, read_config(run), record=False, bag=run / BAG, seed_from=None,
+    commands = dict(node_commands(run, 2, read_config(run), record=False, bag=run / BAG,
                                   save_replay=False, foxglove=False, checkpoint_every=5000))
     learner_log = tmp_path / "learner.log"
     learner, actors = spawn(commands["learner"], learner_log, env=ros_env, own_session=True), []

@@ -9,7 +9,13 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rswa_msgs</exec_depend>
+  <exec_depend>rswa_core</exec_depend>
   <exec_depend>rswa_ros</exec_depend>
+  <!-- The robot message types `rswa bag transitions` reads (imported by name, from the topic env config). -->
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
   <!-- Python libraries from pip (requirements.txt): mcap, pyyaml, numpy. -->
 
   <test_depend>python3-pytest</test_depend>

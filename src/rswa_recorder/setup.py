@@ -11,7 +11,7 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
     ],
     # The rswa packages this one imports; rclpy and rswa_msgs come from ROS (package.xml).
-    install_requires=["setuptools", "rswa_ros"],
+    install_requires=["setuptools", "rswa_core", "rswa_ros"],
     zip_safe=False,
     python_requires=">=3.10",
     entry_points={

@@ -19,6 +19,7 @@ setup(
         "console_scripts": [
             "mujoco_robot = rswa_sim.robot_node:main",
             "rswa-mujoco-robot = rswa_sim.robot_node:main",
+            "scripted_controller = rswa_sim.scripted_controller:main",
         ],
     },
 )

@@ -14,6 +14,9 @@
   <exec_depend>rswa_recorder</exec_depend>
   <exec_depend>rswa_learner</exec_depend>
   <exec_depend>rswa_actor</exec_depend>
+  <exec_depend>rswa_sim</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <!-- Python libraries from pip (requirements.txt): matplotlib, rich, foxglove-sdk, numpy, pyyaml, rliable, ray. -->
 

@@ -12,7 +12,7 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
     ],
     # The rswa packages this one imports; rclpy and rswa_msgs come from ROS (package.xml).
-    install_requires=["setuptools", "rswa_core", "rswa_ros", "rswa_recorder", "rswa_learner", "rswa_actor"],
+    install_requires=["setuptools", "rswa_core", "rswa_ros", "rswa_recorder", "rswa_learner", "rswa_actor", "rswa_sim"],
     zip_safe=False,
     python_requires=">=3.10",
     entry_points={

@@ -42,7 +42,9 @@ from rswa_ros.node import node_main, spin_until
 from rswa_ros.params import declare_parameters
 from rswa_ros.signing import trust_from_params
 
-from .topic_env import MESSAGE_TYPES, action_message, observation_vector
+from rswa_core.topic_spec import observation_vector
+
+from .topic_env import MESSAGE_TYPES, action_message
 from .weights_client import WeightsClient
 
 SAFE_ACTIONS = ("zero", "hold")

@@ -25,7 +25,8 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from rswa_core.envs import make_env
 from rswa_core.errors import EnvError
-from rswa_core.topic_spec import ActionSink, ObservationSource, TopicEnvSpec, load_spec, resolve_function, robot_topic
+from rswa_core.topic_spec import (ActionSink, TopicEnvSpec, TopicTask, load_spec, observation_vector,
+                                  robot_topic)
 from rswa_ros.topics import first_unmatched
 
 MESSAGE_TYPES = {"sensor_msgs/msg/JointState": JointState, "std_msgs/msg/Float32MultiArray": Float32MultiArray,
@@ -45,34 +46,6 @@ def make_actor_env(env_id: str, seed: int, robot_namespace: str = ""):
             raise EnvError(f"robot_namespace {robot_namespace!r} applies to ros: envs only, not {env_id}")
         return make_env(env_id, seed)
     return TopicEnv(load_spec(env_id[4:]), robot_namespace)
-
-
-def observation_vector(msg, source: ObservationSource) -> np.ndarray:
-    """One source's part of the observation; ValueError names the field for anything unusable."""
-    if source.joints:
-        names = list(msg.name)
-        for field in source.fields:
-            if len(getattr(msg, field)) != len(names):
-                raise ValueError(f"JointState.{field} has {len(getattr(msg, field))} values for {len(names)} names")
-        missing = [j for j in source.joints if j not in names]
-        if missing:
-            raise ValueError(f"JointState has no joint {missing[0]!r} (it has {names})")
-        index = [names.index(j) for j in source.joints]
-        values = np.asarray([getattr(msg, field)[i] for field in source.fields for i in index], np.float64)
-    else:
-        values = np.asarray(msg.data, np.float64)
-        if values.size != source.size:
-            raise ValueError(f"{source.type.rsplit('/', 1)[1]}.data has {values.size} values, the config says "
-                             f"{source.size}")
-    bad = np.flatnonzero(~np.isfinite(values))
-    if bad.size:
-        i = int(bad[0])
-        if source.joints:
-            where = f"JointState.{source.fields[i // len(source.joints)]} of {source.joints[i % len(source.joints)]!r}"
-        else:
-            where = f"{source.type.rsplit('/', 1)[1]}.data[{i}]"
-        raise ValueError(f"{where} is {values[i]}")
-    return values
 
 
 def action_message(sink: ActionSink, action, period: float):
@@ -106,8 +79,7 @@ class TopicEnv:
         self.observation_topics = [under(source.topic) for source in spec.observation]
         self.reward_topic = under(spec.reward.topic) if spec.reward.topic else ""
         self.terminated_topic = under(term.topic) if term is not None and term.topic else ""
-        self.reward_fn = resolve_function(spec.reward.function) if spec.reward.function else None
-        self.terminated_fn = resolve_function(term.function) if term is not None and term.function else None
+        self.task = TopicTask(spec)
         self.changed = threading.Condition()
         self.latest: dict[str, _Latest] = {}
         self.subscriptions = {}
@@ -259,13 +231,10 @@ class TopicEnv:
         obs, self.obs = self.obs, next_obs
         self.steps += 1
         self.episode_steps += 1
-        reward = self.reward_fn(obs, action, next_obs) if self.reward_fn is not None else values[self.reward_topic]
-        if self.terminated_fn is not None:
-            terminated = bool(self.terminated_fn(obs, action, next_obs))
-        else:
-            terminated = bool(values[self.terminated_topic]) if self.terminated_topic else False
-        truncated = not terminated and self.episode_steps >= self.spec.max_episode_steps
-        return next_obs.copy(), float(reward), terminated, truncated, {"latency_s": latency, "late_s": max(late, 0.0)}
+        reward, terminated, truncated = self.task.outcome(
+            obs, action, next_obs, self.episode_steps, values.get(self.reward_topic),
+            values.get(self.terminated_topic, False))
+        return next_obs.copy(), reward, terminated, truncated, {"latency_s": latency, "late_s": max(late, 0.0)}
 
     def deadline_report(self) -> str | None:
         """A line when steps missed the deadline since the last report, else None."""

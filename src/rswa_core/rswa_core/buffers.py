@@ -90,6 +90,45 @@ class ReplayBuffer:
         self.rng.bit_generator.state = state["rng"]
 
 
+class OfflineBuffer(ReplayBuffer):
+    """Prior data (RLPD's offline buffer): grows to hold every seeded transition, and is never
+    evicted. `mixed_batch` draws a fixed share of each minibatch from it."""
+
+    def __init__(self, obs_dim: int, action_dim: int, seed: int = 0, bootstrap_k: int = 0, bootstrap_p: float = 0.5):
+        super().__init__(1024, obs_dim, action_dim, seed, bootstrap_k, bootstrap_p)
+
+    def _hold(self, n: int) -> None:
+        """Room for n transitions in all, the ones held kept (a ring never full never wraps)."""
+        if n <= self.capacity:
+            return
+        capacity = max(n, 2 * self.capacity)
+        for name in (*TRANSITION_FIELDS, "masks"):
+            old = getattr(self, name)
+            if old is not None:
+                grown = np.zeros((capacity, *old.shape[1:]), old.dtype)
+                grown[:self.size] = old[:self.size]
+                setattr(self, name, grown)
+        self.capacity = capacity
+
+    def add(self, obs, action, reward, next_obs, terminated) -> None:
+        self._hold(self.size + len(reward))
+        super().add(obs, action, reward, next_obs, terminated)
+
+    def load_state(self, state: dict) -> None:
+        self._hold(len(state["arrays"]["reward"]))
+        super().load_state(state)
+
+
+def mixed_batch(online: ReplayBuffer, offline: OfflineBuffer, batch_size: int, offline_ratio: float,
+                device: torch.device | str = "cpu") -> dict[str, torch.Tensor]:
+    """round(offline_ratio * batch_size) rows from the offline buffer, the rest from the online one
+    (RLPD's symmetric sampling at 0.5)."""
+    n_offline = round(offline_ratio * batch_size)
+    parts = [b.sample(n, device) for b, n in ((offline, n_offline), (online, batch_size - n_offline)) if n]
+    # masks are [K, B]: joined along the batch axis
+    return {k: torch.cat([p[k] for p in parts], dim=1 if k == "masks" else 0) for k in parts[0]}
+
+
 class RolloutBuffer:
     """On-policy transitions of one policy version, kept per actor stream so GAE runs over contiguous steps."""
 

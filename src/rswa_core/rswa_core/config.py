@@ -102,6 +102,10 @@ class TrainConfig:
     eval_episodes: int = doc("deterministic evaluation episodes, return averaged", 10)
     stop_at_return: float | None = doc("end the run after the first evaluation whose return is >= this "
                                        "(null: run the whole budget)", None)
+    seed_from: str | None = doc("an rswa bag of transitions (a recorded run's, or a robot's from `rswa bag "
+                                "transitions`) that the run starts with; they count as no env steps", None)
+    offline_ratio: float = doc("share of each minibatch drawn from the seed_from data, kept in its own buffer that "
+                               "online data never evicts (RLPD); 0: the seed_from data joins the replay buffer", 0.0)
     device: str = doc("auto | cpu | cuda", "auto")
     threads: int = doc("torch intra-op threads (0: torch's default)", 0)
     precision: str = doc("fp32 | bf16 (autocasts the critic ensembles' matmuls; weights, optimizer state and "
@@ -137,6 +141,11 @@ class TrainConfig:
             (not (self.env.startswith("ros:") and self.eval_episodes), "a ros: env has no evaluation env at the "
              "learner: set eval_episodes=0 and stop_at_return=null, and evaluate on the robot with the policy "
              "node (docs/robots.md)"),
+            (0.0 <= self.offline_ratio < 1.0, f"offline_ratio must be in [0, 1), not {self.offline_ratio}"),
+            (not self.offline_ratio or self.seed_from,
+             "offline_ratio draws from seed_from data: set seed_from to a bag"),
+            (not self.seed_from or self.algo != "ppo", "seed_from needs an off-policy algorithm: PPO learns from its "
+             "own policy only"),
             (self.device in ("auto", "cpu", "cuda"), "device must be auto, cpu or cuda"),
             (self.precision in PRECISIONS, f"precision must be one of {PRECISIONS}, not {self.precision!r}"),
             (len(self.network.hidden) >= 1 and all(isinstance(h, int) and h > 0 for h in self.network.hidden),

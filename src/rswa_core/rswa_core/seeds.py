@@ -3,6 +3,7 @@
 LEARNER = 1  # the learner's torch generator: target noise, SAC samples, RSWA weights, PPO minibatches
 LOCAL_ACTING = 2  # `rswa train --local`'s acting policy: exploration noise and warm-up actions
 REPLAY = 3  # the replay buffer's minibatch indices and Bootstrapped masks
+OFFLINE = 4  # the offline (seed_from) buffer's minibatch indices and Bootstrapped masks
 EVALUATION = 10_000  # evaluation episode i resets its env with seed + EVALUATION + i
 
 

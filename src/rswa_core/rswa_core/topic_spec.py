@@ -21,6 +21,11 @@ the learner needs only the spaces; the actor's topic env (rswa_actor.topic_env) 
     max_episode_steps: 1000                  # a truncation
     period: 0.04                             # s: the deadline for the observation after an action
     timeout: 2.0                             # s without an observation: the robot is missing
+
+What turns messages into a step lives here too, so that a robot seen live (the actor's topic env)
+and the same robot read from a bag (`rswa bag transitions`) give the same transitions: a message's
+part of the observation (observation_vector, duck-typed on the message's fields) and the reward,
+termination and time limit of a step (TopicTask).
 """
 
 from __future__ import annotations
@@ -199,6 +204,80 @@ def resolve_function(name: str) -> Callable:
     if not callable(fn):
         raise SpecError(f"{name} is not a function")
     return fn
+
+
+def observation_vector(msg, source: ObservationSource) -> np.ndarray:
+    """One source's part of the observation; ValueError names the field for anything unusable."""
+    if source.joints:
+        names = list(msg.name)
+        for field in source.fields:
+            if len(getattr(msg, field)) != len(names):
+                raise ValueError(f"JointState.{field} has {len(getattr(msg, field))} values for {len(names)} names")
+        missing = [j for j in source.joints if j not in names]
+        if missing:
+            raise ValueError(f"JointState has no joint {missing[0]!r} (it has {names})")
+        index = [names.index(j) for j in source.joints]
+        values = np.concatenate([np.asarray(getattr(msg, field), np.float64)[index] for field in source.fields])
+    else:
+        values = np.asarray(msg.data, np.float64)
+        if values.size != source.size:
+            raise ValueError(f"{source.type.rsplit('/', 1)[1]}.data has {values.size} values, the config says "
+                             f"{source.size}")
+    if not np.isfinite(values).all():
+        i = int(np.flatnonzero(~np.isfinite(values))[0])
+        if source.joints:
+            where = f"JointState.{source.fields[i // len(source.joints)]} of {source.joints[i % len(source.joints)]!r}"
+        else:
+            where = f"{source.type.rsplit('/', 1)[1]}.data[{i}]"
+        raise NonFinite(f"{where} is {values[i]}")
+    return values
+
+
+class NonFinite(ValueError):
+    """A NaN or inf in a message: the step is unusable, the message's layout is not wrong."""
+
+
+def action_vector(msg, sink: ActionSink) -> np.ndarray:
+    """The action a recorded command message carries, in the config's units (the inverse of the
+    actor's action message); ValueError for one of the wrong length or without a point."""
+    if sink.type.endswith("JointTrajectory"):
+        if not msg.points:
+            raise ValueError("JointTrajectory has no points")
+        names = list(msg.joint_names)
+        missing = [j for j in sink.joints if j not in names]
+        if missing:
+            raise ValueError(f"JointTrajectory has no joint {missing[0]!r} (it has {names})")
+        positions = msg.points[0].positions
+        values = np.asarray([positions[names.index(j)] for j in sink.joints], np.float64)
+    else:
+        values = np.asarray(msg.data, np.float64)
+    if values.size != len(sink.low):
+        raise ValueError(f"the command has {values.size} values, the config's bounds {len(sink.low)}")
+    if not np.all(np.isfinite(values)):
+        raise NonFinite(f"the command holds {values[~np.isfinite(values)][0]}")
+    return values
+
+
+class TopicTask:
+    """A step's reward, termination and time limit from the config: its functions of
+    (obs, action, next_obs), or the values its reward/termination topics carried."""
+
+    def __init__(self, spec: TopicEnvSpec):
+        term = spec.terminated
+        self.max_episode_steps = spec.max_episode_steps
+        self.reward_fn = resolve_function(spec.reward.function) if spec.reward.function else None
+        self.terminated_fn = resolve_function(term.function) if term is not None and term.function else None
+
+    def outcome(self, obs, action, next_obs, episode_steps: int, reward_value=None,
+                terminated_value=None) -> tuple[float, bool, bool]:
+        """(reward, terminated, truncated) of a step that ends the episode's episode_steps-th."""
+        reward = self.reward_fn(obs, action, next_obs) if self.reward_fn is not None else reward_value
+        if self.terminated_fn is not None:
+            terminated = bool(self.terminated_fn(obs, action, next_obs))
+        else:
+            terminated = bool(terminated_value)
+        truncated = not terminated and episode_steps >= self.max_episode_steps
+        return float(reward), terminated, truncated
 
 
 class SpacesOnly:

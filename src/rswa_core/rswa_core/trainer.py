@@ -21,7 +21,7 @@ from typing import Callable
 import numpy as np
 
 from .acting import PolicyActor
-from .buffers import ReplayBuffer, RolloutBuffer
+from .buffers import OfflineBuffer, ReplayBuffer, RolloutBuffer, mixed_batch
 from .checkpoint import load_checkpoint, save_checkpoint
 from .config import TrainConfig
 from .envs import make_env
@@ -102,6 +102,9 @@ class Trainer:
             masks = cfg.ensemble.k if cfg.ensemble.weighting == "bootstrapped" else 0
             self.buffer = ReplayBuffer(cfg.replay_size, self.obs_dim, self.action_dim, cfg.seed + seeds.REPLAY,
                                        masks, cfg.ensemble.bootstrap_p)
+        # seed_from data apart from the online buffer when offline_ratio > 0
+        self.offline = OfflineBuffer(self.obs_dim, self.action_dim, cfg.seed + seeds.OFFLINE, masks,
+                                     cfg.ensemble.bootstrap_p) if cfg.offline_ratio else None
         self.on_policy = self.buffer.on_policy
         self.batch_size = 0 if self.on_policy else cfg.algo_params().batch_size
         self.lock = threading.Lock()
@@ -200,13 +203,23 @@ class Trainer:
         return ended
 
     def seed(self, t: Transitions) -> None:
-        """Offline data into the replay buffer (rswa train --seed-from BAG). It counts for neither
-        total_env_steps nor the update-to-data ratio."""
+        """seed_from data into the offline buffer (offline_ratio > 0) or the replay buffer. It counts
+        for neither total_env_steps nor the update-to-data ratio."""
         if self.on_policy:
             raise ValueError("seed_from needs an off-policy algorithm: PPO learns from its own policy only")
         with self.lock:
-            self.buffer.add_transitions(t, self.scale.to_norm(t.action))
+            (self.buffer if self.offline is None else self.offline).add_transitions(t, self.scale.to_norm(t.action))
             self.seeded += len(t)
+
+    def needs_seed_data(self) -> bool:
+        """seed_from names a bag whose data this run does not hold: a new run, or one resumed
+        without the buffer it went into (a checkpoint without the replay buffer)."""
+        if not self.cfg.seed_from:
+            return False
+        held = len(self.offline) if self.offline is not None else len(self.buffer)
+        if not held:
+            self.seeded = 0
+        return not held
 
     def next_policy_version(self) -> int:
         """A new version for the policy a driver hands out (the learner node's broadcasts)."""
@@ -232,7 +245,11 @@ class Trainer:
         if not self.update_due():
             return False
         with self.lock:
-            batch = self.buffer.next_batch(self.batch_size, self.learner.device)
+            if self.offline is not None:
+                batch = mixed_batch(self.buffer, self.offline, self.batch_size, self.cfg.offline_ratio,
+                                    self.learner.device)
+            else:
+                batch = self.buffer.next_batch(self.batch_size, self.learner.device)
         self.last_stats = self.learner.update(batch)
         self._time_update()
         return True
@@ -332,6 +349,8 @@ class Trainer:
         buffer_state = self.buffer.state() if self.save_replay else None
         if buffer_state is not None:
             s["replay"] = buffer_state
+        if self.offline is not None:  # always: the run's prior data, which no actor can send again
+            s["offline"] = self.offline.state()
         return s
 
     def load_state(self, s: dict) -> None:
@@ -343,6 +362,8 @@ class Trainer:
         self.next_checkpoint = (self.env_steps // self.checkpoint_every + 1) * self.checkpoint_every
         if "replay" in s:
             self.buffer.load_state(s["replay"])
+        if "offline" in s and self.offline is not None:
+            self.offline.load_state(s["offline"])
 
     def checkpoint(self, transport: dict | None = None) -> dict:
         """Saves the state and writes the summary; returns the summary written."""

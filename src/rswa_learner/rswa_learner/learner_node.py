@@ -46,7 +46,6 @@ PARAMETERS = {  # name: (default, description)
                           "per live actor)"),
     "heartbeat_timeout": (5.0, "seconds of silence after which an actor counts as gone"),
     "save_replay": (False, "also checkpoint the replay buffer, so --resume continues with it"),
-    "seed_from": ("", "bag whose recorded transitions fill the replay buffer before training"),
     "key_file": ("", "the run's HMAC key (rswa keygen): sign weights and flow control, accept only signed transitions"),
     "run_id": ("", "the run's id, the same on every node; needed with key_file"),
 }
@@ -72,8 +71,8 @@ class LearnerNode(Node):
             cfg = load_config(p["config"], merge(overrides_from_items(p["overrides"]), compute))
             self.trainer = Trainer.start(cfg, p["out"] or default_run_dir(cfg), **options)
         trainer, cfg = self.trainer, self.trainer.cfg
-        if p["seed_from"]:
-            seed_trainer_from_bag(trainer, p["seed_from"], self.get_logger().info)
+        if trainer.needs_seed_data():
+            seed_trainer_from_bag(trainer, cfg.seed_from, self.get_logger().info)
         self.intake = Intake(cfg.env, trainer.obs_dim, trainer.action_dim, p["heartbeat_timeout"])
         self.stop = stop
         self._stats_clock = (time.monotonic(), trainer.env_steps, trainer.learner.update_step)

@@ -8,6 +8,7 @@ A bag is a directory: `<name>_0.mcap`, `<name>_1.mcap`, ... (profile `ros2`, `cd
 
 from __future__ import annotations
 
+import io
 import os
 import re
 import struct
@@ -38,14 +39,28 @@ class BagError(ValueError):
 
 
 def _msg_file(msgtype: str) -> Path:
-    """share/<pkg>/msg/<Name>.msg under the ament prefixes; a pip venv is its own prefix."""
-    package, _, name = msgtype.split("/")
+    """share/<pkg>/<kind>/<Name>.msg under the ament prefixes; a pip venv is its own prefix."""
+    package, kind, name = msgtype.split("/")
     prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p] + [sys.prefix]
     for prefix in prefixes:
-        path = Path(prefix) / "share" / package / "msg" / f"{name}.msg"
-        if path.exists():
+        path = Path(prefix) / "share" / package / kind / f"{name}.msg"
+        if path.with_suffix(".srv" if kind == "srv" else ".msg").exists():
             return path
     raise BagError(f"no definition of {msgtype} under {prefixes} (is {package} installed?)")
+
+
+def _definition_text(msgtype: str) -> str:
+    """A type's .msg text; a service's Request, Response and Event types are made from its .srv."""
+    package, kind, name = msgtype.split("/")
+    if kind != "srv":
+        return _msg_file(msgtype).read_text()
+    service, _, part = name.rpartition("_")
+    if part == "Event":
+        return (f"service_msgs/ServiceEventInfo info\n{package}/srv/{service}_Request[<=1] request\n"
+                f"{package}/srv/{service}_Response[<=1] response\n")
+    lines = _msg_file(f"{package}/srv/{service}").with_suffix(".srv").read_text().splitlines()
+    split = [line.strip() for line in lines].index("---")
+    return "\n".join(lines[:split] if part == "Request" else lines[split + 1:]) + "\n"
 
 
 def message_definition(msgtype: str) -> str:
@@ -55,7 +70,7 @@ def message_definition(msgtype: str) -> str:
     def visit(t: str) -> None:
         if t in seen:
             return
-        text = _msg_file(t).read_text()
+        text = _definition_text(t)
         seen[t] = text
         package = t.split("/")[0]
         for line in text.splitlines():
@@ -67,8 +82,9 @@ def message_definition(msgtype: str) -> str:
                 continue
             if base == "Header":
                 base = "std_msgs/Header"
-            pkg, name = base.split("/") if "/" in base else (package, base)
-            visit(f"{pkg}/msg/{name}")
+            parts = base.split("/")
+            visit(base if len(parts) == 3 else f"{parts[0]}/msg/{parts[1]}" if len(parts) == 2
+                  else f"{package}/msg/{base}")
 
     visit(msgtype)
     main, *deps = seen.items()
@@ -236,6 +252,30 @@ def _mcap_files(bag: Path) -> list[Path]:
     return files
 
 
+def bag_topics(bag: str | Path) -> dict[str, str]:
+    """Topic -> type of every channel, from each file's summary. A file without one (its writer was
+    killed) is refused: `rswa bag reindex` writes it complete."""
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+
+    topics: dict[str, str] = {}
+    for path in _mcap_files(Path(bag)):
+        with open(path, "rb") as f:
+            try:
+                summary = make_reader(f).get_summary()
+            except (McapError, struct.error, EOFError, ValueError) as e:
+                summary, why = None, type(e).__name__
+            else:
+                why = "no summary"
+        if summary is None:
+            raise BagError(f"{path}: truncated ({why}: its writer did not finish); `rswa bag reindex {bag}` "
+                           "keeps what is readable")
+        schemas = {sid: s.name for sid, s in summary.schemas.items()}
+        for channel in summary.channels.values():
+            topics[channel.topic] = schemas.get(channel.schema_id, "")
+    return topics
+
+
 def read_messages(bag: str | Path, topics: set[str] | None = None, report: ReadReport | None = None
                   ) -> Iterator[BagMessage]:
     """Every readable message in log-time order per file. A truncated file (writer killed) yields
@@ -249,19 +289,28 @@ def read_messages(bag: str | Path, topics: set[str] | None = None, report: ReadR
         report.files += 1
         schemas: dict[int, str] = {}
         channels: dict[int, tuple[str, str, str]] = {}  # id -> (topic, type, offered QoS)
+
+        def take(record) -> None:
+            if isinstance(record, records.Schema):
+                schemas[record.id] = record.name
+            elif isinstance(record, records.Channel):
+                if record.message_encoding != "cdr":
+                    raise BagError(f"{path}: topic {record.topic} is {record.message_encoding}, not cdr")
+                channels[record.id] = (record.topic, schemas.get(record.schema_id, ""),
+                                       record.metadata.get("offered_qos_profiles", ""))
+
         with open(path, "rb") as f:
             if f.read(8) != b"\x89MCAP0\r\n":
                 raise BagError(f"{path}: not an MCAP file")
             f.seek(0)
             try:
-                for record in StreamReader(f).records:
-                    if isinstance(record, records.Schema):
-                        schemas[record.id] = record.name
-                    elif isinstance(record, records.Channel):
-                        if record.message_encoding != "cdr":
-                            raise BagError(f"{path}: topic {record.topic} is {record.message_encoding}, not cdr")
-                        channels[record.id] = (record.topic, schemas.get(record.schema_id, ""),
-                                               record.metadata.get("offered_qos_profiles", ""))
+                for record in StreamReader(f, emit_chunks=True).records:
+                    if isinstance(record, records.Chunk):
+                        for channel_id, log_time, data in _chunk_messages(record, take):
+                            topic, msgtype, qos = channels[channel_id]
+                            if topics is None or topic in topics:
+                                report.messages += 1
+                                yield BagMessage(topic, msgtype, log_time, data, qos)
                     elif isinstance(record, records.Message):
                         topic, msgtype, qos = channels[record.channel_id]
                         if topics is None or topic in topics:
@@ -269,10 +318,37 @@ def read_messages(bag: str | Path, topics: set[str] | None = None, report: ReadR
                             yield BagMessage(topic, msgtype, record.log_time, bytes(record.data), qos)
                     elif isinstance(record, records.Footer):
                         break
+                    else:
+                        take(record)
             except BagError:
                 raise
             except (McapError, struct.error, EOFError, ValueError, KeyError) as e:
                 report.truncated.append(f"{path.name}: stopped at byte {f.tell()} ({type(e).__name__})")
+
+
+_MESSAGE_HEAD = struct.Struct("<HIQQ")  # an MCAP Message record: channel id, sequence, log time, publish time
+
+
+def _chunk_messages(chunk, take) -> Iterator[tuple[int, int, bytes]]:
+    """(channel id, log time, data) of each message in a chunk, parsed here: mcap's record objects
+    cost several times the bytes' own handling. Schemas and channels go to take()."""
+    from mcap import records
+    from mcap.data_stream import ReadDataStream
+    from mcap.opcode import Opcode
+    from mcap.stream_reader import get_chunk_data_stream
+
+    stream, length = get_chunk_data_stream(chunk)
+    data = stream.read(length)
+    pos, unpack = 0, _MESSAGE_HEAD.unpack_from
+    while pos < length:
+        opcode, (size,) = data[pos], struct.unpack_from("<Q", data, pos + 1)
+        body, pos = pos + 9, pos + 9 + size
+        if opcode == Opcode.MESSAGE:
+            channel_id, _, log_time, _ = unpack(data, body)
+            yield channel_id, log_time, data[body + 22:pos]
+        elif opcode in (Opcode.SCHEMA, Opcode.CHANNEL):
+            cls = records.Schema if opcode == Opcode.SCHEMA else records.Channel
+            take(cls.read(ReadDataStream(io.BytesIO(data[body:pos]))))
 
 
 def reindex(bag: str | Path) -> ReadReport:

@@ -94,10 +94,8 @@ def batch_lengths(bag, topic: str = qualified(TRANSITIONS)) -> list[int]:
 
 
 def seed_trainer_from_bag(trainer, bag, log=print) -> LoadReport:
-    """Fill a trainer's replay buffer with the bag's transitions that fit its env; a bag that gives
-    none is an error (a missing path, a file that is no bag, a bag of another env)."""
-    if trainer.on_policy:
-        raise ValueError("seed_from needs an off-policy algorithm: PPO learns from its own policy only")
+    """Fill a trainer's replay (or offline) buffer with the bag's transitions that fit its env; a bag
+    that gives none is an error (a missing path, a file that is no bag, a bag of another env)."""
     report = LoadReport()
     try:
         for _, t in transitions_from_bag(bag, trainer.cfg.env, trainer.obs_dim, trainer.action_dim, report):
@@ -107,7 +105,8 @@ def seed_trainer_from_bag(trainer, bag, log=print) -> LoadReport:
     if report.transitions == 0:
         raise BagError(f"seed_from {bag}: no transitions for {trainer.cfg.env} (obs {trainer.obs_dim}, action "
                        f"{trainer.action_dim}); skipped {dict(report.skipped)}")
-    log(f"seeded the replay buffer from {bag}: {report.transitions} transitions in {report.batches} batches; "
+    buffer = "offline" if trainer.offline is not None else "replay"
+    log(f"seeded the {buffer} buffer from {bag}: {report.transitions} transitions in {report.batches} batches; "
         f"skipped {dict(report.skipped) or 'none'}"
         + (f"; truncated: {report.read.truncated}" if report.read.truncated else ""))
     return report

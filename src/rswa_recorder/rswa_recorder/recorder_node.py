@@ -1,7 +1,13 @@
-"""The recorder node: raw (still serialised) messages of the rswa topics into a rosbag2 MCAP bag.
+"""The recorder node: raw (still serialised) messages of the rswa topics, and of any other topic
+with an installed message type (a robot's joint states and commands, a service's events), into a
+rosbag2 MCAP bag.
 
     ros2 run rswa_recorder recorder --ros-args -p bag:=runs/demo/bag
     rswa record runs/demo/bag
+    rswa record robot.bag --topics /robot0/joint_states /robot0/command /robot0/reset/_service_event
+
+A topic that is not rswa's is recorded once it appears in the graph, with the type and QoS its
+publishers offer (as `ros2 bag record` does), so the recorder may start before the robot.
 
 Messages are written exactly as received (`raw=True`: nothing is re-encoded). A writer thread takes
 them from a bounded queue, so a slow disk makes the recorder drop (counted, logged), never the
@@ -10,12 +16,14 @@ learner wait: the recorder is its own process with its own subscriptions.
 
 from __future__ import annotations
 
+import importlib
 import queue
 import sys
 import threading
 import time
 
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from rswa_ros import topics
 from rswa_ros.topics import RECORDABLE
@@ -28,7 +36,7 @@ DEFAULT_TOPICS = [topics.TRANSITIONS, topics.POLICY, topics.STATS, topics.ACTOR_
 
 PARAMETERS = {
     "bag": ("", "bag directory to create (must not exist or be empty)"),
-    "topics": (DEFAULT_TOPICS, f"topics to record, of {sorted(RECORDABLE)}"),
+    "topics": (DEFAULT_TOPICS, f"topics to record: rswa's ({', '.join(sorted(RECORDABLE))}) or any other"),
     "weights_every": (10, "record every Nth PolicyWeights message (the first always)"),
     "compression": ("zstd", "chunk compression: zstd, lz4 or none"),
     "split_megabytes": (0, "start a new .mcap file after this many MB (0: never)"),
@@ -41,6 +49,26 @@ def _type_name(cls) -> str:
     return f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}"
 
 
+def installed_type(msgtype: str):
+    """pkg/msg/Name (or pkg/srv/Name_Event) -> its class, or None when it is not installed here."""
+    package, kind, name = (msgtype.split("/") + ["", ""])[:3]
+    try:
+        return getattr(importlib.import_module(f"{package}.{kind}"), name)
+    except (ImportError, AttributeError, ValueError):
+        return None
+
+
+def offered_qos(infos) -> QoSProfile:
+    """A reader every publisher matches, and that gets their history: reliable and transient local
+    where all of them offer it."""
+    qos = QoSProfile(depth=1000)
+    if any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in infos):
+        qos.reliability = ReliabilityPolicy.BEST_EFFORT
+    if infos and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos):
+        qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
+    return qos
+
+
 class RecorderNode(Node):
     def __init__(self, stop: threading.Event):
         super().__init__("rswa_recorder")
@@ -48,9 +76,6 @@ class RecorderNode(Node):
         p = declare_parameters(self, PARAMETERS)
         if not p["bag"]:
             raise ValueError("parameter bag (the bag directory) is required")
-        unknown = sorted(set(p["topics"]) - set(RECORDABLE))
-        if unknown:
-            raise ValueError(f"cannot record {unknown}: recordable topics are {sorted(RECORDABLE)}")
         if p["weights_every"] < 1:
             raise ValueError("weights_every must be >= 1")
         self.writer = BagWriter(p["bag"], p["compression"], split_bytes=p["split_megabytes"] * 2**20,
@@ -60,7 +85,8 @@ class RecorderNode(Node):
         self.dropped = 0
         self.weights_seen, self.weights_every = 0, p["weights_every"]
         self.lock = threading.Lock()
-        for topic in p["topics"]:
+        self.waiting = [self.resolve_topic_name(t) for t in p["topics"] if t not in RECORDABLE]
+        for topic in (t for t in p["topics"] if t in RECORDABLE):
             cls, qos = RECORDABLE[topic]
             durability = qos.durability.name.lower() == "transient_local"
             self.writer.add_topic(topics.qualified(topic), _type_name(cls),
@@ -70,6 +96,30 @@ class RecorderNode(Node):
         self.thread = threading.Thread(target=self._write_loop, name="rswa-bag-writer", daemon=True)
         self.thread.start()
         self.get_logger().info(f"recording {', '.join(p['topics'])} to {self.writer.dir}")
+        if self.waiting:
+            self.get_logger().info(f"waiting for {', '.join(self.waiting)} to appear")
+            self.discovery = self.create_timer(0.1, self.discover)
+
+    def discover(self) -> None:
+        """Subscribe to each awaited topic once a publisher offers it, with its type and QoS."""
+        types = dict(self.get_topic_names_and_types())
+        for name in [n for n in self.waiting if n in types]:
+            infos = self.get_publishers_info_by_topic(name)
+            if not infos:
+                continue
+            self.waiting.remove(name)
+            msgtype = types[name][0]
+            cls = installed_type(msgtype)
+            if cls is None:
+                self.get_logger().error(f"cannot record {name}: its type {msgtype} is not installed here")
+                continue
+            qos = offered_qos(infos)
+            self.writer.add_topic(name, msgtype, qos_yaml(qos.reliability == ReliabilityPolicy.RELIABLE,
+                                                          qos.durability == DurabilityPolicy.TRANSIENT_LOCAL, 1000))
+            self.create_subscription(cls, name, lambda data, t=name: self.on_message(t, data), qos, raw=True)
+            self.get_logger().info(f"recording {name} ({msgtype})")
+        if not self.waiting:
+            self.discovery.cancel()
 
     def on_message(self, topic: str, data: bytes) -> None:
         if topic == topics.qualified(topics.POLICY):

@@ -16,6 +16,7 @@ import threading
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.service_introspection import ServiceIntrospectionState
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
@@ -53,11 +54,13 @@ class RobotNode(Node):
         # overwrite, and a late one gets the recent states (the topic env reads it latched, and awaits them).
         self.state_pub = self.create_publisher(JointState, "joint_states", STATE_QOS)
         self.create_subscription(COMMAND_TYPES[p["command_type"]], "command", self.on_command, 10)
-        self.create_service(Trigger, "reset", self.on_reset)
+        reset = self.create_service(Trigger, "reset", self.on_reset)
+        # Its calls go out on reset/_service_event, as rosbag2 records them: a bag of this robot then
+        # says where each episode began (`rswa bag transitions`).
+        reset.configure_introspection(self.get_clock(), QoSProfile(depth=100), ServiceIntrospectionState.METADATA)
         rate = 1.0 / self.robot.dt if p["rate"] < 0 else p["rate"]
         self.lockstep = rate == 0
-        if not self.lockstep:
-            self.create_timer(1.0 / rate, self.tick)
+        self.timer = None if self.lockstep else self.create_timer(1.0 / rate, self.tick)
         self.publish_state()
         self.get_logger().info(f"{p['model']}: joints {self.robot.joint_names}, {self.robot.num_actuators} actuators, "
                                + ("lockstep" if self.lockstep else f"{rate:g} Hz") + f", dt {self.robot.dt:g} s")
@@ -88,6 +91,8 @@ class RobotNode(Node):
             self.robot.reset()
             self.command = [0.0] * self.robot.num_actuators
             self.publish_state()
+            if self.timer is not None:  # the next state a whole control period after the reset's
+                self.timer.reset()
         response.success, response.message = True, "reset"
         return response
 

@@ -192,9 +192,14 @@ def cell_config(spec: ExperimentSpec, cell: Cell):
     for key, value in chosen.items():
         over = merge(over, set_dotted({}, key, value))
     try:
-        return load_config(_config_name(spec, chosen), over)
+        cfg = load_config(_config_name(spec, chosen), over)
     except (ConfigError, KeyError) as e:
         raise ConfigError(f"cell {cell}: {e}") from None
+    if cfg.seed_from:  # relative to where the experiment runs; every cell reads the same bag
+        if not Path(cfg.seed_from).exists():
+            raise ConfigError(f"cell {cell}: seed_from {cfg.seed_from}: no such bag")
+        cfg.seed_from = str(Path(cfg.seed_from).resolve())
+    return cfg
 
 
 def cell_state(run_dir: Path) -> str:

@@ -21,8 +21,8 @@ from rswa_tools.placement import (DISCOVERY_SERVER_PORT, RESTART_TAG, Local, Ray
 ACTOR_CPUS = 0.5  # an actor steps one env: half a core leaves the learner its own on a 2-core node
 
 
-def node_commands(run_dir: Path, actors: int, cfg: TrainConfig, record: bool, bag: Path, seed_from: str | None,
-                  save_replay: bool, foxglove: bool, checkpoint_every: int, key_file: str | None = None,
+def node_commands(run_dir: Path, actors: int, cfg: TrainConfig, record: bool, bag: Path, save_replay: bool,
+                  foxglove: bool, checkpoint_every: int, key_file: str | None = None,
                   run_id: str = "", robots: list[str] = ()) -> list[tuple[str, list[str]]]:
     """The nodes of a run on this machine, in start order. The learner continues run_dir, which holds
     the run's config (a new run) or its checkpoint too (--resume). key_file: learner and actors sign
@@ -31,8 +31,6 @@ def node_commands(run_dir: Path, actors: int, cfg: TrainConfig, record: bool, ba
     signing = ["-p", f"key_file:={Path(key_file).resolve()}", "-p", f"run_id:={run_id}"] if key_file else []
     learner = [py, "-m", "rswa_learner.learner_node", "--ros-args", "-p", f"resume:={run_dir}",
                "-p", f"checkpoint_every:={checkpoint_every}"]
-    if seed_from:
-        learner += ["-p", f"seed_from:={seed_from}"]
     if save_replay:
         learner += ["-p", "save_replay:=true"]
     learner += signing
@@ -50,10 +48,10 @@ def node_commands(run_dir: Path, actors: int, cfg: TrainConfig, record: bool, ba
     return cmds
 
 
-def train(run_dir: Path, actors: int, record: bool = True, seed_from: str | None = None,
-          save_replay: bool = False, foxglove: bool = False, checkpoint_every: int = 5000,
-          key_file: str | None = None, robots: list[str] = (), hosts: Local | RayCluster | None = None,
-          discovery_server: bool = False, actor_cpus: float = ACTOR_CPUS) -> int:
+def train(run_dir: Path, actors: int, record: bool = True, save_replay: bool = False, foxglove: bool = False,
+          checkpoint_every: int = 5000, key_file: str | None = None, robots: list[str] = (),
+          hosts: Local | RayCluster | None = None, discovery_server: bool = False,
+          actor_cpus: float = ACTOR_CPUS) -> int:
     """Runs the nodes of the run in run_dir (see node_commands) until the learner is done or Ctrl-C.
     hosts: where they run (default this machine). On Ray, discovery_server (always on when the
     cluster spans hosts) starts a Fast DDS discovery server beside the learner for every node."""
@@ -74,7 +72,7 @@ def train(run_dir: Path, actors: int, record: bool = True, seed_from: str | None
     print(f"rswa train: {cfg.algo} + {cfg.ensemble.weighting} (K={cfg.ensemble.k}) on {cfg.env}, "
           f"{actors} actors, {cfg.total_env_steps} env steps -> {run_dir}"
           + (f"; signed, run id {run_id}" if key_file else ""), flush=True)
-    cmds = node_commands(run_dir, actors, cfg, record, bag, seed_from, save_replay, foxglove, checkpoint_every,
+    cmds = node_commands(run_dir, actors, cfg, record, bag, save_replay, foxglove, checkpoint_every,
                          key_file, run_id, robots)
     if isinstance(hosts, RayCluster):
         procs = place_on_ray(hosts, dict(cmds), run_dir, cfg, discovery_server, actor_cpus)

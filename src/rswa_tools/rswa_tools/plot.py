@@ -60,11 +60,14 @@ def _applies(key: str, cfg: dict) -> bool:
 
 
 def value_text(value) -> str:
-    """A setting's value in a label or a path: [64, 64] -> 64x64, 0.001 -> 0.001, True -> true."""
+    """A setting's value in a label or a path: [64, 64] -> 64x64, 0.001 -> 0.001, True -> true, None ->
+    none, /data/robot-transitions -> robot-transitions (a file: its name)."""
     if isinstance(value, list):
         return "x".join(value_text(v) for v in value)
-    if isinstance(value, bool):
+    if isinstance(value, bool) or value is None:
         return str(value).lower()
+    if isinstance(value, str) and value.startswith("/"):
+        return Path(value).name
     return f"{value:g}" if isinstance(value, float) else str(value)
 
 

@@ -1,11 +1,12 @@
-"""rswa bag info | reindex | verify: what a bag holds, repairing one whose writer was killed, and
-checking the signatures of a signed run's bag."""
+"""rswa bag info | reindex | verify | transitions: what a bag holds, repairing one whose writer was
+killed, checking the signatures of a signed run's bag, and making transitions of a robot's own bag."""
 
 from __future__ import annotations
 
 import json
 import sys
 
+from rswa_core.errors import SpecError
 from rswa_recorder.bag import BagError, reindex
 from rswa_recorder.bag_io import bag_info, verify_bag
 
@@ -13,7 +14,8 @@ from .flags import add_flag, apply_flags
 
 
 # The flags each action reads, with their defaults; a flag given to an action that does not read it is refused.
-FLAGS = {"info": {"json": False}, "reindex": {}, "verify": {"json": False, "key": None}}
+FLAGS = {"info": {"json": False}, "reindex": {}, "verify": {"json": False, "key": None},
+         "transitions": {"json": False, "env": None, "out": None, "namespace": "", "as_env": None}}
 
 
 def add_parser(sub):
@@ -22,6 +24,11 @@ def add_parser(sub):
     p.add_argument("bag")
     add_flag(p, FLAGS, "--json", action="store_true", what="print JSON")
     add_flag(p, FLAGS, "--key", metavar="FILE", what="the run's key file")
+    add_flag(p, FLAGS, "--env", metavar="ros:CONFIG.yaml", what="the topic env config the robot's topics are read by")
+    add_flag(p, FLAGS, "-o", "--out", metavar="OUT_BAG", what="the rswa bag of transitions to write")
+    add_flag(p, FLAGS, "--namespace", metavar="NS", what="the robot's namespace, as an actor's robot_namespace")
+    add_flag(p, FLAGS, "--as-env", metavar="ENV_ID", what="label the transitions with this env id (default: --env), "
+             "for a simulator whose observation, action and reward are the robot's")
     return p
 
 
@@ -30,21 +37,29 @@ def run(args) -> int:
         apply_flags(args, "rswa bag", args.action, FLAGS)
         if args.action == "verify" and args.key is None:
             raise ValueError("--key FILE is needed to verify")
+        if args.action == "transitions" and (not (args.env or "").startswith("ros:") or not args.out):
+            raise ValueError("transitions needs --env ros:CONFIG.yaml and -o OUT_BAG")
     except ValueError as e:
         print(f"rswa bag {args.action}: {e}", file=sys.stderr)
         return 2
     try:
         if args.action == "verify":
             return verify(args)
+        if args.action == "transitions":
+            return transitions(args)
         if args.action == "reindex":
             report = reindex(args.bag)
             print(f"rswa bag reindex: {args.bag}: {report.messages} messages in {report.files} files; "
                   + (f"repaired {'; '.join(report.truncated)}" if report.truncated else "nothing was truncated"))
             return 0
         info = bag_info(args.bag)
-    except BagError as e:
+    except (BagError, SpecError, OSError) as e:
         print(f"rswa bag {args.action}: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        nothing = "; nothing was written" if args.action == "transitions" else ""
+        print(f"rswa bag {args.action}: interrupted{nothing}", file=sys.stderr)
+        return 130
     if args.json:
         print(json.dumps(info))
         return 0
@@ -86,3 +101,31 @@ def verify(args) -> int:
         if len(report["run_ids"]) > 1:
             print("  the bag holds messages of more than one run")
     return 0 if good else 1
+
+
+def transitions(args) -> int:
+    """A robot's bag as an rswa bag of transitions; a summary line (or JSON), progress on stderr."""
+    from rswa_core.topic_spec import load_spec
+    from rswa_recorder.robot_bag import EPISODES_FILE, convert
+
+    spec = load_spec(args.env[4:])  # SpecError is a ValueError: one line
+
+    def progress(report):
+        print(f"rswa bag transitions: {report.periods} periods, {report.transitions} transitions, "
+              f"{report.periods / max(report.seconds, 1e-9):.0f} periods/s", file=sys.stderr, flush=True)
+
+    report = convert(args.bag, spec, args.out, args.as_env or args.env, args.namespace, progress)
+    summary = report.summary(args.bag, args.out, args.as_env or args.env)
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    boundaries = ", ".join(f"{n} {rule}" for rule, n in summary["boundaries"].items()) or "none"
+    skipped = ", ".join(f"{n} {why}" for why, n in summary["skipped_periods"].items()) or "none"
+    r = summary["episode_return"]
+    print(f"rswa bag transitions: {args.out}: {summary['transitions']} transitions in {summary['episodes']} "
+          f"episodes from {summary['periods']} periods of {spec.period:g} s "
+          f"({summary['periods_per_s']} periods/s); episodes ended by {boundaries}; skipped periods: {skipped}; "
+          f"{summary['clipped_actions']} actions clipped to the bounds"
+          + (f"; return mean {r['mean']:.1f} (min {r['min']:.1f}, max {r['max']:.1f})" if r else "")
+          + f"; each episode's boundary: {args.out}/{EPISODES_FILE}")
+    return 0

@@ -1,4 +1,5 @@
-"""rswa bench learner | tax | transport | actor | record | policy: benchmarks that print JSON as their last line."""
+"""rswa bench learner | tax | transport | actor | record | policy | bag: benchmarks that print JSON as their
+last line."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ FLAGS = {
     "actor": {"env": "HalfCheetah-v5", "steps": 5000, "repeats": 9},
     "record": {"seconds": 3.0},
     "policy": {"rate": 500.0, "seconds": 3.0},
+    "bag": {"periods": 200_000},
 }
 
 
@@ -31,6 +33,7 @@ def add_parser(sub):
     add_flag(p, FLAGS, "--batch-sizes", what="transitions per message")
     add_flag(p, FLAGS, "--publishers", what="publisher process counts")
     add_flag(p, FLAGS, "--env", what="env id")
+    add_flag(p, FLAGS, "--periods", type=int, what="control periods in the largest robot bag converted")
     add_flag(p, FLAGS, "--steps", type=int, what={"actor": "env steps per measurement",
                                                    "tax": "env steps per run (default: the config's)"})
     add_flag(p, FLAGS, "--repeats", type=int, what={"actor": "interleaved measurements of each loop",
@@ -63,6 +66,10 @@ def _run(args) -> int:
         print(json.dumps(tax.main(args.config, args.steps, args.repeats, args.set, log,
                                        args.kinds.split(","))), flush=True)
         return 0
+    if args.target == "bag":
+        from rswa_tools.bench import bag
+
+        return bag.main(args)
     if args.target == "policy":
         from rswa_tools.bench import policy
 

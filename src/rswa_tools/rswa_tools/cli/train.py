@@ -14,7 +14,7 @@ from rswa_tools.launch import ACTOR_CPUS
 
 FLAG_KEYS = (("env", "env"), ("algo", "algo"), ("weighting", "ensemble.weighting"), ("k", "ensemble.k"),
              ("steps", "total_env_steps"), ("seed", "seed"), ("precision", "precision"), ("device", "device"),
-             ("stop_at_return", "stop_at_return"))
+             ("stop_at_return", "stop_at_return"), ("seed_from", "seed_from"))
 
 
 def add_parser(sub):
@@ -42,7 +42,8 @@ def add_parser(sub):
     p.add_argument("--checkpoint-every", type=int, default=5000, metavar="STEPS",
                    help="env steps between checkpoints (default 5000)")
     p.add_argument("--no-record", action="store_true", help="do not record the run to DIR/bag")
-    p.add_argument("--seed-from", metavar="BAG", help="fill the replay buffer from a recorded bag first")
+    p.add_argument("--seed-from", metavar="BAG", help="the run starts with this bag's transitions (config key "
+                   "seed_from; with offline_ratio, in a buffer of their own)")
     p.add_argument("--save-replay", action="store_true",
                    help="checkpoint the replay buffer too (always on with --local)")
     p.add_argument("--foxglove", action="store_true", help="also serve the topics to Foxglove on ws://127.0.0.1:8765")
@@ -99,8 +100,10 @@ def refuse_ignored_flags(args) -> None:
 def run(args) -> int:
     try:
         refuse_ignored_flags(args)
-        if args.seed_from and not Path(args.seed_from).exists():
-            raise ConfigError(f"--seed-from {args.seed_from}: no such bag")
+        if args.seed_from:
+            if not Path(args.seed_from).exists():
+                raise ConfigError(f"--seed-from {args.seed_from}: no such bag")
+            args.seed_from = str(Path(args.seed_from).resolve())  # the run's config holds it, for every node
         if args.key:
             from rswa_ros.signing import read_key
 
@@ -132,10 +135,8 @@ def train_distributed(run_dir: Path, args) -> int:
     hosts = connect(args.ray)
     if args.ray is not None:  # every node sees the same paths, wherever it was started from
         run_dir = run_dir.resolve()
-        args.seed_from = args.seed_from and str(Path(args.seed_from).resolve())
     try:
         return train(run_dir, len(robots) or args.actors, record=not args.no_record, robots=robots,
-                     seed_from=args.seed_from,
                      save_replay=args.save_replay, foxglove=args.foxglove, checkpoint_every=args.checkpoint_every,
                      key_file=args.key, hosts=hosts, discovery_server=args.discovery_server,
                      actor_cpus=args.actor_cpus or ACTOR_CPUS)
@@ -153,10 +154,10 @@ def train_local(run_dir: Path, args) -> int:
         print(line, flush=True)
 
     trainer = Trainer.resume(run_dir, "local", checkpoint_every=args.checkpoint_every, log=log)
-    if args.seed_from:
+    if trainer.needs_seed_data():
         from rswa_recorder.bag_io import seed_trainer_from_bag
 
-        seed_trainer_from_bag(trainer, args.seed_from, log)
+        seed_trainer_from_bag(trainer, trainer.cfg.seed_from, log)
     summary = run_local(trainer, log=log, stop=stop_on_signals())  # Ctrl-C: checkpoint, then exit
     print(f"rswa train --local: {summary_line(summary)}"
           + ("" if summary["finished"] else f"; continue with: rswa train --local --resume {run_dir}"), flush=True)

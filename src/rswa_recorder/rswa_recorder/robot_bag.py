@@ -1,0 +1,328 @@
+"""`rswa bag transitions`: a rosbag2 bag of a robot's own topics (the ones a topic env config names)
+as an rswa bag of transitions, which `--seed-from`, `rswa bag info`, `plot` and `verify` then read.
+
+The bag is sampled at the config's control period. A sample is the newest message of every source
+half a period after a tick of the period's clock: an observation up to half a period late still
+counts for its period, and the command counts for the period it was sent in (the one the robot
+holds until the next tick). The clock starts at the first observation of the bag, and again at each
+reset and after each gap. A period in which the first observation source sent nothing new makes no
+sample: the step runs on to the next period that has one, as a live step waits for its
+observation. A step's observation, reward and termination are made by the code the
+live topic env uses (rswa_core.topic_spec), so a robot seen live and the same robot in a bag give
+the same transitions.
+
+An episode ends where
+- `terminated`: the config's termination says so;
+- `max_episode_steps`: the time limit (a truncation);
+- `reset`: the bag holds the reset service's events (`<reset>/_service_event`, which rosbag2 and
+  `rswa record` record) and a reset was called (its first event, the request, is the boundary);
+- `gap`: a source had no message for the config's `timeout`;
+- `nan`: a message held NaN or inf; the period is skipped and counted;
+- `end`: the bag ends.
+After a terminated or time-limited episode, a bag with reset events is read on from the next
+reset: before it, the robot is not in a start state. The last transition of an episode cut by a
+reset, a gap, a NaN or the end is marked truncated (its value is bootstrapped).
+
+It streams: memory holds one batch of transitions, whatever the bag's length.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+from rclpy.serialization import deserialize_message, serialize_message
+
+from rswa_core.topic_spec import (REWARD_TYPE, TERMINATED_TYPE, NonFinite, TopicEnvSpec, TopicTask, action_vector,
+                                  observation_vector, robot_topic)
+from rswa_core.transitions import Transitions
+from rswa_msgs.msg import EpisodeReturn
+from rswa_ros.convert import transitions_to_msg
+from rswa_ros.topics import EPISODES, TELEMETRY_QOS, TRANSITIONS, TRANSITIONS_QOS, qualified
+
+from .cdr import decoder
+from .bag import BagError, BagWriter, bag_topics, qos_yaml, read_messages, ReadReport
+from .recorder_node import installed_type
+
+BATCH_STEPS = 1000  # transitions per TransitionBatch written
+EPISODES_FILE = "episodes.jsonl"  # in the output bag: each episode's span and the rule that ended it
+
+
+class _Source:
+    """A topic's newest message: kept raw, decoded only when a sample takes it."""
+
+    def __init__(self, topic: str, msgtype: str, parse: Callable):
+        self.topic, self.decode, self.parse = topic, decoder(msgtype, installed_type(msgtype)), parse
+        self.raw: bytes | None = None
+        self.time_ns = 0
+        self._value = None
+
+    def update(self, data: bytes, time_ns: int) -> None:
+        self.raw, self.time_ns, self._value = data, time_ns, None
+
+    def value(self):
+        if self._value is None:
+            self._value = self.parse(self.decode(self.raw))
+        return self._value
+
+
+@dataclass
+class ConversionReport:
+    periods: int = 0
+    transitions: int = 0
+    episodes: int = 0
+    boundaries: Counter = field(default_factory=Counter)
+    skipped: Counter = field(default_factory=Counter)  # periods that made no transition, by why
+    clipped_actions: int = 0
+    returns: list = field(default_factory=list)
+    read: ReadReport = field(default_factory=ReadReport)
+    seconds: float = 0.0
+
+    def summary(self, bag, out, env_id: str) -> dict:
+        r = self.returns
+        return {"bag": str(bag), "out": str(out), "env_id": env_id, "periods": self.periods,
+                "transitions": self.transitions, "episodes": self.episodes, "boundaries": dict(self.boundaries),
+                "skipped_periods": dict(self.skipped), "clipped_actions": self.clipped_actions,
+                "messages": self.read.messages, "seconds": round(self.seconds, 3),
+                "periods_per_s": round(self.periods / max(self.seconds, 1e-9)),
+                "episode_return": {"mean": float(np.mean(r)), "min": float(np.min(r)), "max": float(np.max(r))}
+                if r else None}
+
+
+class _Episodes:
+    """The transitions being made, written in batches to the out bag, and each episode's record."""
+
+    def __init__(self, writer: BagWriter, out: Path, env_id: str, actor_id: str, obs_dim: int, action_dim: int,
+                 report: ConversionReport):
+        self.writer, self.env_id, self.actor_id, self.report = writer, env_id, actor_id, report
+        self.obs_dim, self.action_dim = obs_dim, action_dim
+        self.log = open(out / EPISODES_FILE, "w")
+        self.rows: list[tuple] = []
+        self.sequence, self.episode_id = 0, 0
+        self.steps, self.episode_return, self.start_ns = 0, 0.0, 0
+
+    def add(self, obs, action, reward: float, next_obs, terminated: bool, truncated: bool, start_ns: int,
+            time_ns: int) -> None:
+        if self.steps == 0:
+            self.start_ns = start_ns
+        self.rows.append((obs, action, reward, next_obs, terminated, truncated, self.episode_id, time_ns))
+        self.steps += 1
+        self.episode_return += reward
+        self.report.transitions += 1
+        if len(self.rows) > BATCH_STEPS:
+            self.flush(keep=1)
+
+    def end(self, boundary: str, time_ns: int) -> None:
+        """The open episode ends here, by this rule; nothing happens when it has no step."""
+        if not self.steps:
+            return
+        if boundary not in ("terminated", "max_episode_steps"):
+            self.rows[-1] = self.rows[-1][:5] + (True,) + self.rows[-1][6:]  # flush() keeps the newest row
+        self.report.episodes += 1
+        self.report.boundaries[boundary] += 1
+        self.report.returns.append(self.episode_return)
+        self.log.write(json.dumps({"episode": self.episode_id, "start_s": self.start_ns / 1e9,
+                                   "end_s": time_ns / 1e9, "steps": self.steps, "return": self.episode_return,
+                                   "boundary": boundary}) + "\n")
+        msg = EpisodeReturn(actor_id=self.actor_id, env_id=self.env_id, episode_id=self.episode_id,
+                            episode_return=self.episode_return, length=self.steps,
+                            actor_env_steps=self.report.transitions)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(time_ns, 10**9)
+        self.writer.write(qualified(EPISODES), serialize_message(msg), time_ns)
+        self.episode_id += 1
+        self.steps, self.episode_return = 0, 0.0
+
+    def flush(self, keep: int = 0) -> None:
+        """Write the rows but the newest `keep` (an episode's end may still mark its last one truncated)."""
+        rows, self.rows = self.rows[:len(self.rows) - keep], self.rows[len(self.rows) - keep:]
+        if not rows:
+            return
+        obs, action, reward, next_obs, terminated, truncated, episode, stamps = zip(*rows)
+        t = Transitions(obs=np.asarray(obs, np.float32), action=np.asarray(action, np.float32),
+                        reward=np.asarray(reward, np.float32), next_obs=np.asarray(next_obs, np.float32),
+                        terminated=np.asarray(terminated, bool), truncated=np.asarray(truncated, bool),
+                        log_prob=np.zeros(0, np.float32), episode_id=np.asarray(episode, np.uint64))
+        msg = transitions_to_msg(t, self.actor_id, self.sequence, 0, self.env_id)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamps[-1], 10**9)
+        self.writer.write(qualified(TRANSITIONS), serialize_message(msg), stamps[-1])
+        self.sequence += 1
+
+    def close(self) -> None:
+        self.flush()
+        self.log.close()
+
+
+def _check_topics(bag, spec: TopicEnvSpec, wanted: dict[str, str]) -> dict[str, str]:
+    """Every topic the config needs is in the bag with the config's type; else one line."""
+    present = bag_topics(bag)
+    for topic, msgtype in wanted.items():
+        if topic not in present:
+            raise BagError(f"{bag} has no topic {topic} (ros:{spec.path} needs it); it has "
+                           f"{', '.join(sorted(present)) or 'none'}")
+        if present[topic] != msgtype:
+            raise BagError(f"{bag}: {topic} is {present[topic]}, ros:{spec.path} says {msgtype}")
+    return present
+
+
+def convert(bag, spec: TopicEnvSpec, out, env_id: str, namespace: str = "",
+            progress: Callable[[ConversionReport], None] | None = None) -> ConversionReport:
+    """Write the bag's transitions to the rswa bag `out`; the report says what was made and skipped.
+    A bag that does not fit (BagError) or Ctrl-C leaves no partial `out` behind."""
+    converter = _Converter(bag, spec, Path(out), env_id, namespace)
+    started = time.perf_counter()
+    try:
+        converter.run(progress, started)
+    except BaseException:
+        converter.close()
+        shutil.rmtree(out, ignore_errors=True)
+        raise
+    converter.close()
+    converter.report.seconds = time.perf_counter() - started
+    return converter.report
+
+
+class _Converter:
+    """The period clock over the bag's messages, in log-time order (the module's docstring)."""
+
+    def __init__(self, bag, spec: TopicEnvSpec, out: Path, env_id: str, namespace: str):
+        def absolute(name: str) -> str:
+            return "/" + robot_topic(name, namespace).lstrip("/")
+
+        self.bag, self.task = bag, TopicTask(spec)
+        self.observation = [_Source(absolute(s.topic), s.type, lambda m, s=s: observation_vector(m, s))
+                            for s in spec.observation]
+        sink = spec.action
+        self.low, self.high = np.asarray(sink.low), np.asarray(sink.high)
+        self.action = _Source(absolute(sink.topic), sink.type, lambda m: action_vector(m, sink))
+        self.signals = {}
+        if spec.reward.topic:
+            self.signals["reward"] = _Source(absolute(spec.reward.topic), REWARD_TYPE, lambda m: float(m.data))
+        if spec.terminated is not None and spec.terminated.topic:
+            self.signals["terminated"] = _Source(absolute(spec.terminated.topic), TERMINATED_TYPE,
+                                                 lambda m: bool(m.data))
+        self.sources = self.observation + [self.action] + list(self.signals.values())
+        types = {s.topic: t for s, t in zip(self.observation, (o.type for o in spec.observation))}
+        types[self.action.topic] = sink.type
+        types.update({s.topic: t for name, s in self.signals.items()
+                      for t in [REWARD_TYPE if name == "reward" else TERMINATED_TYPE]})
+        present = _check_topics(bag, spec, types)
+        self.reset_topic = absolute(spec.reset_service) + "/_service_event" if spec.reset_service else ""
+        self.resets = self.reset_topic in present
+        self.reset_cls = installed_type(present[self.reset_topic]) if self.resets else None
+        self.by_topic = {s.topic: s for s in self.sources}
+        self.period, self.half = int(spec.period * 1e9), int(spec.period * 5e8)
+        self.timeout = int(spec.timeout * 1e9)
+
+        self.writer = BagWriter(out)
+        self.writer.add_topic(qualified(TRANSITIONS), "rswa_msgs/msg/TransitionBatch",
+                              qos_yaml(True, False, TRANSITIONS_QOS.depth))
+        self.writer.add_topic(qualified(EPISODES), "rswa_msgs/msg/EpisodeReturn",
+                              qos_yaml(True, False, TELEMETRY_QOS.depth))
+        self.report = ConversionReport()
+        self.episodes = _Episodes(self.writer, out, env_id, f"bag:{Path(bag).name}", spec.obs_dim, len(sink.low),
+                                  self.report)
+        self.next_sample: int | None = None  # ns; None: the clock waits for the next observation
+        self.previous: tuple | None = None  # (obs, action, time) of the last sample, the next step's start
+        self.waiting_reset = False
+        self.resets_seen: dict[tuple, None] = {}  # the calls seen (client, sequence number), the newest 100
+
+    def run(self, progress, started: float) -> None:
+        topics, shown, last_ns = set(self.by_topic) | ({self.reset_topic} if self.resets else set()), 0, 0
+        for m in read_messages(self.bag, topics, self.report.read):
+            at = last_ns = m.log_time_ns
+            while self.next_sample is not None and at > self.next_sample:
+                due = self.next_sample
+                self.next_sample += self.period
+                self.sample(due)  # a gap sets next_sample to None
+            if progress is not None and self.report.periods >= shown + 20000:
+                shown, self.report.seconds = self.report.periods, time.perf_counter() - started
+                progress(self.report)
+            if m.topic == self.reset_topic:
+                self.reset_event(m.data, at)
+                continue
+            self.by_topic[m.topic].update(m.data, at)
+            if self.next_sample is None and m.topic == self.observation[0].topic and not self.waiting_reset:
+                self.next_sample = at + self.half
+        if self.next_sample is not None:  # the last period: every message up to its sample is in
+            self.sample(self.next_sample)
+        self.episodes.end("end", last_ns)
+
+    def reset_event(self, data: bytes, at: int) -> None:
+        event = deserialize_message(data, self.reset_cls).info
+        key = (bytes(event.client_gid), event.sequence_number)
+        if key in self.resets_seen:  # the call's first event is the boundary: the request, before its effects
+            return
+        self.resets_seen[key] = None
+        if len(self.resets_seen) > 100:
+            self.resets_seen.pop(next(iter(self.resets_seen)))
+        # A controller resets as soon as it sees the state that ends the episode, within the period:
+        # that state still makes the episode's last step.
+        if self.next_sample is not None and self.previous is not None \
+                and self.observation[0].time_ns > self.previous[2]:
+            self.sample(at)
+        self.episodes.end("reset", at)
+        self.next_sample, self.previous, self.waiting_reset = at + self.half, None, False
+
+    def sample(self, at: int) -> None:
+        report, episodes = self.report, self.episodes
+        report.periods += 1
+        previous, self.previous = self.previous, None
+        if self.waiting_reset:
+            report.skipped["waiting for a reset"] += 1
+            return
+        if any(s.raw is None for s in self.sources):
+            report.skipped["before every topic had a message"] += 1
+            return
+        if any(at - s.time_ns > self.timeout for s in self.sources):
+            episodes.end("gap", at)
+            report.skipped["gap"] += 1
+            self.next_sample = None  # the clock starts again with the next observation
+            return
+        if previous is not None and self.observation[0].time_ns <= previous[2]:
+            # Nothing new from the first observation source: the step goes on to the next period
+            # that has something, as a live step waits for its observation (until the timeout).
+            self.previous = previous
+            report.skipped["no new observation"] += 1
+            return
+        try:
+            obs = np.concatenate([s.value() for s in self.observation])
+            command = self.action.value()
+            values = {name: s.value() for name, s in self.signals.items()}
+        except NonFinite:
+            episodes.end("nan", at)
+            report.skipped["nan"] += 1
+            return
+        except ValueError as e:
+            bad = next(s for s in self.sources if _fails(s))
+            raise BagError(f"{bad.topic} at {bad.time_ns / 1e9:.3f} s: {e}") from None
+        clipped = np.clip(command, self.low, self.high)
+        report.clipped_actions += int(np.any(clipped != command))
+        self.previous = (obs, clipped, at)
+        if previous is None:
+            return
+        obs0, action0, at0 = previous
+        reward, terminated, truncated = self.task.outcome(obs0, action0, obs, episodes.steps + 1,
+                                                          values.get("reward"), values.get("terminated", False))
+        episodes.add(obs0, action0, reward, obs, terminated, truncated, at0, at)
+        if terminated or truncated:
+            episodes.end("terminated" if terminated else "max_episode_steps", at)
+            if self.resets:
+                self.waiting_reset, self.previous = True, None
+
+    def close(self) -> None:
+        self.episodes.close()
+        self.writer.close()
+
+
+def _fails(source: _Source) -> bool:
+    try:
+        source.value()
+        return False
+    except ValueError:
+        return True
