@@ -214,25 +214,14 @@ def test_flood_cannot_stop_training(ros_env, tmp_path, listener):
 
 def test_training_through_a_fast_dds_discovery_server(ros_env, tmp_path):
     """Networks without multicast: every node finds the others through the discovery server."""
-    import shutil
     import subprocess
-    import sys
 
+    from rswa_tools.placement import DISCOVERY_SERVER_PORT, discovery_server_command, node_command
 
-    server_bin = shutil.which("fastdds", path=os.path.dirname(sys.executable))
-    assert server_bin, "the ros-fastdds wheel ships the fastdds tool"
-    port = 11811 + int(ros_env["ROS_DOMAIN_ID"])
-    # The wheel's binary finds its libraries only through LD_LIBRARY_PATH (rclpy sets it for itself):
-    # the venv's lib/ and the wheels' vendored *.libs folders.
-    import glob
-    import sysconfig
-
-    libs = [os.path.join(sys.prefix, "lib"), *glob.glob(os.path.join(sysconfig.get_paths()["purelib"], "*.libs"))]
-    server_env = {**ros_env, "LD_LIBRARY_PATH": os.pathsep.join(libs),
-                  "PATH": os.path.dirname(sys.executable) + os.pathsep + ros_env["PATH"]}
-    server = subprocess.Popen([server_bin, "discovery", "-i", "0", "-l", "127.0.0.1", "-p", str(port)], env=server_env,
-                              stdout=open(tmp_path / "server.log", "w"), stderr=subprocess.STDOUT,
-                              start_new_session=True)  # `fastdds` runs fast-discovery-server as a child
+    port = DISCOVERY_SERVER_PORT + int(ros_env["ROS_DOMAIN_ID"])
+    cmd, extra_env = node_command(discovery_server_command("127.0.0.1", port))  # as `rswa train --ray` starts it
+    server = subprocess.Popen(cmd, env={**ros_env, **extra_env}, stdout=open(tmp_path / "server.log", "w"),
+                              stderr=subprocess.STDOUT, start_new_session=True)
     # Up when it listens on its port (it binds it after it started).
     wait_for(lambda: server.poll() is not None or any(
         c.laddr and c.laddr.port == port for c in psutil.net_connections("udp")), 30, "the discovery server")
@@ -247,7 +236,7 @@ def test_training_through_a_fast_dds_discovery_server(ros_env, tmp_path):
                  "training through the discovery server", learner)
     finally:
         stop(actor, learner)
-        os.killpg(server.pid, signal.SIGKILL)  # the tool and its fast-discovery-server child
+        os.killpg(server.pid, signal.SIGKILL)
         server.wait()
 
 

@@ -141,6 +141,54 @@ def test_a_rosbags_bag_converts_to_the_hand_computed_transitions(tmp_path):
     assert info["episodes"] == 3 and sum(info["env_ids"].values()) == 23
 
 
+def test_trajectory_commands_and_reward_and_termination_topics_convert(tmp_path):
+    """JointTrajectory actions (joints by name) and Float64 / Bool reward and termination topics, at
+    10 Hz beside a 20 Hz JointState: each step's reward and termination are the topics' newest
+    values at its next sample, as the live topic env takes them after its step."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_KILTED)
+    T = store.types
+    time0 = T["builtin_interfaces/msg/Time"](sec=0, nanosec=0)
+    header = T["std_msgs/msg/Header"](stamp=time0, frame_id="")
+    duration = T["builtin_interfaces/msg/Duration"](sec=0, nanosec=100_000_000)
+    messages = []
+    for k in range(20):
+        messages.append((T0 + 50 * k * MS, "joint_states", T["sensor_msgs/msg/JointState"](
+            header=header, name=["a", "b"], position=np.asarray([0.0, float(k)]), velocity=np.zeros(2),
+            effort=np.zeros(0))))
+    for j in range(10):
+        at = T0 + 100 * j * MS
+        point = T["trajectory_msgs/msg/JointTrajectoryPoint"](
+            positions=np.asarray([0.1 * j, -0.1 * j]), velocities=np.zeros(0), accelerations=np.zeros(0),
+            effort=np.zeros(0), time_from_start=duration)
+        messages.append((at + 10 * MS, "command", T["trajectory_msgs/msg/JointTrajectory"](
+            header=header, joint_names=["j2", "j1"], points=[point])))
+        messages.append((at + 20 * MS, "reward", T["std_msgs/msg/Float64"](data=float(j))))
+        messages.append((at + 20 * MS, "done", T["std_msgs/msg/Bool"](data=j == 5)))
+    types = {"joint_states": "sensor_msgs/msg/JointState", "command": "trajectory_msgs/msg/JointTrajectory",
+             "reward": "std_msgs/msg/Float64", "done": "std_msgs/msg/Bool"}
+    with Writer(tmp_path / "robot", version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conns = {name: w.add_connection(f"/robot0/{name}", t, typestore=store) for name, t in types.items()}
+        for at, name, msg in sorted(messages, key=lambda m: m[0]):
+            w.write(conns[name], at, store.serialize_cdr(msg, types[name]))
+    config = {"observation": [{"topic": "joint_states", "type": "sensor_msgs/msg/JointState", "joints": ["b"],
+                               "fields": ["position"]}],
+              "action": {"topic": "command", "type": "trajectory_msgs/msg/JointTrajectory", "joints": ["j1", "j2"],
+                         "low": [-1.0, -1.0], "high": [1.0, 1.0]},
+              "reward": {"topic": "reward"}, "terminated": {"topic": "done"}, "period": 0.1, "timeout": 1.0}
+    code, out, err, out_bag = convert(tmp_path, tmp_path / "robot", config)
+    assert code == 0, err
+    t = converted(out_bag)
+    # Sample k (50 + 100k ms): JointState 2k+1, command k (j1 = -0.1k, j2 = 0.1k), reward k, done k.
+    np.testing.assert_allclose(t["obs"][:, 0], [2 * k + 1 for k in range(9)])
+    np.testing.assert_allclose(t["action"], [[-0.1 * k, 0.1 * k] for k in range(9)], rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(t["reward"], range(1, 10))
+    assert list(np.flatnonzero(t["terminated"])) == [4]  # done is true at sample 5, the end of step 4
+    assert json.loads(out)["boundaries"] == {"terminated": 1, "end": 1}
+
+
 @pytest.mark.parametrize("bag_args, message", [
     ({"drop": "imu"}, "has no topic /robot0/imu (ros:"),
     ({"imu_type": "std_msgs/msg/Float32MultiArray"},

@@ -356,10 +356,12 @@ def test_two_actors_train_on_two_robot_nodes_and_one_survives_its_robots_restart
         steps = lambda actor: statuses[actor][-1].env_steps if actor in statuses else 0  # noqa: E731
         spin_until(executor, lambda: steps("actor-1") >= 400, 240, "actor-1's first 400 steps")
 
+        actor1_log = node_log(out, "actor-1")
+        before_kill = len(actor1_log.read_text())  # a slow discovery at start-up may have paused it already
         os.kill(robots["robot1"].pid, signal.SIGKILL)
         robots["robot1"].wait()
-        actor1_log = node_log(out, "actor-1")
-        spin_until(executor, lambda: "no usable robot" in actor1_log.read_text(), 60, "actor-1 to miss its robot")
+        spin_until(executor, lambda: "no usable robot" in actor1_log.read_text()[before_kill:], 60,
+                   "actor-1 to miss its robot")
         seen = len(statuses["actor-1"])
         spin_until(executor, lambda: len(statuses["actor-1"]) >= seen + 2, 30, "two more heartbeats of actor-1")
         paused_at, actor0_at, during = steps("actor-1"), steps("actor-0"), len(statuses["actor-1"])
@@ -373,7 +375,7 @@ def test_two_actors_train_on_two_robot_nodes_and_one_survives_its_robots_restart
 
         robots["robot1"] = robot(ros_env, tmp_path, "robot1", log="robot1-again")
         spin_until(executor, lambda: steps("actor-1") >= paused_at + 200, 240, "actor-1 to act again")
-        assert "the robot is back; acting again" in actor1_log.read_text()
+        assert "the robot is back; acting again" in actor1_log.read_text()[before_kill:]
         spin_until(executor, lambda: any(r["update_step"] >= 2500 for r in stats_records(out)), 240, "2500 updates")
     finally:
         if train is not None:  # Ctrl-C: the learner checkpoints its replay on the way out
@@ -382,7 +384,7 @@ def test_two_actors_train_on_two_robot_nodes_and_one_survives_its_robots_restart
         stop(*robots.values())
     assert "2 actors" in output and train.returncode == 130, output[-3000:]
     log1 = actor1_log.read_text()
-    assert "Traceback" not in log1 and log1.count("no usable robot") == 1, log1[-3000:]  # once per outage
+    assert "Traceback" not in log1 and log1[before_kill:].count("no usable robot") == 1, log1[-3000:]  # once
 
     state, _ = load_checkpoint(out / CHECKPOINT)
     replay = state["replay"]["arrays"]

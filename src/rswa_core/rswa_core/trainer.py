@@ -213,7 +213,8 @@ class Trainer:
 
     def needs_seed_data(self) -> bool:
         """seed_from names a bag whose data this run does not hold: a new run, or one resumed
-        without the buffer it went into (a checkpoint without the replay buffer)."""
+        without the buffer it went into (a checkpoint without the replay buffer). The count of
+        seeded transitions then starts again from 0, for the reseeding."""
         if not self.cfg.seed_from:
             return False
         held = len(self.offline) if self.offline is not None else len(self.buffer)

@@ -196,8 +196,6 @@ def cell_config(spec: ExperimentSpec, cell: Cell):
     except (ConfigError, KeyError) as e:
         raise ConfigError(f"cell {cell}: {e}") from None
     if cfg.seed_from:  # relative to where the experiment runs; every cell reads the same bag
-        if not Path(cfg.seed_from).exists():
-            raise ConfigError(f"cell {cell}: seed_from {cfg.seed_from}: no such bag")
         cfg.seed_from = str(Path(cfg.seed_from).resolve())
     return cfg
 
@@ -231,6 +229,10 @@ def run_experiment(spec_name: str, out: Path | None = None, parallel: int | None
     if ray is not None and parallel is not None:
         raise ConfigError("--parallel and --ray: on Ray, the cluster's free resources decide how many cells run "
                           "at once (the spec's resources: per cell)")
+    missing = sorted({cfg.seed_from for cfg in (cell_config(spec, cell) for cell in cells(spec))
+                      if cfg.seed_from and not Path(cfg.seed_from).exists()})
+    if missing:
+        raise ConfigError(f"seed_from {missing[0]}: no such bag (make it first: see the spec's comments)")
     out = Path(out) if out else Path("runs") / "experiments" / spec.name
     out.mkdir(parents=True, exist_ok=True)
     spec_copy = out / EXPERIMENT_SPEC
