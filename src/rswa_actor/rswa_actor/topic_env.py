@@ -27,7 +27,7 @@ from rswa_core.envs import make_env
 from rswa_core.errors import EnvError
 from rswa_core.topic_spec import (ActionSink, TopicEnvSpec, TopicTask, load_spec, observation_vector,
                                   robot_topic)
-from rswa_ros.topics import first_unmatched
+from rswa_ros.topics import all_latched, first_unmatched
 
 MESSAGE_TYPES = {"sensor_msgs/msg/JointState": JointState, "std_msgs/msg/Float32MultiArray": Float32MultiArray,
                  "std_msgs/msg/Float64MultiArray": Float64MultiArray,
@@ -125,7 +125,7 @@ class TopicEnv:
         for name, msg_type, parse in self._unopened:
             offered = self.node.get_publishers_info_by_topic(name)
             qos = QoSProfile(depth=10)
-            if all(info.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for info in offered):
+            if all_latched(offered):
                 qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
                 latched.append(name)
             self.subscriptions[name] = self.node.create_subscription(msg_type, name, self._receiver(name, parse), qos)

@@ -208,19 +208,18 @@ class Trainer:
         if self.on_policy:
             raise ValueError("seed_from needs an off-policy algorithm: PPO learns from its own policy only")
         with self.lock:
-            (self.buffer if self.offline is None else self.offline).add_transitions(t, self.scale.to_norm(t.action))
+            self.seed_buffer.add_transitions(t, self.scale.to_norm(t.action))
             self.seeded += len(t)
+
+    @property
+    def seed_buffer(self) -> ReplayBuffer:
+        """Where seed_from data goes: the offline buffer (offline_ratio > 0), else the replay buffer."""
+        return self.buffer if self.offline is None else self.offline
 
     def needs_seed_data(self) -> bool:
         """seed_from names a bag whose data this run does not hold: a new run, or one resumed
-        without the buffer it went into (a checkpoint without the replay buffer). The count of
-        seeded transitions then starts again from 0, for the reseeding."""
-        if not self.cfg.seed_from:
-            return False
-        held = len(self.offline) if self.offline is not None else len(self.buffer)
-        if not held:
-            self.seeded = 0
-        return not held
+        from a checkpoint without the buffer it went into (load_state then forgot the count)."""
+        return bool(self.cfg.seed_from) and not self.seeded
 
     def next_policy_version(self) -> int:
         """A new version for the policy a driver hands out (the learner node's broadcasts)."""
@@ -365,6 +364,8 @@ class Trainer:
             self.buffer.load_state(s["replay"])
         if "offline" in s and self.offline is not None:
             self.offline.load_state(s["offline"])
+        if self.cfg.seed_from and not len(self.seed_buffer):  # not in this checkpoint: it is read again
+            self.seeded = 0
 
     def checkpoint(self, transport: dict | None = None) -> dict:
         """Saves the state and writes the summary; returns the summary written."""

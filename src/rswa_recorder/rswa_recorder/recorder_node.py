@@ -26,7 +26,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from rswa_ros import topics
-from rswa_ros.topics import RECORDABLE
+from rswa_ros.topics import RECORDABLE, all_latched
 from rswa_ros.node import node_main, spin_until
 from rswa_ros.params import declare_parameters
 
@@ -64,9 +64,15 @@ def offered_qos(infos) -> QoSProfile:
     qos = QoSProfile(depth=1000)
     if any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in infos):
         qos.reliability = ReliabilityPolicy.BEST_EFFORT
-    if infos and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos):
+    if all_latched(infos):
         qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
     return qos
+
+
+def recorded_qos(qos: QoSProfile) -> str:
+    """The offered_qos_profiles a bag records for a topic read with this profile."""
+    return qos_yaml(qos.reliability == ReliabilityPolicy.RELIABLE, qos.durability == DurabilityPolicy.TRANSIENT_LOCAL,
+                    qos.depth)
 
 
 class RecorderNode(Node):
@@ -88,9 +94,7 @@ class RecorderNode(Node):
         self.waiting = [self.resolve_topic_name(t) for t in p["topics"] if t not in RECORDABLE]
         for topic in (t for t in p["topics"] if t in RECORDABLE):
             cls, qos = RECORDABLE[topic]
-            durability = qos.durability.name.lower() == "transient_local"
-            self.writer.add_topic(topics.qualified(topic), _type_name(cls),
-                                  qos_yaml(True, durability, qos.depth))
+            self.writer.add_topic(topics.qualified(topic), _type_name(cls), recorded_qos(qos))
             self.create_subscription(cls, topic, lambda data, t=topics.qualified(topic): self.on_message(t, data), qos,
                                      raw=True)
         self.thread = threading.Thread(target=self._write_loop, name="rswa-bag-writer", daemon=True)
@@ -114,8 +118,7 @@ class RecorderNode(Node):
                 self.get_logger().error(f"cannot record {name}: its type {msgtype} is not installed here")
                 continue
             qos = offered_qos(infos)
-            self.writer.add_topic(name, msgtype, qos_yaml(qos.reliability == ReliabilityPolicy.RELIABLE,
-                                                          qos.durability == DurabilityPolicy.TRANSIENT_LOCAL, 1000))
+            self.writer.add_topic(name, msgtype, recorded_qos(qos))
             self.create_subscription(cls, name, lambda data, t=name: self.on_message(t, data), qos, raw=True)
             self.get_logger().info(f"recording {name} ({msgtype})")
         if not self.waiting:

@@ -58,7 +58,8 @@ class _Source:
     """A topic's newest message: kept raw, decoded only when a sample takes it."""
 
     def __init__(self, topic: str, msgtype: str, parse: Callable):
-        self.topic, self.decode, self.parse = topic, decoder(msgtype, installed_type(msgtype)), parse
+        self.topic, self.msgtype, self.parse = topic, msgtype, parse
+        self.decode = decoder(msgtype, installed_type(msgtype))
         self.raw: bytes | None = None
         self.time_ns = 0
         self._value = None
@@ -98,10 +99,8 @@ class ConversionReport:
 class _Episodes:
     """The transitions being made, written in batches to the out bag, and each episode's record."""
 
-    def __init__(self, writer: BagWriter, out: Path, env_id: str, actor_id: str, obs_dim: int, action_dim: int,
-                 report: ConversionReport):
+    def __init__(self, writer: BagWriter, out: Path, env_id: str, actor_id: str, report: ConversionReport):
         self.writer, self.env_id, self.actor_id, self.report = writer, env_id, actor_id, report
-        self.obs_dim, self.action_dim = obs_dim, action_dim
         self.log = open(out / EPISODES_FILE, "w")
         self.rows: list[tuple] = []
         self.sequence, self.episode_id = 0, 0
@@ -207,11 +206,7 @@ class _Converter:
             self.signals["terminated"] = _Source(absolute(spec.terminated.topic), TERMINATED_TYPE,
                                                  lambda m: bool(m.data))
         self.sources = self.observation + [self.action] + list(self.signals.values())
-        types = {s.topic: t for s, t in zip(self.observation, (o.type for o in spec.observation))}
-        types[self.action.topic] = sink.type
-        types.update({s.topic: t for name, s in self.signals.items()
-                      for t in [REWARD_TYPE if name == "reward" else TERMINATED_TYPE]})
-        present = _check_topics(bag, spec, types)
+        present = _check_topics(bag, spec, {s.topic: s.msgtype for s in self.sources})
         self.reset_topic = absolute(spec.reset_service) + "/_service_event" if spec.reset_service else ""
         self.resets = self.reset_topic in present
         self.reset_cls = installed_type(present[self.reset_topic]) if self.resets else None
@@ -225,8 +220,7 @@ class _Converter:
         self.writer.add_topic(qualified(EPISODES), "rswa_msgs/msg/EpisodeReturn",
                               qos_yaml(True, False, TELEMETRY_QOS.depth))
         self.report = ConversionReport()
-        self.episodes = _Episodes(self.writer, out, env_id, f"bag:{Path(bag).name}", spec.obs_dim, len(sink.low),
-                                  self.report)
+        self.episodes = _Episodes(self.writer, out, env_id, f"bag:{Path(bag).name}", self.report)
         self.next_sample: int | None = None  # ns; None: the clock waits for the next observation
         self.previous: tuple | None = None  # (obs, action, time) of the last sample, the next step's start
         self.waiting_reset = False

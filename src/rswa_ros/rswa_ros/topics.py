@@ -34,6 +34,12 @@ RECORDABLE = {  # topic: (type, QoS), what the recorder, replay and the topic to
 SIGNED = (TRANSITIONS, POLICY, FLOW, ACTOR_STATUS)  # what a node with a key signs and checks (rswa_ros.signing)
 
 
+def all_latched(publishers) -> bool:
+    """Whether every publisher of a topic (get_publishers_info_by_topic) offers transient local: a
+    reader that asks for it then gets their history and still matches them all."""
+    return all(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in publishers)
+
+
 def qualified(topic: str) -> str:
     """The fully qualified name, as a bag, `ros2 topic` and Foxglove show it: rswa/stats -> /rswa/stats."""
     return "/" + topic.lstrip("/")
