@@ -26,7 +26,8 @@ def test_shipped_configs_load_with_paper_sizes():
         algo, weighting = name.split("-")
         assert (cfg.algo, cfg.ensemble.weighting) == (algo, weighting)
         expect_k = {"rswa": 100, "rswu": 100, "averaged": 10, "bootstrapped": 10, "none": 1}[weighting]
-        assert cfg.ensemble.k == expect_k and cfg.network.hidden == [256, 256]
+        hidden = [64, 64] if algo == "ppo" else [256, 256]  # PPO: CleanRL's recipe; off-policy: TD3's and SAC's
+        assert cfg.ensemble.k == expect_k and cfg.network.hidden == hidden
         assert cfg.algo_params().gamma == 0.99
 
 

@@ -1,4 +1,4 @@
-"""Acting with a policy: what an actor process runs. Needs only networks.py.
+"""Acting with a policy: what an actor process runs. Needs only networks.py (and normalization.py's epsilon).
 
 Inference runs in numpy on a copy of the weights: for one observation through a 2x256 MLP, torch's
 per-call overhead was most of the cost (HalfCheetah-v5: 3.8k env steps/s bare, 1.7k with the torch
@@ -13,6 +13,7 @@ import numpy as np
 import torch
 
 from .networks import LOG_STD_MAX, LOG_STD_MIN, ActionScale, PolicySpec, build_policy
+from .normalization import EPSILON
 
 HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
 
@@ -49,10 +50,16 @@ class PolicyActor:
         self.log_std = (np.clip(self.policy.log_std.detach().numpy(), LOG_STD_MIN, LOG_STD_MAX)
                         if self.spec.kind == "gaussian" else None)
         self.hidden_activation = np.tanh if self.spec.kind == "gaussian" else (lambda x: np.maximum(x, 0.0))
+        clip = getattr(self.policy, "obs_clip", None)
+        self.obs_normalizer = None if clip is None else (
+            self.policy.obs_mean.numpy().copy(), np.sqrt(self.policy.obs_var.numpy() + EPSILON), clip)
         self.has_weights = True
 
     def _mlp(self, obs: np.ndarray) -> np.ndarray:
         x = obs
+        if self.obs_normalizer is not None:  # GaussianActor.normalize
+            mean, std, clip = self.obs_normalizer
+            x = np.clip((obs - mean) / std, -clip, clip).astype(np.float32)
         for i, (weight, bias) in enumerate(self.layers):
             x = x @ weight + bias
             if i < len(self.layers) - 1:

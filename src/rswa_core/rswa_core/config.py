@@ -86,6 +86,15 @@ class PPOConfig:
     value_coef: float = doc("value loss coefficient", 0.5)
     max_grad_norm: float = doc("gradient norm clip", 0.5)
     normalize_advantages: bool = doc("normalise advantages per minibatch", True)
+    clip_value_loss: bool = doc("clip each value net's change to +-clip_coef around its pre-update value, "
+                                "as the policy's ratio (CleanRL, baselines)", True)
+    anneal_lr: bool = doc("lr falls linearly to 0 over the run's policy iterations (CleanRL, baselines)", True)
+    normalize_obs: bool = doc("observations normalised by their running mean and std, which travel with the "
+                              "policy to actors and exported files (CleanRL, SB3 VecNormalize)", True)
+    obs_clip: float = doc("clip of the normalised observations", 10.0)
+    normalize_rewards: bool = doc("rewards divided by the running std of the discounted return (CleanRL, "
+                                  "SB3 VecNormalize)", True)
+    reward_clip: float = doc("clip of the scaled rewards", 10.0)
 
 
 @dataclass
@@ -163,6 +172,7 @@ class TrainConfig:
             (self.td3.batch_size > 0 and self.sac.batch_size > 0, "batch_size must be > 0"),
             (self.td3.policy_delay >= 1, "td3.policy_delay must be >= 1"),
             (self.ppo.rollout_steps >= self.ppo.minibatch_size > 0, "ppo.rollout_steps must be >= minibatch_size > 0"),
+            (self.ppo.obs_clip > 0 and self.ppo.reward_clip > 0, "ppo.obs_clip and ppo.reward_clip must be > 0"),
         ]
         for ok, message in checks:
             if not ok:

@@ -12,9 +12,9 @@ from .ensemble import EnsembleQ, polyak_update, set_requires_grad
 from .weighting import Weighting, mix
 
 
-def adam(params, lr: float) -> torch.optim.Adam:
+def adam(params, lr: float, eps: float = 1e-8) -> torch.optim.Adam:
     # fused Adam: one kernel over all K critics' tensors (5x faster than the foreach default here).
-    return torch.optim.Adam(params, lr=lr, fused=True)
+    return torch.optim.Adam(params, lr=lr, eps=eps, fused=True)
 
 
 @dataclass

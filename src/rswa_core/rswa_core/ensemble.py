@@ -105,6 +105,17 @@ class EnsembleQ(nn.Module):
         return q.view(-1, self.k, obs.shape[0])
 
 
+def orthogonal_members(net: EnsembleMLP, output_gain: float) -> None:
+    """Each member's layers orthogonal (gain sqrt(2) hidden, output_gain last) with zero biases, as
+    nn.init.orthogonal_ would set each member's own nn.Linear (CleanRL's PPO initialisation)."""
+    with torch.no_grad():
+        for i, layer in enumerate(net.layers):
+            gain = output_gain if i == len(net.layers) - 1 else math.sqrt(2)
+            for member in layer.weight:  # [in, out]: the transpose of nn.Linear's [out, in]
+                member.copy_(nn.init.orthogonal_(torch.empty(member.shape[::-1]), gain).T)
+            layer.bias.zero_()
+
+
 def polyak_update(target: Iterable[torch.Tensor], online: Iterable[torch.Tensor], tau: float) -> None:
     """target <- (1 - tau) * target + tau * online, for all tensors in one fused call."""
     target, online = list(target), list(online)

@@ -14,6 +14,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from .normalization import EPSILON
+
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 POLICY_KINDS = ("deterministic", "squashed_gaussian", "gaussian")
 
@@ -127,15 +129,33 @@ class SquashedGaussianActor(nn.Module):
 
 
 class GaussianActor(nn.Module):
-    """PPO's diagonal Gaussian with a state-independent log std; samples are clipped to the box only in the env."""
+    """PPO's diagonal Gaussian with a state-independent log std; samples are clipped to the box only in the env.
 
-    def __init__(self, obs_dim: int, action_dim: int, hidden: Sequence[int]):
+    obs_clip set: observations are normalised by the running mean and variance the learner keeps in
+    the buffers obs_mean and obs_var, then clipped to +-obs_clip; the buffers are part of the policy's
+    tensors, so actors and exported policies act on the inputs the learner trained on.
+    Initialised as CleanRL's ppo_continuous_action: orthogonal, gain sqrt(2) in the hidden layers and
+    0.01 at the output (actions start near the box's centre), zero biases.
+    """
+
+    def __init__(self, obs_dim: int, action_dim: int, hidden: Sequence[int], obs_clip: float | None = None):
         super().__init__()
         self.net = mlp(obs_dim, hidden, action_dim, activation=nn.Tanh)
+        orthogonal_init(self.net, output_gain=0.01)
         self.log_std = nn.Parameter(torch.zeros(action_dim))
+        self.obs_clip = obs_clip
+        if obs_clip is not None:
+            self.register_buffer("obs_mean", torch.zeros(obs_dim))
+            self.register_buffer("obs_var", torch.ones(obs_dim))
+
+    def normalize(self, obs: torch.Tensor) -> torch.Tensor:
+        if self.obs_clip is None:
+            return obs
+        return ((obs - self.obs_mean) / torch.sqrt(self.obs_var + EPSILON)).clamp(-self.obs_clip, self.obs_clip)
 
     def distribution(self, obs: torch.Tensor) -> torch.distributions.Normal:
-        return torch.distributions.Normal(self.net(obs), self.log_std.clamp(LOG_STD_MIN, LOG_STD_MAX).exp())
+        return torch.distributions.Normal(self.net(self.normalize(obs)),
+                                          self.log_std.clamp(LOG_STD_MIN, LOG_STD_MAX).exp())
 
     def log_prob(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         return self.distribution(obs).log_prob(action).sum(-1)
@@ -148,8 +168,16 @@ class GaussianActor(nn.Module):
         return action, dist.log_prob(action).sum(-1)
 
 
+def orthogonal_init(net: nn.Sequential, output_gain: float) -> None:
+    linears = [m for m in net if isinstance(m, nn.Linear)]
+    for i, layer in enumerate(linears):
+        nn.init.orthogonal_(layer.weight, output_gain if i == len(linears) - 1 else math.sqrt(2))
+        nn.init.zeros_(layer.bias)
+
+
 def build_policy(spec: PolicySpec) -> nn.Module:
     spec.validate()
-    cls = {"deterministic": DeterministicActor, "squashed_gaussian": SquashedGaussianActor,
-           "gaussian": GaussianActor}[spec.kind]
+    if spec.kind == "gaussian":
+        return GaussianActor(spec.obs_dim, spec.action_dim, spec.hidden, spec.extra.get("obs_clip"))
+    cls = {"deterministic": DeterministicActor, "squashed_gaussian": SquashedGaussianActor}[spec.kind]
     return cls(spec.obs_dim, spec.action_dim, spec.hidden)

@@ -1,6 +1,7 @@
 # PPO + averaged: paper-scale hyper-parameters (RSWA paper sec. 4.2).
 # K=100 for RSWA/RSWU, K=10 for Averaged/Bootstrapped, 1 for the plain algorithm.
-# Paper scale needs a GPU or days of CPU: see docs/algorithm.md for the cost per update.
+# PPO on CleanRL's recipe (ppo.* defaults: normalised observations and rewards, annealed lr, clipped
+# value loss, 64x64 networks): docs/results.md measures plain PPO against CleanRL's published table.
 algo: ppo
 env: Walker2d-v5
 seed: 0
@@ -13,7 +14,7 @@ ensemble:
   weighting: averaged
   k: 10
 network:
-  hidden: [256, 256]
+  hidden: [64, 64]  # CleanRL's ppo_continuous_action (the paper says only "two hidden layers")
 ppo:
   lr: 0.0003
   gamma: 0.99
