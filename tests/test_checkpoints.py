@@ -74,3 +74,25 @@ def test_interrupted_checkpoint_write_keeps_the_previous_one(tmp_path, monkeypat
         save_checkpoint(tmp_path / "latest", learner.state(), {"update_step": 2})
     state, meta = load_checkpoint(tmp_path / "latest")
     assert meta == {"update_step": 1} and state["update_step"] == 0
+
+
+def test_a_runs_cpu_seconds_add_up_over_its_resumes(tmp_path):
+    """summary.json's cpu_s is the run's CPU time over every process: a resumed run adds to it."""
+    import dataclasses
+    import json
+
+    from helpers import train
+    from rswa_core.local import run_local
+    from rswa_core.run_dir import CONFIG, SUMMARY
+    from rswa_core.trainer import Trainer
+
+    cfg = small_config("td3", "none", steps=300, eval_every=150, eval_episodes=1)
+    first = train(cfg, tmp_path / "run")
+    before = json.loads((tmp_path / "run" / SUMMARY).read_text())["cpu_s"]
+    assert 0 < before == round(first.cpu_s(), 2)
+    config = tmp_path / "run" / CONFIG
+    config.write_text(config.read_text().replace("total_env_steps: 300", "total_env_steps: 450"))
+    resumed = Trainer.resume(tmp_path / "run", "local", log=lambda _: None)
+    assert resumed.cpu_s() >= first.cpu_s() and dataclasses.asdict(resumed.cfg)["total_env_steps"] == 450
+    run_local(resumed, log=lambda _: None)
+    assert json.loads((tmp_path / "run" / SUMMARY).read_text())["cpu_s"] > before

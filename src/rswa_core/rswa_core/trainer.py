@@ -121,8 +121,9 @@ class Trainer:
         self.last_eval_update = -1  # the update step of the policy last evaluated
         self.reached_target: dict | None = None  # the evaluation that met stop_at_return, once one has
         self.wall_s_before = 0.0  # training wall seconds of the run's earlier processes (a resumed run)
-        self._clock_start = time.monotonic()
-        self._wall_s_at_finish: float | None = None  # the clock stops at finish: every file then says the same
+        self.cpu_s_before = 0.0  # and their CPU seconds
+        self._clock_start = (time.monotonic(), time.process_time())
+        self._at_finish: tuple[float, float] | None = None  # the clocks stop at finish: every file then says the same
         self.last_stats: dict = {}
         self.finished = False
         self._update_clock: tuple[int, float, float] | None = None  # (update, wall, process CPU) of the first update
@@ -292,9 +293,16 @@ class Trainer:
 
     def wall_s(self) -> float:
         """Wall seconds this run has trained, over all the processes that continued it."""
-        if self._wall_s_at_finish is not None:
-            return self._wall_s_at_finish
-        return self.wall_s_before + time.monotonic() - self._clock_start
+        if self._at_finish is not None:
+            return self._at_finish[0]
+        return self.wall_s_before + time.monotonic() - self._clock_start[0]
+
+    def cpu_s(self) -> float:
+        """CPU seconds (every thread of the process) this run has trained, over all the processes that
+        continued it: its cost, which a paused process (SIGSTOP) or a busy machine does not inflate."""
+        if self._at_finish is not None:
+            return self._at_finish[1]
+        return self.cpu_s_before + time.process_time() - self._clock_start[1]
 
     # --- evaluations and checkpoints, each on its own env-step schedule ---
     def acting_policy(self, seed: int) -> PolicyActor:
@@ -318,14 +326,14 @@ class Trainer:
                            cfg.algo_params().gamma)
         ret = run.mean_return
         value = self.learner.value_estimate(run.start_obs)
-        wall_s = round(self.wall_s(), 2)
+        wall_s, cpu_s = round(self.wall_s(), 2), round(self.cpu_s(), 2)
         self.last_eval, self.last_eval_update = (self.env_steps, ret), self.learner.update_step
         if self.best_eval is None or ret > self.best_eval[1]:
             self.best_eval = (self.env_steps, ret)
         append_jsonl(self.run_dir / EVALUATIONS, {"env_steps": self.env_steps, "return": ret,
                                                   "episodes": cfg.eval_episodes,
                                                   "update_step": self.learner.update_step, "wall_s": wall_s,
-                                                  "value_estimate": float(np.mean(value)),
+                                                  "cpu_s": cpu_s, "value_estimate": float(np.mean(value)),
                                                   "discounted_return": float(np.mean(run.discounted_returns))})
         self.log(f"eval at {self.env_steps} env steps: return {ret:.1f}")
         target = cfg.stop_at_return
@@ -345,7 +353,7 @@ class Trainer:
         resumed run starts fresh episodes."""
         s = {"learner": self.learner.state(), "env_steps": self.env_steps, "policy_version": self.policy_version,
              "next_eval": self.next_eval, "seeded": self.seeded, "acting": self.acting_state,
-             "wall_s": self.wall_s(), "reached_target": self.reached_target}
+             "wall_s": self.wall_s(), "cpu_s": self.cpu_s(), "reached_target": self.reached_target}
         buffer_state = self.buffer.state() if self.save_replay else None
         if buffer_state is not None:
             s["replay"] = buffer_state
@@ -357,7 +365,8 @@ class Trainer:
         self.learner.load_state(s["learner"])
         self.env_steps, self.policy_version = int(s["env_steps"]), int(s["policy_version"])
         self.next_eval, self.seeded, self.acting_state = int(s["next_eval"]), int(s["seeded"]), s["acting"]
-        self.wall_s_before, self._clock_start = float(s.get("wall_s", 0.0)), time.monotonic()
+        self.wall_s_before, self.cpu_s_before = float(s.get("wall_s", 0.0)), float(s.get("cpu_s", 0.0))
+        self._clock_start = (time.monotonic(), time.process_time())
         self.reached_target = s.get("reached_target")
         self.next_checkpoint = (self.env_steps // self.checkpoint_every + 1) * self.checkpoint_every
         if "replay" in s:
@@ -382,7 +391,7 @@ class Trainer:
         """The end of the run: the final policy is always evaluated, then checkpointed."""
         if self.cfg.eval_episodes and self.last_eval_update != self.learner.update_step:
             self.evaluate()
-        self.finished, self._wall_s_at_finish = True, self.wall_s()
+        self.finished, self._at_finish = True, (self.wall_s(), self.cpu_s())
         summary = self.checkpoint(transport)
         self.write_progress()
         reached = " (stop_at_return reached)" if self.reached_target else ""
@@ -399,7 +408,7 @@ class Trainer:
                 "seed": cfg.seed, "runner": self.runner, "update_step": self.learner.update_step,
                 "env_steps": self.env_steps, "policy_version": self.policy_version, "finished": self.finished,
                 "stopped_at_target": self.reached_target, "wall_s": round(self.wall_s(), 2),
-                "eval_return": eval_return, "eval_env_steps": eval_steps,
+                "cpu_s": round(self.cpu_s(), 2), "eval_return": eval_return, "eval_env_steps": eval_steps,
                 "best_eval_return": best_return, "best_eval_env_steps": best_steps, "seeded_transitions": self.seeded,
                 "transport": transport or {}, "update_timing": self.update_timing}
 
