@@ -27,7 +27,7 @@ from rswa_tools.plot import setting_text, value_text
 
 SPEC_DIR = Path(__file__).resolve().parent / "experiments"
 SPEC_KEYS = ("name", "description", "config", "set", "grid", "vary", "parallel", "resources", "checkpoint_every",
-             "reference", "threshold")
+             "reference", "threshold", "published")
 KEY_ALIASES = {"weighting": "ensemble.weighting", "k": "ensemble.k"}  # grid and vary may use the short names
 CELL_FIELDS = {"env": "env", "algo": "algo", "ensemble.weighting": "weighting", "seed": "seed"}  # in every path
 
@@ -46,6 +46,7 @@ class ExperimentSpec:
     checkpoint_every: int = 5000
     reference: str = "rswa"  # the weighting (or the label) the report compares with each other method
     threshold: float | dict[str, float] | None = None  # the return the report times each run to
+    published: dict | None = None  # a published table to hold a method to: {source, method, scores: {env: [mean, std]}}
 
     def threshold_for(self, env: str) -> float | None:
         return self.threshold.get(env) if isinstance(self.threshold, dict) else self.threshold
@@ -73,6 +74,20 @@ def _threshold(path: Path, value):
     if isinstance(value, dict) and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value.values()):
         return {str(k): float(v) for k, v in value.items()}
     raise ConfigError(f"{path}: threshold must be a number or a mapping env -> number, not {value!r}")
+
+
+def _published(path: Path, value) -> dict | None:
+    """published: {source: TEXT, method: WEIGHTING, scores: {ENV: [MEAN, STD]}}."""
+    if value is None:
+        return None
+    scores = value.get("scores") if isinstance(value, dict) else None
+    if not (isinstance(value, dict) and isinstance(value.get("source"), str) and isinstance(value.get("method"), str)
+            and isinstance(scores, dict) and scores
+            and all(isinstance(v, list) and len(v) == 2 and all(isinstance(x, (int, float)) for x in v)
+                    for v in scores.values())):
+        raise ConfigError(f"{path}: published must be {{source: TEXT, method: WEIGHTING, scores: {{ENV: [MEAN, STD]}}}}")
+    return {"source": value["source"], "method": value["method"],
+            "scores": {str(env): [float(m), float(sd)] for env, (m, sd) in scores.items()}}
 
 
 def load_spec(name_or_path: str) -> ExperimentSpec:
@@ -103,7 +118,8 @@ def load_spec(name_or_path: str) -> ExperimentSpec:
                           resources=resources_from(data.get("resources", {}), str(path)),
                           checkpoint_every=int(data.get("checkpoint_every", 5000)),
                           reference=str(data.get("reference", "rswa")),
-                          threshold=_threshold(path, data.get("threshold")))
+                          threshold=_threshold(path, data.get("threshold")),
+                          published=_published(path, data.get("published")))
     if spec.parallel < 1 or spec.checkpoint_every < 1:
         raise ConfigError(f"{path}: parallel and checkpoint_every must be >= 1")
     seen: dict[str, Cell] = {}

@@ -21,3 +21,13 @@ grid:
 parallel: 2
 checkpoint_every: 102400  # 50 rollouts of 2048: a checkpoint falls right after an update, losing no rollout
 reference: rswa
+# CleanRL's ppo_continuous_action at 1M env steps on the MuJoCo v4 tasks, benchmark tag pr-424
+# (docs.cleanrl.dev/rl-algorithms/ppo/#ppo_continuous_actionpy): the average episodic return of
+# training episodes, mean ± std over seeds. The v5 tasks here differ from v4 in small ways
+# (Gymnasium's v5 notes); the report sets plain PPO's training and evaluation returns beside it.
+published:
+  source: CleanRL ppo_continuous_action, 1M env steps, MuJoCo v4 (benchmark tag pr-424)
+  method: none
+  scores:
+    Walker2d-v5: [2287.95, 571.78]
+    Hopper-v5: [2382.86, 271.74]
