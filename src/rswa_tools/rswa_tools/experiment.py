@@ -85,7 +85,8 @@ def _published(path: Path, value) -> dict | None:
             and isinstance(scores, dict) and scores
             and all(isinstance(v, list) and len(v) == 2 and all(isinstance(x, (int, float)) for x in v)
                     for v in scores.values())):
-        raise ConfigError(f"{path}: published must be {{source: TEXT, method: WEIGHTING, scores: {{ENV: [MEAN, STD]}}}}")
+        raise ConfigError(f"{path}: published must be "
+                          "{source: TEXT, method: WEIGHTING, scores: {ENV: [MEAN, STD]}}")
     return {"source": value["source"], "method": value["method"],
             "scores": {str(env): [float(m), float(sd)] for env, (m, sd) in scores.items()}}
 
