@@ -55,7 +55,10 @@ class Learner:
 
     def load_state(self, state: dict) -> None:
         self.update_step = int(state["update_step"])
-        self.generator.set_state(state["generator"])
+        if state["generator"].numel() == self.generator.get_state().numel():
+            self.generator.set_state(state["generator"])
+        else:  # a run moved between CPU and CUDA, whose generators keep states of other sizes: a new stream
+            self.generator.manual_seed(self.cfg.seed + seeds.LEARNER + self.update_step)
         torch.set_rng_state(state["torch_rng"])
         self._load_module_state(state)
 

@@ -67,7 +67,7 @@ def _convert_in_child(bag: Path, out: Path) -> dict:
     return summary
 
 
-def main(args) -> int:
+def main(args) -> dict:
     from rswa_core.topic_spec import load_spec
 
     period = load_spec(str(CONFIG)).period
@@ -87,6 +87,5 @@ def main(args) -> int:
                             "boundaries": summary["boundaries"], "peak_rss_mb": summary["peak_rss_mb"]})
             print(f"{periods} periods ({bag_mb:.1f} MB): {summary['periods_per_s']} periods/s, peak RSS "
                   f"{summary['peak_rss_mb']} MB", file=sys.stderr, flush=True)
-    print(json.dumps({"bench": "bag", "config": str(CONFIG), "sizes": results,
-                      "peak_rss_ratio": round(results[-1]["peak_rss_mb"] / results[0]["peak_rss_mb"], 3)}))
-    return 0
+    return {"bench": "bag", "config": str(CONFIG), "sizes": results,
+            "peak_rss_ratio": round(results[-1]["peak_rss_mb"] / results[0]["peak_rss_mb"], 3)}

@@ -4,10 +4,7 @@ whole TD3 updates per second at the largest K. On CPU or CUDA. Prints JSON last.
 
 from __future__ import annotations
 
-import json
-import statistics
 import sys
-import time
 
 import torch
 
@@ -18,33 +15,9 @@ from rswa_core.factory import make_learner
 from rswa_core.learner_base import pick_device
 from rswa_core.reference import LoopCriticUpdate, LoopMLPs
 from rswa_core.transitions import Transitions
+from rswa_tools.bench.machine import sgemm_gflops, timed
 
 OBS_DIM, ACTION_DIM, BATCH = 17, 6, 256  # HalfCheetah-v5 sizes, the paper's batch
-
-
-def timed(fn, seconds: float, warmup: int = 3, min_reps: int = 3, device: str = "cpu") -> float:
-    """Median seconds per call over at least `min_reps` calls and `seconds` of wall time (CUDA:
-    each call waited for)."""
-    sync = torch.cuda.synchronize if device == "cuda" else (lambda: None)
-    for _ in range(warmup):
-        fn()
-    sync()
-    times: list[float] = []
-    start = time.perf_counter()
-    while len(times) < min_reps or time.perf_counter() - start < seconds:
-        t = time.perf_counter()
-        fn()
-        sync()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
-
-
-def sgemm_gflops(seconds: float, device: str) -> float:
-    best = 0.0
-    for n in (1024, 2048):
-        a, b = torch.randn(n, n, device=device), torch.randn(n, n, device=device)
-        best = max(best, 2 * n**3 / timed(lambda: a @ b, seconds / 2, device=device) / 1e9)
-    return best
 
 
 def critic_update_flops(members: int, hidden: list[int], target_td: bool) -> float:
@@ -143,10 +116,9 @@ def run(ks: list[int], seconds: float, log, device: str = "cpu") -> dict:
     return result
 
 
-def main(args) -> int:
+def main(args) -> dict:
     torch.set_num_threads(args.threads)
     ks = [int(k) for k in args.ks.split(",")]
     log = (lambda *_: None) if args.json else (lambda msg: print(msg, file=sys.stderr, flush=True))
     device = str(pick_device(args.device))
-    print(json.dumps(run(ks, args.seconds, log, device)), flush=True)
-    return 0
+    return run(ks, args.seconds, log, device)

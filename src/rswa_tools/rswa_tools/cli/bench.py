@@ -55,6 +55,15 @@ def run(args) -> int:
 
 
 def _run(args) -> int:
+    from rswa_tools.bench import machine
+
+    result = _measure(args)
+    result["machine"] = machine.describe()  # after the measurement, which it must not disturb
+    print(json.dumps(result), flush=True)
+    return 0
+
+
+def _measure(args) -> dict:
     log = (lambda *_: None) if args.json else (lambda msg: print(msg, file=sys.stderr, flush=True))
     if args.target == "learner":
         from rswa_tools.bench import learner
@@ -63,9 +72,7 @@ def _run(args) -> int:
     if args.target == "tax":
         from rswa_tools.bench import tax
 
-        print(json.dumps(tax.main(args.config, args.steps, args.repeats, args.set, log,
-                                       args.kinds.split(","))), flush=True)
-        return 0
+        return tax.main(args.config, args.steps, args.repeats, args.set, log, args.kinds.split(","))
     if args.target == "bag":
         from rswa_tools.bench import bag
 
@@ -73,20 +80,17 @@ def _run(args) -> int:
     if args.target == "policy":
         from rswa_tools.bench import policy
 
-        print(json.dumps(policy.main(args.rate, args.seconds, log)), flush=True)
-        return 0
+        return policy.main(args.rate, args.seconds, log)
     from rswa_tools.bench import ros
 
     if args.target == "transport":
-        result = ros.transport([int(b) for b in args.batch_sizes.split(",")],
-                               [int(p) for p in args.publishers.split(",")], args.seconds, log)
-    elif args.target == "actor":
-        result = ros.actor(args.env, args.steps, log, args.repeats)
-    else:
-        transport = ros.transport([256], [1], args.seconds, log)
-        result = ros.record(args.seconds, 256, log)
-        result["transport_transitions_per_s"] = transport["transitions_per_s"]
-        result["record_vs_transport"] = round(result["record_transitions_per_s"] /
-                                              max(transport["transitions_per_s"], 1), 3)
-    print(json.dumps(result), flush=True)
-    return 0
+        return ros.transport([int(b) for b in args.batch_sizes.split(",")],
+                             [int(p) for p in args.publishers.split(",")], args.seconds, log)
+    if args.target == "actor":
+        return ros.actor(args.env, args.steps, log, args.repeats)
+    transport = ros.transport([256], [1], args.seconds, log)
+    result = ros.record(args.seconds, 256, log)
+    result["transport_transitions_per_s"] = transport["transitions_per_s"]
+    result["record_vs_transport"] = round(result["record_transitions_per_s"] /
+                                          max(transport["transitions_per_s"], 1), 3)
+    return result

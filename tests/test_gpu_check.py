@@ -1,0 +1,48 @@
+"""scripts/gpu_check.sh, the prepared GPU check, in its CPU dry run; and what every bench JSON says
+of the machine it ran on."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+
+import pytest
+from helpers import ROOT
+
+from rswa_core.run_dir import RUNNER_LOG, SUMMARY
+from rswa_tools.bench.machine import cpu_model_and_flags
+
+CPUINFO = """processor\t: 0
+model name\t: Intel(R) Xeon(R) Platinum 8480+
+flags\t\t: fpu sse2 avx avx2 fma avx512f avx512_bf16 amx_bf16 amx_tile amx_int8
+processor\t: 1
+model name\t: Intel(R) Xeon(R) Platinum 8480+
+flags\t\t: fpu
+"""
+
+
+def test_the_machine_is_named_with_its_vector_extensions():
+    model, flags = cpu_model_and_flags(CPUINFO)
+    assert model == "Intel(R) Xeon(R) Platinum 8480+"
+    assert flags == ["avx", "avx2", "fma", "avx512f", "avx512_bf16", "amx_tile", "amx_bf16", "amx_int8"]
+    assert cpu_model_and_flags("model name : AMD EPYC\nflags : sse2 avx2\n") == ("AMD EPYC", ["avx2"])
+
+
+@pytest.mark.process  # a distributed run (learner, actors, recorder) and its resume
+def test_the_gpu_check_dry_run_runs_every_step_on_the_cpu(tmp_path, ros_env):
+    out = tmp_path / "check"
+    done = subprocess.run(["bash", str(ROOT / "scripts" / "gpu_check.sh"), "--dry-run", str(out)], env=ros_env,
+                          capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stderr[-2000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary == {"dry_run": True, "device": "cpu",
+                       "exit": {"learner_bench": 0, "learner_run": 0, "cpu_resume": 0}}, summary
+    bench = json.loads((out / "learner_bench.out").read_text().strip().splitlines()[-1])
+    assert bench["device"] == "cpu" and "k2" in bench and bench["td3_updates_per_s_k2_fp32"] > 0
+    machine = bench["machine"]
+    assert machine["cpu"] and machine["sgemm_gflops_1_thread"] > 0 and isinstance(machine["vector_extensions"], list)
+    run = json.loads((out / "run" / SUMMARY).read_text())
+    assert run["finished"] and run["env_steps"] == 800
+    log = [line.split(" ", 1)[1] for line in (out / "run" / RUNNER_LOG).read_text().splitlines()]
+    assert log[0] == "started (distributed)" and log[2].startswith("resumed at env step 600")
+    assert log[-1] == "finished at env step 800 (local)"
