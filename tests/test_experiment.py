@@ -311,3 +311,48 @@ def test_the_paper_scale_ppo_spec_runs_plain_ppo_first_on_the_recipe():
         assert cfg.ensemble.k == (100 if cell.weighting == "rswa" else 1)
         assert cfg.ppo.normalize_obs and cfg.ppo.normalize_rewards and cfg.ppo.anneal_lr
     assert spec.checkpoint_every % load_config("ppo-none").ppo.rollout_steps == 0  # checkpoints fall between rollouts
+
+
+def test_the_verdict_table_says_supported_not_supported_or_not_yet_measured(tmp_path):
+    """Synthetic run directories: RSWA far above plain TD3 on one env (supported), level with it on
+    another (not supported), a plain seed unfinished on a third (not yet measured); the cost per
+    1M env steps from summary.json; plain TD3's training return held to a published table."""
+    out = tmp_path / "exp"
+    finals = {"InvertedPendulum-v5": ({"rswa": 900, "none": 100}, False),
+              "Hopper-v5": ({"rswa": 500, "none": 500}, False), "Walker2d-v5": ({"rswa": 900, "none": 100}, True)}
+    for env, (levels, one_unfinished) in finals.items():
+        for weighting, level in levels.items():
+            for seed in range(3):
+                run = synthetic_run(out / env / weighting / f"seed{seed}",
+                                    [(5000, level / 2, 1.0), (10_000, level + seed, 2.0)], env=env, seed=seed,
+                                    ensemble__weighting=weighting, ensemble__k=1 if weighting == "none" else 3)
+                finished = not (one_unfinished and weighting == "none" and seed == 2)
+                (run / SUMMARY).write_text(json.dumps({"finished": finished, "stopped_at_target": None,
+                                                       "cpu_s": 100.0 * (2 if weighting == "rswa" else 1),
+                                                       "update_step": 5000, "env_steps": 10_000}))
+                (run / "episodes.jsonl").write_text("".join(
+                    json.dumps({"env_steps": i, "return": 0.0 if i < 50 else 400.0 + seed}) + "\n"
+                    for i in range(150)))
+    (out / EXPERIMENT_SPEC).write_text(yaml.safe_dump({
+        "name": "synthetic", "reference": "rswa",
+        "published": {"source": "a table", "method": "none", "scores": {"Hopper-v5": [450.0, 100.0],
+                                                                        "Walker2d-v5": [100.0, 1.0]}}}))
+    results = write_report(out, resamples=200)
+    assert {"profile.png", "curves.png"} <= {Path(p).name for p in results["written"]}
+    verdicts = {v["env"]: v for v in results["verdicts"]}
+    assert verdicts["InvertedPendulum-v5"]["verdict"] == "supported"
+    assert verdicts["Hopper-v5"]["verdict"] == "not supported"
+    walker = verdicts["Walker2d-v5"]
+    assert walker["verdict"] == "not yet measured"
+    assert walker["baseline_seeds"] == {"finished": 2, "all": 3} and walker["reference_seeds"]["finished"] == 3
+    cost = verdicts["Hopper-v5"]["reference_cell"]["cost"]
+    assert cost == {"cpu_s_per_1m_env_steps": pytest.approx(20_000), "updates_per_cpu_s": pytest.approx(25.0)}
+    assert verdicts["Hopper-v5"]["baseline_cell"]["cost"]["cpu_s_per_1m_env_steps"] == pytest.approx(10_000)
+    parity = {p["env"]: p for p in results["parity"]}
+    # the last 100 of 150 training episodes: 400 + seed, so 401 over seeds 0-2
+    assert parity["Hopper-v5"]["training_return"][0] == pytest.approx(401.0) and parity["Hopper-v5"]["within"]
+    assert parity["Walker2d-v5"]["seeds"] == 2 and not parity["Walker2d-v5"]["within"]
+    text = (out / "report" / "results.md").read_text()
+    assert "| Walker2d-v5 | rswa vs none | **not yet measured** | 3/3 vs 2/3 |" in text
+    assert "| 20000 vs 10000 | 25.0 vs 50.0 |" in text
+    assert "| Hopper-v5 | none | 3 | 401.0 ± 1.0 |" in text

@@ -308,3 +308,42 @@ def save(fig, output: str) -> list[str]:
         fig.savefig(path, dpi=120)
         written.append(str(path))
     return written
+
+
+def performance_profile_figure(cells: list[dict], normalizers: dict[str, float]):
+    """rliable's performance profile of final returns across envs: for each tau, the fraction of runs
+    whose normalised score (final return / the env's normalizer) exceeds it, with stratified
+    bootstrap bands. cells: rswa report's cells; only envs with a normalizer and methods with the
+    same seed count in every one of them (rliable's [runs, tasks] arrays). None if nothing fits."""
+    from rliable import library as rly
+    from rliable import plot_utils
+
+    envs = sorted({c["env"] for c in cells} & set(normalizers))
+    by_method: dict[str, dict[str, list[float]]] = defaultdict(dict)
+    for c in cells:
+        if c["env"] in envs:
+            by_method[c["weighting"]][c["env"]] = [x / normalizers[c["env"]] for x in c["final"]]
+    scores = {m: np.array([per_env[e] for e in envs]).T for m, per_env in by_method.items()
+              if set(per_env) == set(envs) and len({len(v) for v in per_env.values()}) == 1}
+    if not scores:
+        return None
+    top = max(float(s.max()) for s in scores.values())
+    taus = np.linspace(0.0, max(top, 1.0) * 1.05, 81)
+    state = np.random.get_state()  # rliable resamples from numpy's global generator
+    np.random.seed(0)
+    try:
+        profiles, bands = rly.create_performance_profile(scores, taus, reps=500)
+    finally:
+        np.random.set_state(state)
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    names = sorted(scores)
+    plot_utils.plot_performance_profiles(profiles, taus, performance_profile_cis=bands, ax=ax,
+                                         colors=dict(zip(names, [plt_colors(i) for i in range(len(names))])),
+                                         xlabel=r"normalised final return $\tau$", labelsize="medium")
+    runs = ", ".join(f"{m}: {scores[m].shape[0]} seeds" for m in names)
+    ax.set_title(f"Fraction of runs above tau, over {', '.join(envs)} ({runs})", fontsize=8)
+    ax.legend(names, fontsize=8)
+    fig.tight_layout()
+    return fig

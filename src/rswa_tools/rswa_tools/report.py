@@ -20,11 +20,13 @@ import yaml
 
 from rswa_core import seeds
 from rswa_core.config import to_dict
-from rswa_core.run_dir import CONFIG, EVALUATIONS, EXPERIMENT_SPEC, REPORT, STATS, SUMMARY, read_config, read_jsonl
+from rswa_core.run_dir import (CONFIG, EPISODES, EVALUATIONS, EXPERIMENT_SPEC, REPORT, STATS, SUMMARY, read_config,
+                               read_jsonl)
 from rswa_tools.plot import run_labels
 
 RESAMPLES = 2000  # bootstrap resamples per interval (rliable's default, 50,000, takes minutes per report)
 LEVEL = 0.95
+LAST_TRAINING_EPISODES = 100  # the window of a run's training return (openrlbenchmark's default window)
 
 
 @dataclass
@@ -44,6 +46,10 @@ class RunResult:
     stopped_at_target: dict | None
     path: Path
     critics: dict | None = None  # critic_diagnostics of its stats.jsonl (None: no per-critic records)
+    cpu_s: float | None = None  # training CPU seconds over all its processes (None: predates the record)
+    update_step: int = 0
+    env_steps: int = 0
+    training_returns: tuple = ()  # the returns of its training episodes, in the order they ended
 
     @property
     def final(self) -> float:
@@ -82,7 +88,9 @@ def load_runs(exp_dir: Path) -> list[RunResult]:
                               np.asarray([e["return"] for e in evals], float), [e.get("wall_s") for e in evals],
                               [e.get("value_estimate") for e in evals], [e.get("discounted_return") for e in evals],
                               bool(summary.get("finished")), summary.get("stopped_at_target"), run,
-                              critic_diagnostics(read_jsonl(run / STATS))))
+                              critic_diagnostics(read_jsonl(run / STATS)), summary.get("cpu_s"),
+                              int(summary.get("update_step", 0)), int(summary.get("env_steps", 0)),
+                              tuple(e["return"] for e in read_jsonl(run / EPISODES))))
     # Labelled among the runs reported (finished, with evaluations), as `rswa plot` labels the same runs.
     reported = [i for i, r in enumerate(runs) if r.finished and len(r.steps)]
     for i, text in zip(reported, run_labels([configs[i] for i in reported])):
@@ -212,6 +220,11 @@ def summarize(runs: list[RunResult], reference: str = "rswa", thresholds: dict[s
             cell["critics"] = {key: float(np.mean([d[key] for d in diagnostics]))
                                for key in ("td_error_spread", "same_worst_critic", "weight_of_worst_critic")}
             cell["critics"].update(k=diagnostics[0]["k"], seeds=len(diagnostics))
+        if all(r.cpu_s for r in members):
+            cell["cost"] = {"cpu_s_per_1m_env_steps": float(np.mean([r.cpu_s / r.env_steps * 1e6 for r in members])),
+                            "updates_per_cpu_s": float(np.mean([r.update_step / r.cpu_s for r in members]))}
+        if all(r.training_returns for r in members):
+            cell["training_return"] = [float(np.mean(r.training_returns[-LAST_TRAINING_EPISODES:])) for r in members]
         if all(r.value_estimates[-1] is not None for r in members):
             cell["final_value"] = {"estimate": [r.value_estimates[-1] for r in members],
                                    "discounted_return": [r.discounted_returns[-1] for r in members]}
@@ -238,7 +251,63 @@ def summarize(runs: list[RunResult], reference: str = "rswa", thresholds: dict[s
                 row["sooner"] = {"p_improvement": p, "ci95": [lo, hi], "excludes_half": bool(lo > 0.5 or hi < 0.5)}
             comparisons.append(row)
     return {"cells": cells, "comparisons": comparisons, "unfinished": unfinished, "reference": reference,
-            "resamples": resamples, "thresholds": thresholds}
+            "resamples": resamples, "thresholds": thresholds, "verdicts": verdicts(runs, cells, comparisons, reference)}
+
+
+def verdicts(runs: list[RunResult], cells: list[dict], comparisons: list[dict], reference: str) -> list[dict]:
+    """Per env and method, whether the reference weighting beats it: supported where the interval of
+    P(final higher) or of P(AUC higher) lies above 0.5 once every seed of both has finished; not
+    supported where neither does; not yet measured while a seed of either is still to finish. Only
+    for grids of one run per (env, weighting, seed): a sweep's cells have no single verdict."""
+    rows = []
+    for env in sorted({r.env for r in runs}):
+        in_env = [r for r in runs if r.env == env]
+        weightings = {r.weighting for r in in_env}
+        seeds = [(r.weighting, r.seed) for r in in_env]
+        if reference not in weightings or len(seeds) != len(set(seeds)):
+            continue
+        for method in sorted(weightings - {reference}):
+            row = {"env": env, "reference": reference, "baseline": method}
+            for side, weighting in (("reference", reference), ("baseline", method)):
+                group = [r for r in in_env if r.weighting == weighting]
+                row[f"{side}_seeds"] = {"finished": sum(r.finished and len(r.steps) > 0 for r in group),
+                                        "all": len(group)}
+                found = [c for c in cells if c["env"] == env and c["weighting"] == weighting]
+                if found:
+                    row[f"{side}_cell"] = {k: found[0].get(k) for k in ("label", "final_iqm", "final_iqm_ci95",
+                                                                         "auc_iqm", "auc_iqm_ci95", "cost")}
+            labels = (row.get("reference_cell", {}).get("label"), row.get("baseline_cell", {}).get("label"))
+            match = [c for c in comparisons if c["env"] == env and (c["reference"], c["baseline"]) == labels]
+            if match:
+                row.update({m: match[0][m] for m in ("final", "auc")})
+            complete = all(row[f"{side}_seeds"]["finished"] == row[f"{side}_seeds"]["all"]
+                           for side in ("reference", "baseline"))
+            if not (complete and match):
+                row["verdict"] = "not yet measured"
+            else:
+                row["verdict"] = ("supported" if any(row[m]["ci95"][0] > 0.5 for m in ("final", "auc")) else
+                                  "not supported: the baseline is better" if any(row[m]["ci95"][1] < 0.5
+                                                                                  for m in ("final", "auc"))
+                                  else "not supported")
+            rows.append(row)
+    return rows
+
+
+def parity(cells: list[dict], published: dict | None) -> list[dict]:
+    """A method held to a published table ({source, method, scores: {env: [mean, std]}}): its
+    training return (each seed's last LAST_TRAINING_EPISODES training episodes, the metric such
+    tables give) within the published mean ± std, beside its evaluation return."""
+    rows = []
+    for env, (mean, std) in (published or {}).get("scores", {}).items():
+        found = [c for c in cells if c["env"] == env and c["weighting"] == published["method"]]
+        row = {"env": env, "method": published["method"], "published": [mean, std], "source": published["source"]}
+        if found and "training_return" in found[0]:
+            c = found[0]
+            ours, ours_std = _mean_std(c["training_return"])
+            row.update({"seeds": len(c["seeds"]), "training_return": [ours, ours_std],
+                        "final": [c["final_mean"], c["final_std"]], "within": bool(abs(ours - mean) <= std)})
+        rows.append(row)
+    return rows
 
 
 def reference_cell(cells: list[dict], reference: str) -> dict | None:
@@ -369,9 +438,66 @@ def markdown(results: dict, title: str) -> str:
             lines.append(f"| {row['env']} | {row['reference']} vs {row['baseline']} | {row['seeds'][0]} vs "
                          f"{row['seeds'][1]} | " + " | ".join(cols) + " |")
         lines.append("")
+    lines += _verdict_lines(results.get("verdicts", [])) + _parity_lines(results.get("parity", []))
     if results["unfinished"]:
-        lines += [f"Left out, not finished: {len(results['unfinished'])} runs.", ""]
+        count = len(results["unfinished"])
+        lines += [f"Left out, not finished: {count} run{'s' * (count != 1)}.", ""]
     return "\n".join(lines)
+
+
+def _iqm_text(cell: dict | None, metric: str) -> str:
+    if not cell or cell.get(f"{metric}_iqm") is None:
+        return "-"
+    lo, hi = cell[f"{metric}_iqm_ci95"]
+    return f"{_fmt(cell[f'{metric}_iqm'])} [{_fmt(lo)}, {_fmt(hi)}]"
+
+
+def _cost_text(cell: dict | None, key: str, digits: int) -> str:
+    cost = (cell or {}).get("cost")
+    return _fmt(cost[key], digits) if cost else "-"
+
+
+def _verdict_lines(rows: list[dict]) -> list[str]:
+    if not rows:
+        return []
+    table = []
+    for v in rows:
+        ref, base = v.get("reference_cell"), v.get("baseline_cell")
+        seeds = (f"{v['reference_seeds']['finished']}/{v['reference_seeds']['all']} vs "
+                 f"{v['baseline_seeds']['finished']}/{v['baseline_seeds']['all']}")
+        table.append([v["env"], f"{v['reference']} vs {v['baseline']}", f"**{v['verdict']}**", seeds,
+                      f"{_iqm_text(ref, 'final')} vs {_iqm_text(base, 'final')}",
+                      f"{_iqm_text(ref, 'auc')} vs {_iqm_text(base, 'auc')}",
+                      _probability(v["final"]) if "final" in v else "-", _probability(v["auc"]) if "auc" in v else "-",
+                      *(f"{_cost_text(ref, key, digits)} vs {_cost_text(base, key, digits)}"
+                        for key, digits in (("cpu_s_per_1m_env_steps", 0), ("updates_per_cpu_s", 1)))])
+    return _table("## Verdict\n\nThe reference against each method, per env: *supported* where the 95% interval of "
+                  "P(final higher) or of P(AUC higher) lies above 0.5, *not supported* where neither does, *not yet "
+                  "measured* while a seed of either has not finished (seeds: finished/all). The cost is CPU seconds "
+                  "of training (every thread, over every process of a run) per 1M env steps, and updates per CPU "
+                  "second, mean over the finished seeds.",
+                  ["env", "claim", "verdict", "seeds", "IQM final [95% CI]", "IQM AUC [95% CI]", "P(final higher)",
+                   "P(AUC higher)", "CPU s per 1M env steps", "updates per CPU s"], "lllrrrrrrr", table) + [""]
+
+
+def _parity_lines(rows: list[dict]) -> list[str]:
+    if not rows:
+        return []
+    table = []
+    for p in rows:
+        if "training_return" not in p:
+            table.append([p["env"], p["method"], "0", "-", "-", f"{_fmt(p['published'][0])} ± "
+                          f"{_fmt(p['published'][1])}", "not yet measured"])
+            continue
+        table.append([p["env"], p["method"], str(p["seeds"]), f"{_fmt(p['training_return'][0])} ± "
+                      f"{_fmt(p['training_return'][1])}", f"{_fmt(p['final'][0])} ± {_fmt(p['final'][1])}",
+                      f"{_fmt(p['published'][0])} ± {_fmt(p['published'][1])}", "yes" if p["within"] else "no"])
+    return _table(f"## Against the published table\n\n{rows[0]['source']}: mean ± std over seeds of the training "
+                  f"episodes' return, here each finished seed's last {LAST_TRAINING_EPISODES} training episodes "
+                  "(stochastic policy), beside the final deterministic evaluation. *Within*: the training return's "
+                  "mean lies within the published mean ± std.",
+                  ["env", "method", "seeds", "training return", "final evaluation", "published", "within"],
+                  "llrrrrl", table) + [""]
 
 
 def spec_thresholds(spec: dict, envs) -> dict[str, float]:
@@ -397,6 +523,7 @@ def write_report(exp_dir: Path, out_dir: Path | None = None, figure: bool = True
         raise ValueError(f"{exp_dir}: no run directories ({CONFIG}) under it")
     results = summarize(runs, str(spec.get("reference", "rswa")), spec_thresholds(spec, {r.env for r in runs}),
                         resamples)
+    results["parity"] = parity(results["cells"], spec.get("published"))
     if not results["cells"]:
         raise ValueError(f"{exp_dir}: no finished run with evaluations yet")
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -412,6 +539,14 @@ def write_report(exp_dir: Path, out_dir: Path | None = None, figure: bool = True
         if all(v is not None for r in reported for v in r.value_estimates):
             written += plot.save(plot.value_figure(reported), str(out_dir / "values.png"))
             text += "\n![value estimates against discounted returns](values.png)\n"
+        published = spec.get("published") or {}
+        if published:
+            profile = plot.performance_profile_figure(results["cells"],
+                                                      {env: ms[0] for env, ms in published["scores"].items()})
+            if profile is not None:
+                written += plot.save(profile, str(out_dir / "profile.png"))
+                text += ("\n![performance profile: final returns over the published means; a method without the same "
+                         "finished seeds on every env is left out](profile.png)\n")
         timed = [c for c in results["cells"] if "time_to_threshold" in c]
         if timed:
             written += plot.save(plot.time_to_threshold_figure(timed), str(out_dir / "time_to_threshold.png"))
