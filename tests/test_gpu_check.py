@@ -46,3 +46,19 @@ def test_the_gpu_check_dry_run_runs_every_step_on_the_cpu(tmp_path, ros_env):
     log = [line.split(" ", 1)[1] for line in (out / "run" / RUNNER_LOG).read_text().splitlines()]
     assert log[0] == "started (distributed)" and log[2].startswith("resumed at env step 600")
     assert log[-1] == "finished at env step 800 (local)"
+
+
+def test_bench_flops_counts_each_method_of_a_spec(tmp_path):
+    """FlopCounterMode over whole update cycles: 5 critic pairs of 2x256 cost about 5x plain TD3's
+    twin critics, and 2x128 critics a quarter of that (the matmuls scale with width squared)."""
+    import yaml
+    from rswa_tools.bench.flops import main
+
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(yaml.safe_dump({
+        "name": "flops", "config": "td3-rswa", "set": {"env": "InvertedPendulum-v5", "ensemble.k": 5},
+        "grid": {"seed": [0, 1]}, "vary": {"method": [{"weighting": "none", "k": 1}, {"network.hidden": [128, 128]}]}}))
+    result = main(str(spec), lambda *_: None)
+    rswa, plain, narrow = (m["gflop_per_update"] for m in result["methods"])
+    assert len(result["methods"]) == 3  # one row per method, not per seed
+    assert 4.0 < rswa / plain < 5.5 and 0.2 < narrow / rswa < 0.35

@@ -70,5 +70,6 @@ def describe(seconds: float = 1.0) -> dict:
         out["sgemm_gflops_1_thread"] = round(sgemm_gflops(seconds), 1)
     finally:
         torch.set_num_threads(threads)
-    out[f"sgemm_gflops_{threads}_threads"] = round(sgemm_gflops(seconds), 1)
+    if threads > 1:
+        out[f"sgemm_gflops_{threads}_threads"] = round(sgemm_gflops(seconds), 1)
     return out

@@ -1,4 +1,4 @@
-"""rswa bench learner | tax | transport | actor | record | policy | bag: benchmarks that print JSON as their
+"""rswa bench learner | tax | transport | actor | record | policy | bag | flops: benchmarks that print JSON as their
 last line."""
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ FLAGS = {
     "record": {"seconds": 3.0},
     "policy": {"rate": 500.0, "seconds": 3.0},
     "bag": {"periods": 200_000},
+    "flops": {"spec": None, "threads": 1},
 }
 
 
@@ -40,6 +41,7 @@ def add_parser(sub):
                                                      "tax": "interleaved pairs of runs"})
     add_flag(p, FLAGS, "--config", what="the config both runs train")
     add_flag(p, FLAGS, "--set", action="append", metavar="KEY=VALUE", what="config overrides")
+    add_flag(p, FLAGS, "--spec", what="the experiment spec whose methods are counted (a shipped name or a file)")
     add_flag(p, FLAGS, "--kinds", what="the runs to compare, of local, distributed, signed, ray (--ray: a local "
                                         "Ray cluster places the distributed run's nodes)")
     return p
@@ -77,6 +79,15 @@ def _measure(args) -> dict:
         from rswa_tools.bench import bag
 
         return bag.main(args)
+    if args.target == "flops":
+        import torch
+
+        from rswa_tools.bench import flops
+
+        if not args.spec:
+            raise ValueError("flops needs --spec NAME_OR_FILE")
+        torch.set_num_threads(args.threads)
+        return flops.main(args.spec, log)
     if args.target == "policy":
         from rswa_tools.bench import policy
 
