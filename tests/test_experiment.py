@@ -16,8 +16,8 @@ from helpers import wait_for
 from rswa_core.config import ConfigError
 from rswa_tools.experiment import cells, load_spec
 from rswa_tools.report import area_under_curve, improvement_interval, iqm_interval, write_report
-from rswa_core.run_dir import (CHECKPOINT, EVALUATIONS, EXPERIMENT_SPEC, PROGRESS, RUNNER_LOG, SUMMARY, read_jsonl,
-                               read_summary)
+from rswa_core.run_dir import (CHECKPOINT, EPISODES, EVALUATIONS, EXPERIMENT_SPEC, PROGRESS, REPORT, REPORT_JSON,
+                               REPORT_MD, RUNNER_LOG, SUMMARY, read_jsonl, read_summary)
 
 STEPS, CHECKPOINT_EVERY = 1000, 200
 SPEC = {
@@ -84,10 +84,10 @@ def test_tiny_grid_resumes_after_a_killed_cell_and_reports_its_numbers(tmp_path)
         assert steps == list(range(200, STEPS + 1, 200)), f"{run}: evaluations lost or repeated across the kill"
 
     results = write_report(out)
-    assert {Path(p).name for p in results["written"]} == {"results.md", "results.json", "curves.png", "curves.svg",
+    assert {Path(p).name for p in results["written"]} == {REPORT_MD, REPORT_JSON, "curves.png", "curves.svg",
                                                           "values.png", "values.svg"}
-    table = (out / "report" / "results.md").read_text()
-    reported = {(c["weighting"]): c for c in json.loads((out / "report" / "results.json").read_text())["cells"]}
+    table = (out / REPORT / REPORT_MD).read_text()
+    reported = {(c["weighting"]): c for c in json.loads((out / REPORT / REPORT_JSON).read_text())["cells"]}
     assert set(reported) == {"rswa", "averaged"}
     for weighting, cell in reported.items():
         finals, aucs = [], []
@@ -104,7 +104,7 @@ def test_tiny_grid_resumes_after_a_killed_cell_and_reports_its_numbers(tmp_path)
         assert cell["final_iqm"] == pytest.approx(np.mean(finals)), "the IQM of 2 seeds is their mean"
         assert f"| {cell['label']} | 0, 1 | {np.mean(finals):.1f} ± {np.std(finals, ddof=1):.1f} | " in table
         assert f"| {np.mean(aucs):.1f} ± {np.std(aucs, ddof=1):.1f} | " in table
-    (pair,) = json.loads((out / "report" / "results.json").read_text())["comparisons"]
+    (pair,) = json.loads((out / REPORT / REPORT_JSON).read_text())["comparisons"]
     a, b = reported["rswa"]["final"], reported["averaged"]["final"]
     wins = sum((x > y) + 0.5 * (x == y) for x in a for y in b) / (len(a) * len(b))
     assert pair["final"]["p_improvement"] == pytest.approx(wins)
@@ -215,12 +215,12 @@ def test_the_report_times_every_seed_to_the_threshold_and_counts_those_that_neve
     (pair,) = results["comparisons"]
     # TD3+RSWA is sooner only in its 3k seed against TD3's 4k one: 1 of 12 pairs.
     assert pair["sooner"]["p_improvement"] == pytest.approx(1 / 12)
-    table = (exp / "report" / "results.md").read_text()
+    table = (exp / REPORT / REPORT_MD).read_text()
     assert "| TD3+RSWA | 2/3 | 5k | 3k, 5k, never | 20 | 12, 20, never |" in table
     assert "| TD3 | 4/4 | 2k | 2k, 2k, 4k, 2k |" in table
     assert "Each method has 3 to 4 seeds here" in table and "500 resamples" in table
     assert "6 runs stopped at their stop_at_return" in table
-    assert (exp / "report" / "time_to_threshold.png").exists()
+    assert (exp / REPORT / "time_to_threshold.png").exists()
 
 
 def test_labels_name_what_differs_between_runs():
@@ -330,7 +330,7 @@ def test_the_verdict_table_says_supported_not_supported_or_not_yet_measured(tmp_
                 (run / SUMMARY).write_text(json.dumps({"finished": finished, "stopped_at_target": None,
                                                        "cpu_s": 100.0 * (2 if weighting == "rswa" else 1),
                                                        "update_step": 5000, "env_steps": 10_000}))
-                (run / "episodes.jsonl").write_text("".join(
+                (run / EPISODES).write_text("".join(
                     json.dumps({"env_steps": i, "return": 0.0 if i < 50 else 400.0 + seed}) + "\n"
                     for i in range(150)))
     (out / EXPERIMENT_SPEC).write_text(yaml.safe_dump({
@@ -352,7 +352,22 @@ def test_the_verdict_table_says_supported_not_supported_or_not_yet_measured(tmp_
     # the last 100 of 150 training episodes: 400 + seed, so 401 over seeds 0-2
     assert parity["Hopper-v5"]["training_return"][0] == pytest.approx(401.0) and parity["Hopper-v5"]["within"]
     assert parity["Walker2d-v5"]["seeds"] == 2 and not parity["Walker2d-v5"]["within"]
-    text = (out / "report" / "results.md").read_text()
+    text = (out / REPORT / REPORT_MD).read_text()
     assert "| Walker2d-v5 | rswa vs none | **not yet measured** | 3/3 vs 2/3 |" in text
     assert "| 20000 vs 10000 | 25.0 vs 50.0 |" in text
     assert "| Hopper-v5 | none | 3 | 401.0 ± 1.0 |" in text
+
+
+def test_a_run_that_stops_at_its_target_gets_the_auc_of_one_that_holds_it_to_the_budget(tmp_path):
+    """The same climb to 900 at 4k env steps; one run stops there, the other runs on at 900 to its
+    10k budget. Both get the same AUC, and a run that solves sooner gets the higher one."""
+    from rswa_tools.report import load_runs
+
+    climb = [(1000, 100.0, 1.0), (2000, 300.0, 2.0), (3000, 600.0, 3.0), (4000, 900.0, 4.0)]
+    synthetic_run(tmp_path / "stopped", climb, stopped=True)
+    synthetic_run(tmp_path / "ran-on", climb + [(s, 900.0, s / 1000) for s in range(5000, 10_001, 1000)])
+    synthetic_run(tmp_path / "sooner", [(1000, 100.0, 1.0), (2000, 900.0, 2.0)], stopped=True)
+    runs = {r.path.name: r for r in load_runs(tmp_path)}
+    assert runs["stopped"].auc == pytest.approx(runs["ran-on"].auc)
+    assert runs["sooner"].auc > runs["stopped"].auc
+    assert area_under_curve([0, 10], [0.0, 10.0], horizon=20) == pytest.approx(7.5)

@@ -14,7 +14,7 @@ import pytest
 import yaml
 from helpers import wait_for
 
-from rswa_core.run_dir import CHECKPOINT, EPISODES, EVALUATIONS, RUNNER_LOG, SUMMARY, read_jsonl, read_summary
+from rswa_core.run_dir import CHECKPOINT, EPISODES, EVALUATIONS, RUNNER_LOG, SUMMARY, node_log, read_jsonl, read_summary
 
 pytestmark = pytest.mark.process
 
@@ -117,7 +117,7 @@ def test_a_run_loses_an_actors_node_and_the_actor_rejoins_from_another(cluster, 
     assert proc.returncode == 0, output
     summary = read_summary(out)
     assert summary["finished"] and summary["env_steps"] == 8000, summary
-    starts = re.findall(r"\]: (actor-0\S*) on InvertedPendulum-v5", (out / "logs" / "actor-0.log").read_text())
+    starts = re.findall(r"\]: (actor-0\S*) on InvertedPendulum-v5", node_log(out, "actor-0").read_text())
     assert len(starts) == 2 and starts[0] == "actor-0" and re.fullmatch(r"actor-0-r[0-9a-f]{4}", starts[1]), \
         f"actor-0's log holds both of its starts, the second under a new id: {starts}"
     restarted = {e["actor_id"] for e in read_jsonl(out / EPISODES)} - {"actor-0", "actor-1"}

@@ -107,7 +107,7 @@ def test_learner_seeded_from_bag_holds_the_recorded_transitions(ros_env, tmp_pat
     seeded = tmp_path / "seeded"
     learner = start_node("rswa_learner.learner_node",
                          [f"out:={seeded}", "save_replay:=true",
-                          f"overrides:=['seed_from={out / 'bag'}','total_env_steps=10','warmup_steps=10',"
+                          f"overrides:=['seed_from={out / BAG}','total_env_steps=10','warmup_steps=10',"
                           "'network.hidden=[16]','ensemble.k=2']"],
                          ros_env, tmp_path / "learner.log")
     wait_for(lambda: "seeded the replay buffer" in (tmp_path / "learner.log").read_text(), 60, "seeding", learner)

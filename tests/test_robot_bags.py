@@ -13,6 +13,7 @@ import pytest
 import yaml
 from helpers import small_config, stop, wait_for
 
+from rswa_core.run_dir import EPISODES
 from rswa_tools.cli import main
 
 T0 = 100 * 10**9  # ns: the bag's first message
@@ -132,7 +133,7 @@ def test_a_rosbags_bag_converts_to_the_hand_computed_transitions(tmp_path):
     assert summary["transitions"] == len(t["reward"]) == 23
     assert summary["boundaries"] == {"terminated": 1, "gap": 1, "end": 1}
     assert summary["clipped_actions"] == 1
-    episodes = [json.loads(line) for line in (out_bag / "episodes.jsonl").read_text().splitlines()]
+    episodes = [json.loads(line) for line in (out_bag / EPISODES).read_text().splitlines()]
     assert [(e["steps"], e["boundary"]) for e in episodes] == [(6, "terminated"), (13, "gap"), (4, "end")]
 
     from rswa_recorder.bag_io import bag_info  # the out bag serves rswa's bag tools unchanged

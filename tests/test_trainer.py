@@ -86,7 +86,7 @@ def test_checkpoint_holds_one_schema_and_resumes_exactly(tmp_path):
     assert not summary["finished"] and summary["env_steps"] == 600 and summary["update_step"] == 300
     state, meta = load_checkpoint(run / CHECKPOINT)
     assert set(state) == {"learner", "env_steps", "policy_version", "next_eval", "seeded", "acting", "replay",
-                          "wall_s", "reached_target"}
+                          "wall_s", "cpu_s", "reached_target"}
     assert meta == {"update_step": 300, "env_steps": 600, "algo": "td3", "env": "InvertedPendulum-v5",
                     "runner": "local"}
     resumed = Trainer.resume(run, "local", log=lambda _: None)

@@ -5,7 +5,7 @@ alternating seed by seed in one command so that the machine's drift hits both (d
     PYTHONPATH=/tmp/sb3 .venv/bin/python docs/results/vs_sb3.py --seeds 0 1 2 --out /tmp/vs_sb3
 
 Both are held to rswa's evaluation protocol: every 1000 env steps, 5 deterministic episodes on an
-env of their own seeded 10000 + i, stopping at the first mean return of 950 or more. Each run is a
+env of their own seeded seed + 10000 + i (as rswa's evaluations), stopping at the first mean return of 950 or more. Each run is a
 fresh process, timed from its start to its exit; a JSON line per run, then a summary line.
 """
 
@@ -18,6 +18,7 @@ import sys
 import time
 from pathlib import Path
 
+from rswa_core import seeds
 from rswa_core.run_dir import read_summary
 
 THRESHOLD, EVAL_EVERY, EPISODES, BUDGET = 950.0, 1000, 5, 50_000
@@ -35,7 +36,7 @@ def sb3_run(seed: int) -> None:
     def evaluate(model) -> float:
         returns = []
         for i in range(EPISODES):
-            obs, _ = eval_env.reset(seed=10_000 + i)
+            obs, _ = eval_env.reset(seed=seed + seeds.EVALUATION + i)  # as rswa evaluates seed `seed`
             done, total = False, 0.0
             while not done:
                 action, _ = model.predict(obs, deterministic=True)

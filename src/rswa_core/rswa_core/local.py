@@ -57,7 +57,8 @@ def run_local(trainer: Trainer, env=None, until: int | None = None, progress_eve
         trainer.evaluate_if_due()
 
     train_due()
-    obs, _ = env.reset(seed=cfg.seed + trainer.env_steps)  # a resumed run starts a fresh episode
+    # A new run resets with its seed; a resumed one starts a fresh episode, seeded apart from every other stream.
+    obs, _ = env.reset(seed=cfg.seed + (seeds.LOCAL_RESUME + trainer.env_steps if trainer.env_steps else 0))
     clock = (time.monotonic(), trainer.env_steps)
     step_rate, update_rate, printed = RecentRate(), RecentRate(), clock[0]
     rates = {"updates_per_s": float("nan"), "env_steps_per_s": float("nan")}

@@ -37,6 +37,7 @@ CONFIG, EVALUATIONS, EPISODES, STATS = "config.yaml", "evaluations.jsonl", "epis
 PROGRESS, SUMMARY, CHECKPOINT = "progress.json", "summary.json", Path("checkpoints") / "latest"
 RUNNER_LOG, TENSORBOARD, BAG, LOGS, CELL_LOG = "runner.log", "tensorboard", "bag", "logs", "train.log"
 EXPERIMENT_SPEC, REPORT = "experiment.yaml", "report"  # in an experiment directory
+REPORT_MD, REPORT_JSON = "results.md", "results.json"  # in its report directory
 
 
 def node_log(run_dir: str | Path, node: str) -> Path:

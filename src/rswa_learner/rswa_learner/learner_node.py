@@ -14,11 +14,12 @@ import math
 import sys
 import threading
 import time
+from pathlib import Path
 
 from rclpy.node import Node
 
 from rswa_core.config import load_config, merge, overrides_from_items
-from rswa_core.run_dir import TENSORBOARD, default_run_dir
+from rswa_core.run_dir import CONFIG, TENSORBOARD, default_run_dir
 from rswa_core.tensorboard import ScalarWriter
 from rswa_core.trainer import Trainer
 from rswa_msgs.msg import ActorStatus, EpisodeReturn, FlowControl, LearnerStats, PolicyWeights, TransitionBatch
@@ -65,7 +66,7 @@ class LearnerNode(Node):
         if p["resume"]:
             if compute:
                 raise ValueError(f"{', '.join(compute)} cannot change a resumed run: it continues with the "
-                                 f"config in {p['resume']}/config.yaml")
+                                 f"config in {Path(p['resume']) / CONFIG}")
             self.trainer = Trainer.resume(p["resume"], **options)
         else:
             cfg = load_config(p["config"], merge(overrides_from_items(p["overrides"]), compute))

@@ -39,6 +39,7 @@ from typing import Callable
 import numpy as np
 from rclpy.serialization import deserialize_message, serialize_message
 
+from rswa_core import run_dir
 from rswa_core.topic_spec import (REWARD_TYPE, TERMINATED_TYPE, NonFinite, TopicEnvSpec, TopicTask, action_vector,
                                   observation_vector, robot_topic)
 from rswa_core.transitions import Transitions
@@ -51,7 +52,6 @@ from .bag import BagError, BagWriter, bag_topics, qos_yaml, read_messages, ReadR
 from .recorder_node import installed_type
 
 BATCH_STEPS = 1000  # transitions per TransitionBatch written
-EPISODES_FILE = "episodes.jsonl"  # in the output bag: each episode's span and the rule that ended it
 
 
 class _Source:
@@ -101,7 +101,7 @@ class _Episodes:
 
     def __init__(self, writer: BagWriter, out: Path, env_id: str, actor_id: str, report: ConversionReport):
         self.writer, self.env_id, self.actor_id, self.report = writer, env_id, actor_id, report
-        self.log = open(out / EPISODES_FILE, "w")
+        self.log = open(out / run_dir.EPISODES, "w")  # each episode's span and the rule that ended it
         self.rows: list[tuple] = []
         self.sequence, self.episode_id = 0, 0
         self.steps, self.episode_return, self.start_ns = 0, 0.0, 0

@@ -20,8 +20,8 @@ import yaml
 
 from rswa_core import seeds
 from rswa_core.config import to_dict
-from rswa_core.run_dir import (CONFIG, EPISODES, EVALUATIONS, EXPERIMENT_SPEC, REPORT, STATS, SUMMARY, read_config,
-                               read_jsonl)
+from rswa_core.run_dir import (CONFIG, EPISODES, EVALUATIONS, EXPERIMENT_SPEC, REPORT, REPORT_JSON, REPORT_MD, STATS,
+                               SUMMARY, read_config, read_jsonl)
 from rswa_tools.plot import run_labels
 
 RESAMPLES = 2000  # bootstrap resamples per interval (rliable's default, 50,000, takes minutes per report)
@@ -58,7 +58,8 @@ class RunResult:
 
     @property
     def auc(self) -> float:
-        return area_under_curve(self.steps, self.returns)
+        """Over the budget: a run that stopped at its target counts as holding its last return to the end."""
+        return area_under_curve(self.steps, self.returns, horizon=self.total_env_steps)
 
     def first_reaching(self, threshold: float) -> int | None:
         """Index of the first evaluation whose return is >= threshold, or None."""
@@ -66,10 +67,14 @@ class RunResult:
         return int(hits[0]) if len(hits) else None
 
 
-def area_under_curve(steps, returns) -> float:
+def area_under_curve(steps, returns, horizon: float | None = None) -> float:
     """Trapezoidal area under the evaluation curve divided by its span: the mean return over
-    training, in return units (a single evaluation is its own mean)."""
+    training, in return units (a single evaluation is its own mean). horizon: the curve runs on to
+    it at its last return (a run that stopped because it had solved), so that every run of a budget
+    is averaged over the same span."""
     steps, returns = np.asarray(steps, float), np.asarray(returns, float)
+    if horizon is not None and len(steps) and horizon > steps[-1]:
+        steps, returns = np.append(steps, horizon), np.append(returns, returns[-1])
     if len(steps) == 1:
         return float(returns[0])
     return float(np.sum((returns[1:] + returns[:-1]) / 2 * np.diff(steps)) / (steps[-1] - steps[0]))
@@ -401,7 +406,8 @@ def protocol_text(results: dict) -> str:
     stopped = sum(c["stopped_at_target"] for c in results["cells"])
     if stopped:
         text += (f" {stopped} runs stopped at their stop_at_return: their final return is the evaluation that met "
-                 "it, and their AUC spans only the steps they ran.")
+                 "it, and their AUC holds that return from there to the budget, so that every run is averaged over "
+                 "the same span.")
     return text
 
 
@@ -512,7 +518,7 @@ def spec_thresholds(spec: dict, envs) -> dict[str, float]:
 
 def write_report(exp_dir: Path, out_dir: Path | None = None, figure: bool = True,
                  resamples: int = RESAMPLES) -> dict:
-    """Writes results.md, results.json and curves.png/.svg into out_dir (default EXPERIMENT_DIR/report)."""
+    """Writes REPORT_MD, REPORT_JSON and curves.png/.svg into out_dir (default EXPERIMENT_DIR/REPORT)."""
     exp_dir = Path(exp_dir)
     out_dir = Path(out_dir) if out_dir else exp_dir / REPORT
     spec = {}
@@ -551,7 +557,7 @@ def write_report(exp_dir: Path, out_dir: Path | None = None, figure: bool = True
         if timed:
             written += plot.save(plot.time_to_threshold_figure(timed), str(out_dir / "time_to_threshold.png"))
             text += "\n![env steps to the threshold](time_to_threshold.png)\n"
-    (out_dir / "results.md").write_text(text)
-    (out_dir / "results.json").write_text(json.dumps(results, indent=2))
-    results["written"] = [str(out_dir / "results.md"), str(out_dir / "results.json"), *written]
+    (out_dir / REPORT_MD).write_text(text)
+    (out_dir / REPORT_JSON).write_text(json.dumps(results, indent=2))
+    results["written"] = [str(out_dir / REPORT_MD), str(out_dir / REPORT_JSON), *written]
     return results

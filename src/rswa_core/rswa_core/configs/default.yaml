@@ -3,7 +3,8 @@
 # ip-default-sweep; its report and the measured runs of this config are in docs/results.md.
 # Where it departs from the paper (sec. 4.2), and why:
 # - SAC, not TD3: in the sweep TD3 + RSWA rarely solved the task within the budget; SAC + RSWA always did.
-# - K=5, not 100, and 2x64 networks, not 2x256: a K=100 update is about 100 plain updates on a CPU,
+# - K=5, not 100, and 2x64 networks (the paper says only "two hidden layers"; TD3's and SAC's usual
+#   2x256 are what the paper-scale configs use): a K=100 update is about 100 plain updates on a CPU,
 #   and the larger networks solved in no fewer env steps at several times the cost per update.
 # - Learning rates 1e-3, not 3e-4: at 3e-4 no seed solved within the budget.
 # - tau 0.05 (the paper gives none; 0.005 is the usual): a critic's value can climb by only about

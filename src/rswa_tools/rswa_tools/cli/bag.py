@@ -106,7 +106,8 @@ def verify(args) -> int:
 def transitions(args) -> int:
     """A robot's bag as an rswa bag of transitions; a summary line (or JSON), progress on stderr."""
     from rswa_core.topic_spec import load_spec
-    from rswa_recorder.robot_bag import EPISODES_FILE, convert
+    from rswa_core.run_dir import EPISODES
+    from rswa_recorder.robot_bag import convert
 
     spec = load_spec(args.env[4:])  # SpecError is a ValueError: one line
 
@@ -127,5 +128,5 @@ def transitions(args) -> int:
           f"({summary['periods_per_s']} periods/s); episodes ended by {boundaries}; skipped periods: {skipped}; "
           f"{summary['clipped_actions']} actions clipped to the bounds"
           + (f"; return mean {r['mean']:.1f} (min {r['min']:.1f}, max {r['max']:.1f})" if r else "")
-          + f"; each episode's boundary: {args.out}/{EPISODES_FILE}")
+          + f"; each episode's boundary: {args.out}/{EPISODES}")
     return 0

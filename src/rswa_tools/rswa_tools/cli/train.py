@@ -8,7 +8,7 @@ from pathlib import Path
 
 from rswa_core.config import ALGORITHMS, PRECISIONS, ConfigError, load_config, merge, overrides_from_items, set_dotted
 from rswa_core.envs import make_env
-from rswa_core.run_dir import default_run_dir, new_run_dir, read_config
+from rswa_core.run_dir import BAG, CONFIG, default_run_dir, new_run_dir, read_config
 from rswa_core.weighting import WEIGHTINGS
 from rswa_tools.launch import ACTOR_CPUS
 
@@ -41,7 +41,7 @@ def add_parser(sub):
                    help="one process, no DDS: the same trainer and run directory (what experiments use)")
     p.add_argument("--checkpoint-every", type=int, default=5000, metavar="STEPS",
                    help="env steps between checkpoints (default 5000)")
-    p.add_argument("--no-record", action="store_true", help="do not record the run to DIR/bag")
+    p.add_argument("--no-record", action="store_true", help=f"do not record the run to DIR/{BAG}")
     p.add_argument("--seed-from", metavar="BAG", help="the run starts with this bag's transitions (config key "
                    "seed_from; with offline_ratio, in a buffer of their own)")
     p.add_argument("--save-replay", action="store_true",
@@ -66,7 +66,7 @@ def refuse_ignored_flags(args) -> None:
     given += ["--set"] * bool(args.set) + ["--out"] * bool(args.out) + ["--config"] * (args.config != "default")
     if args.resume and given:
         raise ConfigError(f"{', '.join(given)} cannot change a resumed run: it continues with the config in "
-                          f"{args.resume}/config.yaml")
+                          f"{Path(args.resume) / CONFIG}")
     if args.local:
         ignored = ["--no-record"] * args.no_record + ["--foxglove"] * args.foxglove + \
                   ["--actors"] * (args.actors != 2) + ["--save-replay"] * args.save_replay + \

@@ -1,7 +1,7 @@
 # The comparison in docs/results.md: TD3 against TD3 + RSWA / RSWU / Averaged / Bootstrapped on two
 # MuJoCo tasks, 3 seeds, sized for a 2-core CPU (about 40 min with 2 cells at a time).
 # Cut from the paper (sec. 4.2) to fit: K=5 (paper: 100 for RSWA/RSWU, 10 for the ensembles),
-# 2x128 networks and batch 128 (paper: 2x256, 256), 15k env steps (paper: 1M-3M), warm-up 1k.
+# 2x128 networks and batch 128 (paper: two hidden layers, batch 256), 15k env steps (paper: 1M-3M), warm-up 1k.
 # Measured here, 1 thread: a TD3+RSWA K=5 step (env step + update) 10 ms, plain TD3 5 ms.
 name: small-td3-mujoco
 description: TD3 vs TD3+RSWA/RSWU/Averaged/Bootstrapped, K=5, 15k env steps, Hopper and InvertedDoublePendulum
