@@ -11,7 +11,8 @@ from rswa_tools.cli.flags import apply_flags
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["bench", "policy", "--threads", "4"], "rswa bench policy: --threads applies to rswa bench learner and flops only"),
+    (["bench", "policy", "--threads", "4"],
+     "rswa bench policy: --threads applies to rswa bench learner and flops only"),
     (["bench", "policy", "--ks", "2"], "rswa bench policy: --ks applies to rswa bench learner only"),
     (["bench", "learner", "--rate", "100"], "rswa bench learner: --rate applies to rswa bench policy only"),
     (["bench", "tax", "--seconds", "2"],

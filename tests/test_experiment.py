@@ -350,8 +350,9 @@ def test_the_verdict_table_says_supported_not_supported_or_not_yet_measured(tmp_
     assert verdicts["Hopper-v5"]["baseline_cell"]["cost"]["cpu_s_per_1m_env_steps"] == pytest.approx(10_000)
     parity = {p["env"]: p for p in results["parity"]}
     # the last 100 of 150 training episodes: 400 + seed, so 401 over seeds 0-2
-    assert parity["Hopper-v5"]["training_return"][0] == pytest.approx(401.0) and parity["Hopper-v5"]["within"]
-    assert parity["Walker2d-v5"]["seeds"] == 2 and not parity["Walker2d-v5"]["within"]
+    assert parity["Hopper-v5"]["training_return"][0] == pytest.approx(401.0)
+    assert parity["Hopper-v5"]["versus"] == "within"
+    assert parity["Walker2d-v5"]["seeds"] == 2 and parity["Walker2d-v5"]["versus"] == "above"
     text = (out / REPORT / REPORT_MD).read_text()
     assert "| Walker2d-v5 | rswa vs none | **not yet measured** | 3/3 vs 2/3 |" in text
     assert "| 20000 vs 10000 | 25.0 vs 50.0 |" in text

@@ -301,7 +301,8 @@ def verdicts(runs: list[RunResult], cells: list[dict], comparisons: list[dict], 
 def parity(cells: list[dict], published: dict | None) -> list[dict]:
     """A method held to a published table ({source, method, scores: {env: [mean, std]}}): its
     training return (each seed's last LAST_TRAINING_EPISODES training episodes, the metric such
-    tables give) within the published mean ± std, beside its evaluation return."""
+    tables give) against the published mean ± std (within, above or below), beside its evaluation
+    return."""
     rows = []
     for env, (mean, std) in (published or {}).get("scores", {}).items():
         found = [c for c in cells if c["env"] == env and c["weighting"] == published["method"]]
@@ -310,7 +311,8 @@ def parity(cells: list[dict], published: dict | None) -> list[dict]:
             c = found[0]
             ours, ours_std = _mean_std(c["training_return"])
             row.update({"seeds": len(c["seeds"]), "training_return": [ours, ours_std],
-                        "final": [c["final_mean"], c["final_std"]], "within": bool(abs(ours - mean) <= std)})
+                        "final": [c["final_mean"], c["final_std"]],
+                        "versus": "within" if abs(ours - mean) <= std else "above" if ours > mean else "below"})
         rows.append(row)
     return rows
 
@@ -497,12 +499,12 @@ def _parity_lines(rows: list[dict]) -> list[str]:
             continue
         table.append([p["env"], p["method"], str(p["seeds"]), f"{_fmt(p['training_return'][0])} ± "
                       f"{_fmt(p['training_return'][1])}", f"{_fmt(p['final'][0])} ± {_fmt(p['final'][1])}",
-                      f"{_fmt(p['published'][0])} ± {_fmt(p['published'][1])}", "yes" if p["within"] else "no"])
+                      f"{_fmt(p['published'][0])} ± {_fmt(p['published'][1])}", p["versus"]])
     return _table(f"## Against the published table\n\n{rows[0]['source']}: mean ± std over seeds of the training "
                   f"episodes' return, here each finished seed's last {LAST_TRAINING_EPISODES} training episodes "
-                  "(stochastic policy), beside the final deterministic evaluation. *Within*: the training return's "
-                  "mean lies within the published mean ± std.",
-                  ["env", "method", "seeds", "training return", "final evaluation", "published", "within"],
+                  "(stochastic policy), beside the final deterministic evaluation. *Versus published*: whether the "
+                  "training return's mean lies within the published mean ± std, above it or below it.",
+                  ["env", "method", "seeds", "training return", "final evaluation", "published", "versus published"],
                   "llrrrrl", table) + [""]
 
 
