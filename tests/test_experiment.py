@@ -295,16 +295,18 @@ def test_critic_diagnostics_read_the_k_critics_of_stats_records():
     assert critic_diagnostics([{"critic_td_errors": [1.0], "critic_weights": [1.0]}] * 5) is None, "K=1: no ensemble"
 
 
-def test_the_paper_scale_ppo_spec_runs_plain_ppo_first_on_the_recipe():
-    """paper-ppo-1m: 20 cells, the plain PPO cells (the parity check) first, Walker2d before Hopper,
-    RSWA with the paper's K=100, each cell 1M env steps on one thread with CleanRL's recipe."""
+def test_the_paper_scale_ppo_spec_pairs_each_seed_on_the_recipe():
+    """paper-ppo-1m: 20 cells, each seed's plain and RSWA cells side by side (a stopped grid leaves
+    paired seeds), Walker2d before Hopper, RSWA with the paper's K=100, each cell 1M env steps on one
+    thread with CleanRL's recipe."""
     from rswa_core.config import load_config
     from rswa_tools.experiment import cell_config
 
     spec = load_spec("paper-ppo-1m")
     grid = cells(spec)
-    assert len(grid) == 20 and [c.weighting for c in grid] == ["none"] * 10 + ["rswa"] * 10
-    assert [c.env for c in grid[:10]] == ["Walker2d-v5"] * 5 + ["Hopper-v5"] * 5
+    assert len(grid) == 20 and [c.weighting for c in grid] == ["none", "rswa"] * 10
+    assert [c.env for c in grid] == ["Walker2d-v5"] * 10 + ["Hopper-v5"] * 10
+    assert [c.seed for c in grid[:4]] == [0, 0, 1, 1]
     for cell in grid:
         cfg = cell_config(spec, cell)
         assert cfg.total_env_steps == 1_000_000 and cfg.threads == 1 and cfg.network.hidden == [64, 64]

@@ -1,7 +1,7 @@
 # The paper's Fig. 1, PPO column, at the standard MuJoCo budget of 1M env steps (the paper's curves
 # run to 3M), on CleanRL's ppo_continuous_action recipe (configs/ppo-*.yaml): plain PPO, then PPO +
 # RSWA with the paper's K=100 value nets, on Walker2d-v5 (a paper task) and Hopper-v5, 5 seeds.
-# The plain PPO cells, which run first, are also the parity check against CleanRL's published
+# The plain PPO cells are also the parity check against CleanRL's published
 # 1M-step table. Every cell is a deterministic --local run on one thread; on a 2-core AVX2 machine
 # a plain cell takes about half an hour and an RSWA cell about an hour. Results: docs/results.md
 # ("The paper's claims at scale"). Resume a stopped grid by running the same command again.
@@ -13,11 +13,13 @@ set:
   eval_every: 10000
   eval_episodes: 10
   threads: 1
+# The first key varies slowest: each seed's plain and RSWA cells run side by side, so that a stopped
+# grid leaves paired seeds, one task at a time.
 grid:
-  weighting: [none, rswa]
   env: [Walker2d-v5, Hopper-v5]
-  algo: [ppo]
   seed: [0, 1, 2, 3, 4]
+  weighting: [none, rswa]
+  algo: [ppo]
 parallel: 2
 checkpoint_every: 102400  # 50 rollouts of 2048: a checkpoint falls right after an update, losing no rollout
 reference: rswa
