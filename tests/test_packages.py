@@ -1,20 +1,62 @@
-"""The package boundaries: every import of another rswa package is declared, the packages import
-each other without a cycle, and the core imports no ROS. Imports inside functions count too, so a
-cycle cannot hide in one."""
+"""The package boundaries: every import of another rswa package or of a pip library is declared
+(package.xml's rosdep key, setup.py's pinned requirement), the packages import each other without a
+cycle, and the core imports no ROS. Imports inside functions count too, so a cycle cannot hide in
+one. rosdep itself resolves and checks every key, offline, against a local sources list."""
 
 from __future__ import annotations
 
 import ast
+import functools
+import importlib.metadata
+import os
 import re
+import subprocess
+import sys
 import xml.etree.ElementTree as ET
 
 import pytest
+import yaml
 from helpers import ROOT
 
 SRC = ROOT / "src"
 PYTHON_PACKAGES = ["rswa_core", "rswa_ros", "rswa_recorder", "rswa_learner", "rswa_actor", "rswa_sim", "rswa_tools"]
 ROS_MODULES = {"rclpy", "rswa_msgs", "builtin_interfaces", "rcl_interfaces", "ament_index_python", "std_msgs",
                "lifecycle_msgs", "sensor_msgs", "std_srvs", "trajectory_msgs"}
+ROS_KEYS = ROS_MODULES | {"rosidl_default_runtime"}  # exec keys that are ROS packages (rosdistro's distribution)
+RSWA_KEYS = ROOT / "rosdep" / "rswa.yaml"
+# The keys of rosdistro's rosdep/python.yaml that rswa uses, by the pip distribution each stands for.
+UPSTREAM_KEYS = {"python3-numpy": "numpy", "python3-yaml": "PyYAML", "python3-matplotlib": "matplotlib",
+                 "python3-pandas": "pandas"}
+# Libraries a package needs without naming them in an import: gymnasium's MuJoCo envs need mujoco,
+# torch.utils.tensorboard needs tensorboard, rliable's arch breaks on pandas 3 (requirements.txt).
+INDIRECT = {"rswa_core": {"mujoco", "tensorboard"}, "rswa_tools": {"pandas"}}
+
+
+def canonical(name: str) -> str:
+    return re.sub(r"[-_.]+", "-", name).lower()
+
+
+def pip_keys() -> dict[str, str]:
+    """rosdep key -> the pip distribution it installs: rswa's own keys and rosdistro's."""
+    ours = {key: rules["debian"]["pip"]["packages"][0] for key, rules in yaml.safe_load(RSWA_KEYS.read_text()).items()}
+    assert not ours.keys() & UPSTREAM_KEYS.keys(), "rosdep/rswa.yaml redefines a rosdistro key"
+    return {key: canonical(dist) for key, dist in {**ours, **UPSTREAM_KEYS}.items()}
+
+
+def constraint_versions() -> dict[str, str]:
+    pins = (line.split("==") for line in (ROOT / "constraints.txt").read_text().splitlines() if "==" in line)
+    return {canonical(name): version for name, version in pins}
+
+
+@functools.cache
+def module_distributions() -> dict[str, list[str]]:
+    return importlib.metadata.packages_distributions()
+
+
+def distribution_of(module: str) -> str:
+    """The pip distribution that provides a top-level module (mujoco, not mujoco-studio, for `mujoco`)."""
+    candidates = module_distributions()[module]
+    return canonical(next((d for d in candidates if canonical(d) == canonical(module)), candidates[0]))
 
 
 def imported_top_modules(package: str) -> dict[str, set[str]]:
@@ -33,12 +75,16 @@ def imported_top_modules(package: str) -> dict[str, set[str]]:
     return found
 
 
-def declared(package: str) -> tuple[set[str], set[str]]:
-    """(exec_depend of package.xml, install_requires of setup.py)."""
+def declared(package: str) -> tuple[set[str], dict[str, str | None]]:
+    """(exec_depend of package.xml, install_requires of setup.py: canonical name -> pinned version)."""
     xml = ET.parse(SRC / package / "package.xml").getroot()
     exec_deps = {e.text for e in xml.findall("exec_depend")}
     setup = (SRC / package / "setup.py").read_text()
-    requires = set(re.findall(r'"(\w+)"', re.search(r"install_requires=\[(.*?)\]", setup, re.S).group(1)))
+    entries = re.findall(r'"([^"]+)"', re.search(r"install_requires=\[(.*?)\]", setup, re.S).group(1))
+    requires = {}
+    for entry in entries:
+        name, _, version = entry.partition("==")
+        requires[name if name.startswith("rswa_") else canonical(name)] = version or None
     return exec_deps, requires
 
 
@@ -50,9 +96,73 @@ def test_every_rswa_import_is_declared(package):
     assert used <= exec_deps, f"{package} imports undeclared {sorted(used - exec_deps)} in package.xml: " \
                               f"{ {m: sorted(imports[m]) for m in used - exec_deps} }"
     python_deps = {m for m in used if m != "rswa_msgs"}  # rswa_msgs is a ROS interface package, not pip
-    assert python_deps <= requires, f"{package} setup.py misses {sorted(python_deps - requires)}"
+    assert python_deps <= requires.keys(), f"{package} setup.py misses {sorted(python_deps - requires.keys())}"
     ros = {m for m in imports if m in ROS_MODULES}
     assert ros <= exec_deps | {"ament_index_python"}, f"{package} imports undeclared ROS packages {ros - exec_deps}"
+
+
+@pytest.mark.parametrize("package", PYTHON_PACKAGES)
+def test_every_pip_library_is_declared_with_its_rosdep_key_and_tested_version(package):
+    """A library imported anywhere in the package (or needed by one, INDIRECT) has a rosdep key in
+    package.xml and a requirement in setup.py pinned at constraints.txt's version; package.xml
+    names no key that neither rswa's rosdep file nor rosdistro defines."""
+    exec_deps, requires = declared(package)
+    keys, versions = pip_keys(), constraint_versions()
+    imports = imported_top_modules(package)
+    libraries = {m for m in imports if m not in sys.stdlib_module_names and m not in ROS_MODULES
+                 and not m.startswith("rswa_")}
+    needed = {distribution_of(m) for m in libraries} | INDIRECT.get(package, set())
+    by_key = {keys[k] for k in exec_deps if k in keys}
+    assert needed <= by_key, f"{package}: no rosdep key in package.xml for {sorted(needed - by_key)}"
+    assert needed <= requires.keys(), f"{package}: setup.py misses {sorted(needed - requires.keys())}"
+    unknown = exec_deps - keys.keys() - ROS_KEYS - set(PYTHON_PACKAGES)
+    assert not unknown, f"{package}: package.xml keys that no rosdep source defines: {sorted(unknown)}"
+    pinned = {name: version for name, version in requires.items() if not name.startswith("rswa_")}
+    wrong = {name: (version, versions.get(name)) for name, version in pinned.items()
+             if name != "setuptools" and version != versions.get(name)}
+    assert not wrong, f"{package}: setup.py pins differ from constraints.txt (pinned, tested): {wrong}"
+
+
+def rosdep(args: list[str], sources: list[str], home) -> subprocess.CompletedProcess:
+    """rosdep offline: a sources list of local files, and an index naming Kilted with no released
+    packages (the ROS keys are skipped: resolving them needs rosdistro's distribution file)."""
+    (home / "sources.list.d").mkdir(exist_ok=True)
+    (home / "sources.list.d" / "50-rswa.list").write_text("".join(f"yaml file://{s}\n" for s in sources))
+    (home / "distribution.yaml").write_text(yaml.safe_dump(
+        {"type": "distribution", "version": 2, "release_platforms": {"debian": ["bookworm"]}, "repositories": {}}))
+    (home / "index.yaml").write_text(yaml.safe_dump({"type": "index", "version": 4, "distributions": {"kilted": {
+        "distribution": [f"file://{home}/distribution.yaml"], "distribution_status": "active",
+        "distribution_type": "ros2", "python_version": 3}}}))
+    env = {**os.environ, "ROSDEP_SOURCE_PATH": str(home / "sources.list.d"), "ROS_HOME": str(home / "ros"),
+           "ROSDISTRO_INDEX_URL": f"file://{home}/index.yaml", "ROS_DISTRO": "kilted", "ROS_PYTHON_VERSION": "3",
+           "PATH": f"{os.path.dirname(sys.executable)}:{os.environ['PATH']}"}  # its pip: this venv's
+    tool = os.path.join(os.path.dirname(sys.executable), "rosdep")
+    subprocess.run([tool, "update"], env=env, check=True, capture_output=True, timeout=120)
+    return subprocess.run([tool, *args, "--os", "debian:bookworm"], env=env, capture_output=True, text=True,
+                          timeout=120)
+
+
+def test_rosdep_resolves_and_finds_installed_every_key(tmp_path):
+    """`rosdep check --from-paths src --ignore-src` passes with rosdep/rswa.yaml and rosdistro's keys
+    (here stood in for by pip rules: offline, rosdistro's files are out of reach, and this venv is
+    where the libraries are). A key of no source, added to a copy of a package, fails the same check."""
+    upstream = tmp_path / "rosdistro-python-subset.yaml"
+    upstream.write_text(yaml.safe_dump({key: {"debian": {"pip": {"packages": [dist]}}}
+                                        for key, dist in UPSTREAM_KEYS.items()}))
+    sources = [str(RSWA_KEYS), str(upstream)]
+    skip = ["--skip-keys", " ".join(sorted(ROS_KEYS))]
+    check = ["check", "--from-paths", str(SRC), "--ignore-src", "--dependency-types", "exec", *skip]
+    done = rosdep(check, sources, tmp_path)
+    assert done.returncode == 0 and "All system dependencies have been satisfied" in done.stdout, \
+        done.stdout + done.stderr
+    bad = tmp_path / "src" / "rswa_bad"
+    bad.mkdir(parents=True)
+    xml = (SRC / "rswa_core" / "package.xml").read_text().replace("<name>rswa_core</name>", "<name>rswa_bad</name>")
+    (bad / "package.xml").write_text(xml.replace("<exec_depend>python3-numpy</exec_depend>",
+                                                 "<exec_depend>python3-numpy</exec_depend>"
+                                                 "<exec_depend>python3-no-such-library-pip</exec_depend>"))
+    refused = rosdep([*check[:2], str(bad), *check[3:]], sources, tmp_path)
+    assert refused.returncode != 0 and "python3-no-such-library-pip" in refused.stdout + refused.stderr
 
 
 def assert_acyclic(graph: dict[str, set[str]]) -> None:

@@ -16,7 +16,9 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
-  <!-- Python libraries from pip (requirements.txt): torch, numpy. -->
+  <!-- Python libraries from pip, by rosdistro's keys and rosdep/rswa.yaml's (README, "Native ROS 2"). -->
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-torch-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

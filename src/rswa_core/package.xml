@@ -7,7 +7,15 @@
   <maintainer email="rswa@example.org">rswa developers</maintainer>
   <license>Apache-2.0</license>
 
-  <!-- Python libraries from pip (requirements.txt): torch, numpy, gymnasium, mujoco, dm-control, safetensors, pyyaml, tensorboard. -->
+  <!-- Python libraries from pip, by rosdistro's keys and rosdep/rswa.yaml's (README, "Native ROS 2"). -->
+  <exec_depend>python3-dm-control-pip</exec_depend>
+  <exec_depend>python3-gymnasium-pip</exec_depend>
+  <exec_depend>python3-mujoco-pip</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-safetensors-pip</exec_depend>
+  <exec_depend>python3-tensorboard-pip</exec_depend>
+  <exec_depend>python3-torch-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

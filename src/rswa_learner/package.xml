@@ -12,7 +12,6 @@
   <exec_depend>rswa_core</exec_depend>
   <exec_depend>rswa_ros</exec_depend>
   <exec_depend>rswa_recorder</exec_depend>
-  <!-- Python libraries from pip (requirements.txt): torch, numpy. -->
 
   <test_depend>python3-pytest</test_depend>
 

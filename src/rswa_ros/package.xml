@@ -12,7 +12,9 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rswa_msgs</exec_depend>
   <exec_depend>rswa_core</exec_depend>
-  <!-- Python libraries from pip (requirements.txt): numpy, safetensors. -->
+  <!-- Python libraries from pip, by rosdistro's keys and rosdep/rswa.yaml's (README, "Native ROS 2"). -->
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-safetensors-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

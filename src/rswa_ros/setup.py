@@ -10,8 +10,12 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
     ],
-    # The rswa packages this one imports; rclpy and rswa_msgs come from ROS (package.xml).
-    install_requires=["setuptools", "rswa_core"],
+    # The rswa packages this one imports, and its pip libraries at the versions in constraints.txt;
+    # rclpy and the interfaces come from ROS (package.xml).
+    install_requires=[
+        "setuptools", "rswa_core",
+        "numpy==2.4.6", "safetensors==0.8.0",
+    ],
     zip_safe=False,
     python_requires=">=3.10",
 )

@@ -11,8 +11,12 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", ["config/inverted_pendulum.yaml"]),
     ],
-    # The rswa packages this one imports; rclpy and the interfaces come from ROS (package.xml).
-    install_requires=["setuptools", "rswa_ros"],
+    # The rswa packages this one imports, and its pip libraries at the versions in constraints.txt;
+    # rclpy and the interfaces come from ROS (package.xml).
+    install_requires=[
+        "setuptools", "rswa_ros",
+        "gymnasium==1.4.0", "mujoco==4.0.1", "numpy==2.4.6",
+    ],
     zip_safe=False,
     python_requires=">=3.10",
     entry_points={

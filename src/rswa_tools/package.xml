@@ -18,7 +18,16 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
-  <!-- Python libraries from pip (requirements.txt): matplotlib, rich, foxglove-sdk, numpy, pyyaml, rliable, ray. -->
+  <!-- Python libraries from pip, by rosdistro's keys and rosdep/rswa.yaml's (README, "Native ROS 2"). -->
+  <exec_depend>python3-foxglove-sdk-pip</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-pandas</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-ray-pip</exec_depend>
+  <exec_depend>python3-rich-pip</exec_depend>
+  <exec_depend>python3-rliable-pip</exec_depend>
+  <exec_depend>python3-torch-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

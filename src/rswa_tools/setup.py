@@ -11,8 +11,13 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
     ],
-    # The rswa packages this one imports; rclpy and rswa_msgs come from ROS (package.xml).
-    install_requires=["setuptools", "rswa_core", "rswa_ros", "rswa_recorder", "rswa_learner", "rswa_actor", "rswa_sim"],
+    # The rswa packages this one imports, and its pip libraries at the versions in constraints.txt;
+    # rclpy and the interfaces come from ROS (package.xml).
+    install_requires=[
+        "setuptools", "rswa_core", "rswa_ros", "rswa_recorder", "rswa_learner", "rswa_actor", "rswa_sim",
+        "foxglove-sdk==0.30.3", "matplotlib==3.11.2", "numpy==2.4.6", "pandas==2.3.3", "PyYAML==6.0.4",
+        "ray==2.58.0", "rich==15.0.0", "rliable==1.2.0", "torch==2.13.0",
+    ],
     zip_safe=False,
     python_requires=">=3.10",
     entry_points={
