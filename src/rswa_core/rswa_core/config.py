@@ -19,6 +19,7 @@ from .weighting import WEIGHTINGS
 
 ALGORITHMS = ("td3", "sac", "ppo")
 PRECISIONS = ("fp32", "bf16")
+DEVICES = ("auto", "cpu", "cuda")
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 
 
@@ -115,7 +116,7 @@ class TrainConfig:
                                 "transitions`) that the run starts with; they count as no env steps", None)
     offline_ratio: float = doc("share of each minibatch drawn from the seed_from data, kept in its own buffer that "
                                "online data never evicts (RLPD); 0: the seed_from data joins the replay buffer", 0.0)
-    device: str = doc("auto | cpu | cuda", "auto")
+    device: str = doc("where the learner updates: auto | cpu | cuda", "auto")
     threads: int = doc("torch intra-op threads (0: torch's default)", 0)
     precision: str = doc("fp32 | bf16 (autocasts the critic ensembles' matmuls; weights, optimizer state and "
                          "targets stay fp32)", "fp32")
@@ -155,7 +156,7 @@ class TrainConfig:
              "offline_ratio draws from seed_from data: set seed_from to a bag"),
             (not self.seed_from or self.algo != "ppo", "seed_from needs an off-policy algorithm: PPO learns from its "
              "own policy only"),
-            (self.device in ("auto", "cpu", "cuda"), "device must be auto, cpu or cuda"),
+            (self.device in DEVICES, f"device must be one of {DEVICES}, not {self.device!r}"),
             (self.precision in PRECISIONS, f"precision must be one of {PRECISIONS}, not {self.precision!r}"),
             (len(self.network.hidden) >= 1 and all(isinstance(h, int) and h > 0 for h in self.network.hidden),
              "network.hidden must be a list of positive ints"),
@@ -227,6 +228,25 @@ def _coerce(value: Any, typ: Any, path: str) -> Any:
             raise ConfigError(f"{path} must be a list, not {value!r}")
         return value
     raise ConfigError(f"{path}: unsupported type {typ}")
+
+
+def config_field(dotted: str) -> tuple[dataclasses.Field, Any]:
+    """The field of a dotted config key (e.g. ensemble.k) and its type."""
+    cls, f = TrainConfig, None
+    for part in dotted.split("."):
+        if cls is None or not dataclasses.is_dataclass(cls):
+            raise KeyError(dotted)
+        f = next((x for x in fields(cls) if x.name == part), None)
+        if f is None:
+            raise KeyError(dotted)
+        typ = get_type_hints(cls)[part]
+        cls = typ if dataclasses.is_dataclass(typ) else None
+    return f, typ
+
+
+def config_help(dotted: str) -> str:
+    """The one-line description a config key was declared with (doc())."""
+    return config_field(dotted)[0].metadata["help"]
 
 
 def from_dict(cls, data: dict, prefix: str = ""):

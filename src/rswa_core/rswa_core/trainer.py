@@ -24,6 +24,7 @@ from .acting import PolicyActor
 from .buffers import OfflineBuffer, ReplayBuffer, RolloutBuffer, mixed_batch
 from .checkpoint import load_checkpoint, save_checkpoint
 from .config import TrainConfig
+from .options import default
 from .envs import make_env
 from .factory import make_learner
 from . import seeds
@@ -87,10 +88,13 @@ def evaluate(actor: PolicyActor, env, episodes: int, seed: int) -> float:
 class Trainer:
     """One run in one run directory. Start one with Trainer.start, continue one with Trainer.resume."""
 
-    def __init__(self, cfg: TrainConfig, run_dir: Path, runner: str, checkpoint_every: int = 5000,
-                 save_replay: bool = True, log: Callable[[str], None] = print):
+    def __init__(self, cfg: TrainConfig, run_dir: Path, runner: str,
+                 checkpoint_every: int = default("checkpoint_every"), save_replay: bool | None = None,
+                 log: Callable[[str], None] = print):
         self.cfg, self.run_dir, self.runner, self.log = cfg, Path(run_dir), runner, log
-        self.checkpoint_every, self.save_replay = checkpoint_every, save_replay
+        self.checkpoint_every = checkpoint_every
+        # A local run always keeps its buffer in checkpoints (its resume is then exact); else the option.
+        self.save_replay = (runner == "local" or default("save_replay")) if save_replay is None else save_replay
         self.eval_env = make_env(cfg.env, cfg.seed + seeds.EVALUATION)
         obs_space, action_space = self.eval_env.observation_space, self.eval_env.action_space
         self.obs_dim, self.action_dim = obs_space.shape[0], action_space.shape[0]

@@ -8,6 +8,7 @@ import time
 from collections import Counter
 from dataclasses import dataclass, field
 
+from rswa_core.options import default
 from rswa_core.transitions import Transitions
 from rswa_ros.convert import BATCH_SIZE, BatchError, msg_to_transitions
 
@@ -33,7 +34,7 @@ class Intake:
     env_id: str
     obs_dim: int
     action_dim: int
-    heartbeat_timeout: float = 5.0
+    heartbeat_timeout: float = default("heartbeat_timeout")
     actors: dict[str, ActorRecord] = field(default_factory=dict)
     rejected: Counter = field(default_factory=Counter)
     accepted_batches: int = 0

@@ -18,7 +18,8 @@ from pathlib import Path
 
 from rclpy.node import Node
 
-from rswa_core.config import load_config, merge, overrides_from_items
+from rswa_core.config import config_help, load_config, merge, overrides_from_items
+from rswa_core.options import RUN_OPTIONS
 from rswa_core.run_dir import CONFIG, TENSORBOARD, default_run_dir
 from rswa_core.tensorboard import ScalarWriter
 from rswa_core.trainer import Trainer
@@ -38,15 +39,14 @@ PARAMETERS = {  # name: (default, description)
     "overrides": ([""], "config overrides as KEY=VALUE, e.g. ensemble.k=10"),
     "out": ("", "run directory (default runs/<algo>-<weighting>-<env>-<time>)"),
     "resume": ("", "run directory to continue from its latest checkpoint (a local or a distributed run)"),
-    "precision": ("", "fp32 | bf16 (default: the config's); bf16 autocasts the critic ensembles' matmuls"),
-    "device": ("", "auto | cpu | cuda (default: the config's)"),
+    **{key: ("", f"{config_help(key)} (default: the config's)") for key in ("precision", "device")},
     "publish_every": (50, "updates between policy broadcasts"),
-    "checkpoint_every": (5000, "env steps between checkpoints (also written on shutdown)"),
+    "checkpoint_every": RUN_OPTIONS["checkpoint_every"].parameter(),
     "stats_period": (1.0, "seconds between LearnerStats messages"),
     "max_lead_steps": (0, f"env steps actors may run ahead of the update-to-data ratio (0: {LEAD_BATCHES} batches "
                           "per live actor)"),
-    "heartbeat_timeout": (5.0, "seconds of silence after which an actor counts as gone"),
-    "save_replay": (False, "also checkpoint the replay buffer, so --resume continues with it"),
+    "heartbeat_timeout": RUN_OPTIONS["heartbeat_timeout"].parameter(),
+    "save_replay": RUN_OPTIONS["save_replay"].parameter(),
     "key_file": ("", "the run's HMAC key (rswa keygen): sign weights and flow control, accept only signed transitions"),
     "run_id": ("", "the run's id, the same on every node; needed with key_file"),
 }

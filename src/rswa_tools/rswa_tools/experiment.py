@@ -20,6 +20,7 @@ import yaml
 
 from rswa_core.config import (ConfigError, load_config, merge, overrides_from_items, resolve_shipped, set_dotted,
                               to_dict)
+from rswa_core.options import default
 from rswa_core.run_dir import CELL_LOG, CHECKPOINT, EXPERIMENT_SPEC, PROGRESS, SUMMARY, new_run_dir
 from rswa_core.signals import stop_on_signals
 from rswa_tools.placement import Local, RayCluster, Resources, connect, resources_from
@@ -43,7 +44,7 @@ class ExperimentSpec:
     # (a value may be a mapping of several settings that change together; its key then only names them)
     parallel: int = 1  # cells at a time on this machine
     resources: Resources = Resources()  # what each cell asks a Ray cluster for
-    checkpoint_every: int = 5000
+    checkpoint_every: int = default("checkpoint_every")
     reference: str = "rswa"  # the weighting (or the label) the report compares with each other method
     threshold: float | dict[str, float] | None = None  # the return the report times each run to
     published: dict | None = None  # a published table to hold a method to: {source, method, scores: {env: [mean, std]}}
@@ -117,7 +118,7 @@ def load_spec(name_or_path: str) -> ExperimentSpec:
                           config=str(data.get("config", "default")), overrides=overrides, grid=grid, vary=vary,
                           parallel=int(data.get("parallel", 1)),
                           resources=resources_from(data.get("resources", {}), str(path)),
-                          checkpoint_every=int(data.get("checkpoint_every", 5000)),
+                          checkpoint_every=int(data.get("checkpoint_every", default("checkpoint_every"))),
                           reference=str(data.get("reference", "rswa")),
                           threshold=_threshold(path, data.get("threshold")),
                           published=_published(path, data.get("published")))

@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 from rswa_core.config import TrainConfig
+from rswa_core.options import default
 from rswa_core.seeds import actor_seed
 from rswa_core.progress import Progress, RecentRate, progress_line, summary_line
 from rswa_core.run_dir import BAG, CHECKPOINT, LOGS, SUMMARY, node_log, read_config, read_summary, resumed_bag
@@ -48,8 +49,9 @@ def node_commands(run_dir: Path, actors: int, cfg: TrainConfig, record: bool, ba
     return cmds
 
 
-def train(run_dir: Path, actors: int, record: bool = True, save_replay: bool = False, foxglove: bool = False,
-          checkpoint_every: int = 5000, key_file: str | None = None, robots: list[str] = (),
+def train(run_dir: Path, actors: int, record: bool = True, save_replay: bool = default("save_replay"),
+          foxglove: bool = False, checkpoint_every: int = default("checkpoint_every"), key_file: str | None = None,
+          robots: list[str] = (),
           hosts: Local | RayCluster | None = None, discovery_server: bool = False,
           actor_cpus: float = ACTOR_CPUS) -> int:
     """Runs the nodes of the run in run_dir (see node_commands) until the learner is done or Ctrl-C.

@@ -6,6 +6,8 @@ from __future__ import annotations
 import json
 import sys
 
+from rswa_core.config import DEVICES
+
 from .flags import add_flag, apply_flags
 
 
@@ -27,7 +29,7 @@ def add_parser(sub):
     p.add_argument("target", choices=list(FLAGS))
     p.add_argument("--json", action="store_true", help="print only the JSON result line")
     add_flag(p, FLAGS, "--threads", type=int, what="torch threads")
-    add_flag(p, FLAGS, "--device", choices=["auto", "cpu", "cuda"], what="where the updates run")
+    add_flag(p, FLAGS, "--device", choices=DEVICES, what="where the updates run")
     add_flag(p, FLAGS, "--ks", what="ensemble sizes")
     add_flag(p, FLAGS, "--seconds", type=float, what="timed seconds per measurement")
     add_flag(p, FLAGS, "--rate", type=float, what="observations per second")

@@ -6,30 +6,46 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from rswa_core.config import ALGORITHMS, PRECISIONS, ConfigError, load_config, merge, overrides_from_items, set_dotted
+from rswa_core.config import (ALGORITHMS, DEVICES, PRECISIONS, ConfigError, config_field, config_help, load_config,
+                              merge, overrides_from_items, set_dotted)
 from rswa_core.envs import make_env
+from rswa_core.options import RUN_OPTIONS
 from rswa_core.run_dir import BAG, CONFIG, default_run_dir, new_run_dir, read_config
 from rswa_core.weighting import WEIGHTINGS
 from rswa_tools.launch import ACTOR_CPUS
 
-FLAG_KEYS = (("env", "env"), ("algo", "algo"), ("weighting", "ensemble.weighting"), ("k", "ensemble.k"),
-             ("steps", "total_env_steps"), ("seed", "seed"), ("precision", "precision"), ("device", "device"),
-             ("stop_at_return", "stop_at_return"), ("seed_from", "seed_from"))
+# The flags that set a config key: flag -> (key, argparse extras). Their help and type are the key's.
+FLAG_KEYS = {"env": ("env", {}), "algo": ("algo", {"choices": ALGORITHMS}),
+             "weighting": ("ensemble.weighting", {"choices": WEIGHTINGS}), "k": ("ensemble.k", {}),
+             "steps": ("total_env_steps", {}), "seed": ("seed", {}),
+             "precision": ("precision", {"choices": PRECISIONS}), "device": ("device", {"choices": DEVICES}),
+             "stop_at_return": ("stop_at_return", {"metavar": "R"}),
+             "seed_from": ("seed_from", {"metavar": "BAG"})}
+
+
+def add_config_flag(p, flag: str) -> None:
+    key, extras = FLAG_KEYS[flag]
+    typ = config_field(key)[1]
+    typ = next((t for t in (int, float) if t is typ or t in getattr(typ, "__args__", ())), None)
+    p.add_argument(f"--{flag.replace('_', '-')}", help=f"{config_help(key)} (config key {key})",
+                   **({"type": typ} if typ else {}), **extras)
+
+
+def add_option_flag(p, name: str, **extras) -> None:
+    option, flag = RUN_OPTIONS[name], f"--{name.replace('_', '-')}"
+    if isinstance(option.default, bool):  # a switch: off unless given
+        p.add_argument(flag, action="store_true", help=option.help, **extras)
+    else:
+        p.add_argument(flag, type=type(option.default), default=option.default,
+                       help=f"{option.help} (default {option.default})", **extras)
 
 
 def add_parser(sub):
     p = sub.add_parser("train", help="train a policy")
     p.add_argument("--config", default="default", help="YAML file or shipped config name (default: default)")
-    p.add_argument("--env", help="Gymnasium id or dmc:DOMAIN-TASK")
-    p.add_argument("--algo", choices=ALGORITHMS)
-    p.add_argument("--weighting", choices=WEIGHTINGS)
-    p.add_argument("--k", type=int, help="critics per ensemble")
-    p.add_argument("--steps", type=int, help="total env steps")
-    p.add_argument("--stop-at-return", type=float, metavar="R",
-                   help="end the run after the first evaluation whose return is >= R (config key stop_at_return)")
-    p.add_argument("--seed", type=int)
-    p.add_argument("--precision", choices=PRECISIONS, help="bf16: the critic ensembles' matmuls in bfloat16")
-    p.add_argument("--device", choices=["auto", "cpu", "cuda"], help="where the learner updates (default auto)")
+    for flag in FLAG_KEYS:
+        if flag != "seed_from":
+            add_config_flag(p, flag)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="any config key, e.g. td3.tau=0.01")
     p.add_argument("--actors", type=int, default=2, help="actor processes (default 2)")
     p.add_argument("--robots", metavar="NS,NS", help="ros: envs: one actor per robot, on the robot's topics "
@@ -39,13 +55,10 @@ def add_parser(sub):
                                                    "(one started --local or distributed)")
     p.add_argument("--local", action="store_true",
                    help="one process, no DDS: the same trainer and run directory (what experiments use)")
-    p.add_argument("--checkpoint-every", type=int, default=5000, metavar="STEPS",
-                   help="env steps between checkpoints (default 5000)")
+    add_option_flag(p, "checkpoint_every", metavar="STEPS")
     p.add_argument("--no-record", action="store_true", help=f"do not record the run to DIR/{BAG}")
-    p.add_argument("--seed-from", metavar="BAG", help="the run starts with this bag's transitions (config key "
-                   "seed_from; with offline_ratio, in a buffer of their own)")
-    p.add_argument("--save-replay", action="store_true",
-                   help="checkpoint the replay buffer too (always on with --local)")
+    add_config_flag(p, "seed_from")
+    add_option_flag(p, "save_replay")
     p.add_argument("--foxglove", action="store_true", help="also serve the topics to Foxglove on ws://127.0.0.1:8765")
     p.add_argument("--ray", nargs="?", const="", metavar="ADDRESS",
                    help="let a Ray cluster place the nodes: the cluster at ADDRESS (HOST:PORT or auto), or without "
@@ -62,7 +75,7 @@ def add_parser(sub):
 
 def refuse_ignored_flags(args) -> None:
     """A flag that would do nothing is an error, not a silent no-op."""
-    given = [f"--{flag}" for flag, _ in FLAG_KEYS if getattr(args, flag) is not None]
+    given = [f"--{flag.replace('_', '-')}" for flag in FLAG_KEYS if getattr(args, flag) is not None]
     given += ["--set"] * bool(args.set) + ["--out"] * bool(args.out) + ["--config"] * (args.config != "default")
     if args.resume and given:
         raise ConfigError(f"{', '.join(given)} cannot change a resumed run: it continues with the config in "
@@ -113,7 +126,7 @@ def run(args) -> int:
             make_env(read_config(run_dir).env).close()
         else:
             over: dict = {}
-            for flag, key in FLAG_KEYS:
+            for flag, (key, _) in FLAG_KEYS.items():
                 if getattr(args, flag) is not None:
                     set_dotted(over, key, getattr(args, flag))
             cfg = load_config(args.config, merge(over, overrides_from_items(args.set)))

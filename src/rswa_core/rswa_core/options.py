@@ -1,0 +1,29 @@
+"""How a run is driven, beside what it learns (the config, config.py): each option declared once,
+with its default and help. `rswa train`'s flags, the learner's ROS parameters, experiment specs,
+the launcher, the intake and the Trainer take their defaults and texts from here."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class RunOption:
+    default: object
+    help: str
+
+    def parameter(self) -> tuple[object, str]:
+        """As a node's PARAMETERS entry (rswa_ros.params.declare_parameters)."""
+        return self.default, self.help
+
+
+RUN_OPTIONS = {
+    "checkpoint_every": RunOption(5000, "env steps between checkpoints (also written on shutdown)"),
+    "save_replay": RunOption(False, "also checkpoint the replay buffer of a distributed run, so a resumed run "
+                                    "continues with it (a --local run always does)"),
+    "heartbeat_timeout": RunOption(5.0, "seconds of silence after which an actor counts as gone"),
+}
+
+
+def default(name: str):
+    return RUN_OPTIONS[name].default
