@@ -2,29 +2,11 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 import torch
-from helpers import small_config
-from rswa_core.buffers import ReplayBuffer
+from helpers import learner_batch, small_config
 from rswa_core.checkpoint import STATE_FILE, TENSORS_FILE, load_checkpoint, save_checkpoint
 from rswa_core.factory import make_learner
-
-
-def _batch(algo, learner, seed=0):
-    rng = np.random.default_rng(seed)
-    if algo == "ppo":
-        n = 128
-        end = np.zeros(n, np.float32)
-        end[-1] = 1
-        return {"obs": rng.standard_normal((n, 4), np.float32), "action": rng.standard_normal((n, 1), np.float32),
-                "reward": rng.standard_normal(n, np.float32), "next_obs": rng.standard_normal((n, 4), np.float32),
-                "terminated": np.zeros(n, np.float32), "truncated": np.zeros(n, np.float32),
-                "log_prob": rng.standard_normal(n, np.float32) - 1, "segment_end": end}
-    rb = ReplayBuffer(1000, 4, 1, seed=seed, bootstrap_k=3, bootstrap_p=0.5)
-    rb.add(rng.standard_normal((500, 4), np.float32), rng.uniform(-1, 1, (500, 1)).astype(np.float32),
-           rng.standard_normal(500, np.float32), rng.standard_normal((500, 4), np.float32), np.zeros(500, np.float32))
-    return rb.sample(64)
 
 
 @pytest.mark.parametrize("algo, weighting", [("td3", "rswa"), ("sac", "rswa"), ("ppo", "rswa"),
@@ -33,14 +15,14 @@ def test_checkpoint_round_trip_next_update_identical(algo, weighting, tmp_path):
     cfg = small_config(algo, weighting)
     first = make_learner(cfg, 4, 1, [-3.0], [3.0])
     for i in range(3):  # move optimisers, counters and RNGs off their initial state
-        first.update(_batch(algo, first, i))
+        first.update(learner_batch(algo, i))
     save_checkpoint(tmp_path / "ckpt", first.state(), {"algo": algo})
     torch.manual_seed(123)  # a fresh process would have another global RNG state
     second = make_learner(cfg, 4, 1, [-3.0], [3.0])
     state, meta = load_checkpoint(tmp_path / "ckpt")
     second.load_state(state)
     assert meta == {"algo": algo} and second.update_step == first.update_step
-    batch = _batch(algo, first, 99)
+    batch = learner_batch(algo, 99)
     s1, s2 = first.update(batch), second.update(batch)
     assert s1["critic_loss"] == s2["critic_loss"] and torch.equal(s1["weights"], s2["weights"])
     for (name, a), b in zip(first.state()["actor"].items(), second.state()["actor"].values()):
@@ -64,7 +46,7 @@ def test_interrupted_checkpoint_write_keeps_the_previous_one(tmp_path, monkeypat
 
     learner = make_learner(small_config("td3", "rswa"), 4, 1, [-3.0], [3.0])
     save_checkpoint(tmp_path / "latest", learner.state(), {"update_step": 1})
-    learner.update(_batch("td3", learner))
+    learner.update(learner_batch("td3"))
 
     def dies(*args, **kwargs):
         raise KeyboardInterrupt("killed mid-write")

@@ -20,6 +20,7 @@ from rswa_core.config import ConfigError, load_config, overrides_from_items
 from rswa_core.local import run_local
 from rswa_core.run_dir import (BAG, CHECKPOINT, CONFIG, EPISODES, EVALUATIONS, LOGS, PROGRESS, RUNNER_LOG, STATS,
                                SUMMARY, TENSORBOARD, new_run_dir, read_jsonl, read_summary)
+from rswa_core.statistics import NODE_STATS
 from rswa_core.trainer import Trainer
 from rswa_core.transitions import Transitions
 
@@ -193,9 +194,7 @@ def test_both_transports_write_the_same_run_directory(ros_env, tmp_path):
     for kind in a:
         if kind not in ("files", STATS):
             assert a[kind] == b[kind], kind
-    node_only = {"policy_version", "update_to_data_ratio", "num_actors", "batches_accepted", "batches_rejected",
-                 "sequence_gaps", "eval_return", "eval_env_steps", "eval_best_return", "eval_best_env_steps",
-                 "rejected", "refused"}
+    node_only = set(NODE_STATS) - {"updates_per_s", "env_steps_per_s"} | {"rejected", "refused"}  # local has rates
     assert set(b[STATS]) == set(a[STATS]) | node_only, "one stats schema, and the node's transport"
     assert {"critic_weights", "critic_td_errors", "td_error_mean", "q_mean"} <= set(a[STATS])
     for run in (local, distributed):

@@ -30,12 +30,11 @@ from .factory import make_learner
 from . import seeds
 from .networks import ActionScale
 from .progress import Progress
+from .statistics import PER_CRITIC_UPDATE_KEYS, UPDATE_STATS
 from .run_dir import (CHECKPOINT, EPISODES, EVALUATIONS, PROGRESS, RUNNER_LOG, STATS, SUMMARY, append_jsonl,
                       append_line, keep_until, new_run_dir, read_config, read_jsonl, write_json_atomic)
 from .transitions import Transitions, episode_segments
 
-UPDATE_STATS = ("critic_loss", "actor_loss", "alpha", "q_mean", "td_error_mean", "td_error_std", "td_error_min",
-                "td_error_max")  # the scalars every learner's update returns
 
 
 @dataclass
@@ -428,9 +427,9 @@ class Trainer:
         record = {"time": time.time(), "wall_s": round(self.wall_s(), 2), "update_step": self.learner.update_step,
                   "env_steps": self.env_steps, "replay_size": len(self.buffer),
                   **{key: float(stats.get(key, math.nan)) for key in UPDATE_STATS}}
-        if "weights" in stats:
-            record["critic_weights"] = [round(float(w), 6) for w in stats["weights"]]
-            record["critic_td_errors"] = [round(float(e), 6) for e in stats["td_errors"]]
+        for name, key in PER_CRITIC_UPDATE_KEYS.items():
+            if key in stats:
+                record[name] = [round(float(v), 6) for v in stats[key]]
         append_jsonl(self.run_dir / STATS, {**record, **driver})
 
     def write_summary(self, transport: dict | None = None) -> dict:

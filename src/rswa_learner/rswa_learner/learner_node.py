@@ -21,6 +21,8 @@ from rclpy.node import Node
 from rswa_core.config import config_help, load_config, merge, overrides_from_items
 from rswa_core.options import RUN_OPTIONS
 from rswa_core.run_dir import CONFIG, TENSORBOARD, default_run_dir
+from rswa_core.statistics import (EVAL_RETURN_TAG, NODE_STATS, PER_CRITIC_UPDATE_KEYS, UPDATE_STATS,
+                                  tensorboard_scalars)
 from rswa_core.tensorboard import ScalarWriter
 from rswa_core.trainer import Trainer
 from rswa_msgs.msg import ActorStatus, EpisodeReturn, FlowControl, LearnerStats, PolicyWeights, TransitionBatch
@@ -50,9 +52,6 @@ PARAMETERS = {  # name: (default, description)
     "key_file": ("", "the run's HMAC key (rswa keygen): sign weights and flow control, accept only signed transitions"),
     "run_id": ("", "the run's id, the same on every node; needed with key_file"),
 }
-NODE_STATS = ("policy_version", "updates_per_s", "env_steps_per_s", "update_to_data_ratio", "num_actors",
-              "batches_accepted", "batches_rejected", "sequence_gaps", "eval_return", "eval_env_steps",
-              "eval_best_return", "eval_best_env_steps")  # what stats.jsonl gets from LearnerStats beside the trainer's
 
 
 class LearnerNode(Node):
@@ -208,12 +207,11 @@ class LearnerNode(Node):
         off_policy_learning = learning_steps > 0 and not trainer.on_policy
         msg.update_to_data_ratio = updates / learning_steps if off_policy_learning else math.nan
         msg.replay_size = len(trainer.buffer)
-        for key in ("critic_loss", "actor_loss", "alpha", "q_mean", "td_error_mean", "td_error_std",
-                    "td_error_min", "td_error_max"):
+        for key in UPDATE_STATS:
             setattr(msg, key, float(s.get(key, math.nan)))
-        if "weights" in s:
-            msg.critic_weights = s["weights"].float().numpy().tolist()
-            msg.critic_td_errors = s["td_errors"].float().numpy().tolist()
+        for name, key in PER_CRITIC_UPDATE_KEYS.items():
+            if key in s:
+                setattr(msg, name, s[key].float().numpy().tolist())
         msg.version_lag_mean = intake.take_version_lag()
         msg.num_actors = len(intake.live_actors())
         msg.batches_accepted = intake.accepted_batches
@@ -229,16 +227,10 @@ class LearnerNode(Node):
         trainer.record_stats(s, update_step=updates, env_steps=steps, **{k: getattr(msg, k) for k in NODE_STATS},
                              rejected=dict(intake.rejected), refused=dict(self.trust.refused))
         trainer.write_progress(msg.env_steps_per_s)
-        self.tensorboard.scalars(steps, {
-            "train/updates_per_s": msg.updates_per_s, "train/env_steps_per_s": msg.env_steps_per_s,
-            "train/update_to_data_ratio": msg.update_to_data_ratio, "loss/critic": msg.critic_loss,
-            "loss/actor": msg.actor_loss, "sac/alpha": msg.alpha, "critics/q_mean": msg.q_mean,
-            "critics/td_error_mean": msg.td_error_mean, "critics/td_error_std": msg.td_error_std,
-            "critics/weight_max": max(msg.critic_weights) if len(msg.critic_weights) else math.nan,
-            "data/version_lag": msg.version_lag_mean, "data/batches_rejected": msg.batches_rejected})
+        self.tensorboard.scalars(steps, tensorboard_scalars(lambda name: getattr(msg, name)))
         if trainer.last_eval != self._logged_eval:  # each evaluation once, at its own env step
             self._logged_eval = trainer.last_eval
-            self.tensorboard.scalars(trainer.last_eval[0], {"eval/return": trainer.last_eval[1]})
+            self.tensorboard.scalars(trainer.last_eval[0], {EVAL_RETURN_TAG: trainer.last_eval[1]})
 
     # --- the node process (rswa_ros.node.node_main) ---
     def run(self) -> None:

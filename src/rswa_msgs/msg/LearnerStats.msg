@@ -20,6 +20,8 @@ float64 td_error_mean         # per-critic |TD error| (eq. 1) over the K critics
 float64 td_error_std
 float64 td_error_min
 float64 td_error_max
+float64 approx_kl             # PPO: mean approximate KL of the new policy to the rollout's, over the epochs; NaN else
+float64 entropy               # PPO: mean entropy of the policy over the epochs; NaN else
 float32[] critic_weights      # the K weights w_k of the last update, in critic order (RSWA: sorted by TD error)
 float32[] critic_td_errors    # the K per-critic |TD errors| of the last update
 float64 version_lag_mean      # mean (latest version - batch policy_version) of batches accepted in the period

@@ -1,0 +1,64 @@
+"""Every statistic a run reports, declared once: its name (the LearnerStats field, the stats.jsonl
+key), who measures it, and its TensorBoard tag. What each means is written beside its field in
+rswa_msgs/msg/LearnerStats.msg. The learner node fills LearnerStats, stats.jsonl and TensorBoard
+from this list, and a local run's stats.jsonl gets the update statistics from it too."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+
+@dataclass(frozen=True)
+class Statistic:
+    name: str
+    source: str  # "update": every learner's update returns it; "node": the learner node measures it
+    tensorboard: str | None = None  # its tag, logged each stats period (eval/return: at each evaluation)
+    per_critic: bool = False  # a list over the K critics; TensorBoard gets its largest entry
+
+
+STATISTICS = (
+    Statistic("critic_loss", "update", "loss/critic"),
+    Statistic("actor_loss", "update", "loss/actor"),
+    Statistic("alpha", "update", "sac/alpha"),
+    Statistic("q_mean", "update", "critics/q_mean"),
+    Statistic("td_error_mean", "update", "critics/td_error_mean"),
+    Statistic("td_error_std", "update", "critics/td_error_std"),
+    Statistic("td_error_min", "update"),
+    Statistic("td_error_max", "update"),
+    Statistic("approx_kl", "update", "ppo/approx_kl"),
+    Statistic("entropy", "update", "ppo/entropy"),
+    Statistic("critic_weights", "update", "critics/weight_max", per_critic=True),
+    Statistic("critic_td_errors", "update", per_critic=True),
+    Statistic("policy_version", "node"),
+    Statistic("updates_per_s", "node", "train/updates_per_s"),
+    Statistic("env_steps_per_s", "node", "train/env_steps_per_s"),
+    Statistic("update_to_data_ratio", "node", "train/update_to_data_ratio"),
+    Statistic("version_lag_mean", "node", "data/version_lag"),
+    Statistic("num_actors", "node"),
+    Statistic("batches_accepted", "node"),
+    Statistic("batches_rejected", "node", "data/batches_rejected"),
+    Statistic("sequence_gaps", "node"),
+    Statistic("eval_return", "node", "eval/return"),
+    Statistic("eval_env_steps", "node"),
+    Statistic("eval_best_return", "node"),
+    Statistic("eval_best_env_steps", "node"),
+)
+BY_NAME = {s.name: s for s in STATISTICS}
+# The scalars every learner's update returns (its per-critic lists come as "weights" and "td_errors").
+UPDATE_STATS = tuple(s.name for s in STATISTICS if s.source == "update" and not s.per_critic)
+NODE_STATS = tuple(s.name for s in STATISTICS if s.source == "node")
+PER_CRITIC_UPDATE_KEYS = {"critic_weights": "weights", "critic_td_errors": "td_errors"}
+EVAL_RETURN_TAG = BY_NAME["eval_return"].tensorboard
+
+
+def tensorboard_scalars(value_of: Callable[[str], object]) -> dict[str, float]:
+    """The stats period's TensorBoard scalars, each statistic read by name (eval/return apart: it is
+    logged at its evaluation's env step)."""
+    scalars = {}
+    for stat in STATISTICS:
+        if stat.tensorboard and stat.name != "eval_return":
+            value = value_of(stat.name)
+            scalars[stat.tensorboard] = (max(value) if len(value) else math.nan) if stat.per_critic else value
+    return scalars

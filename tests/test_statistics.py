@@ -1,0 +1,75 @@
+"""One declaration per statistic (rswa_core/statistics.py): every LearnerStats field is declared
+there or is one of the message's identity fields, every learner's update returns exactly the
+declared update statistics, and no list of statistic names or TensorBoard tag is written anywhere
+else in the source."""
+
+from __future__ import annotations
+
+import ast
+
+from helpers import ROOT, learner_batch, small_config
+
+from rswa_core.factory import make_learner
+from rswa_core.statistics import (BY_NAME, PER_CRITIC_UPDATE_KEYS, STATISTICS, UPDATE_STATS, tensorboard_scalars)
+
+# What a LearnerStats message says beside the statistics: whose run it is, its counters, its target
+# and the signing refusals (a map, sent as two lists).
+IDENTITY = {"header", "algorithm", "weighting", "ensemble_size", "update_step", "env_steps", "replay_size",
+            "refused_reasons", "refused_counts", "stop_at_return"}
+
+
+def test_every_learner_stats_field_is_a_declared_statistic_or_an_identity_field():
+    from rswa_msgs.msg import LearnerStats
+
+    fields = set(LearnerStats.get_fields_and_field_types())
+    assert fields - IDENTITY == set(BY_NAME), (sorted(fields - IDENTITY - set(BY_NAME)),
+                                               sorted(set(BY_NAME) - fields))
+    assert not IDENTITY & set(BY_NAME)
+    tags = [s.tensorboard for s in STATISTICS if s.tensorboard]
+    assert len(tags) == len(set(tags)), "two statistics share a TensorBoard tag"
+
+
+def test_the_learners_updates_return_the_declared_update_statistics_and_nothing_else():
+    """Each key an update returns is declared (the rest read as NaN: alpha for TD3, approx_kl for
+    SAC), and each declared update statistic comes from some learner."""
+    returned = set()
+    for algo, weighting in [("td3", "rswa"), ("sac", "rswa"), ("ppo", "rswa"), ("td3", "none")]:
+        learner = make_learner(small_config(algo, weighting), 4, 1, [-3.0], [3.0])
+        for seed in range(3 if algo == "td3" else 1):  # TD3's actor, and so actor_loss, waits policy_delay updates
+            stats = learner.update(learner_batch(algo, seed))
+        assert set(stats) <= set(UPDATE_STATS) | set(PER_CRITIC_UPDATE_KEYS.values()), (algo, sorted(stats))
+        returned |= set(stats)
+    assert returned == set(UPDATE_STATS) | set(PER_CRITIC_UPDATE_KEYS.values())
+
+
+def test_tensorboard_gets_each_tagged_statistic_the_per_critic_ones_as_their_largest():
+    values = {s.name: ([0.1, 0.7, 0.2] if s.per_critic else float(i)) for i, s in enumerate(STATISTICS)}
+    scalars = tensorboard_scalars(values.__getitem__)
+    assert scalars["critics/weight_max"] == 0.7 and scalars["loss/critic"] == values["critic_loss"]
+    assert "eval/return" not in scalars  # logged at its evaluation's env step instead
+
+
+def written_by_hand(tree: ast.AST) -> list[str]:
+    """A TensorBoard tag as a string, or a tuple/list/set of three or more statistic names."""
+    tags = {s.tensorboard for s in STATISTICS if s.tensorboard}
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Constant) and node.value in tags:
+            found.append(f"tag {node.value!r}")
+        elif isinstance(node, (ast.Tuple, ast.List, ast.Set)):
+            names = [e.value for e in node.elts if isinstance(e, ast.Constant) and e.value in BY_NAME]
+            if len(names) >= 3:
+                found.append(f"names {names}")
+    return found
+
+
+def test_no_statistic_is_declared_by_hand_outside_statistics_py():
+    written = {}
+    for path in sorted((ROOT / "src").rglob("*.py")):
+        if path.name != "statistics.py":
+            found = written_by_hand(ast.parse(path.read_text(), str(path)))
+            if found:
+                written[str(path.relative_to(ROOT))] = found
+    assert not written, f"statistics named by hand (use rswa_core.statistics): {written}"
+    assert written_by_hand(ast.parse('KEYS = ("critic_loss", "actor_loss", "q_mean")'))
+    assert written_by_hand(ast.parse('w.scalars(0, {"loss/critic": 1.0})'))
