@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 import torch
-from helpers import learner_batch, small_config
+from helpers import small_config
+from rswa_core.buffers import synthetic_update_inputs
 from rswa_core.checkpoint import STATE_FILE, TENSORS_FILE, load_checkpoint, save_checkpoint
 from rswa_core.factory import make_learner
 
@@ -15,14 +16,14 @@ def test_checkpoint_round_trip_next_update_identical(algo, weighting, tmp_path):
     cfg = small_config(algo, weighting)
     first = make_learner(cfg, 4, 1, [-3.0], [3.0])
     for i in range(3):  # move optimisers, counters and RNGs off their initial state
-        first.update(learner_batch(algo, i))
+        first.update(synthetic_update_inputs(cfg, 4, 1, seed=i)())
     save_checkpoint(tmp_path / "ckpt", first.state(), {"algo": algo})
     torch.manual_seed(123)  # a fresh process would have another global RNG state
     second = make_learner(cfg, 4, 1, [-3.0], [3.0])
     state, meta = load_checkpoint(tmp_path / "ckpt")
     second.load_state(state)
     assert meta == {"algo": algo} and second.update_step == first.update_step
-    batch = learner_batch(algo, 99)
+    batch = synthetic_update_inputs(cfg, 4, 1, seed=99)()
     s1, s2 = first.update(batch), second.update(batch)
     assert s1["critic_loss"] == s2["critic_loss"] and torch.equal(s1["weights"], s2["weights"])
     for (name, a), b in zip(first.state()["actor"].items(), second.state()["actor"].values()):
@@ -44,9 +45,10 @@ def test_interrupted_checkpoint_write_keeps_the_previous_one(tmp_path, monkeypat
     """A kill during a checkpoint write (simulated: the tensor write dies) leaves `latest` intact."""
     from rswa_core import checkpoint as ckpt
 
-    learner = make_learner(small_config("td3", "rswa"), 4, 1, [-3.0], [3.0])
+    cfg = small_config("td3", "rswa")
+    learner = make_learner(cfg, 4, 1, [-3.0], [3.0])
     save_checkpoint(tmp_path / "latest", learner.state(), {"update_step": 1})
-    learner.update(learner_batch("td3"))
+    learner.update(synthetic_update_inputs(cfg, 4, 1)())
 
     def dies(*args, **kwargs):
         raise KeyboardInterrupt("killed mid-write")

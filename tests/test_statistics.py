@@ -7,8 +7,9 @@ from __future__ import annotations
 
 import ast
 
-from helpers import ROOT, learner_batch, small_config
+from helpers import ROOT, small_config
 
+from rswa_core.buffers import synthetic_update_inputs
 from rswa_core.factory import make_learner
 from rswa_core.statistics import (BY_NAME, PER_CRITIC_UPDATE_KEYS, STATISTICS, UPDATE_STATS, tensorboard_scalars)
 
@@ -34,9 +35,10 @@ def test_the_learners_updates_return_the_declared_update_statistics_and_nothing_
     SAC), and each declared update statistic comes from some learner."""
     returned = set()
     for algo, weighting in [("td3", "rswa"), ("sac", "rswa"), ("ppo", "rswa"), ("td3", "none")]:
-        learner = make_learner(small_config(algo, weighting), 4, 1, [-3.0], [3.0])
-        for seed in range(3 if algo == "td3" else 1):  # TD3's actor, and so actor_loss, waits policy_delay updates
-            stats = learner.update(learner_batch(algo, seed))
+        cfg = small_config(algo, weighting)
+        learner, inputs = make_learner(cfg, 4, 1, [-3.0], [3.0]), synthetic_update_inputs(cfg, 4, 1)
+        for _ in range(3 if algo == "td3" else 1):  # TD3's actor, and so actor_loss, waits policy_delay updates
+            stats = learner.update(inputs())
         assert set(stats) <= set(UPDATE_STATS) | set(PER_CRITIC_UPDATE_KEYS.values()), (algo, sorted(stats))
         returned |= set(stats)
     assert returned == set(UPDATE_STATS) | set(PER_CRITIC_UPDATE_KEYS.values())

@@ -11,10 +11,7 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 from rswa_core import config as config_module
-from rswa_core.buffers import ReplayBuffer
 from rswa_core.config import load_config
 from rswa_core.local import run_local
 from rswa_core.run_dir import STATS, read_jsonl
@@ -161,24 +158,6 @@ def small_config(algo, weighting, steps=300, **extra):
             "network": {"hidden": [32, 32]}, "eval_every": 10**9, "eval_episodes": 0,
             "ppo": {"rollout_steps": 128, "minibatch_size": 32, "epochs": 2}}
     return load_config(None, config_module.merge(over, extra))
-
-
-def learner_batch(algo: str, seed: int = 0) -> dict:
-    """What one update of a small_config learner (obs 4, action 1, K=3) takes: a PPO rollout of 128
-    steps ending one segment, or a minibatch of 64 from a replay buffer with bootstrap masks."""
-    rng = np.random.default_rng(seed)
-    if algo == "ppo":
-        n = 128
-        end = np.zeros(n, np.float32)
-        end[-1] = 1
-        return {"obs": rng.standard_normal((n, 4), np.float32), "action": rng.standard_normal((n, 1), np.float32),
-                "reward": rng.standard_normal(n, np.float32), "next_obs": rng.standard_normal((n, 4), np.float32),
-                "terminated": np.zeros(n, np.float32), "truncated": np.zeros(n, np.float32),
-                "log_prob": rng.standard_normal(n, np.float32) - 1, "segment_end": end}
-    rb = ReplayBuffer(1000, 4, 1, seed=seed, bootstrap_k=3, bootstrap_p=0.5)
-    rb.add(rng.standard_normal((500, 4), np.float32), rng.uniform(-1, 1, (500, 1)).astype(np.float32),
-           rng.standard_normal(500, np.float32), rng.standard_normal((500, 4), np.float32), np.zeros(500, np.float32))
-    return rb.sample(64)
 
 
 def train(cfg, run_dir: Path) -> Trainer:

@@ -7,6 +7,8 @@ load_state() for checkpoints (None: nothing worth keeping).
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import torch
 
@@ -179,6 +181,35 @@ class RolloutBuffer:
             stream["segment_end"] = end
             parts.append(stream)
         return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+def bootstrap_masks(cfg) -> int:
+    """The masks each stored transition carries: K for a Bootstrapped ensemble, else none."""
+    return cfg.ensemble.k if cfg.ensemble.weighting == "bootstrapped" else 0
+
+
+def make_buffer(cfg, obs_dim: int, action_dim: int, seed: int, capacity: int = 0) -> ReplayBuffer | RolloutBuffer:
+    """The buffer a run of cfg learns from: PPO's rollout, or a replay buffer of cfg.replay_size."""
+    if cfg.algo == "ppo":
+        return RolloutBuffer()
+    return ReplayBuffer(capacity or cfg.replay_size, obs_dim, action_dim, seed, bootstrap_masks(cfg),
+                        cfg.ensemble.bootstrap_p)
+
+
+def synthetic_update_inputs(cfg, obs_dim: int, action_dim: int, device=None, seed: int = 0, size: int = 4096):
+    """Random transitions through the buffer a run of cfg learns from, for benchmarks and tests: a
+    function returning a replay minibatch per call, or (PPO) one whole rollout, the same each call."""
+    on_policy = cfg.algo == "ppo"
+    t = Transitions.random(cfg.ppo.rollout_steps if on_policy else size, obs_dim, action_dim, seed)
+    buffer = make_buffer(cfg, obs_dim, action_dim, seed, capacity=size)
+    if on_policy:
+        t = dataclasses.replace(t, log_prob=np.full(len(t), -1.0, np.float32))
+        buffer.add_transitions(t, t.action, "synthetic")
+        rollout = buffer.next_batch()
+        return lambda: rollout
+    buffer.add_transitions(t, t.action)
+    batch_size = cfg.algo_params().batch_size
+    return lambda: buffer.sample(batch_size, device or "cpu")
 
 
 def generalized_advantages(reward: np.ndarray, value: np.ndarray, next_value: np.ndarray,

@@ -21,7 +21,7 @@ from typing import Callable
 import numpy as np
 
 from .acting import PolicyActor
-from .buffers import OfflineBuffer, ReplayBuffer, RolloutBuffer, mixed_batch
+from .buffers import OfflineBuffer, ReplayBuffer, bootstrap_masks, make_buffer, mixed_batch
 from .checkpoint import load_checkpoint, save_checkpoint
 from .config import TrainConfig
 from .options import default
@@ -99,14 +99,9 @@ class Trainer:
         self.obs_dim, self.action_dim = obs_space.shape[0], action_space.shape[0]
         self.scale = ActionScale(action_space.low, action_space.high)
         self.learner = make_learner(cfg, self.obs_dim, self.action_dim, action_space.low, action_space.high)
-        if cfg.algo == "ppo":
-            self.buffer: ReplayBuffer | RolloutBuffer = RolloutBuffer()
-        else:
-            masks = cfg.ensemble.k if cfg.ensemble.weighting == "bootstrapped" else 0
-            self.buffer = ReplayBuffer(cfg.replay_size, self.obs_dim, self.action_dim, cfg.seed + seeds.REPLAY,
-                                       masks, cfg.ensemble.bootstrap_p)
+        self.buffer = make_buffer(cfg, self.obs_dim, self.action_dim, cfg.seed + seeds.REPLAY)
         # seed_from data apart from the online buffer when offline_ratio > 0
-        self.offline = OfflineBuffer(self.obs_dim, self.action_dim, cfg.seed + seeds.OFFLINE, masks,
+        self.offline = OfflineBuffer(self.obs_dim, self.action_dim, cfg.seed + seeds.OFFLINE, bootstrap_masks(cfg),
                                      cfg.ensemble.bootstrap_p) if cfg.offline_ratio else None
         self.on_policy = self.buffer.on_policy
         self.batch_size = 0 if self.on_policy else cfg.algo_params().batch_size

@@ -8,13 +8,12 @@ import sys
 
 import torch
 
-from rswa_core.buffers import ReplayBuffer
+from rswa_core.buffers import synthetic_update_inputs
 from rswa_core.config import load_config
 from rswa_core.critics import WeightedCriticEnsemble
 from rswa_core.factory import make_learner
 from rswa_core.learner_base import pick_device
 from rswa_core.reference import LoopCriticUpdate, LoopMLPs
-from rswa_core.transitions import Transitions
 from rswa_tools.bench.machine import sgemm_gflops, timed
 
 OBS_DIM, ACTION_DIM, BATCH = 17, 6, 256  # HalfCheetah-v5 sizes, the paper's batch
@@ -51,14 +50,12 @@ def td3_updates_per_s(k: int, precision: str, device: str, seconds: float) -> fl
     """Whole TD3 + RSWA updates (critics, delayed actor, targets) per second, batches sampled on the device."""
     cfg = load_config("td3-rswa", {"ensemble": {"k": k}, "precision": precision, "device": device})
     learner = make_learner(cfg, OBS_DIM, ACTION_DIM, [-1.0] * ACTION_DIM, [1.0] * ACTION_DIM)
-    replay = ReplayBuffer(10_000, OBS_DIM, ACTION_DIM, seed=0)
-    t = Transitions.random(10_000, OBS_DIM, ACTION_DIM)
-    replay.add_transitions(t, t.action)
+    minibatch = synthetic_update_inputs(cfg, OBS_DIM, ACTION_DIM, learner.device, size=10_000)
     delay = cfg.td3.policy_delay  # timed in runs of `delay` updates: one of them updates the actor too
 
     def updates():
         for _ in range(delay):
-            learner.update(replay.sample(BATCH, learner.device))
+            learner.update(minibatch())
     return delay / timed(updates, seconds, device=device)
 
 

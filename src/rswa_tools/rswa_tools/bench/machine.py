@@ -59,17 +59,23 @@ def sgemm_gflops(seconds: float, device: str = "cpu") -> float:
     return best
 
 
-def describe(seconds: float = 1.0) -> dict:
-    """The CPU, its vector extensions, its cores, and its sgemm peak on 1 thread and on torch's threads."""
+def describe(seconds: float = 1.0, measured: dict[int, float] | None = None) -> dict:
+    """The CPU, its vector extensions, its cores, and its CPU sgemm peak on 1 thread and on torch's
+    threads; measured: peaks a bench already took in the same run, by thread count (not taken twice)."""
     model, flags = cpu_model_and_flags()
-    threads = torch.get_num_threads()
+    threads, measured = torch.get_num_threads(), measured or {}
     out = {"cpu": model, "vector_extensions": flags, "cores": os.cpu_count(), "torch_threads": threads,
            "torch": torch.__version__}
-    try:
-        torch.set_num_threads(1)
-        out["sgemm_gflops_1_thread"] = round(sgemm_gflops(seconds), 1)
-    finally:
-        torch.set_num_threads(threads)
+
+    def peak(n: int) -> float:
+        if n in measured:
+            return round(measured[n], 1)
+        try:
+            torch.set_num_threads(n)
+            return round(sgemm_gflops(seconds), 1)
+        finally:
+            torch.set_num_threads(threads)
+    out["sgemm_gflops_1_thread"] = peak(1)
     if threads > 1:
-        out[f"sgemm_gflops_{threads}_threads"] = round(sgemm_gflops(seconds), 1)
+        out[f"sgemm_gflops_{threads}_threads"] = peak(threads)
     return out

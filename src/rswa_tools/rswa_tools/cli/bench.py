@@ -62,7 +62,10 @@ def _run(args) -> int:
     from rswa_tools.bench import machine
 
     result = _measure(args)
-    result["machine"] = machine.describe()  # after the measurement, which it must not disturb
+    # After the measurement, which it must not disturb; the learner bench's CPU peak is not taken twice.
+    on_cpu = result.get("device") == "cpu" and "sgemm_gflops" in result
+    cpu_peak = {result["threads"]: result["sgemm_gflops"]} if on_cpu else None
+    result["machine"] = machine.describe(measured=cpu_peak)
     print(json.dumps(result), flush=True)
     return 0
 
