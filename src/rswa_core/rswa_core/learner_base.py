@@ -38,6 +38,8 @@ class Learner:
                                action_high=tuple(map(float, action_high)), algorithm=self.algorithm)
         self.actor: torch.nn.Module
 
+    value_meaning: str  # what value_estimate returns, in words (rswa report says it)
+
     def value_estimate(self, obs) -> np.ndarray:
         """The learner's value of its deterministic policy at these states [N, obs_dim] -> [N]."""
         with torch.no_grad():

@@ -21,6 +21,8 @@ ADAM_EPS = 1e-5  # CleanRL's and baselines' PPO
 class PPOLearner(Learner):
     algorithm = "ppo"
     policy_kind = "gaussian"
+    value_meaning = ("the mean over the K value nets, in env reward units: the value of the stochastic policy "
+                     "that collected the rollouts, while the evaluation acts with its mean")
 
     def __init__(self, cfg: TrainConfig, obs_dim: int, action_dim: int, action_low, action_high):
         super().__init__(cfg, obs_dim, action_dim, action_low, action_high)

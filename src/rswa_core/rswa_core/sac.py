@@ -15,6 +15,8 @@ from .networks import SquashedGaussianActor
 class SACLearner(Learner):
     algorithm = "sac"
     policy_kind = "squashed_gaussian"
+    value_meaning = ("min over the two ensembles of the mean over the K critics, at the policy's mean action "
+                     "(Q without the entropy bonus)")
 
     def __init__(self, cfg: TrainConfig, obs_dim: int, action_dim: int, action_low, action_high):
         super().__init__(cfg, obs_dim, action_dim, action_low, action_high)

@@ -16,6 +16,7 @@ from .networks import DeterministicActor
 class TD3Learner(Learner):
     algorithm = "td3"
     policy_kind = "deterministic"
+    value_meaning = "min over the two ensembles of the mean over the K critics, at the policy's action"
 
     def __init__(self, cfg: TrainConfig, obs_dim: int, action_dim: int, action_low, action_high):
         super().__init__(cfg, obs_dim, action_dim, action_low, action_high)

@@ -357,6 +357,16 @@ def _time_to_threshold_row(c: dict) -> list[str]:
             _fmt(t["median_wall_s"], 0), walls]
 
 
+def _value_meanings(cells: list[dict]) -> str:
+    """What each algorithm's value estimate is (its learner says), for the algorithms in these cells."""
+    from rswa_core.factory import LEARNERS
+
+    algos = sorted({c["algo"] for c in cells})
+    if len(algos) == 1:
+        return LEARNERS[algos[0]].value_meaning
+    return "; ".join(f"{a.upper()}: {LEARNERS[a].value_meaning}" for a in algos)
+
+
 def _value_row(c: dict) -> list[str]:
     v = c["final_value"]
     mean, std = _mean_std([e - d for e, d in zip(v["estimate"], v["discounted_return"])])
@@ -381,8 +391,8 @@ _PER_METHOD_TABLES = (
      "lrrlrl", _time_to_threshold_row),
     ("final_value",
      lambda cells: "Value estimates at the final evaluation: the learner's value of the evaluation episodes' first "
-                   "states (min over the two ensembles of the mean over the K critics, at the policy's action) "
-                   "against the discounted return those episodes then got. Bias = estimate − return.",
+                   f"states ({_value_meanings(cells)}) against the discounted return those episodes then got. "
+                   "Bias = estimate − return.",
      ["method", "value estimate", "discounted return", "bias: mean ± std"], "lrrr", _value_row),
     ("critics",
      lambda cells: "The critics over the second half of training, from `stats.jsonl` (a record every few seconds), "
