@@ -142,7 +142,7 @@ def test_stop_at_return_holds_across_a_resume(tmp_path):
                       log=lambda _: None)
     assert not first["finished"] and first["stopped_at_target"] is None
     resumed = Trainer.resume(run, "local", log=lambda _: None)
-    assert resumed.wall_s_before == pytest.approx(first["wall_s"], abs=0.05)
+    assert resumed.clock.before[0] == pytest.approx(first["wall_s"], abs=0.05)
     summary = run_local(resumed, log=lambda _: None)
     target = summary["stopped_at_target"]
     assert summary["finished"] and target["env_steps"] == summary["env_steps"] == 400

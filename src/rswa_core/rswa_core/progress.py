@@ -88,3 +88,22 @@ def summary_line(summary: dict) -> str:
     if not math.isnan(best) and best != summary["eval_return"]:
         line += f" (best {best:.1f} at {summary['best_eval_env_steps']})"
     return line
+
+
+class RunClock:
+    """The wall and CPU seconds (every thread of the process) a run has trained, over all the
+    processes that continued it. CPU seconds are its cost, which a paused process (SIGSTOP) or a busy
+    machine does not inflate. It stops at the run's finish, so every file then says the same."""
+
+    def __init__(self, wall_s_before: float = 0.0, cpu_s_before: float = 0.0):
+        self.before = (wall_s_before, cpu_s_before)  # of the run's earlier processes (a resumed run)
+        self.start = (time.monotonic(), time.process_time())
+        self.stopped: tuple[float, float] | None = None
+
+    def read(self) -> tuple[float, float]:
+        if self.stopped is not None:
+            return self.stopped
+        return self.before[0] + time.monotonic() - self.start[0], self.before[1] + time.process_time() - self.start[1]
+
+    def stop(self) -> None:
+        self.stopped = self.read()

@@ -29,7 +29,7 @@ from .envs import make_env
 from .factory import make_learner
 from . import seeds
 from .networks import ActionScale
-from .progress import Progress
+from .progress import Progress, RunClock
 from .statistics import PER_CRITIC_UPDATE_KEYS, UPDATE_STATS
 from .run_dir import (CHECKPOINT, EPISODES, EVALUATIONS, PROGRESS, RUNNER_LOG, STATS, SUMMARY, append_jsonl,
                       append_line, keep_until, new_run_dir, read_config, read_jsonl, write_json_atomic)
@@ -118,10 +118,7 @@ class Trainer:
         self.best_eval: tuple[int, float] | None = None  # (env_steps, return) of the highest evaluation
         self.last_eval_update = -1  # the update step of the policy last evaluated
         self.reached_target: dict | None = None  # the evaluation that met stop_at_return, once one has
-        self.wall_s_before = 0.0  # training wall seconds of the run's earlier processes (a resumed run)
-        self.cpu_s_before = 0.0  # and their CPU seconds
-        self._clock_start = (time.monotonic(), time.process_time())
-        self._at_finish: tuple[float, float] | None = None  # the clocks stop at finish: every file then says the same
+        self.clock = RunClock()
         self.last_stats: dict = {}
         self.finished = False
         self._update_clock: tuple[int, float, float] | None = None  # (update, wall, process CPU) of the first update
@@ -290,17 +287,10 @@ class Trainer:
                                                    and not self.update_due())
 
     def wall_s(self) -> float:
-        """Wall seconds this run has trained, over all the processes that continued it."""
-        if self._at_finish is not None:
-            return self._at_finish[0]
-        return self.wall_s_before + time.monotonic() - self._clock_start[0]
+        return self.clock.read()[0]
 
     def cpu_s(self) -> float:
-        """CPU seconds (every thread of the process) this run has trained, over all the processes that
-        continued it: its cost, which a paused process (SIGSTOP) or a busy machine does not inflate."""
-        if self._at_finish is not None:
-            return self._at_finish[1]
-        return self.cpu_s_before + time.process_time() - self._clock_start[1]
+        return self.clock.read()[1]
 
     # --- evaluations and checkpoints, each on its own env-step schedule ---
     def acting_policy(self, seed: int) -> PolicyActor:
@@ -363,8 +353,7 @@ class Trainer:
         self.learner.load_state(s["learner"])
         self.env_steps, self.policy_version = int(s["env_steps"]), int(s["policy_version"])
         self.next_eval, self.seeded, self.acting_state = int(s["next_eval"]), int(s["seeded"]), s["acting"]
-        self.wall_s_before, self.cpu_s_before = float(s.get("wall_s", 0.0)), float(s.get("cpu_s", 0.0))
-        self._clock_start = (time.monotonic(), time.process_time())
+        self.clock = RunClock(float(s.get("wall_s", 0.0)), float(s.get("cpu_s", 0.0)))
         self.reached_target = s.get("reached_target")
         self.next_checkpoint = (self.env_steps // self.checkpoint_every + 1) * self.checkpoint_every
         if "replay" in s:
@@ -389,7 +378,8 @@ class Trainer:
         """The end of the run: the final policy is always evaluated, then checkpointed."""
         if self.cfg.eval_episodes and self.last_eval_update != self.learner.update_step:
             self.evaluate()
-        self.finished, self._at_finish = True, (self.wall_s(), self.cpu_s())
+        self.finished = True
+        self.clock.stop()
         summary = self.checkpoint(transport)
         self.write_progress()
         reached = " (stop_at_return reached)" if self.reached_target else ""
