@@ -361,6 +361,31 @@ def test_the_verdict_table_says_supported_not_supported_or_not_yet_measured(tmp_
     assert "| Hopper-v5 | none | 3 | 401.0 ± 1.0 |" in text
 
 
+def test_a_sweep_gets_a_verdict_per_cell_against_its_base_and_waits_for_every_run(tmp_path):
+    """The shape of halfcheetah-td3-100k: plain TD3, RSWA (the base) and RSWA with 2x128 critics
+    (a varied cell), 3 seeds each. Each other cell gets its own row against the base; while one run
+    has not finished, every row of the env is not yet measured."""
+    out = tmp_path / "exp"
+    methods = {"td3-none": (100, {"ensemble__weighting": "none", "ensemble__k": 1}),
+               "td3-rswa": (900, {"ensemble__weighting": "rswa", "ensemble__k": 5}),
+               "td3-rswa-small": (500, {"ensemble__weighting": "rswa", "ensemble__k": 5,
+                                        "network__hidden": [128, 128]})}
+    for name, (level, settings) in methods.items():
+        for seed in range(3):
+            synthetic_run(out / "HalfCheetah-v5" / name / f"seed{seed}",
+                          [(5000, level / 2, 1.0), (10_000, level + seed, 2.0)], env="HalfCheetah-v5", seed=seed,
+                          **settings)
+    (out / EXPERIMENT_SPEC).write_text(yaml.safe_dump({"name": "sweep", "reference": "rswa"}))
+    rows = {v["baseline"]: v for v in write_report(out, resamples=200, figure=False)["verdicts"]}
+    assert set(rows) == {"TD3", "TD3+RSWA hidden=128x128"} and {v["reference"] for v in rows.values()} == {"TD3+RSWA"}
+    assert rows["TD3"]["verdict"] == "supported" and rows["TD3+RSWA hidden=128x128"]["verdict"] == "supported"
+    assert rows["TD3"]["baseline_seeds"] == {"finished": 3, "all": 3}
+    summary = out / "HalfCheetah-v5" / "td3-none" / "seed2" / SUMMARY
+    summary.write_text(json.dumps({"finished": False, "stopped_at_target": None}))
+    rows = write_report(out, resamples=200, figure=False)["verdicts"]
+    assert {v["verdict"] for v in rows} == {"not yet measured"} and rows[0]["pending_runs"] == 1
+
+
 def test_a_run_that_stops_at_its_target_gets_the_auc_of_one_that_holds_it_to_the_budget(tmp_path):
     """The same climb to 900 at 4k env steps; one run stops there, the other runs on at 900 to its
     10k budget. Both get the same AUC, and a run that solves sooner gets the higher one."""

@@ -260,42 +260,80 @@ def summarize(runs: list[RunResult], reference: str = "rswa", thresholds: dict[s
 
 
 def verdicts(runs: list[RunResult], cells: list[dict], comparisons: list[dict], reference: str) -> list[dict]:
-    """Per env and method, whether the reference weighting beats it: supported where the interval of
+    """Per env and method, whether the reference beats it: supported where the interval of
     P(final higher) or of P(AUC higher) lies above 0.5 once every seed of both has finished; not
-    supported where neither does; not yet measured while a seed of either is still to finish. Only
-    for grids of one run per (env, weighting, seed): a sweep's cells have no single verdict."""
+    supported where neither does; not yet measured while a seed of either is still to finish. In a
+    grid of one run per (env, weighting, seed) the methods are the weightings; in a sweep (`vary`)
+    they are its cells, the reference its base, and any run of the env unfinished leaves every row
+    not yet measured (an unfinished run has no label to say which cell it belongs to)."""
     rows = []
     for env in sorted({r.env for r in runs}):
         in_env = [r for r in runs if r.env == env]
-        weightings = {r.weighting for r in in_env}
         seeds = [(r.weighting, r.seed) for r in in_env]
-        if reference not in weightings or len(seeds) != len(set(seeds)):
-            continue
-        for method in sorted(weightings - {reference}):
-            row = {"env": env, "reference": reference, "baseline": method}
-            for side, weighting in (("reference", reference), ("baseline", method)):
-                group = [r for r in in_env if r.weighting == weighting]
-                row[f"{side}_seeds"] = {"finished": sum(r.finished and len(r.steps) > 0 for r in group),
-                                        "all": len(group)}
-                found = [c for c in cells if c["env"] == env and c["weighting"] == weighting]
-                if found:
-                    row[f"{side}_cell"] = {k: found[0].get(k) for k in ("label", "final_iqm", "final_iqm_ci95",
-                                                                         "auc_iqm", "auc_iqm_ci95", "cost")}
-            labels = (row.get("reference_cell", {}).get("label"), row.get("baseline_cell", {}).get("label"))
-            match = [c for c in comparisons if c["env"] == env and (c["reference"], c["baseline"]) == labels]
-            if match:
-                row.update({m: match[0][m] for m in ("final", "auc")})
-            complete = all(row[f"{side}_seeds"]["finished"] == row[f"{side}_seeds"]["all"]
-                           for side in ("reference", "baseline"))
-            if not (complete and match):
-                row["verdict"] = "not yet measured"
-            else:
-                row["verdict"] = ("supported" if any(row[m]["ci95"][0] > 0.5 for m in ("final", "auc")) else
-                                  "not supported: the baseline is better" if any(row[m]["ci95"][1] < 0.5
-                                                                                  for m in ("final", "auc"))
-                                  else "not supported")
-            rows.append(row)
+        if len(seeds) == len(set(seeds)):
+            rows += _grid_verdicts(env, in_env, cells, comparisons, reference)
+        else:
+            rows += _sweep_verdicts(env, in_env, cells, comparisons, reference)
     return rows
+
+
+def _grid_verdicts(env: str, in_env: list[RunResult], cells: list[dict], comparisons: list[dict],
+                   reference: str) -> list[dict]:
+    weightings = {r.weighting for r in in_env}
+    if reference not in weightings:
+        return []
+    rows = []
+    for method in sorted(weightings - {reference}):
+        row = {"env": env, "reference": reference, "baseline": method}
+        for side, weighting in (("reference", reference), ("baseline", method)):
+            group = [r for r in in_env if r.weighting == weighting]
+            row[f"{side}_seeds"] = {"finished": sum(r.finished and len(r.steps) > 0 for r in group), "all": len(group)}
+            found = [c for c in cells if c["env"] == env and c["weighting"] == weighting]
+            if found:
+                row[f"{side}_cell"] = _verdict_cell(found[0])
+        rows.append(_decide(row, comparisons))
+    return rows
+
+
+def _sweep_verdicts(env: str, in_env: list[RunResult], cells: list[dict], comparisons: list[dict],
+                    reference: str) -> list[dict]:
+    env_cells = [c for c in cells if c["env"] == env]
+    base = reference_cell(env_cells, reference)
+    if base is None:
+        return []
+    pending = sum(not (r.finished and len(r.steps)) for r in in_env)
+    rows = []
+    for cell in env_cells:
+        if cell is base:
+            continue
+        row = {"env": env, "reference": base["label"], "baseline": cell["label"], "pending_runs": pending,
+               "reference_cell": _verdict_cell(base), "baseline_cell": _verdict_cell(cell)}
+        for side, c in (("reference", base), ("baseline", cell)):
+            row[f"{side}_seeds"] = {"finished": len(c["seeds"]), "all": len(c["seeds"]) + pending}
+        rows.append(_decide(row, comparisons))
+    return rows
+
+
+def _verdict_cell(cell: dict) -> dict:
+    return {k: cell.get(k) for k in ("label", "final_iqm", "final_iqm_ci95", "auc_iqm", "auc_iqm_ci95", "cost")}
+
+
+def _decide(row: dict, comparisons: list[dict]) -> dict:
+    labels = (row.get("reference_cell", {}).get("label"), row.get("baseline_cell", {}).get("label"))
+    match = [c for c in comparisons if c["env"] == row["env"] and (c["reference"], c["baseline"]) == labels]
+    if match:
+        row.update({m: match[0][m] for m in ("final", "auc")})
+    complete = not row.get("pending_runs") and all(row[f"{side}_seeds"]["finished"] == row[f"{side}_seeds"]["all"]
+                                                   for side in ("reference", "baseline"))
+    if not (complete and match):
+        row["verdict"] = "not yet measured"
+    elif any(row[m]["ci95"][0] > 0.5 for m in ("final", "auc")):
+        row["verdict"] = "supported"
+    elif any(row[m]["ci95"][1] < 0.5 for m in ("final", "auc")):
+        row["verdict"] = "not supported: the baseline is better"
+    else:
+        row["verdict"] = "not supported"
+    return row
 
 
 def parity(cells: list[dict], published: dict | None) -> list[dict]:
