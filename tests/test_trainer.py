@@ -153,6 +153,24 @@ def test_stop_at_return_holds_across_a_resume(tmp_path):
     assert len(read_jsonl(run / EVALUATIONS)) == 1
 
 
+def test_an_evaluation_is_dated_at_its_start_while_data_keeps_coming(tmp_path):
+    """A distributed learner's intake thread adds transitions while the update thread evaluates: the
+    record, the last evaluation and the target all carry the env steps at which the evaluation began."""
+    trainer = quiet_start(small(5000, stop_at_return=-1.0), tmp_path / "run")
+    trainer.add(random_transitions(400), "a")
+    value_estimate = trainer.learner.value_estimate
+
+    def value_while_a_batch_arrives(obs):
+        trainer.add(random_transitions(64, 1), "b")  # what the intake thread may do at any point
+        return value_estimate(obs)
+
+    trainer.learner.value_estimate = value_while_a_batch_arrives
+    assert trainer.evaluate_if_due() and trainer.env_steps == 464
+    (record,) = read_jsonl(tmp_path / "run" / EVALUATIONS)
+    assert record["env_steps"] == trainer.last_eval[0] == trainer.reached_target["env_steps"] == 400
+    assert trainer.next_eval == 800, "the next evaluation is due from the data this one saw"
+
+
 def test_the_progress_line_gives_the_time_left_and_the_best_evaluation():
     from rswa_core.progress import Progress, RecentRate, progress_line
 

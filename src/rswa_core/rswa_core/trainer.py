@@ -301,36 +301,38 @@ class Trainer:
     def evaluate_if_due(self) -> bool:
         if not self.cfg.eval_episodes or self.env_steps < self.next_eval:
             return False
-        self.evaluate()
-        while self.next_eval <= self.env_steps:
+        at = self.evaluate()[0]
+        while self.next_eval <= at:
             self.next_eval += self.cfg.eval_every
         return True
 
-    def evaluate(self) -> float:
-        """The deterministic policy's mean return; the record also holds the learner's value of the
-        episodes' first states beside the discounted return they then got (its estimation bias)."""
+    def evaluate(self) -> tuple[int, float]:
+        """The deterministic policy's mean return, at the env steps read once as it starts: a
+        distributed learner's intake thread adds data meanwhile. The record also holds the learner's
+        value of the episodes' first states beside the discounted return they then got (its bias)."""
         cfg = self.cfg
+        with self.lock:
+            at, update_step = self.env_steps, self.learner.update_step
         run = run_episodes(self.acting_policy(cfg.seed), self.eval_env, cfg.eval_episodes, cfg.seed + seeds.EVALUATION,
                            cfg.algo_params().gamma)
         ret = run.mean_return
         value = self.learner.value_estimate(run.start_obs)
         wall_s, cpu_s = round(self.wall_s(), 2), round(self.cpu_s(), 2)
-        self.last_eval, self.last_eval_update = (self.env_steps, ret), self.learner.update_step
+        self.last_eval, self.last_eval_update = (at, ret), update_step
         if self.best_eval is None or ret > self.best_eval[1]:
-            self.best_eval = (self.env_steps, ret)
-        append_jsonl(self.run_dir / EVALUATIONS, {"env_steps": self.env_steps, "return": ret,
-                                                  "episodes": cfg.eval_episodes,
-                                                  "update_step": self.learner.update_step, "wall_s": wall_s,
+            self.best_eval = (at, ret)
+        append_jsonl(self.run_dir / EVALUATIONS, {"env_steps": at, "return": ret, "episodes": cfg.eval_episodes,
+                                                  "update_step": update_step, "wall_s": wall_s,
                                                   "cpu_s": cpu_s, "value_estimate": float(np.mean(value)),
                                                   "discounted_return": float(np.mean(run.discounted_returns))})
-        self.log(f"eval at {self.env_steps} env steps: return {ret:.1f}")
+        self.log(f"eval at {at} env steps: return {ret:.1f}")
         target = cfg.stop_at_return
         if target is not None and ret >= target and self.reached_target is None:
-            self.reached_target = {"threshold": target, "return": ret, "env_steps": self.env_steps,
-                                   "update_step": self.learner.update_step, "wall_s": wall_s}
-            self.log(f"return {ret:.1f} >= stop_at_return {target:g}: stopping after {self.env_steps} env steps "
+            self.reached_target = {"threshold": target, "return": ret, "env_steps": at,
+                                   "update_step": update_step, "wall_s": wall_s}
+            self.log(f"return {ret:.1f} >= stop_at_return {target:g}: stopping after {at} env steps "
                      f"and {wall_s:.0f} s")
-        return ret
+        return at, ret
 
     def checkpoint_due(self) -> bool:
         return self.env_steps >= self.next_checkpoint
