@@ -14,10 +14,10 @@ import yaml
 from helpers import wait_for
 
 from rswa_core.config import ConfigError
-from rswa_tools.experiment import cells, load_spec
+from rswa_tools.experiment import cell_config, cells, load_spec, run_experiment
 from rswa_tools.report import area_under_curve, improvement_interval, iqm_interval, write_report
 from rswa_core.run_dir import (CHECKPOINT, EPISODES, EVALUATIONS, EXPERIMENT_SPEC, PROGRESS, REPORT, REPORT_JSON,
-                               REPORT_MD, RUNNER_LOG, SUMMARY, read_jsonl, read_summary)
+                               REPORT_MD, REPORT_RUNS, RUNNER_LOG, SUMMARY, new_run_dir, read_jsonl, read_summary)
 
 STEPS, CHECKPOINT_EVERY = 1000, 200
 SPEC = {
@@ -84,8 +84,8 @@ def test_tiny_grid_resumes_after_a_killed_cell_and_reports_its_numbers(tmp_path)
         assert steps == list(range(200, STEPS + 1, 200)), f"{run}: evaluations lost or repeated across the kill"
 
     results = write_report(out)
-    assert {Path(p).name for p in results["written"]} == {REPORT_MD, REPORT_JSON, "curves.png", "curves.svg",
-                                                          "values.png", "values.svg"}
+    assert {Path(p).name for p in results["written"]} == {REPORT_MD, REPORT_JSON, REPORT_RUNS, "curves.png",
+                                                          "curves.svg", "values.png", "values.svg"}
     table = (out / REPORT / REPORT_MD).read_text()
     reported = {(c["weighting"]): c for c in json.loads((out / REPORT / REPORT_JSON).read_text())["cells"]}
     assert set(reported) == {"rswa", "averaged"}
@@ -399,3 +399,57 @@ def test_a_run_that_stops_at_its_target_gets_the_auc_of_one_that_holds_it_to_the
     assert runs["stopped"].auc == pytest.approx(runs["ran-on"].auc)
     assert runs["sooner"].auc > runs["stopped"].auc
     assert area_under_curve([0, 10], [0.0, 10.0], horizon=20) == pytest.approx(7.5)
+
+
+def test_a_report_keeps_its_runs_so_a_grid_goes_on_where_their_directories_are_gone(tmp_path):
+    """The report's runs.json stands for finished runs: a later report over a new experiment
+    directory reports them again, and `rswa experiment --recorded` does not run them again."""
+    spec = {"name": "kept", "config": "default", "set": {"total_env_steps": 10_000, "algo": "td3"},
+            "grid": {"env": ["InvertedPendulum-v5"], "weighting": ["rswa", "none"], "seed": [0, 1]}}
+    spec_path, report = tmp_path / "kept.yaml", tmp_path / "report"
+    spec_path.write_text(yaml.safe_dump(spec))
+    loaded = load_spec(str(spec_path))
+
+    def finished_cells(out: Path, weighting: str, seeds, level: float) -> None:
+        (out / EXPERIMENT_SPEC).parent.mkdir(parents=True, exist_ok=True)
+        (out / EXPERIMENT_SPEC).write_text(spec_path.read_text())
+        for cell in cells(loaded):
+            if cell.weighting == weighting and cell.seed in seeds:
+                run = out / cell.path
+                run.mkdir(parents=True)
+                new_run_dir(run, cell_config(loaded, cell))
+                (run / EVALUATIONS).write_text("".join(json.dumps(
+                    {"env_steps": s, "return": level * s / 10_000 + cell.seed, "wall_s": s / 100}) + "\n"
+                    for s in (5000, 10_000)))
+                (run / SUMMARY).write_text(json.dumps({"finished": True, "stopped_at_target": None, "cpu_s": 50.0,
+                                                       "update_step": 9000, "env_steps": 10_000}))
+
+    finished_cells(tmp_path / "first", "rswa", (0, 1), 900.0)
+    before = write_report(tmp_path / "first", report, resamples=200, figure=False)
+    assert before["recorded"] == 0 and len(json.loads((report / REPORT_RUNS).read_text())["runs"]) == 2
+    # The first directory is gone; another machine finished a plain seed.
+    for path in sorted((tmp_path / "first").rglob("*"), reverse=True):
+        path.unlink() if path.is_file() else path.rmdir()
+    finished_cells(tmp_path / "second", "none", (0,), 100.0)
+    alone = write_report(tmp_path / "second", tmp_path / "alone", resamples=200, figure=False)
+    assert [c["label"] for c in alone["cells"]] == ["TD3"], "records join a report only when asked"
+    after = write_report(tmp_path / "second", report, resamples=200, recorded=report)
+    by_label = {c["label"]: c for c in after["cells"]}
+    assert after["recorded"] == 2 and by_label["TD3+RSWA"]["final"] == before["cells"][0]["final"] == [900.0, 901.0]
+    assert by_label["TD3"]["seeds"] == [0] and len(json.loads((report / REPORT_RUNS).read_text())["runs"]) == 3
+    assert (report / "curves.png").exists()
+
+    # The grid's RSWA cells, on a third machine: both recorded, so nothing runs and no run directory is made.
+    rswa_only = tmp_path / "rswa-only.yaml"
+    rswa_only.write_text(yaml.safe_dump({**spec, "grid": {**spec["grid"], "weighting": ["rswa"]}}))
+    lines = []
+    assert run_experiment(str(rswa_only), tmp_path / "third", log=lines.append, recorded=report) == 0
+    assert sum("not run again" in line for line in lines) == 2 and "2/2 cells finished" in lines[-1]
+    assert not list((tmp_path / "third").rglob(SUMMARY))
+    other = tmp_path / "other.yaml"
+    other.write_text(yaml.safe_dump({**spec, "set": {**spec["set"], "total_env_steps": 20_000}}))
+    with pytest.raises(ConfigError, match="made with other settings"):
+        run_experiment(str(other), tmp_path / "fourth", log=lines.append, recorded=report)
+    (report / REPORT_RUNS).write_text("{not json")
+    with pytest.raises(ConfigError, match="not a report's runs"):
+        run_experiment(str(rswa_only), tmp_path / "third", log=lines.append, recorded=report)

@@ -38,6 +38,7 @@ PROGRESS, SUMMARY, CHECKPOINT = "progress.json", "summary.json", Path("checkpoin
 RUNNER_LOG, TENSORBOARD, BAG, LOGS, CELL_LOG = "runner.log", "tensorboard", "bag", "logs", "train.log"
 EXPERIMENT_SPEC, REPORT = "experiment.yaml", "report"  # in an experiment directory
 REPORT_MD, REPORT_JSON = "results.md", "results.json"  # in its report directory
+REPORT_RUNS = "runs.json"  # in a report directory too: its finished runs as the report reads them
 
 
 def node_log(run_dir: str | Path, node: str) -> Path:

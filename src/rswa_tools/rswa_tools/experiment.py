@@ -4,7 +4,9 @@ time on this machine, or (--ray) each cell wherever a Ray cluster has the resour
 
 Each cell is a `rswa train --local` run in its own process and run directory. A finished cell
 (summary.json says finished) is never rerun; an unfinished one continues from its checkpoint, also
-when Ray restarts it on another node because its node died.
+when Ray restarts it on another node because its node died. --recorded REPORT_DIR: a cell that a
+report of this experiment holds finished (its runs.json) is not run either, so that a grid goes on
+where its earlier run directories are gone.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from rswa_core.run_dir import CELL_LOG, CHECKPOINT, EXPERIMENT_SPEC, PROGRESS, S
 from rswa_core.signals import stop_on_signals
 from rswa_tools.placement import Local, RayCluster, Resources, connect, resources_from
 from rswa_tools.plot import setting_text, value_text
+from rswa_tools.report import config_key, read_records
 
 SPEC_DIR = Path(__file__).resolve().parent / "experiments"
 SPEC_KEYS = ("name", "description", "config", "set", "grid", "vary", "parallel", "resources", "checkpoint_every",
@@ -239,11 +242,21 @@ def _progress_of(run_dir: Path) -> float:
 
 
 def run_experiment(spec_name: str, out: Path | None = None, parallel: int | None = None,
-                   log=print, progress_every: float = 10.0, ray: str | None = None) -> int:
+                   log=print, progress_every: float = 10.0, ray: str | None = None,
+                   recorded: Path | None = None) -> int:
     """Runs the grid; returns 0 when every cell finished, 1 when some failed, 130 on Ctrl-C.
     ray: None runs `parallel` cells at a time here; an address (or '' for a local cluster) runs
-    every cell as a Ray actor with the spec's resources."""
+    every cell as a Ray actor with the spec's resources. recorded: a report directory whose runs
+    count as finished cells."""
     spec = load_spec(spec_name)
+    text = resolve_spec_path(spec_name).read_text()
+    try:
+        done_elsewhere = {config_key(r.config) for r in read_records(recorded, yaml.safe_load(text) or {})} \
+            if recorded is not None else set()
+    except ValueError as e:
+        raise ConfigError(f"--recorded {e}") from None
+    if recorded is not None and not done_elsewhere:
+        raise ConfigError(f"--recorded {recorded}: no report's runs there (rswa report writes them)")
     if ray is not None and parallel is not None:
         raise ConfigError("--parallel and --ray: on Ray, the cluster's free resources decide how many cells run "
                           "at once (the spec's resources: per cell)")
@@ -254,7 +267,6 @@ def run_experiment(spec_name: str, out: Path | None = None, parallel: int | None
     out = Path(out) if out else Path("runs") / "experiments" / spec.name
     out.mkdir(parents=True, exist_ok=True)
     spec_copy = out / EXPERIMENT_SPEC
-    text = resolve_spec_path(spec_name).read_text()
     if spec_copy.exists():  # the grid may grow (more seeds, envs); the runs' settings may not change
         before, now = yaml.safe_load(spec_copy.read_text()) or {}, yaml.safe_load(text) or {}
         if any(before.get(k) != now.get(k) for k in ("config", "set")):
@@ -265,6 +277,9 @@ def run_experiment(spec_name: str, out: Path | None = None, parallel: int | None
     for cell in grid:
         run_dir = out / cell.path
         state = cell_state(run_dir)
+        if state != "done" and config_key(to_dict(cell_config(spec, cell))) in done_elsewhere:
+            log(f"  {cell}: finished in {recorded}; not run again")
+            continue
         if state == "new":  # written here, so that a bad spec fails before any cell runs
             run_dir.mkdir(parents=True, exist_ok=True)
             new_run_dir(run_dir, cell_config(spec, cell))

@@ -214,7 +214,11 @@ def panels(count: int, width: float, height: float):
 
 
 def make_figure(paths):
-    curves = load_all(paths)
+    return curves_figure(load_all(paths))
+
+
+def curves_figure(curves: list[Curve]):
+    """(figure, aggregate(curves)): one panel per env, a line and a one-std band per label."""
     groups = aggregate(curves)
     if not groups:
         raise ValueError("no evaluation returns in these runs")

@@ -2,7 +2,10 @@
 numbers and every seed's value, and learning curves (PNG and SVG).
 
 Numbers come from each run directory's evaluations.jsonl only: every E env steps, the deterministic
-policy's return averaged over the configured evaluation episodes. The statistics are rliable's
+policy's return averaged over the configured evaluation episodes. The report keeps its finished
+runs as it read them (runs.json, kilobytes a run): with --recorded, a later report over another
+experiment directory (a grid continued elsewhere, its earlier run directories gone) reports them
+again, and `rswa experiment --recorded` does not run them again. The statistics are rliable's
 (Agarwal et al., 2021): the interquartile mean (IQM) with stratified bootstrap intervals, and the
 probability of improvement of the reference method over each other one.
 """
@@ -12,7 +15,7 @@ from __future__ import annotations
 import json
 import math
 from collections import defaultdict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -20,8 +23,8 @@ import yaml
 
 from rswa_core import seeds
 from rswa_core.config import to_dict
-from rswa_core.run_dir import (CONFIG, EPISODES, EVALUATIONS, EXPERIMENT_SPEC, REPORT, REPORT_JSON, REPORT_MD, STATS,
-                               SUMMARY, read_config, read_jsonl)
+from rswa_core.run_dir import (CONFIG, EPISODES, EVALUATIONS, EXPERIMENT_SPEC, REPORT, REPORT_JSON, REPORT_MD,
+                               REPORT_RUNS, STATS, SUMMARY, read_config, read_jsonl)
 from rswa_tools.plot import run_labels
 
 RESAMPLES = 2000  # bootstrap resamples per interval (rliable's default, 50,000, takes minutes per report)
@@ -50,6 +53,12 @@ class RunResult:
     update_step: int = 0
     env_steps: int = 0
     training_returns: tuple = ()  # the returns of its training episodes, in the order they ended
+    config: dict = field(default_factory=dict)  # its whole TrainConfig, as to_dict gives it
+    recorded_in: Path | None = None  # a report's REPORT_RUNS it was read from (path: its run directory then)
+
+    @property
+    def reported(self) -> bool:
+        return self.finished and len(self.steps) > 0
 
     @property
     def final(self) -> float:
@@ -82,12 +91,11 @@ def area_under_curve(steps, returns, horizon: float | None = None) -> float:
 
 def load_runs(exp_dir: Path) -> list[RunResult]:
     """Every run directory under exp_dir (one holding config.yaml), with its evaluations."""
-    runs, configs = [], []
+    runs = []
     for run in sorted(config.parent for config in Path(exp_dir).rglob(CONFIG)):
         cfg = to_dict(read_config(run))
         evals = read_jsonl(run / EVALUATIONS)
         summary = json.loads((run / SUMMARY).read_text()) if (run / SUMMARY).exists() else {}
-        configs.append(cfg)
         runs.append(RunResult(cfg["env"], cfg["algo"], cfg["ensemble"]["weighting"], int(cfg["seed"]), "",
                               int(cfg["total_env_steps"]), np.asarray([e["env_steps"] for e in evals], float),
                               np.asarray([e["return"] for e in evals], float), [e.get("wall_s") for e in evals],
@@ -95,12 +103,76 @@ def load_runs(exp_dir: Path) -> list[RunResult]:
                               bool(summary.get("finished")), summary.get("stopped_at_target"), run,
                               critic_diagnostics(read_jsonl(run / STATS)), summary.get("cpu_s"),
                               int(summary.get("update_step", 0)), int(summary.get("env_steps", 0)),
-                              tuple(e["return"] for e in read_jsonl(run / EPISODES))))
-    # Labelled among the runs reported (finished, with evaluations), as `rswa plot` labels the same runs.
-    reported = [i for i, r in enumerate(runs) if r.finished and len(r.steps)]
-    for i, text in zip(reported, run_labels([configs[i] for i in reported])):
-        runs[i].label = text
+                              tuple(e["return"] for e in read_jsonl(run / EPISODES)), cfg))
+    label_runs(runs)
     return runs
+
+
+def label_runs(runs: list[RunResult]) -> None:
+    """Labels among the runs reported (finished, with evaluations), as `rswa plot` labels the same runs."""
+    reported = [r for r in runs if r.reported]
+    for r, text in zip(reported, run_labels([r.config for r in reported])):
+        r.label = text
+
+
+def config_key(config: dict) -> str:
+    """Two runs with the same key are the same run (deterministic on one machine)."""
+    return json.dumps(config, sort_keys=True)
+
+
+# --- a report's runs, kept beside it (REPORT_RUNS) ---
+def run_record(r: RunResult) -> dict:
+    """What the report reads of a finished run: its evaluations, its summary's counters, its critics'
+    diagnostics and the training episodes' window (not the episodes, stats or checkpoint)."""
+    return {"config": r.config, "source": str(r.path), "finished": True, "stopped_at_target": r.stopped_at_target,
+            "cpu_s": r.cpu_s, "update_step": r.update_step, "env_steps": r.env_steps, "critics": r.critics,
+            "evaluations": {"env_steps": r.steps.tolist(), "return": r.returns.tolist(), "wall_s": r.wall_s,
+                            "value_estimate": r.value_estimates, "discounted_return": r.discounted_returns},
+            "last_training_returns": list(r.training_returns[-LAST_TRAINING_EPISODES:])}
+
+
+def from_record(d: dict, where: Path) -> RunResult:
+    cfg, e = d["config"], d["evaluations"]
+    return RunResult(cfg["env"], cfg["algo"], cfg["ensemble"]["weighting"], int(cfg["seed"]), "",
+                     int(cfg["total_env_steps"]), np.asarray(e["env_steps"], float), np.asarray(e["return"], float),
+                     e["wall_s"], e["value_estimate"], e["discounted_return"], True, d["stopped_at_target"],
+                     Path(d["source"]), d["critics"], d["cpu_s"], int(d["update_step"]), int(d["env_steps"]),
+                     tuple(d["last_training_returns"]), cfg, where)
+
+
+def read_records(path: Path, spec: dict | None = None) -> list[RunResult]:
+    """The runs kept in a report directory (or its REPORT_RUNS file); [] where it has none. spec: the
+    experiment's, whose config and set the records must have been made with."""
+    path = Path(path)
+    path = path / REPORT_RUNS if path.is_dir() else path
+    if not path.exists():
+        return []
+    try:
+        data = json.loads(path.read_text())
+        made_with = data["experiment"]
+        records = [from_record(d, path) for d in data["runs"]]
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
+        raise ValueError(f"{path}: not a report's runs ({type(e).__name__}: {e})") from None
+    if spec is not None and any(made_with.get(k) != spec.get(k) for k in ("config", "set")):
+        raise ValueError(f"{path}: its runs were made with other settings (config/set) than this experiment's")
+    return records
+
+
+def write_records(path: Path, runs: list[RunResult], spec: dict) -> None:
+    kept = sorted((r for r in runs if r.reported), key=lambda r: (r.env, r.label, r.seed))
+    path.write_text(json.dumps({"experiment": {k: spec.get(k) for k in ("name", "config", "set")},
+                                "runs": [run_record(r) for r in kept]}, indent=1) + "\n")
+
+
+def with_records(runs: list[RunResult], records: list[RunResult]) -> list[RunResult]:
+    """runs, and the records of runs they do not hold finished (a run directory outranks its record;
+    an unfinished run directory of a recorded run is not work left)."""
+    finished = {config_key(r.config) for r in runs if r.reported}
+    records = [r for r in records if config_key(r.config) not in finished]
+    recorded = {config_key(r.config) for r in records}
+    out = [r for r in runs if r.reported or config_key(r.config) not in recorded] + records
+    label_runs(out)
+    return out
 
 
 def critic_diagnostics(records: list[dict], from_fraction: float = 0.5) -> dict | None:
@@ -202,7 +274,7 @@ def summarize(runs: list[RunResult], reference: str = "rswa", thresholds: dict[s
     groups: dict[tuple[str, str], list[RunResult]] = defaultdict(list)
     unfinished = []
     for r in runs:
-        if r.finished and len(r.steps):
+        if r.reported:
             groups[(r.env, r.label)].append(r)
         else:
             unfinished.append(str(r.path))
@@ -287,7 +359,7 @@ def _grid_verdicts(env: str, in_env: list[RunResult], cells: list[dict], compari
         row = {"env": env, "reference": reference, "baseline": method}
         for side, weighting in (("reference", reference), ("baseline", method)):
             group = [r for r in in_env if r.weighting == weighting]
-            row[f"{side}_seeds"] = {"finished": sum(r.finished and len(r.steps) > 0 for r in group), "all": len(group)}
+            row[f"{side}_seeds"] = {"finished": sum(r.reported for r in group), "all": len(group)}
             found = [c for c in cells if c["env"] == env and c["weighting"] == weighting]
             if found:
                 row[f"{side}_cell"] = _verdict_cell(found[0])
@@ -301,7 +373,7 @@ def _sweep_verdicts(env: str, in_env: list[RunResult], cells: list[dict], compar
     base = reference_cell(env_cells, reference)
     if base is None:
         return []
-    pending = sum(not (r.finished and len(r.steps)) for r in in_env)
+    pending = sum(not r.reported for r in in_env)
     rows = []
     for cell in env_cells:
         if cell is base:
@@ -567,14 +639,21 @@ def spec_thresholds(spec: dict, envs) -> dict[str, float]:
 
 
 def write_report(exp_dir: Path, out_dir: Path | None = None, figure: bool = True,
-                 resamples: int = RESAMPLES) -> dict:
-    """Writes REPORT_MD, REPORT_JSON and curves.png/.svg into out_dir (default EXPERIMENT_DIR/REPORT)."""
+                 resamples: int = RESAMPLES, recorded: Path | None = None) -> dict:
+    """Writes REPORT_MD, REPORT_JSON, REPORT_RUNS and the figures into out_dir (default
+    EXPERIMENT_DIR/REPORT). recorded: a report directory of the same experiment whose runs join those
+    under exp_dir (where both hold a run, exp_dir's finished one counts)."""
     exp_dir = Path(exp_dir)
     out_dir = Path(out_dir) if out_dir else exp_dir / REPORT
     spec = {}
     if (exp_dir / EXPERIMENT_SPEC).exists():
         spec = yaml.safe_load((exp_dir / EXPERIMENT_SPEC).read_text()) or {}
     runs = load_runs(exp_dir)
+    if recorded is not None:
+        records = read_records(recorded, spec or None)
+        if not records:
+            raise ValueError(f"--recorded {recorded}: no report's runs there")
+        runs = with_records(runs, records)
     if not runs:
         raise ValueError(f"{exp_dir}: no run directories ({CONFIG}) under it")
     results = summarize(runs, str(spec.get("reference", "rswa")), spec_thresholds(spec, {r.env for r in runs}),
@@ -584,14 +663,16 @@ def write_report(exp_dir: Path, out_dir: Path | None = None, figure: bool = True
         raise ValueError(f"{exp_dir}: no finished run with evaluations yet")
     out_dir.mkdir(parents=True, exist_ok=True)
     text = markdown(results, f"Experiment {spec.get('name', exp_dir.name)}")
-    written = []
+    reported = [r for r in runs if r.reported]
+    write_records(out_dir / REPORT_RUNS, reported, spec)
+    written = [str(out_dir / REPORT_RUNS)]
     if figure:
         from rswa_tools import plot
 
-        fig, _ = plot.make_figure([r.path for r in runs if r.finished and len(r.steps)])
-        written = plot.save(fig, str(out_dir / "curves.png"))
+        fig, _ = plot.curves_figure([plot.Curve(r.env, r.label, r.seed, r.steps, r.returns, str(r.path),
+                                                bool(r.stopped_at_target)) for r in reported])
+        written += plot.save(fig, str(out_dir / "curves.png"))
         text += "\n![learning curves](curves.png)\n"
-        reported = [r for r in runs if r.finished and len(r.steps)]
         if all(v is not None for r in reported for v in r.value_estimates):
             written += plot.save(plot.value_figure(reported), str(out_dir / "values.png"))
             text += "\n![value estimates against discounted returns](values.png)\n"
@@ -610,4 +691,5 @@ def write_report(exp_dir: Path, out_dir: Path | None = None, figure: bool = True
     (out_dir / REPORT_MD).write_text(text)
     (out_dir / REPORT_JSON).write_text(json.dumps(results, indent=2))
     results["written"] = [str(out_dir / REPORT_MD), str(out_dir / REPORT_JSON), *written]
+    results["recorded"] = sum(r.recorded_in is not None for r in reported)
     return results

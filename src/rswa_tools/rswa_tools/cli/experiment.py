@@ -18,13 +18,16 @@ def add_parser(sub):
     p.add_argument("--ray", nargs="?", const="", metavar="ADDRESS",
                    help="run each cell on a Ray cluster, with the spec's resources: the cluster at ADDRESS "
                         "(HOST:PORT or auto), or without one a local cluster (docs/cluster.md)")
+    p.add_argument("--recorded", metavar="REPORT_DIR",
+                   help="a report of this experiment (rswa report --out): its finished runs are not run again")
     return p
 
 
 def run(args) -> int:
     try:
         return run_experiment(args.spec, Path(args.out) if args.out else None, args.parallel,
-                              lambda line: print(line, flush=True), ray=args.ray)
+                              lambda line: print(line, flush=True), ray=args.ray,
+                              recorded=Path(args.recorded) if args.recorded else None)
     except ConfigError as e:
         print(f"rswa experiment: {e}", file=sys.stderr)
         return 2

@@ -14,6 +14,8 @@ def add_parser(sub):
     p.add_argument("experiment_dir")
     p.add_argument("--out", help="output directory (default EXPERIMENT_DIR/report)")
     p.add_argument("--no-figure", action="store_true", help="skip the curves")
+    p.add_argument("--recorded", metavar="REPORT_DIR",
+                   help="an earlier report of this experiment: its runs (runs.json) join those of EXPERIMENT_DIR")
     p.add_argument("--resamples", type=int, default=RESAMPLES,
                    help=f"bootstrap resamples per interval (default {RESAMPLES})")
     return p
@@ -24,11 +26,15 @@ def run(args) -> int:
         if args.resamples < 100:
             raise ValueError(f"--resamples {args.resamples}: at least 100 make an interval")
         results = write_report(Path(args.experiment_dir), Path(args.out) if args.out else None,
-                               figure=not args.no_figure, resamples=args.resamples)
+                               figure=not args.no_figure, resamples=args.resamples,
+                               recorded=Path(args.recorded) if args.recorded else None)
     except (ValueError, FileNotFoundError) as e:
         print(f"rswa report: {e}", file=sys.stderr)
         return 2
     print(Path(results["written"][0]).read_text())
+    if results["recorded"]:
+        print(f"rswa report: {results['recorded']} of its runs read from {results['written'][2]} "
+              "(their run directories are not under the experiment directory)", file=sys.stderr)
     for path in results["written"]:
         print(f"wrote {path}", file=sys.stderr)
     return 0
