@@ -6,12 +6,16 @@ else in the source."""
 from __future__ import annotations
 
 import ast
+import math
+
+import torch
 
 from helpers import ROOT, small_config
 
 from rswa_core.buffers import synthetic_update_inputs
 from rswa_core.factory import make_learner
-from rswa_core.statistics import (BY_NAME, PER_CRITIC_UPDATE_KEYS, STATISTICS, UPDATE_STATS, tensorboard_scalars)
+from rswa_core.statistics import (BY_NAME, PER_CRITIC_UPDATE_KEYS, STATISTICS, UPDATE_STATS, tensorboard_scalars,
+                                  update_values)
 
 # What a LearnerStats message says beside the statistics: whose run it is, its counters, its target
 # and the signing refusals (a map, sent as two lists).
@@ -49,6 +53,17 @@ def test_tensorboard_gets_each_tagged_statistic_the_per_critic_ones_as_their_lar
     scalars = tensorboard_scalars(values.__getitem__)
     assert scalars["critics/weight_max"] == 0.7 and scalars["loss/critic"] == values["critic_loss"]
     assert "eval/return" not in scalars  # logged at its evaluation's env step instead
+
+
+def test_an_updates_statistics_read_the_same_for_the_message_and_the_file():
+    """update_values: one conversion for LearnerStats and stats.jsonl; a statistic this learner has
+    not is NaN, and a bf16 learner's per-critic tensors come as floats."""
+    values = update_values({"critic_loss": torch.tensor(0.5), "weights": torch.tensor([0.25, 0.75]).bfloat16(),
+                            "td_errors": torch.tensor([1.0, 3.0])})
+    assert set(values) == set(UPDATE_STATS) | set(PER_CRITIC_UPDATE_KEYS)
+    assert values["critic_loss"] == 0.5 and math.isnan(values["alpha"]) and math.isnan(values["approx_kl"])
+    assert values["critic_weights"] == [0.25, 0.75] and values["critic_td_errors"] == [1.0, 3.0]
+    assert "critic_weights" not in update_values({"critic_loss": 1.0}), "a plain learner has no per-critic lists"
 
 
 def written_by_hand(tree: ast.AST) -> list[str]:

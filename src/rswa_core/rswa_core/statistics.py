@@ -9,13 +9,16 @@ import math
 from dataclasses import dataclass
 from typing import Callable
 
+import torch
+
 
 @dataclass(frozen=True)
 class Statistic:
     name: str
     source: str  # "update": every learner's update returns it; "node": the learner node measures it
-    tensorboard: str | None = None  # its tag, logged each stats period (eval/return: at each evaluation)
+    tensorboard: str | None = None  # its tag, logged each stats period (or at each evaluation, below)
     per_critic: bool = False  # a list over the K critics; TensorBoard gets its largest entry
+    per_evaluation: bool = False  # TensorBoard gets it once per evaluation, at the evaluation's env step
 
 
 STATISTICS = (
@@ -40,7 +43,7 @@ STATISTICS = (
     Statistic("batches_accepted", "node"),
     Statistic("batches_rejected", "node", "data/batches_rejected"),
     Statistic("sequence_gaps", "node"),
-    Statistic("eval_return", "node", "eval/return"),
+    Statistic("eval_return", "node", "eval/return", per_evaluation=True),
     Statistic("eval_env_steps", "node"),
     Statistic("eval_best_return", "node"),
     Statistic("eval_best_env_steps", "node"),
@@ -53,12 +56,22 @@ PER_CRITIC_UPDATE_KEYS = {"critic_weights": "weights", "critic_td_errors": "td_e
 EVAL_RETURN_TAG = BY_NAME["eval_return"].tensorboard
 
 
+def update_values(stats: dict) -> dict:
+    """An update's statistics as a record holds them: every scalar of UPDATE_STATS as a float (NaN
+    where this learner has none) and each per-critic tensor, where the update made one, as floats."""
+    values = {key: float(stats.get(key, math.nan)) for key in UPDATE_STATS}
+    for name, key in PER_CRITIC_UPDATE_KEYS.items():
+        if key in stats:
+            values[name] = torch.as_tensor(stats[key]).float().tolist()  # bf16 learners too
+    return values
+
+
 def tensorboard_scalars(value_of: Callable[[str], object]) -> dict[str, float]:
-    """The stats period's TensorBoard scalars, each statistic read by name (eval/return apart: it is
-    logged at its evaluation's env step)."""
+    """The stats period's TensorBoard scalars, each statistic read by name (those logged per
+    evaluation apart)."""
     scalars = {}
     for stat in STATISTICS:
-        if stat.tensorboard and stat.name != "eval_return":
+        if stat.tensorboard and not stat.per_evaluation:
             value = value_of(stat.name)
             scalars[stat.tensorboard] = (max(value) if len(value) else math.nan) if stat.per_critic else value
     return scalars

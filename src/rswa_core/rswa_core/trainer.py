@@ -30,7 +30,7 @@ from .factory import make_learner
 from . import seeds
 from .networks import ActionScale
 from .progress import Progress, RunClock
-from .statistics import PER_CRITIC_UPDATE_KEYS, UPDATE_STATS
+from .statistics import PER_CRITIC_UPDATE_KEYS, update_values
 from .run_dir import (CHECKPOINT, EPISODES, EVALUATIONS, PROGRESS, RUNNER_LOG, STATS, SUMMARY, append_jsonl,
                       append_line, keep_until, new_run_dir, read_config, read_jsonl, write_json_atomic)
 from .transitions import Transitions, episode_segments
@@ -411,12 +411,12 @@ class Trainer:
     def record_stats(self, stats: dict, **driver: float | int | dict) -> None:
         """A line of stats.jsonl: counters, the update stats (a snapshot of last_stats: the update
         thread replaces it whole) with the K critics' |TD errors| and weights, and the driver's own."""
+        values = update_values(stats)
+        for name in PER_CRITIC_UPDATE_KEYS:
+            if name in values:  # K numbers a line: six decimals keep the file small
+                values[name] = [round(v, 6) for v in values[name]]
         record = {"time": time.time(), "wall_s": round(self.wall_s(), 2), "update_step": self.learner.update_step,
-                  "env_steps": self.env_steps, "replay_size": len(self.buffer),
-                  **{key: float(stats.get(key, math.nan)) for key in UPDATE_STATS}}
-        for name, key in PER_CRITIC_UPDATE_KEYS.items():
-            if key in stats:
-                record[name] = [round(float(v), 6) for v in stats[key]]
+                  "env_steps": self.env_steps, "replay_size": len(self.buffer), **values}
         append_jsonl(self.run_dir / STATS, {**record, **driver})
 
     def write_summary(self, transport: dict | None = None) -> dict:

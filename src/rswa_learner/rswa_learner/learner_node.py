@@ -21,8 +21,7 @@ from rclpy.node import Node
 from rswa_core.config import config_help, load_config, merge, overrides_from_items
 from rswa_core.options import RUN_OPTIONS
 from rswa_core.run_dir import CONFIG, TENSORBOARD, default_run_dir
-from rswa_core.statistics import (EVAL_RETURN_TAG, NODE_STATS, PER_CRITIC_UPDATE_KEYS, UPDATE_STATS,
-                                  tensorboard_scalars)
+from rswa_core.statistics import EVAL_RETURN_TAG, NODE_STATS, tensorboard_scalars, update_values
 from rswa_core.tensorboard import ScalarWriter
 from rswa_core.trainer import Trainer
 from rswa_msgs.msg import ActorStatus, EpisodeReturn, FlowControl, LearnerStats, PolicyWeights, TransitionBatch
@@ -207,11 +206,8 @@ class LearnerNode(Node):
         off_policy_learning = learning_steps > 0 and not trainer.on_policy
         msg.update_to_data_ratio = updates / learning_steps if off_policy_learning else math.nan
         msg.replay_size = len(trainer.buffer)
-        for key in UPDATE_STATS:
-            setattr(msg, key, float(s.get(key, math.nan)))
-        for name, key in PER_CRITIC_UPDATE_KEYS.items():
-            if key in s:
-                setattr(msg, name, s[key].float().numpy().tolist())
+        for name, value in update_values(s).items():
+            setattr(msg, name, value)
         msg.version_lag_mean = intake.take_version_lag()
         msg.num_actors = len(intake.live_actors())
         msg.batches_accepted = intake.accepted_batches
