@@ -31,6 +31,7 @@ UPSTREAM_KEYS = {"python3-numpy": "numpy", "python3-yaml": "PyYAML", "python3-ma
 # torch.utils.tensorboard needs tensorboard, rliable's arch breaks on pandas 3 (requirements.txt).
 INDIRECT = {"rswa_core": {"mujoco", "tensorboard"}, "rswa_tools": {"pandas"}}
 
+ROSDEP = os.path.join(os.path.dirname(sys.executable), "rosdep")
 
 def canonical(name: str) -> str:
     return re.sub(r"[-_.]+", "-", name).lower()
@@ -123,9 +124,10 @@ def test_every_pip_library_is_declared_with_its_rosdep_key_and_tested_version(pa
     assert not wrong, f"{package}: setup.py pins differ from constraints.txt (pinned, tested): {wrong}"
 
 
-def rosdep(args: list[str], sources: list[str], home) -> subprocess.CompletedProcess:
-    """rosdep offline: a sources list of local files, and an index naming Kilted with no released
-    packages (the ROS keys are skipped: resolving them needs rosdistro's distribution file)."""
+def offline_rosdep(sources: list[str], home) -> dict:
+    """rosdep offline, updated once: a sources list of local files, and an index naming Kilted with no
+    released packages (the ROS keys are skipped: resolving them needs rosdistro's distribution file).
+    Returns the environment to run it in."""
     (home / "sources.list.d").mkdir(exist_ok=True)
     (home / "sources.list.d" / "50-rswa.list").write_text("".join(f"yaml file://{s}\n" for s in sources))
     (home / "distribution.yaml").write_text(yaml.safe_dump(
@@ -136,9 +138,12 @@ def rosdep(args: list[str], sources: list[str], home) -> subprocess.CompletedPro
     env = {**os.environ, "ROSDEP_SOURCE_PATH": str(home / "sources.list.d"), "ROS_HOME": str(home / "ros"),
            "ROSDISTRO_INDEX_URL": f"file://{home}/index.yaml", "ROS_DISTRO": "kilted", "ROS_PYTHON_VERSION": "3",
            "PATH": f"{os.path.dirname(sys.executable)}:{os.environ['PATH']}"}  # its pip: this venv's
-    tool = os.path.join(os.path.dirname(sys.executable), "rosdep")
-    subprocess.run([tool, "update"], env=env, check=True, capture_output=True, timeout=120)
-    return subprocess.run([tool, *args, "--os", "debian:bookworm"], env=env, capture_output=True, text=True,
+    subprocess.run([ROSDEP, "update"], env=env, check=True, capture_output=True, timeout=120)
+    return env
+
+
+def rosdep(args: list[str], env: dict) -> subprocess.CompletedProcess:
+    return subprocess.run([ROSDEP, *args, "--os", "debian:bookworm"], env=env, capture_output=True, text=True,
                           timeout=120)
 
 
@@ -152,7 +157,8 @@ def test_rosdep_resolves_and_finds_installed_every_key(tmp_path):
     sources = [str(RSWA_KEYS), str(upstream)]
     skip = ["--skip-keys", " ".join(sorted(ROS_KEYS))]
     check = ["check", "--from-paths", str(SRC), "--ignore-src", "--dependency-types", "exec", *skip]
-    done = rosdep(check, sources, tmp_path)
+    env = offline_rosdep(sources, tmp_path)
+    done = rosdep(check, env)
     assert done.returncode == 0 and "All system dependencies have been satisfied" in done.stdout, \
         done.stdout + done.stderr
     bad = tmp_path / "src" / "rswa_bad"
@@ -161,7 +167,7 @@ def test_rosdep_resolves_and_finds_installed_every_key(tmp_path):
     (bad / "package.xml").write_text(xml.replace("<exec_depend>python3-numpy</exec_depend>",
                                                  "<exec_depend>python3-numpy</exec_depend>"
                                                  "<exec_depend>python3-no-such-library-pip</exec_depend>"))
-    refused = rosdep([*check[:2], str(bad), *check[3:]], sources, tmp_path)
+    refused = rosdep([*check[:2], str(bad), *check[3:]], env)
     assert refused.returncode != 0 and "python3-no-such-library-pip" in refused.stdout + refused.stderr
 
 
