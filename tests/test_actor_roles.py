@@ -1,4 +1,4 @@
-"""The actor's roles without DDS: the adder, the weights client, the flow gate and its progress."""
+"""The actor's roles without DDS: the adder and the acting loop, the weights client, the flow gate and its progress."""
 
 from __future__ import annotations
 
@@ -7,11 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from rswa_actor.adder import TransitionAdder
 from rswa_actor.flow import FlowGate, Grant
 from rswa_actor.status import ActorProgress
 from rswa_actor.weights_client import WeightsClient
+from rswa_core.acting import PolicyActor
+from rswa_core.adder import TransitionAdder
 from rswa_core.config import load_config
+from rswa_core.environment_loop import EnvironmentLoop
+from rswa_core.envs import make_env
 from rswa_core.factory import make_learner
 
 
@@ -53,8 +56,8 @@ def test_adder_batches(batch_size, steps, flush_at, expect_sizes):
 def test_adder_batch_keeps_the_version_of_its_first_step_and_log_probs_of_a_policy():
     sent = []
     adder = TransitionAdder(4, 3, 2, lambda t, v: sent.append((v, np.array(t.log_prob))))
-    for i, version in enumerate([0, 3, 3, 3, 3, 3]):  # warm-up step first: the batch is version 0
-        adder.add(*step_values(i), -1.5, 0, version)
+    for i, version in enumerate([0, 3, 3, 3, 3, 3]):  # warm-up step first (no log-prob): the batch is version 0
+        adder.add(*step_values(i), math.nan if version == 0 else -1.5, 0, version)
     adder.flush()
     assert sent[0][0] == 0 and len(sent[0][1]) == 0, "a batch started at random carries no log-probs"
     assert sent[1][0] == 3 and sent[1][1].tolist() == [-1.5, -1.5]
@@ -119,12 +122,40 @@ def test_flow_gate_applies_each_grant_once():
 
 def test_progress_counts_steps_episodes_and_rates_from_sent_batches():
     progress = ActorProgress(recent=2)
-    first = progress.snapshot(now=0.0)
+    first = progress.snapshot(0, now=0.0)
     assert first["env_steps"] == 0 and math.isnan(first["last_episode_return"])
     progress.record(np.float32([1, 2]), np.bool_([False, False]))  # an episode spanning two batches
     progress.record(np.float32([3, 4, 5, 1]), np.bool_([True, True, True, False]))
-    progress.episodes = 3  # the acting loop counts the ends as they happen
-    snap = progress.snapshot(pending=4, now=2.0)
+    snap = progress.snapshot(3, pending=4, now=2.0)  # the acting loop counts the ends as they happen
     assert snap["env_steps"] == 10 and snap["episodes"] == 3 and snap["env_steps_per_s"] == 5.0
     assert snap["last_episode_return"] == 5.0 and snap["mean_episode_return"] == 4.5  # the last 2
     assert progress.episode_return == 1.0, "the open episode so far"
+
+
+@pytest.mark.parametrize("algo", ["td3", "sac", "ppo"])
+def test_the_acting_loop_stores_the_unclipped_sample_and_numbers_the_episodes(algo):
+    """EnvironmentLoop, as the local run and the actor node both step it: the env gets the action
+    clipped to its box, the adder the unclipped sample (PPO's log-prob is of it; TD3's and SAC's are
+    inside the box, so the two are one); the first reset uses the seed, an episode's end bumps the id."""
+    env = make_env("InvertedPendulum-v5", 0)
+    cfg = load_config(None, {"algo": algo, "network": {"hidden": [8]}, "ensemble": {"k": 1, "weighting": "none"}})
+    learner = make_learner(cfg, 4, 1, env.action_space.low, env.action_space.high)
+    policy = PolicyActor(learner.spec, seed=0)
+    policy.load_weights(learner.policy_state())
+    if algo == "ppo":
+        policy.log_std = policy.log_std + 1.0  # wide: samples fall outside the box
+    sent, env_actions, resets = [], [], []
+    step, reset = env.step, env.reset
+    env.step = lambda a: (env_actions.append(np.array(a)), step(a))[1]
+    env.reset = lambda seed=None: (resets.append(seed), reset(seed=seed))[1]
+    loop = EnvironmentLoop(env, TransitionAdder(10_000, 4, 1, lambda t, v: sent.append((t, v))), reset_seed=5)
+    ended = sum(loop.step(policy, random=False, policy_version=7) for _ in range(300))
+    loop.adder.flush()
+    (t, version), = sent
+    stored, given = t.action[:, 0], np.array(env_actions)[:, 0]
+    np.testing.assert_array_equal(np.clip(stored, -3.0, 3.0), given)
+    assert (stored != given).any() == (algo == "ppo"), "only PPO's samples leave the box"
+    assert (len(t.log_prob) == 300) == (algo != "td3") and version == 7
+    assert ended == loop.episodes == int(t.terminated.sum() + t.truncated.sum()) > 0
+    np.testing.assert_array_equal(t.episode_id, np.concatenate([[0], np.cumsum(t.terminated | t.truncated)[:-1]]))
+    assert resets[0] == 5 and set(resets[1:]) == {None} and len(resets) == ended + (loop.obs is not None)

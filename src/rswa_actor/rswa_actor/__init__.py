@@ -1,1 +1,1 @@
-"""rswa actor: the actor node and its roles (adder, weights client, flow gate, progress)."""
+"""rswa actor: the actor node and its roles (weights client, flow gate, progress)."""

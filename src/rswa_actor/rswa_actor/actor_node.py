@@ -3,9 +3,9 @@
     ros2 run rswa_actor actor --ros-args -p env:=InvertedPendulum-v5 -p actor_id:=actor-0
     ros2 run rswa_actor actor --ros-args -p env:=ros:robot.yaml -p robot_namespace:=robot0   # a robot's topics
 
-Its roles live beside it, free of ROS: the adder (batches), the weights client (policy swaps),
-the flow gate (may it step?) and its progress (what ActorStatus reports). This file turns messages
-into calls on them and back.
+It steps through rswa_core's EnvironmentLoop and adder, as a local run does. Its own roles live
+beside it, free of ROS: the weights client (policy swaps), the flow gate (may it step?) and its
+progress (what ActorStatus reports). This file turns messages into calls on them and back.
 """
 
 from __future__ import annotations
@@ -19,18 +19,18 @@ import time
 
 import rclpy
 import torch
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
+from rswa_core.adder import TransitionAdder
+from rswa_core.environment_loop import EnvironmentLoop
 from rswa_core.transitions import Transitions
 from rswa_msgs.msg import ActorStatus, FlowControl, PolicyWeights, TransitionBatch
 from rswa_ros import topics
 from rswa_ros.convert import BATCH_SIZE, msg_to_weights, transitions_to_msg
-from rswa_ros.node import node_main, publish_with_retry
+from rswa_ros.node import node_main, publish_with_retry, spin_until
 from rswa_ros.params import declare_parameters
 from rswa_ros.signing import trust_from_params
 
-from .adder import TransitionAdder
 from .flow import FlowGate, Grant
 from .status import ActorProgress
 from .topic_env import RobotUnavailable, make_actor_env
@@ -75,12 +75,12 @@ class ActorNode(Node):
         self.env = make_actor_env(self.env_id, self.seed, p["robot_namespace"])
         self.obs_dim, self.action_dim = self.env.observation_space.shape[0], self.env.action_space.shape[0]
         self.adder = TransitionAdder(p["batch_size"], self.obs_dim, self.action_dim, self._send)
+        self.loop = EnvironmentLoop(self.env, self.adder, self.seed)
         self.weights = WeightsClient(self.obs_dim, self.action_dim, self.env_id, self.seed)
         self.gate = FlowGate(p["flow_timeout"])
         self.progress = ActorProgress()
-        self.policy, self.policy_version, self._unclipped_actions = None, 0, False
-        self.sequence = 0
-        self.obs, self._reset_seed, self.robot_missing = None, self.seed, ""  # obs None: reset before stepping
+        self.policy, self.policy_version = None, 0
+        self.sequence, self.robot_missing = 0, ""
         self.state = STATE_WARMUP
         self.subscribers_ready, self._last_graph_check = False, -math.inf
         self._can_act, self._next_refresh = False, -math.inf  # see refresh()
@@ -123,7 +123,7 @@ class ActorNode(Node):
             policy, version, kind = new
             if kind == "gaussian":  # PPO: a batch holds one policy version only
                 self.adder.flush()
-            self.policy, self.policy_version, self._unclipped_actions = policy, version, kind == "gaussian"
+            self.policy, self.policy_version = policy, version
         self.gate.apply()
         now = time.monotonic()
         if now - self._last_graph_check >= 0.1:  # a graph query
@@ -142,19 +142,7 @@ class ActorNode(Node):
     # --- acting ---
     def step(self) -> bool:
         """One env step, added to the batch. True when it ended the episode: the next acting turn resets."""
-        random = self.gate.random
-        a_norm, a_env, log_prob = self.policy.act(self.obs, random=random)
-        next_obs, reward, terminated, truncated, _ = self.env.step(a_env)
-        # PPO's log-prob is of the unclipped sample; TD3 and SAC actions are inside the box already.
-        action = self.policy.scale.to_env(a_norm) if self._unclipped_actions else a_env
-        self.adder.add(self.obs, action, reward, next_obs, terminated, truncated, log_prob, self.progress.episodes,
-                       0 if random else self.policy_version)
-        if terminated or truncated:  # the learner publishes the episode's return, from the transitions
-            self.progress.episodes += 1
-            self.obs = None
-            return True
-        self.obs = next_obs
-        return False
+        return self.loop.step(self.policy, self.gate.random, self.policy_version)
 
     def _send(self, t: Transitions, policy_version: int) -> None:
         """The adder's sink: copies the batch into the reused message; publish() serialises it at once."""
@@ -173,7 +161,7 @@ class ActorNode(Node):
         msg.actor_id, msg.env_id, msg.state = self.actor_id, self.env_id, self.state
         msg.batch_size = self.adder.batch_size
         msg.policy_version, msg.last_sequence = self.policy_version, max(self.sequence - 1, 0)
-        for key, value in self.progress.snapshot(self.adder.pending).items():
+        for key, value in self.progress.snapshot(self.loop.episodes, self.adder.pending).items():
             setattr(msg, key, value)
         msg.weights_rejected, msg.last_rejection = self.weights.rejected, self.weights.last_rejection
         msg.refused_reasons = sorted(self.trust.refused)
@@ -185,12 +173,8 @@ class ActorNode(Node):
         """The acting loop, on this thread; the executor (messages, status timer) spins on its own, so
         the loop never stops for it. max_steps: return after that many env steps (benchmarks).
         Returns the env steps taken and the seconds the loop ran (start and shutdown not counted)."""
-        executor = EventsExecutor()
-        executor.add_node(self)
-        spinning = threading.Event()
-        spinning.set()
-        spinner = threading.Thread(target=self._spin, args=(executor, spinning), name="rswa-actor-executor",
-                                   daemon=True)
+        acted = threading.Event()
+        spinner = threading.Thread(target=spin_until, args=(self, acted), name="rswa-actor-executor", daemon=True)
         spinner.start()
         steps_before, started = self.steps_taken(), time.perf_counter()
         try:
@@ -202,9 +186,8 @@ class ActorNode(Node):
             self.adder.flush()
             steps, seconds = self.steps_taken() - steps_before, time.perf_counter() - started
         finally:
-            spinning.clear()
+            acted.set()
             spinner.join(timeout=2.0)
-            executor.remove_node(self)
         if max_steps is None:
             self.get_logger().info(f"{self.actor_id}: {steps} env steps in {seconds:.1f} s, "
                                    f"{steps / max(seconds, 1e-9):.0f} steps/s including pauses")
@@ -213,20 +196,15 @@ class ActorNode(Node):
     def steps_taken(self) -> int:
         return self.progress.env_steps + self.adder.pending
 
-    @staticmethod
-    def _spin(executor, spinning: threading.Event) -> None:
-        while rclpy.ok() and spinning.is_set():
-            executor.spin_once(timeout_sec=0.1)
-
     def run_once(self, max_steps: int | None = None) -> None:
         """One turn of the acting loop: the steps flow control allows, up to the next refresh, else
         wait for messages."""
         if time.monotonic() >= self._next_refresh:
             self.refresh()
         room = self.room() if max_steps is None else min(self.room(), max_steps)
-        if room > 0 and self.obs is None:  # reset when it may act: a robot is not held waiting
+        if room > 0 and self.loop.obs is None:  # reset when it may act: a robot is not held waiting
             self.reset_env()
-            room = room if self.obs is not None else 0
+            room = room if self.loop.obs is not None else 0
         if room > 0:
             self.state = STATE_WARMUP if self.gate.random else STATE_RUNNING
             step, clock, refresh_at = self.step, time.monotonic, self._next_refresh
@@ -247,11 +225,10 @@ class ActorNode(Node):
     # --- a robot's topics (ros: envs) can go quiet; a simulator's cannot ---
     def reset_env(self) -> None:
         try:
-            self.obs, _ = self.env.reset(seed=self._reset_seed)
+            self.loop.reset()
         except RobotUnavailable as e:  # the reset waited for the robot up to the config's timeout
             self.robot_lost(str(e))
             return
-        self._reset_seed = None
         if self.robot_missing:
             self.get_logger().info(f"{self.actor_id}: the robot is back; acting again")
             self.robot_missing = ""
@@ -260,9 +237,9 @@ class ActorNode(Node):
         """Pause: the episode ends here, what was sent stays sent, and no step is made up."""
         if not self.robot_missing:  # once per outage: what failed first says most
             self.get_logger().error(f"{self.actor_id}: no usable robot: {why}; paused until it is back")
-        if self.obs is not None:  # mid-episode; a failed reset has no episode to end
-            self.progress.episodes += 1
-        self.robot_missing, self.state, self.obs = why, STATE_PAUSED, None
+        if self.loop.obs is not None:  # mid-episode; a failed reset has no episode to end
+            self.loop.end_episode()
+        self.robot_missing, self.state = why, STATE_PAUSED
         self.adder.flush()
 
     def report_deadlines(self) -> None:

@@ -15,11 +15,9 @@ from rswa_core.transitions import episode_segments
 
 
 class ActorProgress:
-    """Counted from the batches the actor sends, not per step: the step loop keeps only the id of
-    its episode (`episodes`, bumped at each episode's end)."""
+    """Counted from the batches the actor sends, not per step (the acting loop counts its episodes)."""
 
     def __init__(self, recent: int = 10):
-        self.episodes = 0  # episodes ended by the acting loop: the id of the one running
         self.env_steps = 0  # steps in the batches sent
         self.episode_return = 0.0  # of the open episode, over the steps sent
         self.returns: deque[float] = deque(maxlen=recent)
@@ -34,14 +32,14 @@ class ActorProgress:
                 self.episode_return = 0.0
         self.env_steps += len(reward)
 
-    def snapshot(self, pending: int = 0, now: float | None = None) -> dict:
-        """Counters (pending: steps taken, not yet sent), recent returns, and env steps/s since the
-        last snapshot."""
+    def snapshot(self, episodes: int, pending: int = 0, now: float | None = None) -> dict:
+        """Counters (episodes: ended by the acting loop; pending: steps taken, not yet sent), recent
+        returns, and env steps/s since the last snapshot."""
         now = time.monotonic() if now is None else now
         steps = self.env_steps + pending
         t0, s0 = self._clock
         self._clock = (now, steps)
-        return {"env_steps": steps, "episodes": self.episodes,
+        return {"env_steps": steps, "episodes": episodes,
                 "env_steps_per_s": (steps - s0) / max(now - t0, 1e-9),
                 "last_episode_return": self.returns[-1] if self.returns else math.nan,
                 "mean_episode_return": float(np.mean(self.returns)) if self.returns else math.nan}

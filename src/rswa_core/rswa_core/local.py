@@ -11,16 +11,14 @@ import threading
 import time
 from typing import Callable
 
-import numpy as np
-
 from . import seeds
+from .adder import TransitionAdder
 from .envs import make_env
+from .environment_loop import EnvironmentLoop
 from .progress import RecentRate, progress_line
 from .trainer import Trainer
-from .transitions import Transitions
 
 STREAM = "local"  # the actor id of this driver's episodes and rollout stream
-NO_LOG_PROB = np.zeros(0, np.float32)
 
 
 def run_local(trainer: Trainer, env=None, until: int | None = None, progress_every: float = 2.0,
@@ -36,12 +34,15 @@ def run_local(trainer: Trainer, env=None, until: int | None = None, progress_eve
     actor = trainer.acting_policy(seed=cfg.seed + seeds.LOCAL_ACTING)  # PPO acts with its initial policy from step 1
     if "rng" in trainer.acting_state:
         actor.rng.bit_generator.state = trainer.acting_state["rng"]
-    episodes = int(trainer.acting_state.get("episodes", 0))
-    log_probs = cfg.algo == "ppo"
+    # A new run resets with its seed; a resumed one starts a fresh episode, seeded apart from every other stream.
+    adder = TransitionAdder(1, trainer.obs_dim, trainer.action_dim,
+                            lambda t, version: trainer.add(t, STREAM, version))
+    loop = EnvironmentLoop(env, adder, cfg.seed + (seeds.LOCAL_RESUME + trainer.env_steps if trainer.env_steps else 0),
+                           episodes=int(trainer.acting_state.get("episodes", 0)))
     transport = {"kind": "local"}
 
     def save():
-        trainer.acting_state = {"rng": actor.rng.bit_generator.state, "episodes": episodes}
+        trainer.acting_state = {"rng": actor.rng.bit_generator.state, "episodes": loop.episodes}
         summary = trainer.checkpoint(transport)
         trainer.write_progress()
         return summary
@@ -57,27 +58,11 @@ def run_local(trainer: Trainer, env=None, until: int | None = None, progress_eve
         trainer.evaluate_if_due()
 
     train_due()
-    # A new run resets with its seed; a resumed one starts a fresh episode, seeded apart from every other stream.
-    obs, _ = env.reset(seed=cfg.seed + (seeds.LOCAL_RESUME + trainer.env_steps if trainer.env_steps else 0))
     clock = (time.monotonic(), trainer.env_steps)
     step_rate, update_rate, printed = RecentRate(), RecentRate(), clock[0]
     rates = {"updates_per_s": float("nan"), "env_steps_per_s": float("nan")}
     while trainer.env_steps < until and not trainer.done() and not (stop is not None and stop.is_set()):
-        a_norm, a_env, log_prob = actor.act(obs, random=trainer.warming_up())
-        # Stored: the env-unit action of the unclipped sample, as actors send it (PPO's log-prob is of it).
-        action = actor.scale.to_env(a_norm)
-        next_obs, reward, terminated, truncated, _ = env.step(a_env)
-        trainer.add(Transitions(obs=obs[None], action=action[None], reward=np.float32([reward]),
-                                next_obs=next_obs[None], terminated=np.bool_([terminated]),
-                                truncated=np.bool_([truncated]),
-                                log_prob=np.float32([log_prob]) if log_probs else NO_LOG_PROB,
-                                episode_id=np.uint64([episodes])), STREAM, trainer.policy_version)
-        # obs <- next_obs, except at an episode boundary, where the env restarts.
-        if terminated or truncated:
-            episodes += 1
-            obs, _ = env.reset()
-        else:
-            obs = next_obs
+        loop.step(actor, trainer.warming_up(), trainer.policy_version)
         train_due()
         if trainer.checkpoint_due():
             save()
@@ -92,7 +77,7 @@ def run_local(trainer: Trainer, env=None, until: int | None = None, progress_eve
                 printed = now
                 log(progress_line(trainer.progress(rates["env_steps_per_s"], rates["updates_per_s"])))
     trainer.record_stats(trainer.last_stats, **rates)  # the last updates' stats, however short the run
-    trainer.acting_state = {"rng": actor.rng.bit_generator.state, "episodes": episodes}
+    trainer.acting_state = {"rng": actor.rng.bit_generator.state, "episodes": loop.episodes}
     if trainer.env_steps >= cfg.total_env_steps or trainer.done():
         return trainer.finish(transport)
     return save()

@@ -4,7 +4,6 @@ Ctrl-C. DDS carries every message either way; Ray only places and supervises."""
 
 from __future__ import annotations
 
-import math
 import os
 import secrets
 import sys
@@ -99,7 +98,7 @@ def train(run_dir: Path, actors: int, record: bool = True, save_replay: bool = d
                     print("rswa train: " + ", ".join(f"{n} on {w}" for n, w in moved.items()), flush=True)
             if last and time.monotonic() - printed > 5.0:
                 printed = time.monotonic()
-                print(progress_line(stats_progress(last[-1], cfg.total_env_steps, rate.add(last[-1].env_steps))),
+                print(progress_line(stats_progress(last[-1], cfg, rate.add(last[-1].env_steps))),
                       flush=True)
                 del last[:-1]
             dead = [n for n, p in procs.items() if n.startswith("actor") and p.poll() is not None]
@@ -157,9 +156,9 @@ def place_on_ray(cluster: RayCluster, cmds: dict[str, list[str]], run_dir: Path,
     return procs
 
 
-def stats_progress(s, total: int, env_steps_per_s: float) -> Progress:
-    """The progress line's view of a LearnerStats message."""
-    target = None if math.isnan(s.stop_at_return) else s.stop_at_return
-    return Progress(s.env_steps, total, s.update_step, env_steps_per_s, s.updates_per_s, s.eval_return,
-                    s.eval_best_return, s.eval_best_env_steps, target,
+def stats_progress(s, cfg, env_steps_per_s: float) -> Progress:
+    """The progress line's view of a LearnerStats message, with the budget and target of the run's
+    config (read here already: the message's stop_at_return is for watchers without it)."""
+    return Progress(s.env_steps, cfg.total_env_steps, s.update_step, env_steps_per_s, s.updates_per_s, s.eval_return,
+                    s.eval_best_return, s.eval_best_env_steps, cfg.stop_at_return,
                     extra=f"ratio {s.update_to_data_ratio:4.2f}  actors {s.num_actors}  policy v{s.policy_version}")

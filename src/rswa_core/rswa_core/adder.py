@@ -1,6 +1,7 @@
 """The adder: steps into fixed-size transition batches, handed to a sink when full or flushed.
 
-No ROS here: the actor node's sink publishes a TransitionBatch, a test's sink keeps a list.
+The actor node's sink publishes a TransitionBatch; the local run's, with batches of one step, is
+Trainer.add; a test's keeps a list.
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ from typing import Callable
 
 import numpy as np
 
-from rswa_core.transitions import Transitions
+from .transitions import Transitions
 
 NO_LOG_PROB = np.zeros(0, np.float32)
 
@@ -47,8 +48,8 @@ class TransitionAdder:
             return
         obs, action, reward, next_obs, terminated, truncated, log_prob, episode_id = zip(*self.steps)
         self.steps, self.pending = [], 0
-        # log-probs travel only with a policy that gives them (PPO): nan is "none".
-        with_log_prob = self.policy_version and not math.isnan(log_prob[0])
+        # log-probs travel only with a policy that gives them (PPO): nan is "none", as random acting gives.
+        with_log_prob = not math.isnan(log_prob[0])
         # np.concatenate: about half the time of np.array over a list of arrays.
         t = Transitions(obs=np.concatenate(obs).astype(np.float32, copy=False).reshape(-1, self.obs_dim),
                         action=np.concatenate(action).astype(np.float32, copy=False).reshape(-1, self.action_dim),
