@@ -255,8 +255,6 @@ def run_experiment(spec_name: str, out: Path | None = None, parallel: int | None
             if recorded is not None else set()
     except ValueError as e:
         raise ConfigError(f"--recorded {e}") from None
-    if recorded is not None and not done_elsewhere:
-        raise ConfigError(f"--recorded {recorded}: no report's runs there (rswa report writes them)")
     if ray is not None and parallel is not None:
         raise ConfigError("--parallel and --ray: on Ray, the cluster's free resources decide how many cells run "
                           "at once (the spec's resources: per cell)")

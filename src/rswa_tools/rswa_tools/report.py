@@ -141,12 +141,12 @@ def from_record(d: dict, where: Path) -> RunResult:
 
 
 def read_records(path: Path, spec: dict | None = None) -> list[RunResult]:
-    """The runs kept in a report directory (or its REPORT_RUNS file); [] where it has none. spec: the
-    experiment's, whose config and set the records must have been made with."""
+    """The runs kept in a report directory (or its REPORT_RUNS file); ValueError where it has none.
+    spec: the experiment's, whose config and set the records must have been made with."""
     path = Path(path)
     path = path / REPORT_RUNS if path.is_dir() else path
     if not path.exists():
-        return []
+        raise ValueError(f"{path}: no report's runs there (rswa report writes them)")
     try:
         data = json.loads(path.read_text())
         made_with = data["experiment"]
@@ -155,11 +155,14 @@ def read_records(path: Path, spec: dict | None = None) -> list[RunResult]:
         raise ValueError(f"{path}: not a report's runs ({type(e).__name__}: {e})") from None
     if spec is not None and any(made_with.get(k) != spec.get(k) for k in ("config", "set")):
         raise ValueError(f"{path}: its runs were made with other settings (config/set) than this experiment's")
+    if not records:
+        raise ValueError(f"{path}: no report's runs there (rswa report writes them)")
     return records
 
 
 def write_records(path: Path, runs: list[RunResult], spec: dict) -> None:
-    kept = sorted((r for r in runs if r.reported), key=lambda r: (r.env, r.label, r.seed))
+    """runs: the reported ones."""
+    kept = sorted(runs, key=lambda r: (r.env, r.label, r.seed))
     path.write_text(json.dumps({"experiment": {k: spec.get(k) for k in ("name", "config", "set")},
                                 "runs": [run_record(r) for r in kept]}, indent=1) + "\n")
 
@@ -650,10 +653,10 @@ def write_report(exp_dir: Path, out_dir: Path | None = None, figure: bool = True
         spec = yaml.safe_load((exp_dir / EXPERIMENT_SPEC).read_text()) or {}
     runs = load_runs(exp_dir)
     if recorded is not None:
-        records = read_records(recorded, spec or None)
-        if not records:
-            raise ValueError(f"--recorded {recorded}: no report's runs there")
-        runs = with_records(runs, records)
+        try:
+            runs = with_records(runs, read_records(recorded, spec or None))
+        except ValueError as e:
+            raise ValueError(f"--recorded {e}") from None
     if not runs:
         raise ValueError(f"{exp_dir}: no run directories ({CONFIG}) under it")
     results = summarize(runs, str(spec.get("reference", "rswa")), spec_thresholds(spec, {r.env for r in runs}),
