@@ -95,6 +95,32 @@ def test_vectorised_critic_update_matches_loop_reference():
     del g
 
 
+def test_the_critics_statistics_come_from_the_online_critics_whatever_source_the_sort_uses():
+    """RSWA sorts by eq. 1's target-critic errors (td_error_source: target); the |TD errors| it
+    reports are the online critics', as every other method's are, so that spreads compare."""
+    torch.manual_seed(0)
+    cfg = load_config("td3-rswa", {"ensemble": {"k": 4}}).ensemble
+    trained = WeightedCriticEnsemble(cfg, 3, 2, [16, 16], 1e-2, "cpu")
+    batch = {"obs": torch.randn(32, 3), "action": torch.rand(32, 2) * 2 - 1, "reward": torch.randn(32),
+             "next_obs": torch.randn(32, 3), "terminated": (torch.rand(32) < 0.2).float()}
+    next_action = torch.rand(32, 2) * 2 - 1
+    for seed in range(5):  # no soft update: the online critics move away from their targets
+        trained.update(batch, next_action, 0.0, 0.99, torch.Generator().manual_seed(seed))
+    with torch.no_grad():
+        q_next = trained.target(batch["next_obs"], next_action)
+        bootstrapped = batch["reward"] + 0.99 * (1 - batch["terminated"]) * q_next
+        online_errors = (bootstrapped - trained.online(batch["obs"], batch["action"])).abs().mean(0).mean(1)
+        target_errors = (bootstrapped - trained.target(batch["obs"], batch["action"])).abs().mean(0).mean(1)
+    assert not torch.allclose(online_errors, target_errors, rtol=1e-3), "the test needs the two sources apart"
+    for source in ("target", "online"):
+        source_cfg = load_config("td3-rswa", {"ensemble": {"k": 4, "td_error_source": source}}).ensemble
+        critics = WeightedCriticEnsemble(source_cfg, 3, 2, [16, 16], 1e-2, "cpu")
+        critics.online.load_state_dict(trained.online.state_dict())
+        critics.target.load_state_dict(trained.target.state_dict())
+        step = critics.update(batch, next_action, 0.0, 0.99, torch.Generator().manual_seed(9))
+        torch.testing.assert_close(step.td_abs, online_errors, msg=f"td_error_source={source}")
+
+
 def test_rswa_gives_largest_weight_to_largest_td_error():
     k = 6
     td = torch.tensor([0.3, 2.0, 0.1, 0.7, 5.0, 0.2])[:, None]  # critic 4 largest, then 1, 3, 0, 5, 2

@@ -20,7 +20,7 @@ def adam(params, lr: float, eps: float = 1e-8) -> torch.optim.Adam:
 @dataclass
 class CriticStep:
     weights: torch.Tensor  # [K, N]  the w_k of this update
-    td_abs: torch.Tensor  # [K]     per-critic |TD error|, minibatch mean
+    td_abs: torch.Tensor  # [K]     per-critic |TD error| of the online critics, minibatch mean
     q_mean: float
     loss: float
 
@@ -64,9 +64,13 @@ class WeightedCriticEnsemble:
             q_next = q_next + next_entropy
             # Terminated ends the return; truncated (time limit) does not, so it still bootstraps.
             discount = gamma * (1.0 - batch["terminated"])  # [B]
+            bootstrapped = reward + discount * q_next  # [G, K, B]
             # eq. 1 (eq. 2 with SAC's entropy term in q_next); the k-th critics of the G ensembles share one weight.
-            td_abs = (reward + discount * q_next - q_sa).abs().mean(0)  # [K, B]
+            td_abs = (bootstrapped - q_sa).abs().mean(0)  # [K, B]
             weights = self.weighting.sample(td_abs, batch_size, generator, device=obs.device)  # [K, N]
+            # What the statistics report: every method's errors against its online critics, so that their
+            # spread compares across methods whatever source the weighting sorts by.
+            online_td_abs = td_abs if not use_target else (bootstrapped - q.detach()).abs().mean(0)  # [K, B]
             y = reward + discount * mix(q_next, weights).min(0).values  # [B]  eq. 5 / eq. 6
         squared_error = (y - q).pow(2)  # [G, K, B]
         if self.weighting.uses_masks:
@@ -78,7 +82,7 @@ class WeightedCriticEnsemble:
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         self.optimizer.step()
-        return CriticStep(weights=weights, td_abs=td_abs.mean(1), q_mean=float(q.detach().mean()),
+        return CriticStep(weights=weights, td_abs=online_td_abs.mean(1), q_mean=float(q.detach().mean()),
                           loss=float(loss.detach()))
 
     def mixed_q(self, obs: torch.Tensor, action: torch.Tensor, weights: torch.Tensor, group: int | None = None):

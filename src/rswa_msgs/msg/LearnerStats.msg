@@ -16,14 +16,14 @@ float64 critic_loss
 float64 actor_loss
 float64 alpha                 # SAC entropy temperature; NaN for TD3/PPO
 float64 q_mean                # mean mixed Q (or V) on the last minibatch
-float64 td_error_mean         # per-critic |TD error| (eq. 1) over the K critics: mean, std, min, max
+float64 td_error_mean         # per-critic |TD error| of the online critics over the K: mean, std, min, max (any weighting)
 float64 td_error_std
 float64 td_error_min
 float64 td_error_max
 float64 approx_kl             # PPO: mean approximate KL of the new policy to the rollout's, over the epochs; NaN else
 float64 entropy               # PPO: mean entropy of the policy over the epochs; NaN else
 float32[] critic_weights      # the K weights w_k of the last update, in critic order (RSWA: sorted by TD error)
-float32[] critic_td_errors    # the K per-critic |TD errors| of the last update
+float32[] critic_td_errors    # the K online critics' |TD errors| of the last update (RSWA may sort by the target's)
 float64 version_lag_mean      # mean (latest version - batch policy_version) of batches accepted in the period
 uint32 num_actors             # actors heard from within the heartbeat timeout
 uint64 batches_accepted
