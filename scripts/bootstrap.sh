@@ -45,7 +45,7 @@ if ! up_to_date msgs "$key" || [ ! -d "$VENV/lib/python3.11/site-packages/rswa_m
   mark msgs "$key"
 fi
 
-PKGS=(rswa_core rswa_ros rswa_recorder rswa_learner rswa_actor rswa_sim rswa_tools)
+PKGS=(); for setup in src/*/setup.py; do PKGS+=("$(basename "$(dirname "$setup")")"); done  # every Python package
 SETUPS=(); for p in "${PKGS[@]}"; do SETUPS+=("src/$p/setup.py"); done
 key=$(digest "${SETUPS[@]}")
 if ! up_to_date pkgs "$key"; then

@@ -13,11 +13,11 @@ import pytest
 import yaml
 from helpers import wait_for
 
+from rswa_analysis.report import area_under_curve, improvement_interval, iqm_interval, write_report
 from rswa_core.config import ConfigError
-from rswa_tools.experiment import cell_config, cells, load_spec, run_experiment
-from rswa_tools.report import area_under_curve, improvement_interval, iqm_interval, write_report
 from rswa_core.run_dir import (CHECKPOINT, EPISODES, EVALUATIONS, EXPERIMENT_SPEC, PROGRESS, REPORT, REPORT_JSON,
                                REPORT_MD, REPORT_RUNS, RUNNER_LOG, SUMMARY, new_run_dir, read_jsonl, read_summary)
+from rswa_tools.experiment import cell_config, cells, load_spec, run_experiment
 
 STEPS, CHECKPOINT_EVERY = 1000, 200
 SPEC = {
@@ -223,9 +223,31 @@ def test_the_report_times_every_seed_to_the_threshold_and_counts_those_that_neve
     assert (exp / REPORT / "time_to_threshold.png").exists()
 
 
+@pytest.mark.process
+def test_a_report_and_its_curves_need_no_ros(tmp_path):
+    """rswa_analysis reads run directories only: with rclpy, the messages and rswa_ros unimportable,
+    a report of two methods and its figure are still written."""
+    exp = tmp_path / "exp"
+    for seed in (0, 1):
+        synthetic_run(exp / f"rswa{seed}", [(1000, 10.0, 4.0), (2000, 500.0 + seed, 8.0)], seed=seed)
+        synthetic_run(exp / f"plain{seed}", [(1000, 20.0, 2.0), (2000, 400.0 + seed, 4.0)], seed=seed,
+                      ensemble__weighting="none", ensemble__k=1)
+    code = ("import sys\n"
+            "for name in ('rclpy', 'rswa_msgs', 'rswa_ros', 'rswa_recorder', 'rswa_tools'):\n"
+            "    sys.modules[name] = None  # any import of it fails\n"
+            "from pathlib import Path\n"
+            "from rswa_analysis.report import write_report\n"
+            "results = write_report(Path(sys.argv[1]), resamples=100)\n"
+            "print(sorted(c['label'] for c in results['cells']))\n")
+    done = subprocess.run([sys.executable, "-c", code, str(exp)], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "['TD3', 'TD3+RSWA']"
+    assert (exp / REPORT / "curves.png").read_bytes()[:4] == b"\x89PNG"
+
+
 def test_labels_name_what_differs_between_runs():
     from rswa_core.config import load_config, to_dict
-    from rswa_tools.plot import run_labels
+    from rswa_analysis.labels import run_labels
 
     def config(**over):
         return to_dict(load_config("default", {"algo": "td3", **over}))
@@ -283,7 +305,7 @@ def test_a_bad_sweep_is_refused_with_one_line(tmp_path, change, message):
 
 
 def test_critic_diagnostics_read_the_k_critics_of_stats_records():
-    from rswa_tools.report import critic_diagnostics
+    from rswa_analysis.report import critic_diagnostics
 
     # Critic 2 always has the largest |TD error| and gets weight 0.4; the errors spread by 10%.
     records = [{"critic_td_errors": [1.0, 0.9, 1.1 + 0.01 * i, 1.0, 0.9], "critic_weights": [0.1, 0.2, 0.4, 0.2, 0.1]}
@@ -389,7 +411,7 @@ def test_a_sweep_gets_a_verdict_per_cell_against_its_base_and_waits_for_every_ru
 def test_a_run_that_stops_at_its_target_gets_the_auc_of_one_that_holds_it_to_the_budget(tmp_path):
     """The same climb to 900 at 4k env steps; one run stops there, the other runs on at 900 to its
     10k budget. Both get the same AUC, and a run that solves sooner gets the higher one."""
-    from rswa_tools.report import load_runs
+    from rswa_analysis.report import load_runs
 
     climb = [(1000, 100.0, 1.0), (2000, 300.0, 2.0), (3000, 600.0, 3.0), (4000, 900.0, 4.0)]
     synthetic_run(tmp_path / "stopped", climb, stopped=True)

@@ -96,9 +96,10 @@ def test_plot_two_configs_two_seeds(ros_env, tmp_path):
                               extra=[f"ensemble.weighting={weighting}", f"ensemble.k={k}", f"seed={seed}",
                                      "eval_every=100", "eval_episodes=1"], no_record=True))
             runs.append(out)
-    from rswa_tools.plot import make_figure, save
+    from rswa_analysis.plot import curves_figure, save
+    from rswa_tools.curves import load_all
 
-    fig, groups = make_figure(runs)
+    fig, groups = curves_figure(load_all(runs))
     ax = fig.axes[0]
     assert ax.get_title() == "InvertedPendulum-v5"
     labels = sorted(line.get_label() for line in ax.get_lines())

@@ -19,7 +19,7 @@ import yaml
 from helpers import ROOT
 
 SRC = ROOT / "src"
-PYTHON_PACKAGES = ["rswa_core", "rswa_ros", "rswa_recorder", "rswa_learner", "rswa_actor", "rswa_sim", "rswa_tools"]
+PYTHON_PACKAGES = sorted(setup.parent.name for setup in SRC.glob("*/setup.py"))  # as scripts/bootstrap.sh finds them
 ROS_MODULES = {"rclpy", "rswa_msgs", "builtin_interfaces", "rcl_interfaces", "ament_index_python", "std_msgs",
                "lifecycle_msgs", "sensor_msgs", "std_srvs", "trajectory_msgs"}
 ROS_KEYS = ROS_MODULES | {"rosidl_default_runtime"}  # exec keys that are ROS packages (rosdistro's distribution)
@@ -29,7 +29,7 @@ UPSTREAM_KEYS = {"python3-numpy": "numpy", "python3-yaml": "PyYAML", "python3-ma
                  "python3-pandas": "pandas"}
 # Libraries a package needs without naming them in an import: gymnasium's MuJoCo envs need mujoco,
 # torch.utils.tensorboard needs tensorboard, rliable's arch breaks on pandas 3 (requirements.txt).
-INDIRECT = {"rswa_core": {"mujoco", "tensorboard"}, "rswa_tools": {"pandas"}}
+INDIRECT = {"rswa_core": {"mujoco", "tensorboard"}, "rswa_analysis": {"pandas"}}
 
 ROSDEP = os.path.join(os.path.dirname(sys.executable), "rosdep")
 
@@ -228,9 +228,12 @@ def test_the_package_graph_has_no_cycle():
     assert not graph["rswa_actor"] & {"rswa_learner", "rswa_recorder"}
     assert not graph["rswa_recorder"] & {"rswa_learner", "rswa_actor"}
     assert graph["rswa_sim"] <= {"rswa_ros"}  # a stand-in robot knows nothing of the trainer
+    assert graph["rswa_analysis"] == {"rswa_core"}  # reports and plots read run directories, with no ROS
 
 
-def test_the_core_imports_no_ros():
-    imports = imported_top_modules("rswa_core")
-    ros = {m: sorted(files) for m, files in imports.items() if m in ROS_MODULES or m.startswith("rswa_")}
-    assert not ros, f"rswa_core must stay plain Python: {ros}"
+@pytest.mark.parametrize("package, allowed", [("rswa_core", set()), ("rswa_analysis", {"rswa_core"})])
+def test_the_core_and_the_analysis_import_no_ros(package, allowed):
+    imports = imported_top_modules(package)
+    ros = {m: sorted(files) for m, files in imports.items()
+           if m in ROS_MODULES or (m.startswith("rswa_") and m != package and m not in allowed)}
+    assert not ros, f"{package} must stay plain Python: {ros}"

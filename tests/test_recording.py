@@ -249,7 +249,7 @@ def test_bags_from_before_the_signing_fields_still_read(tmp_path):
     from rswa_recorder.bag import BagWriter, qos_yaml
     from rswa_recorder.bag_io import LoadReport, bag_info, transitions_from_bag, verify_bag
     from rswa_ros.signing import read_key, write_key
-    from rswa_tools.plot import load_bag
+    from rswa_tools.curves import load_bag
 
     msg_dir = Path(__file__).resolve().parent.parent / "src" / "rswa_msgs" / "msg"
     old = {"TransitionBatch": (msg_dir / "TransitionBatch.msg").read_text().split("\n# Signing")[0],

@@ -15,8 +15,8 @@ setup(
     # rclpy and the interfaces come from ROS (package.xml).
     install_requires=[
         "setuptools", "rswa_core", "rswa_ros", "rswa_recorder", "rswa_learner", "rswa_actor", "rswa_sim",
-        "foxglove-sdk==0.30.3", "matplotlib==3.11.2", "numpy==2.4.6", "pandas==2.3.3", "PyYAML==6.0.4",
-        "ray==2.58.0", "rich==15.0.0", "rliable==1.2.0", "torch==2.13.0",
+        "rswa_analysis",
+        "foxglove-sdk==0.30.3", "numpy==2.4.6", "PyYAML==6.0.4", "ray==2.58.0", "rich==15.0.0", "torch==2.13.0",
     ],
     zip_safe=False,
     python_requires=">=3.10",

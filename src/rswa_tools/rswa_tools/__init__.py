@@ -1,1 +1,2 @@
-"""rswa tools: the `rswa` command line and what it runs (launch, experiments, reports, plots, benches, monitor)."""
+"""rswa tools: the `rswa` command line and what it runs (launch, experiments, benches, monitor); its
+reports and plots come from rswa_analysis."""

@@ -20,14 +20,14 @@ from pathlib import Path
 
 import yaml
 
+from rswa_analysis.labels import setting_text, value_text
+from rswa_analysis.report import config_key, read_records
 from rswa_core.config import (ConfigError, load_config, merge, overrides_from_items, resolve_shipped, set_dotted,
                               to_dict)
 from rswa_core.options import default
 from rswa_core.run_dir import CELL_LOG, CHECKPOINT, EXPERIMENT_SPEC, PROGRESS, SUMMARY, new_run_dir
 from rswa_core.signals import stop_on_signals
 from rswa_tools.placement import Local, RayCluster, Resources, connect, resources_from
-from rswa_tools.plot import setting_text, value_text
-from rswa_tools.report import config_key, read_records
 
 SPEC_DIR = Path(__file__).resolve().parent / "experiments"
 SPEC_KEYS = ("name", "description", "config", "set", "grid", "vary", "parallel", "resources", "checkpoint_every",

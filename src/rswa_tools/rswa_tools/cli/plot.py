@@ -1,4 +1,4 @@
-"""rswa plot: learning curves across seeds from run directories or bags (rswa_tools.plot)."""
+"""rswa plot: learning curves across seeds from run directories or bags (rswa_tools.curves, rswa_analysis.plot)."""
 
 from __future__ import annotations
 
@@ -13,10 +13,11 @@ def add_parser(sub):
 
 
 def run(args) -> int:
-    from rswa_tools.plot import make_figure, save
+    from rswa_analysis.plot import curves_figure, save
+    from rswa_tools.curves import load_all
 
     try:
-        fig, groups = make_figure(args.paths)
+        fig, groups = curves_figure(load_all(args.paths))
     except (ValueError, FileNotFoundError) as e:
         print(f"rswa plot: {e}", file=sys.stderr)
         return 2

@@ -1,11 +1,11 @@
-"""rswa report: an experiment's tables, curves and rliable intervals (rswa_tools.report)."""
+"""rswa report: an experiment's tables, curves and rliable intervals (rswa_analysis.report)."""
 
 from __future__ import annotations
 
 import sys
 from pathlib import Path
 
-from rswa_tools.report import RESAMPLES, write_report
+from rswa_analysis.report import RESAMPLES, write_report
 
 
 def add_parser(sub):

@@ -25,7 +25,7 @@ from rswa_core import seeds
 from rswa_core.config import to_dict
 from rswa_core.run_dir import (CONFIG, EPISODES, EVALUATIONS, EXPERIMENT_SPEC, REPORT, REPORT_JSON, REPORT_MD,
                                REPORT_RUNS, STATS, SUMMARY, read_config, read_jsonl)
-from rswa_tools.plot import run_labels
+from .labels import run_labels
 
 RESAMPLES = 2000  # bootstrap resamples per interval (rliable's default, 50,000, takes minutes per report)
 LEVEL = 0.95
@@ -38,7 +38,7 @@ class RunResult:
     algo: str
     weighting: str
     seed: int
-    label: str  # what the run is within its experiment (plot.run_labels)
+    label: str  # what the run is within its experiment (labels.run_labels)
     total_env_steps: int
     steps: np.ndarray  # evaluation points
     returns: np.ndarray
@@ -670,7 +670,7 @@ def write_report(exp_dir: Path, out_dir: Path | None = None, figure: bool = True
     write_records(out_dir / REPORT_RUNS, reported, spec)
     written = [str(out_dir / REPORT_RUNS)]
     if figure:
-        from rswa_tools import plot
+        from . import plot
 
         fig, _ = plot.curves_figure([plot.Curve(r.env, r.label, r.seed, r.steps, r.returns, str(r.path),
                                                 bool(r.stopped_at_target)) for r in reported])

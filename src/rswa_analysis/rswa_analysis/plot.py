@@ -1,4 +1,4 @@
-"""`rswa plot`: learning curves like the paper's Fig. 1, from run directories or bags.
+"""Learning curves like the paper's Fig. 1 (`rswa plot`, `rswa report`), and the report's other figures.
 
 Mean evaluation return against env steps, a shaded band of one standard deviation across seeds,
 one line per algorithm x weighting, one panel per env.
@@ -16,7 +16,9 @@ import numpy as np
 import yaml
 
 from rswa_core.config import to_dict
-from rswa_core.run_dir import CONFIG, EVALUATIONS, STATS, SUMMARY, is_run_dir, read_config, read_jsonl
+from rswa_core.run_dir import CONFIG, EVALUATIONS, STATS, SUMMARY, read_config, read_jsonl
+
+from .labels import label, run_labels
 
 
 @dataclass
@@ -30,75 +32,7 @@ class Curve:
     stopped: bool = False  # ended by stop_at_return: drawn at its last return after it stopped
 
 
-def label(algo: str, weighting: str) -> str:
-    if weighting == "none":
-        return algo.upper()
-    return f"{algo.upper()}+{weighting.upper() if weighting in ('rswa', 'rswu') else weighting.capitalize()}"
-
-
-ALGO_SECTIONS = ("td3", "sac", "ppo")
-IN_BASE_LABEL = ("env", "seed", "algo", "ensemble.weighting")  # panels, seeds, and label()'s own words
-
-
-def flat_settings(cfg: dict, prefix: str = "") -> dict:
-    """A config as {dotted key: value}: {'ensemble': {'k': 5}} -> {'ensemble.k': 5}."""
-    out = {}
-    for key, value in cfg.items():
-        if isinstance(value, dict):
-            out.update(flat_settings(value, f"{prefix}{key}."))
-        else:
-            out[prefix + key] = value
-    return out
-
-
-def _applies(key: str, cfg: dict) -> bool:
-    """Whether a setting reaches the run: another algorithm's section, or K of the plain algorithm, does not."""
-    section = key.split(".", 1)[0]
-    if section in ALGO_SECTIONS and section != cfg["algo"]:
-        return False
-    return not (section == "ensemble" and cfg["ensemble.weighting"] == "none")
-
-
-def value_text(value) -> str:
-    """A setting's value in a label or a path: [64, 64] -> 64x64, 0.001 -> 0.001, True -> true, None ->
-    none, /data/robot-transitions -> robot-transitions (a file: its name)."""
-    if isinstance(value, list):
-        return "x".join(value_text(v) for v in value)
-    if isinstance(value, bool) or value is None:
-        return str(value).lower()
-    if isinstance(value, str) and value.startswith("/"):
-        return Path(value).name
-    return f"{value:g}" if isinstance(value, float) else str(value)
-
-
-def setting_text(key: str, value) -> str:
-    """network.hidden, [64, 64] -> hidden=64x64; ensemble.k, 10 -> K=10."""
-    return f"{'K' if key == 'ensemble.k' else key.rsplit('.', 1)[-1]}={value_text(value)}"
-
-
-def run_labels(configs: list[dict]) -> list[str]:
-    """Each run's label within this set of runs: ALGO+WEIGHTING, then every setting in which it departs
-    from the rest. A setting's common value is the one more runs hold than any other (the base of a
-    one-factor-at-a-time sweep), and a run that holds it does not name it; where no value leads, every
-    run names its own. So a sweep reads "TD3+RSWA" and "TD3+RSWA hidden=64x64", and a 2x2 grid names
-    both settings in every label. configs: whole TrainConfigs as dicts (to_dict(read_config(run)), so
-    a run directory from before a key existed reads with its default)."""
-    flat = [flat_settings(c) for c in configs]
-    differing: dict[str, str | None] = {}  # key -> the common value (as JSON), None where no value leads
-    for key in sorted({k for f in flat for k in f} - set(IN_BASE_LABEL)):
-        values = [json.dumps(f.get(key), sort_keys=True) for f in flat if _applies(key, f)]
-        counts = sorted(((values.count(v), v) for v in set(values)), reverse=True)
-        if len(counts) > 1:
-            differing[key] = counts[0][1] if counts[0][0] > counts[1][0] else None
-    labels = []
-    for f in flat:
-        words = [setting_text(k, f.get(k)) for k, common in differing.items()
-                 if _applies(k, f) and json.dumps(f.get(k), sort_keys=True) != common]
-        labels.append(" ".join([label(f["algo"], f["ensemble.weighting"]), *words]))
-    return labels
-
-
-def _points(records) -> tuple[np.ndarray, np.ndarray]:
+def evaluation_points(records) -> tuple[np.ndarray, np.ndarray]:
     seen: dict[int, float] = {}
     for steps, value in records:
         if value is not None and not (isinstance(value, float) and math.isnan(value)):
@@ -113,7 +47,8 @@ def load_run(run: Path) -> Curve:
                   np.zeros(0), str(run))
     summary = run / SUMMARY
     if (run / EVALUATIONS).exists():  # one record per evaluation, final one included
-        curve.steps, curve.returns = _points((r["env_steps"], r["return"]) for r in read_jsonl(run / EVALUATIONS))
+        records = read_jsonl(run / EVALUATIONS)
+        curve.steps, curve.returns = evaluation_points((r["env_steps"], r["return"]) for r in records)
         curve.stopped = summary.exists() and bool(json.loads(summary.read_text()).get("stopped_at_target"))
         return curve
     # Older run directories: evaluations only inside the periodic stats, the final one in the summary.
@@ -122,47 +57,17 @@ def load_run(run: Path) -> Curve:
         s = json.loads(summary.read_text())
         if s.get("eval_return") is not None and not math.isnan(s["eval_return"]):
             points.append((s["eval_env_steps"], s["eval_return"]))
-    curve.steps, curve.returns = _points(points)
+    curve.steps, curve.returns = evaluation_points(points)
     return curve
 
 
-def load_bag(bag: Path) -> Curve:
-    from rswa_msgs.msg import LearnerStats, TransitionBatch
-
-    from rswa_recorder.bag import read_messages
-    from rswa_recorder.bag_io import RECORDED_STATS, RECORDED_TRANSITIONS, decode
-
-    points, name, env = [], None, "?"
-    for m in read_messages(bag, {RECORDED_STATS, RECORDED_TRANSITIONS}):
-        if m.topic == RECORDED_STATS:
-            s = decode(m.data, LearnerStats)
-            name = label(s.algorithm, s.weighting)
-            points.append((s.eval_env_steps, s.eval_return))
-        elif env == "?":
-            env = decode(m.data, TransitionBatch).env_id
-    steps, returns = _points(points)
-    return Curve(env, name or "?", hash(str(bag)) % 10_000, steps, returns, str(bag))
-
-
-def load_all(paths) -> list[Curve]:
-    """Curves of several runs or bags; the runs are labelled by what differs between them (run_labels)."""
-    curves = [load(Path(p)) for p in paths]
+def labelled(curves: list[Curve]) -> list[Curve]:
+    """The curves, those of run directories labelled by what differs between them (run_labels)."""
     runs = [i for i, c in enumerate(curves) if (Path(c.source) / CONFIG).exists()]
     configs = [to_dict(read_config(curves[i].source)) for i in runs]
     for i, text in zip(runs, run_labels(configs)):
         curves[i].label = text
     return curves
-
-
-def load(path: Path) -> Curve:
-    path = Path(path)
-    if is_run_dir(path):
-        return load_run(path)
-    from rswa_recorder.bag import is_bag
-
-    if is_bag(path):
-        return load_bag(path)
-    raise ValueError(f"{path} is neither a run directory (config and evaluations) nor a bag")
 
 
 def aggregate(curves: list[Curve]):
@@ -213,10 +118,6 @@ def panels(count: int, width: float, height: float):
     return fig, axes[0]
 
 
-def make_figure(paths):
-    return curves_figure(load_all(paths))
-
-
 def curves_figure(curves: list[Curve]):
     """(figure, aggregate(curves)): one panel per env, a line and a one-std band per label."""
     groups = aggregate(curves)
@@ -229,10 +130,10 @@ def curves_figure(curves: list[Curve]):
     for ax, env in zip(axes, envs):
         if many:
             ax.set_prop_cycle(color=[plt_colors(i) for i in range(lines)])
-        for (e, label), (grid, mean, std, n) in sorted(groups.items()):
+        for (e, name), (grid, mean, std, n) in sorted(groups.items()):
             if e != env:
                 continue
-            line, = ax.plot(grid, mean, label=f"{label} ({n} seed{'s' if n > 1 else ''})")
+            line, = ax.plot(grid, mean, label=f"{name} ({n} seed{'s' if n > 1 else ''})")
             ax.fill_between(grid, mean - std, mean + std, color=line.get_color(), alpha=0.12 if many else 0.2)
         label_axes(ax, env, "mean evaluation return", legend_outside=many)
     fig.tight_layout()

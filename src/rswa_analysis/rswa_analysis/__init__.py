@@ -1,0 +1,1 @@
+"""rswa analysis: reports, learning curves and run labels, from run directories; no ROS."""
