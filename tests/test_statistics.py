@@ -90,3 +90,33 @@ def test_no_statistic_is_declared_by_hand_outside_statistics_py():
     assert not written, f"statistics named by hand (use rswa_core.statistics): {written}"
     assert written_by_hand(ast.parse('KEYS = ("critic_loss", "actor_loss", "q_mean")'))
     assert written_by_hand(ast.parse('w.scalars(0, {"loss/critic": 1.0})'))
+
+
+def test_the_monitor_shows_every_statistic_declared_with_a_column_and_nothing_by_hand():
+    """The learner table's columns are the run's counters, then each statistic that names a monitor
+    column, in declared order, with its value; a statistic this learner has not (NaN) reads "-"."""
+    from rich.console import Console
+
+    from rswa_msgs.msg import LearnerStats
+    from rswa_tools.monitor import MonitorState, render
+
+    msg = LearnerStats(algorithm="ppo", weighting="rswa", ensemble_size=100, update_step=320, env_steps=20480,
+                       replay_size=2048, critic_loss=0.123456, actor_loss=float("nan"), alpha=float("nan"),
+                       q_mean=41.25, approx_kl=0.0123, entropy=1.5, policy_version=7, updates_per_s=45.25,
+                       env_steps_per_s=999.5, update_to_data_ratio=0.015625, version_lag_mean=0.5, num_actors=2,
+                       batches_rejected=3, sequence_gaps=1, eval_return=float("nan"))
+    state = MonitorState()
+    state.on_stats(msg, now=0.0)
+    console = Console(record=True, width=400)
+    console.print(render(state, now=0.0))
+    header, row = next((lines[i], lines[i + 2]) for lines in [console.export_text().splitlines()]
+                       for i, line in enumerate(lines) if "updates" in line and "env steps" in line)
+    columns = [c.strip() for c in header.strip("┃│ ").split("┃" if "┃" in header else "│")]
+    cells = [c.strip() for c in row.strip("┃│ ").split("│")]
+    declared = [s.monitor for s in STATISTICS if s.monitor]
+    assert columns == ["updates", "env steps", "replay", *declared, "refused"]
+    shown = dict(zip(columns, cells))
+    assert (shown["updates"], shown["critic loss"], shown["actor loss"], shown["alpha"]) == ("320", "0.1235", "-", "-")
+    assert (shown["KL"], shown["policy"], shown["upd/s"], shown["update:data"], shown["lag"]) == \
+        ("0.0123", "v7", "45.2", "0.016", "0.50")
+    assert (shown["actors"], shown["rejected"], shown["gaps"], shown["refused"]) == ("2", "3", "1", "-")

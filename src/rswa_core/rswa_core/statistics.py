@@ -1,7 +1,8 @@
 """Every statistic a run reports, declared once: its name (the LearnerStats field, the stats.jsonl
-key), who measures it, and its TensorBoard tag. What each means is written beside its field in
-rswa_msgs/msg/LearnerStats.msg. The learner node fills LearnerStats, stats.jsonl and TensorBoard
-from this list, and a local run's stats.jsonl gets the update statistics from it too."""
+key), who measures it, its TensorBoard tag and its column in `rswa monitor`. What each means is
+written beside its field in rswa_msgs/msg/LearnerStats.msg. The learner node fills LearnerStats,
+stats.jsonl and TensorBoard from this list, a local run's stats.jsonl gets the update statistics
+from it too, and the monitor's learner table shows the statistics that name a column."""
 
 from __future__ import annotations
 
@@ -19,30 +20,32 @@ class Statistic:
     tensorboard: str | None = None  # its tag, logged each stats period (or at each evaluation, below)
     per_critic: bool = False  # a list over the K critics; TensorBoard gets its largest entry
     per_evaluation: bool = False  # TensorBoard gets it once per evaluation, at the evaluation's env step
+    monitor: str | None = None  # its column in `rswa monitor`'s learner table
+    shown_as: str = "{:.3g}"  # how the monitor writes it
 
 
 STATISTICS = (
-    Statistic("critic_loss", "update", "loss/critic"),
-    Statistic("actor_loss", "update", "loss/actor"),
-    Statistic("alpha", "update", "sac/alpha"),
-    Statistic("q_mean", "update", "critics/q_mean"),
+    Statistic("critic_loss", "update", "loss/critic", monitor="critic loss", shown_as="{:.4g}"),
+    Statistic("actor_loss", "update", "loss/actor", monitor="actor loss", shown_as="{:.4g}"),
+    Statistic("alpha", "update", "sac/alpha", monitor="alpha"),
+    Statistic("q_mean", "update", "critics/q_mean", monitor="Q mean", shown_as="{:.4g}"),
     Statistic("td_error_mean", "update", "critics/td_error_mean"),
     Statistic("td_error_std", "update", "critics/td_error_std"),
     Statistic("td_error_min", "update"),
     Statistic("td_error_max", "update"),
-    Statistic("approx_kl", "update", "ppo/approx_kl"),
-    Statistic("entropy", "update", "ppo/entropy"),
+    Statistic("approx_kl", "update", "ppo/approx_kl", monitor="KL"),
+    Statistic("entropy", "update", "ppo/entropy", monitor="entropy"),
     Statistic("critic_weights", "update", "critics/weight_max", per_critic=True),
     Statistic("critic_td_errors", "update", per_critic=True),
-    Statistic("policy_version", "node"),
-    Statistic("updates_per_s", "node", "train/updates_per_s"),
-    Statistic("env_steps_per_s", "node", "train/env_steps_per_s"),
-    Statistic("update_to_data_ratio", "node", "train/update_to_data_ratio"),
-    Statistic("version_lag_mean", "node", "data/version_lag"),
-    Statistic("num_actors", "node"),
+    Statistic("policy_version", "node", monitor="policy", shown_as="v{}"),
+    Statistic("updates_per_s", "node", "train/updates_per_s", monitor="upd/s", shown_as="{:.1f}"),
+    Statistic("env_steps_per_s", "node", "train/env_steps_per_s", monitor="steps/s", shown_as="{:.1f}"),
+    Statistic("update_to_data_ratio", "node", "train/update_to_data_ratio", monitor="update:data", shown_as="{:.3f}"),
+    Statistic("version_lag_mean", "node", "data/version_lag", monitor="lag", shown_as="{:.2f}"),
+    Statistic("num_actors", "node", monitor="actors", shown_as="{}"),
     Statistic("batches_accepted", "node"),
-    Statistic("batches_rejected", "node", "data/batches_rejected"),
-    Statistic("sequence_gaps", "node"),
+    Statistic("batches_rejected", "node", "data/batches_rejected", monitor="rejected", shown_as="{}"),
+    Statistic("sequence_gaps", "node", monitor="gaps", shown_as="{}"),
     Statistic("eval_return", "node", "eval/return", per_evaluation=True),
     Statistic("eval_env_steps", "node"),
     Statistic("eval_best_return", "node"),
@@ -75,3 +78,15 @@ def tensorboard_scalars(value_of: Callable[[str], object]) -> dict[str, float]:
             value = value_of(stat.name)
             scalars[stat.tensorboard] = (max(value) if len(value) else math.nan) if stat.per_critic else value
     return scalars
+
+
+def monitor_columns(stats) -> list[tuple[str, str]]:
+    """(column, text) of each statistic the monitor shows, in declared order, read from a LearnerStats
+    message (or anything with the fields); NaN reads "-"."""
+    columns = []
+    for stat in STATISTICS:
+        if stat.monitor:
+            value = getattr(stats, stat.name)
+            nan = isinstance(value, float) and math.isnan(value)
+            columns.append((stat.monitor, "-" if nan else stat.shown_as.format(value)))
+    return columns

@@ -12,6 +12,8 @@ from rich.panel import Panel
 from rich.table import Table
 from rich.text import Text
 
+from rswa_core.statistics import monitor_columns
+
 SPARK = "▁▂▃▄▅▆▇█"
 
 
@@ -66,13 +68,12 @@ def render(state: MonitorState, now: float | None = None, learner_timeout: float
     if s is None or now - state.stats_time > learner_timeout:
         return Panel(Text(f"no learner found on domain {state.domain}", style="bold red"), title="rswa monitor")
     learner = Table(title=f"learner: {s.algorithm} + {s.weighting} (K={s.ensemble_size})", expand=True)
-    for col in ("updates", "env steps", "upd/s", "steps/s", "update:data", "replay", "critic loss", "actor loss",
-                "alpha", "policy", "lag", "rejected", "refused"):
-        learner.add_column(col, justify="right")
-    learner.add_row(str(s.update_step), str(s.env_steps), fmt(s.updates_per_s, ".1f"), fmt(s.env_steps_per_s, ".1f"),
-                    fmt(s.update_to_data_ratio, ".3f"), str(s.replay_size), fmt(s.critic_loss, ".4g"),
-                    fmt(s.actor_loss, ".4g"), fmt(s.alpha, ".3g"), f"v{s.policy_version}",
-                    fmt(s.version_lag_mean, ".2f"), str(s.batches_rejected), refusals(s))
+    # The run's counters, then every statistic declared with a monitor column (rswa_core/statistics.py).
+    columns = [("updates", str(s.update_step)), ("env steps", str(s.env_steps)), ("replay", str(s.replay_size)),
+               *monitor_columns(s), ("refused", refusals(s))]
+    for heading, _ in columns:
+        learner.add_column(heading, justify="right")
+    learner.add_row(*(text for _, text in columns))
     td = f"|TD| per critic: mean {fmt(s.td_error_mean)}  std {fmt(s.td_error_std)}  " \
          f"min {fmt(s.td_error_min)}  max {fmt(s.td_error_max)}"
     weights = list(s.critic_weights)
