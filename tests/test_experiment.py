@@ -383,6 +383,38 @@ def test_the_verdict_table_says_supported_not_supported_or_not_yet_measured(tmp_
     assert "| Hopper-v5 | none | 3 | 401.0 ± 1.0 |" in text
 
 
+def test_a_verdict_waits_for_every_run_its_spec_plans_also_those_not_started(tmp_path):
+    """A grid of 3 seeds of which only seeds 0 and 1 have run directories (a grid cut short, or
+    continued elsewhere): the seeds its spec plans count, so the verdict waits, where the run
+    directories alone would have decided it on 2 seeds."""
+    from rswa_tools.experiment import planned_runs
+
+    exp = tmp_path / "exp"
+    exp.mkdir()
+    spec = {**SPEC, "grid": {**SPEC["grid"], "seed": [0, 1, 2]}}
+    (exp / EXPERIMENT_SPEC).write_text(yaml.safe_dump(spec))
+    loaded = load_spec(str(exp / EXPERIMENT_SPEC))
+    for cell in cells(loaded):
+        if cell.seed < 2:
+            run = exp / cell.path
+            new_run_dir(run, cell_config(loaded, cell))
+            level = 900.0 if cell.weighting == "rswa" else 100.0
+            (run / EVALUATIONS).write_text("".join(json.dumps({"env_steps": s, "return": level + cell.seed,
+                                                               "episodes": 2, "update_step": s, "wall_s": 1.0}) + "\n"
+                                                   for s in (500, 1000)))
+            (run / SUMMARY).write_text(json.dumps({"finished": True, "stopped_at_target": None}))
+    planned = planned_runs(exp)
+    assert len(planned) == 6
+    decided = write_report(exp, tmp_path / "without", figure=False, resamples=200)
+    assert decided["verdicts"][0]["verdict"] == "supported", "2 seeds each, all finished, far apart"
+    waiting = write_report(exp, tmp_path / "with", figure=False, resamples=200, planned=planned)
+    (verdict,) = waiting["verdicts"]
+    assert verdict["verdict"] == "not yet measured"
+    assert verdict["reference_seeds"] == verdict["baseline_seeds"] == {"finished": 2, "all": 3}
+    assert waiting["not_started"] == 2 and len(waiting["unfinished"]) == 2
+    assert "Left out, not finished: 2 runs, 2 of them not started." in (tmp_path / "with" / REPORT_MD).read_text()
+
+
 def test_a_sweep_gets_a_verdict_per_cell_against_its_base_and_waits_for_every_run(tmp_path):
     """The shape of halfcheetah-td3-100k: plain TD3, RSWA (the base) and RSWA with 2x128 critics
     (a varied cell), 3 seeds each. Each other cell gets its own row against the base; while one run

@@ -55,6 +55,7 @@ class RunResult:
     training_returns: tuple = ()  # the returns of its training episodes, in the order they ended
     config: dict = field(default_factory=dict)  # its whole TrainConfig, as to_dict gives it
     recorded_in: Path | None = None  # a report's REPORT_RUNS it was read from (path: its run directory then)
+    started: bool = True  # False: a cell its spec plans that has no run directory or record yet
 
     @property
     def reported(self) -> bool:
@@ -165,6 +166,19 @@ def write_records(path: Path, runs: list[RunResult], spec: dict) -> None:
     kept = sorted(runs, key=lambda r: (r.env, r.label, r.seed))
     path.write_text(json.dumps({"experiment": {k: spec.get(k) for k in ("name", "config", "set")},
                                 "runs": [run_record(r) for r in kept]}, indent=1) + "\n")
+
+
+def not_started(path: Path, cfg: dict) -> RunResult:
+    """A planned run with neither a run directory nor a record: counted, as not finished."""
+    return RunResult(cfg["env"], cfg["algo"], cfg["ensemble"]["weighting"], int(cfg["seed"]), "",
+                     int(cfg["total_env_steps"]), np.zeros(0), np.zeros(0), [], [], [], False, None, path,
+                     config=cfg, started=False)
+
+
+def with_planned(runs: list[RunResult], planned: dict[Path, dict]) -> list[RunResult]:
+    """runs, and a not-started run for each planned config (run directory -> config) none of them is."""
+    present = {config_key(r.config) for r in runs}
+    return runs + [not_started(path, cfg) for path, cfg in planned.items() if config_key(cfg) not in present]
 
 
 def with_records(runs: list[RunResult], records: list[RunResult]) -> list[RunResult]:
@@ -330,8 +344,9 @@ def summarize(runs: list[RunResult], reference: str = "rswa", thresholds: dict[s
                                                  resamples)
                 row["sooner"] = {"p_improvement": p, "ci95": [lo, hi], "excludes_half": bool(lo > 0.5 or hi < 0.5)}
             comparisons.append(row)
-    return {"cells": cells, "comparisons": comparisons, "unfinished": unfinished, "reference": reference,
-            "resamples": resamples, "thresholds": thresholds, "verdicts": verdicts(runs, cells, comparisons, reference)}
+    return {"cells": cells, "comparisons": comparisons, "unfinished": unfinished,
+            "not_started": sum(not r.started for r in runs), "reference": reference, "resamples": resamples,
+            "thresholds": thresholds, "verdicts": verdicts(runs, cells, comparisons, reference)}
 
 
 def verdicts(runs: list[RunResult], cells: list[dict], comparisons: list[dict], reference: str) -> list[dict]:
@@ -571,8 +586,9 @@ def markdown(results: dict, title: str) -> str:
         lines.append("")
     lines += _verdict_lines(results.get("verdicts", [])) + _parity_lines(results.get("parity", []))
     if results["unfinished"]:
-        count = len(results["unfinished"])
-        lines += [f"Left out, not finished: {count} run{'s' * (count != 1)}.", ""]
+        count, waiting = len(results["unfinished"]), results.get("not_started", 0)
+        lines += [f"Left out, not finished: {count} run{'s' * (count != 1)}"
+                  + (f", {waiting} of them not started." if waiting else "."), ""]
     return "\n".join(lines)
 
 
@@ -642,10 +658,13 @@ def spec_thresholds(spec: dict, envs) -> dict[str, float]:
 
 
 def write_report(exp_dir: Path, out_dir: Path | None = None, figure: bool = True,
-                 resamples: int = RESAMPLES, recorded: Path | None = None) -> dict:
+                 resamples: int = RESAMPLES, recorded: Path | None = None,
+                 planned: dict[Path, dict] | None = None) -> dict:
     """Writes REPORT_MD, REPORT_JSON, REPORT_RUNS and the figures into out_dir (default
     EXPERIMENT_DIR/REPORT). recorded: a report directory of the same experiment whose runs join those
-    under exp_dir (where both hold a run, exp_dir's finished one counts)."""
+    under exp_dir (where both hold a run, exp_dir's finished one counts). planned: every run the
+    experiment's spec plans (its run directory -> its config); one that neither exp_dir nor the
+    records hold counts as not finished, so that a verdict waits for it."""
     exp_dir = Path(exp_dir)
     out_dir = Path(out_dir) if out_dir else exp_dir / REPORT
     spec = {}
@@ -659,6 +678,7 @@ def write_report(exp_dir: Path, out_dir: Path | None = None, figure: bool = True
             raise ValueError(f"--recorded {e}") from None
     if not runs:
         raise ValueError(f"{exp_dir}: no run directories ({CONFIG}) under it")
+    runs = with_planned(runs, planned or {})
     results = summarize(runs, str(spec.get("reference", "rswa")), spec_thresholds(spec, {r.env for r in runs}),
                         resamples)
     results["parity"] = parity(results["cells"], spec.get("published"))

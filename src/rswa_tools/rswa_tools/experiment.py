@@ -221,6 +221,15 @@ def cell_config(spec: ExperimentSpec, cell: Cell):
     return cfg
 
 
+def planned_runs(exp_dir: Path) -> dict[Path, dict]:
+    """Every run the spec copied into exp_dir plans: its run directory -> its config ({} without a spec)."""
+    spec_copy = Path(exp_dir) / EXPERIMENT_SPEC
+    if not spec_copy.exists():
+        return {}
+    spec = load_spec(str(spec_copy))
+    return {Path(exp_dir) / cell.path: to_dict(cell_config(spec, cell)) for cell in cells(spec)}
+
+
 def cell_state(run_dir: Path) -> str:
     """done | partial (a checkpoint to continue from) | new."""
     summary = run_dir / SUMMARY

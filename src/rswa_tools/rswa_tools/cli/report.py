@@ -6,6 +6,8 @@ import sys
 from pathlib import Path
 
 from rswa_analysis.report import RESAMPLES, write_report
+from rswa_core.config import ConfigError
+from rswa_tools.experiment import planned_runs
 
 
 def add_parser(sub):
@@ -25,10 +27,12 @@ def run(args) -> int:
     try:
         if args.resamples < 100:
             raise ValueError(f"--resamples {args.resamples}: at least 100 make an interval")
-        results = write_report(Path(args.experiment_dir), Path(args.out) if args.out else None,
+        exp_dir = Path(args.experiment_dir)
+        results = write_report(exp_dir, Path(args.out) if args.out else None,
                                figure=not args.no_figure, resamples=args.resamples,
-                               recorded=Path(args.recorded) if args.recorded else None)
-    except (ValueError, FileNotFoundError) as e:
+                               recorded=Path(args.recorded) if args.recorded else None,
+                               planned=planned_runs(exp_dir))
+    except (ValueError, FileNotFoundError, ConfigError) as e:
         print(f"rswa report: {e}", file=sys.stderr)
         return 2
     print(Path(results["written"][0]).read_text())
