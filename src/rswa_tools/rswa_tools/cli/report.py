@@ -28,11 +28,15 @@ def run(args) -> int:
         if args.resamples < 100:
             raise ValueError(f"--resamples {args.resamples}: at least 100 make an interval")
         exp_dir = Path(args.experiment_dir)
+        try:
+            planned = planned_runs(exp_dir)
+        except ConfigError as e:  # a spec from an older rswa: the runs present are all the report knows
+            print(f"rswa report: {e}; counting only the runs under {exp_dir}", file=sys.stderr)
+            planned = {}
         results = write_report(exp_dir, Path(args.out) if args.out else None,
                                figure=not args.no_figure, resamples=args.resamples,
-                               recorded=Path(args.recorded) if args.recorded else None,
-                               planned=planned_runs(exp_dir))
-    except (ValueError, FileNotFoundError, ConfigError) as e:
+                               recorded=Path(args.recorded) if args.recorded else None, planned=planned)
+    except (ValueError, FileNotFoundError) as e:
         print(f"rswa report: {e}", file=sys.stderr)
         return 2
     print(Path(results["written"][0]).read_text())
