@@ -125,3 +125,45 @@ def write_json_atomic(path: Path, record: dict) -> None:
     tmp = path.with_name(f"{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
     tmp.write_text(json.dumps(record, indent=2))
     tmp.replace(path)
+
+
+class RunLog:
+    """The trainer's writes into its run directory, one method per file, so that no other code of a
+    run names them: what happened (runner.log), its training episodes, evaluations and stats (one
+    JSON line each), its summary and progress (rewritten whole), and its checkpoint."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+
+    def note(self, event: str, runner: str) -> None:
+        append_line(self.path / RUNNER_LOG, f"{time.strftime('%Y-%m-%dT%H:%M:%S')} {event} ({runner})")
+
+    def episode(self, record: dict) -> None:
+        append_jsonl(self.path / EPISODES, record)
+
+    def evaluation(self, record: dict) -> None:
+        append_jsonl(self.path / EVALUATIONS, record)
+
+    def stats(self, record: dict) -> None:
+        append_jsonl(self.path / STATS, record)
+
+    def summary(self, summary: dict) -> None:
+        write_json_atomic(self.path / SUMMARY, summary)
+
+    def progress(self, record: dict) -> None:
+        write_json_atomic(self.path / PROGRESS, record)
+
+    @property
+    def checkpoint(self) -> Path:
+        return self.path / CHECKPOINT
+
+    def has_checkpoint(self) -> bool:
+        return self.checkpoint.exists()
+
+    def evaluations(self) -> list[dict]:
+        return read_jsonl(self.path / EVALUATIONS)
+
+    def rewind(self, env_steps: int) -> None:
+        """A resumed run goes on from its checkpoint: the records written after it are dropped."""
+        for name in (EVALUATIONS, EPISODES):
+            keep_until(self.path / name, env_steps)

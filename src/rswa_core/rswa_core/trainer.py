@@ -1,7 +1,8 @@
 """The trainer: everything about a run except where its transitions come from.
 
 It owns the learner and its replay or rollout buffer, the update schedule (update-to-data ratio,
-PPO's rollout trigger), the evaluation and checkpoint schedules, and the run directory. Two drivers
+PPO's rollout trigger), the evaluation and checkpoint schedules, and its run directory (written through
+run_dir.RunLog alone). Two drivers
 feed it: `rswa_core.local` steps an env in this process, and the learner node takes batches from
 DDS. Either can resume the other's run, since both write one checkpoint schema.
 
@@ -31,8 +32,7 @@ from . import seeds
 from .networks import ActionScale
 from .progress import Progress, RunClock
 from .statistics import PER_CRITIC_UPDATE_KEYS, update_values
-from .run_dir import (CHECKPOINT, EPISODES, EVALUATIONS, PROGRESS, RUNNER_LOG, STATS, SUMMARY, append_jsonl,
-                      append_line, keep_until, new_run_dir, read_config, read_jsonl, write_json_atomic)
+from .run_dir import RunLog, new_run_dir, read_config
 from .transitions import Transitions, episode_segments
 
 
@@ -90,7 +90,8 @@ class Trainer:
     def __init__(self, cfg: TrainConfig, run_dir: Path, runner: str,
                  checkpoint_every: int = default("checkpoint_every"), save_replay: bool | None = None,
                  log: Callable[[str], None] = print):
-        self.cfg, self.run_dir, self.runner, self.log = cfg, Path(run_dir), runner, log
+        self.cfg, self.runner, self.log = cfg, runner, log
+        self.run_log = RunLog(run_dir)
         self.checkpoint_every = checkpoint_every
         # A local run always keeps its buffer in checkpoints (its resume is then exact); else the option.
         self.save_replay = (runner == "local" or default("save_replay")) if save_replay is None else save_replay
@@ -124,6 +125,10 @@ class Trainer:
         self._update_clock: tuple[int, float, float] | None = None  # (update, wall, process CPU) of the first update
         self.update_timing: dict = {}  # this process's pace (see _time_update)
 
+    @property
+    def run_dir(self) -> Path:
+        return self.run_log.path
+
     # --- a run directory: new or continued ---
     @classmethod
     def start(cls, cfg: TrainConfig, run_dir: Path, runner: str, **kw) -> "Trainer":
@@ -135,12 +140,11 @@ class Trainer:
         """Continue from checkpoints/latest; a run directory without one (an experiment cell not yet
         run) starts from scratch with its config."""
         trainer = cls(read_config(run_dir), run_dir, runner, **kw)
-        if (trainer.run_dir / CHECKPOINT).exists():
-            state, _ = load_checkpoint(trainer.run_dir / CHECKPOINT)
+        if trainer.run_log.has_checkpoint():
+            state, _ = load_checkpoint(trainer.run_log.checkpoint)
             trainer.load_state(state)
-            for name in (EVALUATIONS, EPISODES):
-                keep_until(trainer.run_dir / name, trainer.env_steps)
-            evaluations = read_jsonl(trainer.run_dir / EVALUATIONS)
+            trainer.run_log.rewind(trainer.env_steps)
+            evaluations = trainer.run_log.evaluations()
             if evaluations:
                 trainer.last_eval = (evaluations[-1]["env_steps"], evaluations[-1]["return"])
                 trainer.last_eval_update = evaluations[-1]["update_step"]
@@ -156,7 +160,7 @@ class Trainer:
 
     def note(self, event: str) -> None:
         """A start, resume or finish: logged, and kept in runner.log (which driver did what, when)."""
-        append_line(self.run_dir / RUNNER_LOG, f"{time.strftime('%Y-%m-%dT%H:%M:%S')} {event} ({self.runner})")
+        self.run_log.note(event, self.runner)
         self.log(f"{self.runner}: {self.describe()} -> {self.run_dir}: {event}")
 
     def describe(self) -> str:
@@ -193,9 +197,8 @@ class Trainer:
                 ended.append(episode)
         self.open_episodes[stream] = open_episode
         for e in ended:
-            append_jsonl(self.run_dir / EPISODES, {"env_steps": e.env_steps, "actor_id": e.stream,
-                                                   "episode_id": e.episode_id, "return": e.episode_return,
-                                                   "length": e.length, "policy_version": e.policy_version})
+            self.run_log.episode({"env_steps": e.env_steps, "actor_id": e.stream, "episode_id": e.episode_id,
+                                  "return": e.episode_return, "length": e.length, "policy_version": e.policy_version})
         return ended
 
     def seed(self, t: Transitions) -> None:
@@ -321,10 +324,10 @@ class Trainer:
         self.last_eval, self.last_eval_update = (at, ret), update_step
         if self.best_eval is None or ret > self.best_eval[1]:
             self.best_eval = (at, ret)
-        append_jsonl(self.run_dir / EVALUATIONS, {"env_steps": at, "return": ret, "episodes": cfg.eval_episodes,
-                                                  "update_step": update_step, "wall_s": wall_s,
-                                                  "cpu_s": cpu_s, "value_estimate": float(np.mean(value)),
-                                                  "discounted_return": float(np.mean(run.discounted_returns))})
+        self.run_log.evaluation({"env_steps": at, "return": ret, "episodes": cfg.eval_episodes,
+                                 "update_step": update_step, "wall_s": wall_s, "cpu_s": cpu_s,
+                                 "value_estimate": float(np.mean(value)),
+                                 "discounted_return": float(np.mean(run.discounted_returns))})
         self.log(f"eval at {at} env steps: return {ret:.1f}")
         target = cfg.stop_at_return
         if target is not None and ret >= target and self.reached_target is None:
@@ -369,9 +372,9 @@ class Trainer:
         """Saves the state and writes the summary; returns the summary written."""
         with self.lock:
             state = self.state()
-        save_checkpoint(self.run_dir / CHECKPOINT, state, {"update_step": self.learner.update_step,
-                                                           "env_steps": self.env_steps, "algo": self.cfg.algo,
-                                                           "env": self.cfg.env, "runner": self.runner})
+        save_checkpoint(self.run_log.checkpoint, state, {"update_step": self.learner.update_step,
+                                                         "env_steps": self.env_steps, "algo": self.cfg.algo,
+                                                         "env": self.cfg.env, "runner": self.runner})
         while self.next_checkpoint <= self.env_steps:
             self.next_checkpoint += self.checkpoint_every
         return self.write_summary(transport)
@@ -417,15 +420,15 @@ class Trainer:
                 values[name] = [round(v, 6) for v in values[name]]
         record = {"time": time.time(), "wall_s": round(self.wall_s(), 2), "update_step": self.learner.update_step,
                   "env_steps": self.env_steps, "replay_size": len(self.buffer), **values}
-        append_jsonl(self.run_dir / STATS, {**record, **driver})
+        self.run_log.stats({**record, **driver})
 
     def write_summary(self, transport: dict | None = None) -> dict:
         summary = self.summary(transport)
-        write_json_atomic(self.run_dir / SUMMARY, summary)
+        self.run_log.summary(summary)
         return summary
 
     def write_progress(self, env_steps_per_s: float | None = None) -> None:
-        write_json_atomic(self.run_dir / PROGRESS, {
+        self.run_log.progress({
             "env_steps": self.env_steps, "total_env_steps": self.cfg.total_env_steps,
             "update_step": self.learner.update_step,
             "eval_return": self.last_eval[1] if self.last_eval else None,
