@@ -1,10 +1,10 @@
 """The trainer: everything about a run except where its transitions come from.
 
 It owns the learner and its replay or rollout buffer, the update schedule (update-to-data ratio,
-PPO's rollout trigger), the evaluation and checkpoint schedules, and its run directory (written through
-run_dir.RunLog alone). Two drivers
-feed it: `rswa_core.local` steps an env in this process, and the learner node takes batches from
-DDS. Either can resume the other's run, since both write one checkpoint schema.
+PPO's rollout trigger), the evaluation and checkpoint schedules, and its run directory (written
+through run_dir.RunLog alone). Two drivers feed it: `rswa_core.local` steps an env in this process,
+and the learner node takes batches from DDS. Either can resume the other's run, since both write
+one checkpoint schema.
 
 Thread-safe where the learner node needs it: add() (its executor thread) and update() (its update
 thread) share the buffer under one lock.
