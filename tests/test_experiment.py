@@ -415,6 +415,28 @@ def test_a_verdict_waits_for_every_run_its_spec_plans_also_those_not_started(tmp
     assert "Left out, not finished: 2 runs, 2 of them not started." in (tmp_path / "with" / REPORT_MD).read_text()
 
 
+def test_the_report_names_the_machines_its_runs_trained_on(tmp_path):
+    """CPU seconds compare only on one machine: the report counts the runs of each machine that
+    trained them (a resumed run for each of its machines) and those from before runs named theirs,
+    and runs.json keeps them."""
+    exp = tmp_path / "exp"
+    old = {"cpu": "AMD EPYC (family 23, model 1)", "vector_extensions": ["avx", "avx2", "fma"], "cores": 2}
+    new = {"cpu": "AMD EPYC (family 25, model 1)", "vector_extensions": ["avx", "avx2", "fma"], "cores": 2}
+    for seed, machines in enumerate([[new], [old, new], None]):
+        run = synthetic_run(exp / f"run{seed}", [(1000, 10.0, 1.0), (2000, 20.0 + seed, 2.0)], seed=seed)
+        summary = {"finished": True, "stopped_at_target": None, **({"machines": machines} if machines else {})}
+        (run / SUMMARY).write_text(json.dumps(summary))
+    results = write_report(exp, figure=False, resamples=100)
+    assert results["machines"] == [
+        {"machine": "AMD EPYC (family 23, model 1) (avx, avx2, fma, 2 cores)", "runs": 1},
+        {"machine": "AMD EPYC (family 25, model 1) (avx, avx2, fma, 2 cores)", "runs": 2},
+        {"machine": None, "runs": 1}]
+    text = (exp / REPORT / REPORT_MD).read_text()
+    assert "AMD EPYC (family 25, model 1) (avx, avx2, fma, 2 cores): 2 runs; not recorded" in text
+    kept = json.loads((exp / REPORT / REPORT_RUNS).read_text())["runs"]
+    assert [r["machines"] for r in kept] == [[new], [old, new], []]
+
+
 def test_a_sweep_gets_a_verdict_per_cell_against_its_base_and_waits_for_every_run(tmp_path):
     """The shape of halfcheetah-td3-100k: plain TD3, RSWA (the base) and RSWA with 2x128 critics
     (a varied cell), 3 seeds each. Each other cell gets its own row against the base; while one run

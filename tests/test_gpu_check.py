@@ -10,7 +10,7 @@ import pytest
 from helpers import ROOT
 
 from rswa_core.run_dir import RUNNER_LOG, SUMMARY
-from rswa_tools.bench.machine import cpu_model_and_flags
+from rswa_core.machine import cpu_model_and_flags
 
 CPUINFO = """processor\t: 0
 model name\t: Intel(R) Xeon(R) Platinum 8480+
@@ -26,6 +26,11 @@ def test_the_machine_is_named_with_its_vector_extensions():
     assert model == "Intel(R) Xeon(R) Platinum 8480+"
     assert flags == ["avx", "avx2", "fma", "avx512f", "avx512_bf16", "amx_tile", "amx_bf16", "amx_int8"]
     assert cpu_model_and_flags("model name : AMD EPYC\nflags : sse2 avx2\n") == ("AMD EPYC", ["avx2"])
+    # Two generations of VM both say "AMD EPYC": the family and model tell them apart.
+    for family in (23, 25):
+        info = f"processor : 0\ncpu family : {family}\nmodel : 1\nmodel name : AMD EPYC\nflags : avx2 fma\n" \
+               "processor : 1\ncpu family : 99\nmodel : 9\nmodel name : other\n"
+        assert cpu_model_and_flags(info) == (f"AMD EPYC (family {family}, model 1)", ["avx2", "fma"])
 
 
 @pytest.mark.process  # a distributed run (learner, actors, recorder) and its resume

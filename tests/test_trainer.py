@@ -87,7 +87,7 @@ def test_checkpoint_holds_one_schema_and_resumes_exactly(tmp_path):
     assert not summary["finished"] and summary["env_steps"] == 600 and summary["update_step"] == 300
     state, meta = load_checkpoint(run / CHECKPOINT)
     assert set(state) == {"learner", "env_steps", "policy_version", "next_eval", "seeded", "acting", "replay",
-                          "wall_s", "cpu_s", "reached_target"}
+                          "wall_s", "cpu_s", "reached_target", "machines"}
     assert meta == {"update_step": 300, "env_steps": 600, "algo": "td3", "env": "InvertedPendulum-v5",
                     "runner": "local"}
     resumed = Trainer.resume(run, "local", log=lambda _: None)
@@ -97,6 +97,25 @@ def test_checkpoint_holds_one_schema_and_resumes_exactly(tmp_path):
         assert torch.equal(a, b), name
     with pytest.raises(ConfigError, match="already holds a run"):
         new_run_dir(run, small(1000))
+
+
+def test_a_run_names_every_machine_that_trained_it(tmp_path, monkeypatch):
+    """Its CPU seconds mean little without the CPU: summary.json lists each machine once, in the
+    order they trained it, the one that resumed it last."""
+    import rswa_core.trainer as trainer_module
+
+    run = tmp_path / "run"
+    first = {"cpu": "AMD EPYC (family 23, model 1)", "vector_extensions": ["avx2"], "cores": 2}
+    second = {"cpu": "AMD EPYC (family 25, model 1)", "vector_extensions": ["avx2"], "cores": 2}
+    monkeypatch.setattr(trainer_module, "this_machine", lambda: dict(first))
+    run_local(quiet_start(small(1000), run, checkpoint_every=400), until=400, log=lambda _: None)
+    assert read_summary(run)["machines"] == [first]
+    monkeypatch.setattr(trainer_module, "this_machine", lambda: dict(second))
+    run_local(Trainer.resume(run, "local", log=lambda _: None), until=800, log=lambda _: None)
+    assert read_summary(run)["machines"] == [first, second]
+    monkeypatch.setattr(trainer_module, "this_machine", lambda: dict(first))
+    summary = run_local(Trainer.resume(run, "local", log=lambda _: None), log=lambda _: None)
+    assert summary["finished"] and summary["machines"] == [second, first]
 
 
 def test_the_final_policy_is_always_evaluated(tmp_path):

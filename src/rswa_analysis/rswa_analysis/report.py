@@ -56,6 +56,7 @@ class RunResult:
     config: dict = field(default_factory=dict)  # its whole TrainConfig, as to_dict gives it
     recorded_in: Path | None = None  # a report's REPORT_RUNS it was read from (path: its run directory then)
     started: bool = True  # False: a cell its spec plans that has no run directory or record yet
+    machines: list = field(default_factory=list)  # summary.json's: every machine that trained it (CPU, vector flags)
 
     @property
     def reported(self) -> bool:
@@ -104,7 +105,8 @@ def load_runs(exp_dir: Path) -> list[RunResult]:
                               bool(summary.get("finished")), summary.get("stopped_at_target"), run,
                               critic_diagnostics(read_jsonl(run / STATS)), summary.get("cpu_s"),
                               int(summary.get("update_step", 0)), int(summary.get("env_steps", 0)),
-                              tuple(e["return"] for e in read_jsonl(run / EPISODES)), cfg))
+                              tuple(e["return"] for e in read_jsonl(run / EPISODES)), cfg,
+                              machines=summary.get("machines", [])))
     label_runs(runs)
     return runs
 
@@ -129,7 +131,7 @@ def run_record(r: RunResult) -> dict:
             "cpu_s": r.cpu_s, "update_step": r.update_step, "env_steps": r.env_steps, "critics": r.critics,
             "evaluations": {"env_steps": r.steps.tolist(), "return": r.returns.tolist(), "wall_s": r.wall_s,
                             "value_estimate": r.value_estimates, "discounted_return": r.discounted_returns},
-            "last_training_returns": list(r.training_returns[-LAST_TRAINING_EPISODES:])}
+            "last_training_returns": list(r.training_returns[-LAST_TRAINING_EPISODES:]), "machines": r.machines}
 
 
 def from_record(d: dict, where: Path) -> RunResult:
@@ -138,7 +140,7 @@ def from_record(d: dict, where: Path) -> RunResult:
                      int(cfg["total_env_steps"]), np.asarray(e["env_steps"], float), np.asarray(e["return"], float),
                      e["wall_s"], e["value_estimate"], e["discounted_return"], True, d["stopped_at_target"],
                      Path(d["source"]), d["critics"], d["cpu_s"], int(d["update_step"]), int(d["env_steps"]),
-                     tuple(d["last_training_returns"]), cfg, where)
+                     tuple(d["last_training_returns"]), cfg, where, machines=d.get("machines", []))
 
 
 def read_records(path: Path, spec: dict | None = None) -> list[RunResult]:
@@ -345,8 +347,8 @@ def summarize(runs: list[RunResult], reference: str = "rswa", thresholds: dict[s
                 row["sooner"] = {"p_improvement": p, "ci95": [lo, hi], "excludes_half": bool(lo > 0.5 or hi < 0.5)}
             comparisons.append(row)
     return {"cells": cells, "comparisons": comparisons, "unfinished": unfinished,
-            "not_started": sum(not r.started for r in runs), "reference": reference, "resamples": resamples,
-            "thresholds": thresholds, "verdicts": verdicts(runs, cells, comparisons, reference)}
+            "not_started": sum(not r.started for r in runs), "machines": machines_of(runs), "reference": reference,
+            "resamples": resamples, "thresholds": thresholds, "verdicts": verdicts(runs, cells, comparisons, reference)}
 
 
 def verdicts(runs: list[RunResult], cells: list[dict], comparisons: list[dict], reference: str) -> list[dict]:
@@ -585,11 +587,36 @@ def markdown(results: dict, title: str) -> str:
                          f"{row['seeds'][1]} | " + " | ".join(cols) + " |")
         lines.append("")
     lines += _verdict_lines(results.get("verdicts", [])) + _parity_lines(results.get("parity", []))
+    lines += _machine_lines(results.get("machines", []))
     if results["unfinished"]:
         count, waiting = len(results["unfinished"]), results.get("not_started", 0)
         lines += [f"Left out, not finished: {count} run{'s' * (count != 1)}"
                   + (f", {waiting} of them not started." if waiting else "."), ""]
     return "\n".join(lines)
+
+
+def machine_text(machine: dict) -> str:
+    return f"{machine['cpu']} ({', '.join(machine['vector_extensions']) or 'no AVX'}, {machine['cores']} cores)"
+
+
+def machines_of(runs: list[RunResult]) -> list[dict]:
+    """How many reported runs each machine trained (a resumed run counts for each of its machines);
+    machine None: runs from before summary.json named its machines."""
+    counts: dict[str | None, int] = defaultdict(int)
+    for r in runs:
+        if r.reported:
+            for text in sorted({machine_text(m) for m in r.machines}) or [None]:
+                counts[text] += 1
+    order = sorted(counts, key=lambda text: (text is None, text or ""))
+    return [{"machine": text, "runs": counts[text]} for text in order]
+
+
+def _machine_lines(machines: list[dict]) -> list[str]:
+    if not machines:
+        return []
+    parts = [f"{m['machine'] or 'not recorded (run before runs named their machine)'}: {m['runs']} "
+             f"run{'s' * (m['runs'] != 1)}" for m in machines]
+    return [f"Trained on (the CPU seconds above are these machines'): {'; '.join(parts)}.", ""]
 
 
 def _iqm_text(cell: dict | None, metric: str) -> str:

@@ -28,6 +28,7 @@ from .config import TrainConfig
 from .options import default
 from .envs import make_env
 from .factory import make_learner
+from .machine import this_machine
 from . import seeds
 from .networks import ActionScale
 from .progress import Progress, RunClock
@@ -120,6 +121,7 @@ class Trainer:
         self.last_eval_update = -1  # the update step of the policy last evaluated
         self.reached_target: dict | None = None  # the evaluation that met stop_at_return, once one has
         self.clock = RunClock()
+        self.machines = [this_machine()]  # every machine that trained this run, in order, this one last
         self.last_stats: dict = {}
         self.finished = False
         self._update_clock: tuple[int, float, float] | None = None  # (update, wall, process CPU) of the first update
@@ -346,7 +348,8 @@ class Trainer:
         resumed run starts fresh episodes."""
         s = {"learner": self.learner.state(), "env_steps": self.env_steps, "policy_version": self.policy_version,
              "next_eval": self.next_eval, "seeded": self.seeded, "acting": self.acting_state,
-             "wall_s": self.wall_s(), "cpu_s": self.cpu_s(), "reached_target": self.reached_target}
+             "wall_s": self.wall_s(), "cpu_s": self.cpu_s(), "reached_target": self.reached_target,
+             "machines": self.machines}
         buffer_state = self.buffer.state() if self.save_replay else None
         if buffer_state is not None:
             s["replay"] = buffer_state
@@ -360,6 +363,8 @@ class Trainer:
         self.next_eval, self.seeded, self.acting_state = int(s["next_eval"]), int(s["seeded"]), s["acting"]
         self.clock = RunClock(float(s.get("wall_s", 0.0)), float(s.get("cpu_s", 0.0)))
         self.reached_target = s.get("reached_target")
+        here = self.machines[-1]
+        self.machines = [m for m in s.get("machines", []) if m != here] + [here]
         self.next_checkpoint = (self.env_steps // self.checkpoint_every + 1) * self.checkpoint_every
         if "replay" in s:
             self.buffer.load_state(s["replay"])
@@ -403,7 +408,7 @@ class Trainer:
                 "stopped_at_target": self.reached_target, "wall_s": round(self.wall_s(), 2),
                 "cpu_s": round(self.cpu_s(), 2), "eval_return": eval_return, "eval_env_steps": eval_steps,
                 "best_eval_return": best_return, "best_eval_env_steps": best_steps, "seeded_transitions": self.seeded,
-                "transport": transport or {}, "update_timing": self.update_timing}
+                "transport": transport or {}, "update_timing": self.update_timing, "machines": self.machines}
 
     def progress(self, env_steps_per_s: float, updates_per_s: float) -> Progress:
         eval_return = self.last_eval[1] if self.last_eval else math.nan

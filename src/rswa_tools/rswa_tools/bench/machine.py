@@ -5,33 +5,12 @@ extensions and the sgemm peak measured in the same run."""
 from __future__ import annotations
 
 import os
-import platform
 import statistics
 import time
 
 import torch
 
-VECTOR_FLAGS = ("avx", "avx2", "fma", "avx512f", "avx512_bf16", "avx512_vnni", "amx_tile", "amx_bf16", "amx_int8")
-
-
-def cpu_model_and_flags(cpuinfo: str | None = None) -> tuple[str, list[str]]:
-    """The first processor's model name and which of VECTOR_FLAGS it has (Linux /proc/cpuinfo)."""
-    if cpuinfo is None:
-        try:
-            with open("/proc/cpuinfo") as f:
-                cpuinfo = f.read()
-        except OSError:
-            return platform.processor() or "unknown", []
-    model, flags = "unknown", set()
-    for line in cpuinfo.splitlines():
-        key, _, value = line.partition(":")
-        key = key.strip()
-        if key == "model name" and model == "unknown":
-            model = value.strip()
-        elif key == "flags" and not flags:
-            flags = set(value.split())
-    return model, [f for f in VECTOR_FLAGS if f in flags]
-
+from rswa_core.machine import cpu_model_and_flags
 
 def timed(fn, seconds: float, warmup: int = 3, min_reps: int = 3, device: str = "cpu") -> float:
     """Median seconds per call over at least `min_reps` calls and `seconds` of wall time (CUDA:
