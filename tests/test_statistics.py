@@ -107,16 +107,24 @@ def test_the_monitor_shows_every_statistic_declared_with_a_column_and_nothing_by
                        batches_rejected=3, sequence_gaps=1, eval_return=float("nan"))
     state = MonitorState()
     state.on_stats(msg, now=0.0)
-    console = Console(record=True, width=400)
+    console = Console(record=True, width=120)
     console.print(render(state, now=0.0))
-    header, row = next((lines[i], lines[i + 2]) for lines in [console.export_text().splitlines()]
-                       for i, line in enumerate(lines) if "updates" in line and "env steps" in line)
-    columns = [c.strip() for c in header.strip("┃│ ").split("┃" if "┃" in header else "│")]
-    cells = [c.strip() for c in row.strip("┃│ ").split("│")]
-    declared = [s.monitor for s in STATISTICS if s.monitor]
-    assert columns == ["updates", "env steps", "replay", *declared, "refused"]
-    shown = dict(zip(columns, cells))
-    assert (shown["updates"], shown["critic loss"], shown["actor loss"], shown["alpha"]) == ("320", "0.1235", "-", "-")
-    assert (shown["KL"], shown["policy"], shown["upd/s"], shown["update:data"], shown["lag"]) == \
-        ("0.0123", "v7", "45.2", "0.016", "0.50")
-    assert (shown["actors"], shown["rejected"], shown["gaps"], shown["refused"]) == ("2", "3", "1", "-")
+    lines = console.export_text().splitlines()
+
+    def table(first_column: str) -> dict[str, str]:
+        i = next(i for i, line in enumerate(lines) if line.strip("┃ ").startswith(first_column))
+        columns = [c.strip() for c in lines[i].strip("┃ ").split("┃")]
+        cells = [c.strip() for c in lines[i + 2].strip("│ ").split("│")]
+        assert all("…" not in text for text in columns + cells), "a 120-column terminal shows every value whole"
+        return dict(zip(columns, cells))
+
+    node, update = table("updates"), table("critic loss")
+    declared = {source: [s.monitor for s in STATISTICS if s.monitor and s.source == source]
+                for source in ("node", "update")}
+    assert list(node) == ["updates", "env steps", "replay", *declared["node"], "refused"]
+    assert list(update) == declared["update"]
+    assert (node["updates"], node["policy"], node["upd/s"], node["update:data"], node["lag"]) == \
+        ("320", "v7", "45.2", "0.016", "0.50")
+    assert (node["actors"], node["rejected"], node["gaps"], node["refused"]) == ("2", "3", "1", "-")
+    assert (update["critic loss"], update["actor loss"], update["alpha"], update["KL"], update["entropy"]) == \
+        ("0.1235", "-", "-", "0.0123", "1.5")

@@ -2,7 +2,7 @@
 key), who measures it, its TensorBoard tag and its column in `rswa monitor`. What each means is
 written beside its field in rswa_msgs/msg/LearnerStats.msg. The learner node fills LearnerStats,
 stats.jsonl and TensorBoard from this list, a local run's stats.jsonl gets the update statistics
-from it too, and the monitor's learner table shows the statistics that name a column."""
+from it too, and the monitor's two learner tables show the statistics that name a column."""
 
 from __future__ import annotations
 
@@ -80,12 +80,12 @@ def tensorboard_scalars(value_of: Callable[[str], object]) -> dict[str, float]:
     return scalars
 
 
-def monitor_columns(stats) -> list[tuple[str, str]]:
-    """(column, text) of each statistic the monitor shows, in declared order, read from a LearnerStats
-    message (or anything with the fields); NaN reads "-"."""
+def monitor_columns(stats, source: str) -> list[tuple[str, str]]:
+    """(column, text) of each statistic of `source` ("update" or "node") the monitor shows, in
+    declared order, read from a LearnerStats message (or anything with the fields); NaN reads "-"."""
     columns = []
     for stat in STATISTICS:
-        if stat.monitor:
+        if stat.monitor and stat.source == source:
             value = getattr(stats, stat.name)
             nan = isinstance(value, float) and math.isnan(value)
             columns.append((stat.monitor, "-" if nan else stat.shown_as.format(value)))

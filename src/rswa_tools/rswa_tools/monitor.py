@@ -62,18 +62,25 @@ def refusals(msg) -> str:
     return " ".join(f"{r} {n}" for r, n in zip(msg.refused_reasons, msg.refused_counts)) or "-"
 
 
+def one_row_table(title: str, columns: list[tuple[str, str]]) -> Table:
+    table = Table(title=title, expand=True)
+    for heading, _ in columns:
+        table.add_column(heading, justify="right")
+    table.add_row(*(text for _, text in columns))
+    return table
+
+
 def render(state: MonitorState, now: float | None = None, learner_timeout: float = 5.0):
     now = time.monotonic() if now is None else now
     s = state.stats
     if s is None or now - state.stats_time > learner_timeout:
         return Panel(Text(f"no learner found on domain {state.domain}", style="bold red"), title="rswa monitor")
-    learner = Table(title=f"learner: {s.algorithm} + {s.weighting} (K={s.ensemble_size})", expand=True)
-    # The run's counters, then every statistic declared with a monitor column (rswa_core/statistics.py).
-    columns = [("updates", str(s.update_step)), ("env steps", str(s.env_steps)), ("replay", str(s.replay_size)),
-               *monitor_columns(s), ("refused", refusals(s))]
-    for heading, _ in columns:
-        learner.add_column(heading, justify="right")
-    learner.add_row(*(text for _, text in columns))
+    # The run's counters and the node's statistics, then the last update's: every statistic declared
+    # with a monitor column (rswa_core/statistics.py), in two tables that fit a 120-column terminal.
+    learner = one_row_table(f"learner: {s.algorithm} + {s.weighting} (K={s.ensemble_size})", [
+        ("updates", str(s.update_step)), ("env steps", str(s.env_steps)), ("replay", str(s.replay_size)),
+        *monitor_columns(s, "node"), ("refused", refusals(s))])
+    update = one_row_table("last update", monitor_columns(s, "update"))
     td = f"|TD| per critic: mean {fmt(s.td_error_mean)}  std {fmt(s.td_error_std)}  " \
          f"min {fmt(s.td_error_min)}  max {fmt(s.td_error_max)}"
     weights = list(s.critic_weights)
@@ -92,7 +99,7 @@ def render(state: MonitorState, now: float | None = None, learner_timeout: float
         actors.add_row(actor_id, STATES.get(a.state, str(a.state)), fmt(a.env_steps_per_s, ".0f"), str(a.env_steps),
                        str(a.episodes), fmt(a.last_episode_return, ".1f"), fmt(a.mean_episode_return, ".1f"),
                        f"{now - t:.1f}s", str(max(s.policy_version - a.policy_version, 0)), refusals(a))
-    return Group(learner, Text(td), Text(ws), Text(ev), actors)
+    return Group(learner, update, Text(td), Text(ws), Text(ev), actors)
 
 
 def run_monitor(domain: int, refresh: float = 1.0, duration: float | None = None) -> int:
