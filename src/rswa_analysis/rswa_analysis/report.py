@@ -91,6 +91,12 @@ def area_under_curve(steps, returns, horizon: float | None = None) -> float:
     return float(np.sum((returns[1:] + returns[:-1]) / 2 * np.diff(steps)) / (steps[-1] - steps[0]))
 
 
+def identity(cfg: dict) -> tuple:
+    """RunResult's first fields from a run's config: env, algo, weighting, seed, label (set later by
+    label_runs) and budget."""
+    return cfg["env"], cfg["algo"], cfg["ensemble"]["weighting"], int(cfg["seed"]), "", int(cfg["total_env_steps"])
+
+
 def load_runs(exp_dir: Path) -> list[RunResult]:
     """Every run directory under exp_dir (one holding config.yaml), with its evaluations."""
     runs = []
@@ -98,8 +104,8 @@ def load_runs(exp_dir: Path) -> list[RunResult]:
         cfg = to_dict(read_config(run))
         evals = read_jsonl(run / EVALUATIONS)
         summary = json.loads((run / SUMMARY).read_text()) if (run / SUMMARY).exists() else {}
-        runs.append(RunResult(cfg["env"], cfg["algo"], cfg["ensemble"]["weighting"], int(cfg["seed"]), "",
-                              int(cfg["total_env_steps"]), np.asarray([e["env_steps"] for e in evals], float),
+        runs.append(RunResult(*identity(cfg),
+                              np.asarray([e["env_steps"] for e in evals], float),
                               np.asarray([e["return"] for e in evals], float), [e.get("wall_s") for e in evals],
                               [e.get("value_estimate") for e in evals], [e.get("discounted_return") for e in evals],
                               bool(summary.get("finished")), summary.get("stopped_at_target"), run,
@@ -136,8 +142,8 @@ def run_record(r: RunResult) -> dict:
 
 def from_record(d: dict, where: Path) -> RunResult:
     cfg, e = d["config"], d["evaluations"]
-    return RunResult(cfg["env"], cfg["algo"], cfg["ensemble"]["weighting"], int(cfg["seed"]), "",
-                     int(cfg["total_env_steps"]), np.asarray(e["env_steps"], float), np.asarray(e["return"], float),
+    return RunResult(*identity(cfg),
+                     np.asarray(e["env_steps"], float), np.asarray(e["return"], float),
                      e["wall_s"], e["value_estimate"], e["discounted_return"], True, d["stopped_at_target"],
                      Path(d["source"]), d["critics"], d["cpu_s"], int(d["update_step"]), int(d["env_steps"]),
                      tuple(d["last_training_returns"]), cfg, where, machines=d.get("machines", []))
@@ -172,8 +178,8 @@ def write_records(path: Path, runs: list[RunResult], spec: dict) -> None:
 
 def not_started(path: Path, cfg: dict) -> RunResult:
     """A planned run with neither a run directory nor a record: counted, as not finished."""
-    return RunResult(cfg["env"], cfg["algo"], cfg["ensemble"]["weighting"], int(cfg["seed"]), "",
-                     int(cfg["total_env_steps"]), np.zeros(0), np.zeros(0), [], [], [], False, None, path,
+    return RunResult(*identity(cfg),
+                     np.zeros(0), np.zeros(0), [], [], [], False, None, path,
                      config=cfg, started=False)
 
 

@@ -129,7 +129,7 @@ def load_spec(name_or_path: str) -> ExperimentSpec:
         raise ConfigError(f"{path}: parallel and checkpoint_every must be >= 1")
     seen: dict[str, Cell] = {}
     for cell in cells(spec):  # every cell's config is checked before anything runs
-        key = json.dumps(to_dict(cell_config(spec, cell)), sort_keys=True)
+        key = config_key(to_dict(cell_config(spec, cell)))
         if key in seen:
             raise ConfigError(f"{path}: cells {seen[key]} and {cell} are the same run")
         seen[key] = cell

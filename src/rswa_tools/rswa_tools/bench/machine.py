@@ -4,13 +4,12 @@ extensions and the sgemm peak measured in the same run."""
 
 from __future__ import annotations
 
-import os
 import statistics
 import time
 
 import torch
 
-from rswa_core.machine import cpu_model_and_flags
+from rswa_core.machine import this_machine
 
 def timed(fn, seconds: float, warmup: int = 3, min_reps: int = 3, device: str = "cpu") -> float:
     """Median seconds per call over at least `min_reps` calls and `seconds` of wall time (CUDA:
@@ -41,10 +40,8 @@ def sgemm_gflops(seconds: float, device: str = "cpu") -> float:
 def describe(seconds: float = 1.0, measured: dict[int, float] | None = None) -> dict:
     """The CPU, its vector extensions, its cores, and its CPU sgemm peak on 1 thread and on torch's
     threads; measured: peaks a bench already took in the same run, by thread count (not taken twice)."""
-    model, flags = cpu_model_and_flags()
     threads, measured = torch.get_num_threads(), measured or {}
-    out = {"cpu": model, "vector_extensions": flags, "cores": os.cpu_count(), "torch_threads": threads,
-           "torch": torch.__version__}
+    out = {**this_machine(), "torch_threads": threads, "torch": torch.__version__}
 
     def peak(n: int) -> float:
         if n in measured:
