@@ -3,6 +3,7 @@ start in one transport and finish in the other, and the run directories the two 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -44,16 +45,43 @@ def test_update_schedule_and_flow_budget(tmp_path):
     trainer = quiet_start(small(2000, updates_per_step=0.5), tmp_path / "run")
     assert trainer.warming_up() and not trainer.update_due() and trainer.env_steps_allowed(lead=10) == WARMUP + 10
     trainer.add(random_transitions(WARMUP + 100), "a")
-    assert trainer.target_updates() == 50 and not trainer.warming_up()
-    updates = 0
-    while trainer.update():
-        updates += 1
-    assert updates == 50 and trainer.learner.update_step == 50
+    assert trainer.schedule.target_updates(trainer.env_steps) == 50 and not trainer.warming_up()
+    assert trainer.step(max_updates=20).updates == 20, "a driver may take the due updates a few at a time"
+    handed_out = []
+    result = trainer.step(on_updates=handed_out.append)
+    assert result.updates == 30 and handed_out == [30] and trainer.update_step == 50
+    assert trainer.step(on_updates=handed_out.append).updates == 0 and handed_out == [30], "none due: no hand-out"
     assert trainer.env_steps_allowed(lead=10) == WARMUP + 100 + 10, "the budget keeps the ratio"
     trainer.add(random_transitions(1600, 1), "a")
     while trainer.update():
         pass
     assert trainer.done() and trainer.env_steps_allowed(lead=10) == 2000, "never past the total"
+
+
+def test_ppo_learns_from_each_full_rollout_and_lets_actors_fill_it_only(tmp_path):
+    cfg = small(4096, algo="ppo", ppo={"rollout_steps": 256})
+    trainer = quiet_start(cfg, tmp_path / "run")
+    assert not trainer.warming_up() and trainer.env_steps_allowed(lead=10_000) == 256, "no lead past the rollout"
+    def acted(n: int, seed: int) -> Transitions:  # as a PPO actor sends them: with the sample's log-prob
+        return dataclasses.replace(random_transitions(n, seed), log_prob=np.full(n, -1.0, np.float32))
+
+    trainer.add(acted(200, 0), "a")
+    assert not trainer.update_due() and trainer.env_steps_allowed(lead=10_000) == 256
+    trainer.add(acted(56, 1), "a")
+    assert trainer.step().updates == 1 and trainer.replay_size == 0 and trainer.env_steps_allowed(lead=0) == 512
+    with pytest.raises(ValueError, match="off-policy"):
+        trainer.seed(random_transitions(10))
+
+
+def test_no_driver_branches_on_the_kind_of_algorithm_or_reaches_past_the_trainer():
+    """The data schedule (rswa_core.schedule) answers every on- against off-policy question, and the
+    drivers hold the trainer, not its learner or buffer."""
+    drivers = [ROOT / "src/rswa_core/rswa_core/local.py", *(ROOT / "src/rswa_learner/rswa_learner").glob("*.py")]
+    lines = [(f"{p.name}:{i}", line) for p in [*drivers, ROOT / "src/rswa_core/rswa_core/trainer.py"]
+             for i, line in enumerate(p.read_text().splitlines(), 1)]
+    assert not [at for at, line in lines if "on_policy" in line or '== "ppo"' in line]
+    assert not [at for at, line in lines if at.split(":")[0] != "trainer.py"
+                and ("trainer.learner" in line or "trainer.buffer" in line)]
 
 
 def test_episodes_come_from_the_transitions_across_batches_and_streams(tmp_path):

@@ -39,45 +39,33 @@ def run_local(trainer: Trainer, env=None, until: int | None = None, progress_eve
                             lambda t, version: trainer.add(t, STREAM, version))
     loop = EnvironmentLoop(env, adder, cfg.seed + (seeds.LOCAL_RESUME + trainer.env_steps if trainer.env_steps else 0),
                            episodes=int(trainer.acting_state.get("episodes", 0)))
-    transport = {"kind": "local"}
+    trainer.attach(transport=lambda: {"kind": "local"},
+                   acting_state=lambda: {"rng": actor.rng.bit_generator.state, "episodes": loop.episodes})
 
-    def save():
-        trainer.acting_state = {"rng": actor.rng.bit_generator.state, "episodes": loop.episodes}
-        summary = trainer.checkpoint(transport)
-        trainer.write_progress()
-        return summary
+    def new_policy(updates: int) -> None:
+        actor.load_weights(trainer.policy_state())
 
-    def train_due():
-        """Every update due (one per step in a steady run; a backlog after resuming a run whose
-        updates lagged its data), then an evaluation if one is due."""
-        updated = False
-        while trainer.update():
-            updated = True
-        if updated:
-            actor.load_weights(trainer.learner.policy_state())
-        trainer.evaluate_if_due()
-
-    train_due()
+    trainer.step(on_updates=new_policy)  # a resumed run's backlog of updates, if its updates lagged its data
     clock = (time.monotonic(), trainer.env_steps)
     step_rate, update_rate, printed = RecentRate(), RecentRate(), clock[0]
     rates = {"updates_per_s": float("nan"), "env_steps_per_s": float("nan")}
     while trainer.env_steps < until and not trainer.done() and not (stop is not None and stop.is_set()):
         loop.step(actor, trainer.warming_up(), trainer.policy_version)
-        train_due()
-        if trainer.checkpoint_due():
-            save()
+        if trainer.step(on_updates=new_policy).checkpointed:
+            trainer.write_progress()
         now = time.monotonic()
         if now - clock[0] >= progress_every:
             trainer.write_progress((trainer.env_steps - clock[1]) / (now - clock[0]))
             clock = (now, trainer.env_steps)
-            rates = {"updates_per_s": update_rate.add(trainer.learner.update_step, now),
+            rates = {"updates_per_s": update_rate.add(trainer.update_step, now),
                      "env_steps_per_s": step_rate.add(trainer.env_steps, now)}
             trainer.record_stats(trainer.last_stats, **rates)
             if now - printed >= print_every:
                 printed = now
                 log(progress_line(trainer.progress(rates["env_steps_per_s"], rates["updates_per_s"])))
     trainer.record_stats(trainer.last_stats, **rates)  # the last updates' stats, however short the run
-    trainer.acting_state = {"rng": actor.rng.bit_generator.state, "episodes": loop.episodes}
     if trainer.env_steps >= cfg.total_env_steps or trainer.done():
-        return trainer.finish(transport)
-    return save()
+        return trainer.finish()
+    summary = trainer.checkpoint()
+    trainer.write_progress()
+    return summary

@@ -1,10 +1,10 @@
 """The trainer: everything about a run except where its transitions come from.
 
-It owns the learner and its replay or rollout buffer, the update schedule (update-to-data ratio,
-PPO's rollout trigger), the evaluation and checkpoint schedules, and its run directory (written
-through run_dir.RunLog alone). Two drivers feed it: `rswa_core.local` steps an env in this process,
-and the learner node takes batches from DDS. Either can resume the other's run, since both write
-one checkpoint schema.
+It owns the learner, its data schedule (rswa_core.schedule: the replay or rollout buffer, when an
+update is due, how far actors may run ahead), the evaluation and checkpoint schedules, and its run
+directory (written through run_dir.RunLog alone). Two drivers feed it and call step() after their
+data: `rswa_core.local` steps an env in this process, and the learner node takes batches from DDS.
+Either can resume the other's run, since both write one checkpoint schema.
 
 Thread-safe where the learner node needs it: add() (its executor thread) and update() (its update
 thread) share the buffer under one lock.
@@ -22,7 +22,7 @@ from typing import Callable
 import numpy as np
 
 from .acting import PolicyActor
-from .buffers import OfflineBuffer, ReplayBuffer, bootstrap_masks, make_buffer, mixed_batch
+from .buffers import OfflineBuffer, ReplayBuffer, bootstrap_masks, mixed_batch
 from .checkpoint import load_checkpoint, save_checkpoint
 from .config import TrainConfig
 from .options import default
@@ -34,6 +34,7 @@ from .networks import ActionScale
 from .progress import Progress, RunClock
 from .statistics import PER_CRITIC_UPDATE_KEYS, update_values
 from .run_dir import RunLog, new_run_dir, read_config
+from .schedule import make_schedule
 from .transitions import Transitions, episode_segments
 
 
@@ -48,6 +49,15 @@ class Episode:
     length: int
     policy_version: int  # of the batch it ended in
     env_steps: int  # the trainer's env steps at its end (so far, while open)
+
+
+@dataclass
+class StepResult:
+    """What Trainer.step did."""
+
+    updates: int
+    evaluated: bool
+    checkpointed: bool
 
 
 @dataclass
@@ -101,12 +111,11 @@ class Trainer:
         self.obs_dim, self.action_dim = obs_space.shape[0], action_space.shape[0]
         self.scale = ActionScale(action_space.low, action_space.high)
         self.learner = make_learner(cfg, self.obs_dim, self.action_dim, action_space.low, action_space.high)
-        self.buffer = make_buffer(cfg, self.obs_dim, self.action_dim, cfg.seed + seeds.REPLAY)
+        self.schedule = make_schedule(cfg, self.obs_dim, self.action_dim, cfg.seed + seeds.REPLAY)
+        self.buffer = self.schedule.buffer
         # seed_from data apart from the online buffer when offline_ratio > 0
         self.offline = OfflineBuffer(self.obs_dim, self.action_dim, cfg.seed + seeds.OFFLINE, bootstrap_masks(cfg),
                                      cfg.ensemble.bootstrap_p) if cfg.offline_ratio else None
-        self.on_policy = self.buffer.on_policy
-        self.batch_size = 0 if self.on_policy else cfg.algo_params().batch_size
         self.lock = threading.Lock()
         # The state a checkpoint holds (see state()).
         self.env_steps = 0
@@ -114,7 +123,9 @@ class Trainer:
         self.next_eval = cfg.eval_every
         self.next_checkpoint = checkpoint_every
         self.seeded = 0
-        self.acting_state: dict = {}  # the driver's own (the local loop's exploration RNG)
+        self.acting_state: dict = {}  # the driver's own (the local loop's exploration RNG), as last saved
+        self._read_acting_state: Callable[[], dict] = lambda: self.acting_state
+        self._read_transport: Callable[[], dict] = dict
         self.open_episodes: dict[str, Episode | None] = {}  # per stream, the episode its last batch left open
         self.last_eval: tuple[int, float] | None = None  # (env_steps, return)
         self.best_eval: tuple[int, float] | None = None  # (env_steps, return) of the highest evaluation
@@ -130,6 +141,29 @@ class Trainer:
     @property
     def run_dir(self) -> Path:
         return self.run_log.path
+
+    @property
+    def update_step(self) -> int:
+        return self.learner.update_step
+
+    @property
+    def replay_size(self) -> int:
+        return len(self.buffer)
+
+    def policy_state(self) -> dict:
+        return self.learner.policy_state()
+
+    @property
+    def policy_spec(self):
+        """What an actor needs to build the policy that policy_state() fills."""
+        return self.learner.spec
+
+    def attach(self, transport: Callable[[], dict], acting_state: Callable[[], dict] | None = None) -> None:
+        """What only the driver knows, read at each checkpoint: where the data came from (the
+        summary's transport) and, if it acts, its acting state (kept for an exact resume)."""
+        self._read_transport = transport
+        if acting_state is not None:
+            self._read_acting_state = acting_state
 
     # --- a run directory: new or continued ---
     @classmethod
@@ -154,7 +188,7 @@ class Trainer:
                 trainer.best_eval = (best["env_steps"], best["return"])
             message = (f"resumed at env step {trainer.env_steps} (update {trainer.learner.update_step}, "
                        f"policy version {trainer.policy_version}"
-                       + ("" if trainer.on_policy or len(trainer.buffer) else ", empty replay buffer") + ")")
+                       + trainer.schedule.resume_note() + ")")
         else:
             message = "started"
         trainer.note(message)
@@ -206,7 +240,7 @@ class Trainer:
     def seed(self, t: Transitions) -> None:
         """seed_from data into the offline buffer (offline_ratio > 0) or the replay buffer. It counts
         for neither total_env_steps nor the update-to-data ratio."""
-        if self.on_policy:
+        if not self.schedule.takes_seed_data:
             raise ValueError("seed_from needs an off-policy algorithm: PPO learns from its own policy only")
         with self.lock:
             self.seed_buffer.add_transitions(t, self.scale.to_norm(t.action))
@@ -228,18 +262,24 @@ class Trainer:
             self.policy_version += 1
             return self.policy_version
 
-    # --- the update schedule ---
-    def target_updates(self) -> int:
-        """Off-policy: updates_per_step updates per env step after the warm-up."""
-        cfg = self.cfg
-        return int(max(self.env_steps - cfg.warmup_steps, 0) * cfg.updates_per_step)
+    # --- learning, on the data schedule (rswa_core.schedule) ---
+    def step(self, max_updates: int | None = None, on_updates: Callable[[int], None] | None = None) -> StepResult:
+        """What both drivers call after their data: every update due (at most max_updates), then
+        on_updates(n) if there were n > 0 (a driver hands out the new policy), then an evaluation and
+        a checkpoint if due."""
+        updates = 0
+        while (max_updates is None or updates < max_updates) and self.update():
+            updates += 1
+        if updates and on_updates is not None:
+            on_updates(updates)
+        evaluated = self.evaluate_if_due()
+        checkpointed = self.checkpoint_due()
+        if checkpointed:
+            self.checkpoint()
+        return StepResult(updates, evaluated, checkpointed)
 
     def update_due(self) -> bool:
-        if self.reached_target is not None:
-            return False
-        if self.on_policy:
-            return len(self.buffer) >= self.cfg.ppo.rollout_steps
-        return self.learner.update_step < self.target_updates() and len(self.buffer) > 0
+        return self.reached_target is None and self.schedule.update_due(self.env_steps, self.learner.update_step)
 
     def update(self) -> bool:
         """One update if one is due (PPO: one iteration over a full rollout). False: none was due."""
@@ -247,10 +287,10 @@ class Trainer:
             return False
         with self.lock:
             if self.offline is not None:
-                batch = mixed_batch(self.buffer, self.offline, self.batch_size, self.cfg.offline_ratio,
+                batch = mixed_batch(self.buffer, self.offline, self.schedule.batch_size, self.cfg.offline_ratio,
                                     self.learner.device)
             else:
-                batch = self.buffer.next_batch(self.batch_size, self.learner.device)
+                batch = self.buffer.next_batch(self.schedule.batch_size, self.learner.device)
         self.last_stats = self.learner.update(batch)
         self._time_update()
         return True
@@ -270,21 +310,13 @@ class Trainer:
 
     def env_steps_allowed(self, lead: int) -> int:
         """How far actors may run ahead: the flow-control budget that keeps the schedule above.
-        lead: env steps they may run ahead of the update-to-data ratio."""
-        cfg = self.cfg
+        lead: env steps they may run ahead of the update-to-data ratio (off-policy only)."""
         if self.reached_target is not None:
             return self.env_steps
-        if self.on_policy:
-            return min(self.env_steps + max(cfg.ppo.rollout_steps - len(self.buffer), 0), cfg.total_env_steps)
-        allowed = cfg.warmup_steps + int(self.learner.update_step / cfg.updates_per_step) + lead
-        if len(self.buffer) == 0:
-            # Resumed without the replay buffer: updates wait for data, so data must not wait for
-            # updates (a run stopped with `lead` steps not yet learned from deadlocked here).
-            allowed = max(allowed, self.env_steps + lead)
-        return min(allowed, cfg.total_env_steps)
+        return self.schedule.env_steps_allowed(self.env_steps, self.learner.update_step, lead)
 
     def warming_up(self) -> bool:
-        return not self.on_policy and self.env_steps < self.cfg.warmup_steps
+        return self.schedule.warming_up(self.env_steps)
 
     def done(self) -> bool:
         """The budget is spent and learned from, or an evaluation met stop_at_return."""
@@ -373,8 +405,9 @@ class Trainer:
         if self.cfg.seed_from and not len(self.seed_buffer):  # not in this checkpoint: it is read again
             self.seeded = 0
 
-    def checkpoint(self, transport: dict | None = None) -> dict:
+    def checkpoint(self) -> dict:
         """Saves the state and writes the summary; returns the summary written."""
+        self.acting_state = self._read_acting_state()
         with self.lock:
             state = self.state()
         save_checkpoint(self.run_log.checkpoint, state, {"update_step": self.learner.update_step,
@@ -382,23 +415,23 @@ class Trainer:
                                                          "env": self.cfg.env, "runner": self.runner})
         while self.next_checkpoint <= self.env_steps:
             self.next_checkpoint += self.checkpoint_every
-        return self.write_summary(transport)
+        return self.write_summary()
 
-    def finish(self, transport: dict | None = None) -> dict:
+    def finish(self) -> dict:
         """The end of the run: the final policy is always evaluated, then checkpointed."""
         if self.cfg.eval_episodes and self.last_eval_update != self.learner.update_step:
             self.evaluate()
         self.finished = True
         self.clock.stop()
-        summary = self.checkpoint(transport)
+        summary = self.checkpoint()
         self.write_progress()
         reached = " (stop_at_return reached)" if self.reached_target else ""
         self.note(f"finished at env step {self.env_steps}{reached}")
         return summary
 
     # --- what a run directory tells its readers ---
-    def summary(self, transport: dict | None = None) -> dict:
-        """transport: what the driver knows of where the data came from (batch counts, actors)."""
+    def summary(self) -> dict:
+        """With the driver's transport: where the data came from (batch counts, actors)."""
         cfg = self.cfg
         eval_steps, eval_return = self.last_eval or (0, math.nan)
         best_steps, best_return = self.best_eval or (0, math.nan)
@@ -408,7 +441,7 @@ class Trainer:
                 "stopped_at_target": self.reached_target, "wall_s": round(self.wall_s(), 2),
                 "cpu_s": round(self.cpu_s(), 2), "eval_return": eval_return, "eval_env_steps": eval_steps,
                 "best_eval_return": best_return, "best_eval_env_steps": best_steps, "seeded_transitions": self.seeded,
-                "transport": transport or {}, "update_timing": self.update_timing, "machines": self.machines}
+                "transport": self._read_transport(), "update_timing": self.update_timing, "machines": self.machines}
 
     def progress(self, env_steps_per_s: float, updates_per_s: float) -> Progress:
         eval_return = self.last_eval[1] if self.last_eval else math.nan
@@ -427,8 +460,8 @@ class Trainer:
                   "env_steps": self.env_steps, "replay_size": len(self.buffer), **values}
         self.run_log.stats({**record, **driver})
 
-    def write_summary(self, transport: dict | None = None) -> dict:
-        summary = self.summary(transport)
+    def write_summary(self) -> dict:
+        summary = self.summary()
         self.run_log.summary(summary)
         return summary
 

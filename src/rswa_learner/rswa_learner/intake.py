@@ -42,8 +42,9 @@ class Intake:
     sequence_gaps: int = 0
     version_lags: list[int] = field(default_factory=list)
 
-    def accept(self, msg, current_version: int, on_policy: bool, now: float | None = None) -> Transitions:
-        """Returns the decoded batch, or raises BatchError (counted under its reason)."""
+    def accept(self, msg, current_version: int, current_policy_only: bool, now: float | None = None) -> Transitions:
+        """Returns the decoded batch, or raises BatchError (counted under its reason). current_policy_only:
+        the schedule's (PPO's): a batch must come from the current policy and carry its log-probs."""
         now = time.monotonic() if now is None else now
         self._use_grant(msg)
         try:
@@ -54,10 +55,10 @@ class Intake:
             if record is not None and msg.sequence < record.next_sequence:
                 raise BatchError("duplicate_or_stale_sequence",
                                  f"{msg.actor_id} sent sequence {msg.sequence}, expected >= {record.next_sequence}")
-            if on_policy and msg.policy_version != current_version:
+            if current_policy_only and msg.policy_version != current_version:
                 raise BatchError("stale_policy", f"PPO batch from policy {msg.policy_version}, "
                                                  f"current is {current_version}")
-            if on_policy and len(t.log_prob) != len(t):
+            if current_policy_only and len(t.log_prob) != len(t):
                 raise BatchError("missing_log_prob", "PPO needs the behaviour log-prob of every step")
         except BatchError as e:
             self.rejected[e.reason] += 1

@@ -73,8 +73,9 @@ class LearnerNode(Node):
         if trainer.needs_seed_data():
             seed_trainer_from_bag(trainer, cfg.seed_from, self.get_logger().info)
         self.intake = Intake(cfg.env, trainer.obs_dim, trainer.action_dim, p["heartbeat_timeout"])
+        trainer.attach(transport=self.transport)
         self.stop = stop
-        self._stats_clock = (time.monotonic(), trainer.env_steps, trainer.learner.update_step)
+        self._stats_clock = (time.monotonic(), trainer.env_steps, trainer.update_step)
         self.tensorboard = ScalarWriter(trainer.run_dir / TENSORBOARD)
         self._logged_eval = trainer.last_eval
 
@@ -98,7 +99,7 @@ class LearnerNode(Node):
         if not self.trusted(msg, topics.TRANSITIONS):  # before intake: a forgery must not use up a real grant
             return
         try:
-            t = self.intake.accept(msg, trainer.policy_version, trainer.on_policy)
+            t = self.intake.accept(msg, trainer.policy_version, trainer.schedule.current_policy_only)
         except BatchError as e:
             self.get_logger().warning(f"rejected batch {msg.sequence} from {msg.actor_id!r}: {e}",
                                       throttle_duration_sec=2.0)
@@ -121,15 +122,15 @@ class LearnerNode(Node):
         trainer = self.trainer
         msg = FlowControl()
         msg.header.stamp = self.get_clock().now().to_msg()
-        msg.update_step, msg.env_steps = trainer.learner.update_step, trainer.env_steps
+        msg.update_step, msg.env_steps = trainer.update_step, trainer.env_steps
         lead = self.params["max_lead_steps"] or self.intake.lead_steps(LEAD_BATCHES)
         msg.env_steps_allowed = trainer.env_steps_allowed(lead)
-        msg.warmup_steps = 0 if trainer.on_policy else trainer.cfg.warmup_steps
+        msg.warmup_steps = trainer.schedule.warmup_steps
         msg.total_env_steps = trainer.cfg.total_env_steps
         # Whole batches, except where a remainder would otherwise never go out: the run's last steps,
         # PPO's rollout, or a learner with nothing to learn from while no actor holds a grant (a
         # max_lead_steps below one batch).
-        exact = (trainer.on_policy or msg.env_steps_allowed >= trainer.cfg.total_env_steps
+        exact = (trainer.schedule.exact_grants or msg.env_steps_allowed >= trainer.cfg.total_env_steps
                  or not (trainer.update_due() or any(r.granted for r in self.intake.actors.values())))
         budget = flow_budget(self.intake, msg.env_steps_allowed, trainer.env_steps, exact)
         msg.actor_ids = list(budget)
@@ -142,16 +143,13 @@ class LearnerNode(Node):
         trainer = self.trainer
         try:
             while not self.stop.is_set():
-                if trainer.update():
-                    if trainer.on_policy or trainer.learner.update_step % self.params["publish_every"] == 0:
-                        self.publish_weights()  # PPO: a new policy version after every iteration
-                    trainer.evaluate_if_due()
-                    if trainer.checkpoint_due():
-                        trainer.checkpoint(self.transport())
-                elif trainer.done():
+                # One update a turn: publish_due sees every update step, and a stop is seen between updates.
+                if trainer.step(max_updates=1, on_updates=self.after_update).updates:
+                    continue
+                if trainer.done():
                     self.publish_weights()
-                    trainer.finish(self.transport())
-                    self.get_logger().info(f"done: {trainer.learner.update_step} updates, "
+                    trainer.finish()
+                    self.get_logger().info(f"done: {trainer.update_step} updates, "
                                            f"{trainer.env_steps} env steps")
                     self.stop.set()
                 else:
@@ -161,13 +159,17 @@ class LearnerNode(Node):
             self.stop.set()
             raise
 
+    def after_update(self, updates: int) -> None:
+        if self.trainer.schedule.publish_due(self.trainer.update_step, self.params["publish_every"]):
+            self.publish_weights()
+
     # --- outputs ---
     def publish_weights(self) -> None:
         trainer = self.trainer
         version = trainer.next_policy_version()
         cfg = trainer.cfg
-        msg = weights_to_msg(trainer.learner.policy_state(), version, trainer.learner.update_step,
-                             cfg.algo, cfg.ensemble.weighting, trainer.learner.spec.to_json(),
+        msg = weights_to_msg(trainer.policy_state(), version, trainer.update_step,
+                             cfg.algo, cfg.ensemble.weighting, trainer.policy_spec.to_json(),
                              self.get_clock().now().to_msg())
         self.weights_pub.publish(self.signed(msg, topics.POLICY))
 
@@ -193,7 +195,7 @@ class LearnerNode(Node):
 
     def publish_stats(self) -> None:
         trainer, intake = self.trainer, self.intake
-        now, steps, updates = time.monotonic(), trainer.env_steps, trainer.learner.update_step
+        now, steps, updates = time.monotonic(), trainer.env_steps, trainer.update_step
         t0, s0, u0 = self._stats_clock
         self._stats_clock = (now, steps, updates)
         s, msg, cfg = trainer.last_stats, LearnerStats(), trainer.cfg
@@ -202,10 +204,8 @@ class LearnerNode(Node):
         msg.update_step, msg.env_steps, msg.policy_version = updates, steps, trainer.policy_version
         msg.updates_per_s = (updates - u0) / max(now - t0, 1e-9)
         msg.env_steps_per_s = (steps - s0) / max(now - t0, 1e-9)
-        learning_steps = steps - (0 if trainer.on_policy else cfg.warmup_steps)
-        off_policy_learning = learning_steps > 0 and not trainer.on_policy
-        msg.update_to_data_ratio = updates / learning_steps if off_policy_learning else math.nan
-        msg.replay_size = len(trainer.buffer)
+        msg.update_to_data_ratio = trainer.schedule.update_to_data_ratio(steps, updates)
+        msg.replay_size = trainer.replay_size
         for name, value in update_values(s).items():
             setattr(msg, name, value)
         msg.version_lag_mean = intake.take_version_lag()
@@ -237,7 +237,7 @@ class LearnerNode(Node):
         self.stop.set()
         self.update_thread.join(timeout=30)
         if not self.trainer.finished:
-            self.trainer.checkpoint(self.transport())
+            self.trainer.checkpoint()
         self.tensorboard.close()
 
 
