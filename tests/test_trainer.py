@@ -279,8 +279,8 @@ def test_a_local_run_continues_distributed(ros_env, tmp_path, listener):
     from rswa_msgs.msg import PolicyWeights
     from rswa_ros import topics
     from rswa_ros.convert import msg_to_weights
-    from rswa_tools.launch import node_commands
-    from rswa_tools.supervise import spawn
+    from rswa_launch.launch import node_commands
+    from rswa_launch.supervise import spawn
 
     run = tmp_path / "run"
     run_local(quiet_start(small(1200), run, checkpoint_every=600), until=600, log=lambda _: None)
@@ -289,7 +289,7 @@ def test_a_local_run_continues_distributed(ros_env, tmp_path, listener):
     policies = []
     node.create_subscription(PolicyWeights, topics.POLICY, policies.append, topics.LATCHED_QOS)
     commands = dict(node_commands(run, 2, read_config(run), record=False, bag=run / BAG,
-                                  save_replay=False, foxglove=False, checkpoint_every=5000))
+                                  save_replay=False, foxglove=None, checkpoint_every=5000))
     learner_log = tmp_path / "learner.log"
     learner, actors = spawn(commands["learner"], learner_log, env=ros_env, own_session=True), []
     try:

@@ -3,7 +3,7 @@
 <package format="3">
   <name>rswa_tools</name>
   <version>0.1.0</version>
-  <description>The rswa command line and operator tools: train (launch), experiment, report and plot (over rswa_analysis), bench, monitor, topic tools, Foxglove bridge.</description>
+  <description>The rswa command line and operator tools: train and experiment (over rswa_launch), report and plot (over rswa_analysis), bench, monitor, topic tools, Foxglove bridge.</description>
   <maintainer email="rswa@example.org">rswa developers</maintainer>
   <license>Apache-2.0</license>
 
@@ -12,10 +12,10 @@
   <exec_depend>rswa_core</exec_depend>
   <exec_depend>rswa_ros</exec_depend>
   <exec_depend>rswa_recorder</exec_depend>
-  <exec_depend>rswa_learner</exec_depend>
   <exec_depend>rswa_actor</exec_depend>
   <exec_depend>rswa_sim</exec_depend>
   <exec_depend>rswa_analysis</exec_depend>
+  <exec_depend>rswa_launch</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
@@ -23,7 +23,6 @@
   <exec_depend>python3-foxglove-sdk-pip</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-ray-pip</exec_depend>
   <exec_depend>python3-rich-pip</exec_depend>
   <exec_depend>python3-torch-pip</exec_depend>
 

@@ -38,7 +38,7 @@ def per_update(cfg, repeats: int = 2) -> dict:
 
 
 def main(spec_name: str, log) -> dict:
-    from rswa_tools.experiment import cell_config, cells, load_spec
+    from rswa_launch.experiment import cell_config, cells, load_spec
 
     spec = load_spec(spec_name)
     seen, rows = set(), []

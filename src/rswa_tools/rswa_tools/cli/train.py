@@ -12,7 +12,9 @@ from rswa_core.envs import make_env
 from rswa_core.options import RUN_OPTIONS
 from rswa_core.run_dir import BAG, CONFIG, default_run_dir, new_run_dir, read_config
 from rswa_core.weighting import WEIGHTINGS
-from rswa_tools.launch import ACTOR_CPUS
+from rswa_launch.launch import ACTOR_CPUS
+
+FOXGLOVE_COMMAND = [sys.executable, "-m", "rswa_tools.cli", "foxglove"]  # --foxglove: started beside the nodes
 
 # The flags that set a config key: flag -> (key, argparse extras). Their help and type are the key's.
 FLAG_KEYS = {"env": ("env", {}), "algo": ("algo", {"choices": ALGORITHMS}),
@@ -141,8 +143,8 @@ def run(args) -> int:
 
 
 def train_distributed(run_dir: Path, args) -> int:
-    from rswa_tools.launch import train
-    from rswa_tools.placement import connect
+    from rswa_launch.launch import train
+    from rswa_launch.placement import connect
 
     robots = args.robots.split(",") if args.robots else []
     hosts = connect(args.ray)
@@ -150,7 +152,8 @@ def train_distributed(run_dir: Path, args) -> int:
         run_dir = run_dir.resolve()
     try:
         return train(run_dir, len(robots) or args.actors, record=not args.no_record, robots=robots,
-                     save_replay=args.save_replay, foxglove=args.foxglove, checkpoint_every=args.checkpoint_every,
+                     save_replay=args.save_replay, foxglove=FOXGLOVE_COMMAND if args.foxglove else None,
+                     checkpoint_every=args.checkpoint_every,
                      key_file=args.key, hosts=hosts, discovery_server=args.discovery_server,
                      actor_cpus=args.actor_cpus or ACTOR_CPUS)
     finally:
@@ -158,20 +161,6 @@ def train_distributed(run_dir: Path, args) -> int:
 
 
 def train_local(run_dir: Path, args) -> int:
-    from rswa_core.local import run_local
-    from rswa_core.progress import summary_line
-    from rswa_core.trainer import Trainer
-    from rswa_core.signals import stop_on_signals
+    from rswa_launch.local_run import train_local
 
-    def log(line):
-        print(line, flush=True)
-
-    trainer = Trainer.resume(run_dir, "local", checkpoint_every=args.checkpoint_every, log=log)
-    if trainer.needs_seed_data():
-        from rswa_recorder.bag_io import seed_trainer_from_bag
-
-        seed_trainer_from_bag(trainer, trainer.cfg.seed_from, log)
-    summary = run_local(trainer, log=log, stop=stop_on_signals())  # Ctrl-C: checkpoint, then exit
-    print(f"rswa train --local: {summary_line(summary)}"
-          + ("" if summary["finished"] else f"; continue with: rswa train --local --resume {run_dir}"), flush=True)
-    return 0 if summary["finished"] else 130
+    return train_local(run_dir, args.checkpoint_every)

@@ -15,18 +15,19 @@ from rswa_core.options import default
 from rswa_core.seeds import actor_seed
 from rswa_core.progress import Progress, RecentRate, progress_line, summary_line
 from rswa_core.run_dir import BAG, CHECKPOINT, LOGS, SUMMARY, node_log, read_config, read_summary, resumed_bag
-from rswa_tools.placement import (DISCOVERY_SERVER_PORT, RESTART_TAG, Local, RayCluster, Resources,
+from rswa_launch.placement import (DISCOVERY_SERVER_PORT, RESTART_TAG, Local, RayCluster, Resources,
                                   discovery_server_command)
 
 ACTOR_CPUS = 0.5  # an actor steps one env: half a core leaves the learner its own on a 2-core node
 
 
 def node_commands(run_dir: Path, actors: int, cfg: TrainConfig, record: bool, bag: Path, save_replay: bool,
-                  foxglove: bool, checkpoint_every: int, key_file: str | None = None,
+                  foxglove: list[str] | None, checkpoint_every: int, key_file: str | None = None,
                   run_id: str = "", robots: list[str] = ()) -> list[tuple[str, list[str]]]:
     """The nodes of a run on this machine, in start order. The learner continues run_dir, which holds
     the run's config (a new run) or its checkpoint too (--resume). key_file: learner and actors sign
-    and check what they send and act on, for run_id. robots: actor i steps the robot under robots[i]."""
+    and check what they send and act on, for run_id. robots: actor i steps the robot under robots[i].
+    foxglove: the command of a Foxglove bridge to start beside the nodes (the rswa CLI's), or None."""
     py = sys.executable
     signing = ["-p", f"key_file:={Path(key_file).resolve()}", "-p", f"run_id:={run_id}"] if key_file else []
     learner = [py, "-m", "rswa_learner.learner_node", "--ros-args", "-p", f"resume:={run_dir}",
@@ -39,7 +40,7 @@ def node_commands(run_dir: Path, actors: int, cfg: TrainConfig, record: bool, ba
         cmds.append(("recorder", [py, "-m", "rswa_recorder.recorder_node", "--ros-args", "-p", f"bag:={bag}"]))
     cmds.append(("learner", learner))
     if foxglove:
-        cmds.append(("foxglove", [py, "-m", "rswa_tools.cli", "foxglove"]))
+        cmds.append(("foxglove", foxglove))
     for i in range(actors):
         cmds.append((f"actor-{i}", [py, "-m", "rswa_actor.actor_node", "--ros-args", "-p", f"env:={cfg.env}",
                                     "-p", f"seed:={actor_seed(cfg.seed, i)}", "-p", f"actor_id:=actor-{i}",
@@ -49,8 +50,8 @@ def node_commands(run_dir: Path, actors: int, cfg: TrainConfig, record: bool, ba
 
 
 def train(run_dir: Path, actors: int, record: bool = True, save_replay: bool = default("save_replay"),
-          foxglove: bool = False, checkpoint_every: int = default("checkpoint_every"), key_file: str | None = None,
-          robots: list[str] = (),
+          foxglove: list[str] | None = None, checkpoint_every: int = default("checkpoint_every"),
+          key_file: str | None = None, robots: list[str] = (),
           hosts: Local | RayCluster | None = None, discovery_server: bool = False,
           actor_cpus: float = ACTOR_CPUS) -> int:
     """Runs the nodes of the run in run_dir (see node_commands) until the learner is done or Ctrl-C.

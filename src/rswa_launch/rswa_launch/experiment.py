@@ -2,18 +2,17 @@
 varied one at a time in `vary:`), resumable, with one progress view over the whole grid: N cells at a
 time on this machine, or (--ray) each cell wherever a Ray cluster has the resources it asks for.
 
-Each cell is a `rswa train --local` run in its own process and run directory. A finished cell
-(summary.json says finished) is never rerun; an unfinished one continues from its checkpoint, also
-when Ray restarts it on another node because its node died. --recorded REPORT_DIR: a cell that a
-report of this experiment holds finished (its runs.json) is not run either, so that a grid goes on
-where its earlier run directories are gone.
+Each cell is a local run (`rswa_launch.local_run`, as `rswa train --local`) in its own process and
+run directory. A finished cell (summary.json says finished) is never rerun; an unfinished one
+continues from its checkpoint, also when Ray restarts it on another node because its node died.
+--recorded REPORT_DIR: a cell that a report of this experiment holds finished (its runs.json) is not
+run either, so that a grid goes on where its earlier run directories are gone.
 """
 
 from __future__ import annotations
 
 import itertools
 import json
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,7 +26,8 @@ from rswa_core.config import (ConfigError, load_config, merge, overrides_from_it
 from rswa_core.options import default
 from rswa_core.run_dir import CELL_LOG, CHECKPOINT, EXPERIMENT_SPEC, PROGRESS, SUMMARY, new_run_dir
 from rswa_core.signals import stop_on_signals
-from rswa_tools.placement import Local, RayCluster, Resources, connect, resources_from
+from rswa_launch import local_run
+from rswa_launch.placement import Local, RayCluster, Resources, connect, resources_from
 
 SPEC_DIR = Path(__file__).resolve().parent / "experiments"
 SPEC_KEYS = ("name", "description", "config", "set", "grid", "vary", "parallel", "resources", "checkpoint_every",
@@ -322,8 +322,7 @@ def _run_cells(spec: ExperimentSpec, out: Path, grid: list[Cell], todo: list[Cel
             while todo and len(running) < limit:
                 cell = todo.pop(0)
                 run_dir = out / cell.path
-                cmd = [sys.executable, "-m", "rswa_tools.cli", "train", "--local", "--resume", str(run_dir.resolve()),
-                       "--checkpoint-every", str(spec.checkpoint_every)]
+                cmd = local_run.command(run_dir.resolve(), spec.checkpoint_every)
                 running[cell] = (hosts.start(str(cell), cmd, run_dir / CELL_LOG, resources=spec.resources,
                                              append=True), time.monotonic())
             for cell, (proc, t0) in list(running.items()):

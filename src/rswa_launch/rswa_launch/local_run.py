@@ -1,0 +1,56 @@
+"""One run in this process, without DDS (`rswa train --local`, and each experiment cell):
+
+    python -m rswa_launch.local_run RUN_DIR [--checkpoint-every STEPS]
+
+It continues RUN_DIR from its latest checkpoint, or starts it from its config. Ctrl-C or SIGTERM
+checkpoints, then exits 130; a finished run exits 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from rswa_core.local import run_local
+from rswa_core.options import RUN_OPTIONS, default
+from rswa_core.progress import summary_line
+from rswa_core.signals import stop_on_signals
+from rswa_core.trainer import Trainer
+
+
+def train_local(run_dir: Path, checkpoint_every: int = default("checkpoint_every")) -> int:
+    def log(line):
+        print(line, flush=True)
+
+    trainer = Trainer.resume(run_dir, "local", checkpoint_every=checkpoint_every, log=log)
+    if trainer.needs_seed_data():
+        from rswa_recorder.bag_io import seed_trainer_from_bag
+
+        seed_trainer_from_bag(trainer, trainer.cfg.seed_from, log)
+    summary = run_local(trainer, log=log, stop=stop_on_signals())  # Ctrl-C: checkpoint, then exit
+    print(f"rswa train --local: {summary_line(summary)}"
+          + ("" if summary["finished"] else f"; continue with: rswa train --local --resume {run_dir}"), flush=True)
+    return 0 if summary["finished"] else 130
+
+
+def command(run_dir: Path, checkpoint_every: int) -> list[str]:
+    """The process that runs train_local(run_dir): what the experiment runner starts per cell."""
+    return [sys.executable, "-m", __name__, str(run_dir), "--checkpoint-every", str(checkpoint_every)]
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m rswa_launch.local_run", description=__doc__.split("\n\n")[0])
+    p.add_argument("run_dir", type=Path)
+    option = RUN_OPTIONS["checkpoint_every"]
+    p.add_argument("--checkpoint-every", type=int, default=option.default, help=option.help)
+    args = p.parse_args(argv)
+    try:
+        return train_local(args.run_dir, args.checkpoint_every)
+    except ValueError as e:  # ConfigError, EnvError, BagError: one line
+        print(f"{p.prog}: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
