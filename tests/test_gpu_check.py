@@ -57,13 +57,15 @@ def test_bench_flops_counts_each_method_of_a_spec(tmp_path):
     """FlopCounterMode over whole update cycles: 5 critic pairs of 2x256 cost about 5x plain TD3's
     twin critics, and 2x128 critics a quarter of that (the matmuls scale with width squared)."""
     import yaml
-    from rswa_tools.bench.flops import main
+    from rswa_bench.flops import main
+    from rswa_launch.experiment import load_spec, method_configs
 
     spec = tmp_path / "spec.yaml"
     spec.write_text(yaml.safe_dump({
         "name": "flops", "config": "td3-rswa", "set": {"env": "InvertedPendulum-v5", "ensemble.k": 5},
         "grid": {"seed": [0, 1]}, "vary": {"method": [{"weighting": "none", "k": 1}, {"network.hidden": [128, 128]}]}}))
-    result = main(str(spec), lambda *_: None)
+    loaded = load_spec(str(spec))
+    result = main(loaded.name, method_configs(loaded), lambda *_: None)
     rswa, plain, narrow = (m["gflop_per_update"] for m in result["methods"])
     assert len(result["methods"]) == 3  # one row per method, not per seed
     assert 4.0 < rswa / plain < 5.5 and 0.2 < narrow / rswa < 0.35

@@ -63,7 +63,8 @@ def test_every_default_of_a_run_option_is_the_declared_one():
 
 def hand_written(tree: ast.AST) -> list[str]:
     """Places that bind a literal to a run option's name: a parameter default, a dataclass field, a
-    PARAMETERS entry, a .get(name, literal) fallback, or an add_argument(--name, default=/help=literal)."""
+    PARAMETERS entry, a .get(name, literal) fallback, or an add_argument(--name) of its own (the flag
+    is options.add_option_flag's)."""
     found = []
     flags = {f"--{n.replace('_', '-')}": n for n in RUN_OPTIONS}
     for node in ast.walk(tree):
@@ -88,8 +89,7 @@ def hand_written(tree: ast.AST) -> list[str]:
                     and isinstance(node.args[1], ast.Constant):
                 found.append(f".get({first.value!r}, literal)")
             if node.func.attr == "add_argument" and first.value in flags:
-                found += [f"add_argument({first.value}, {kw.arg}=literal)" for kw in node.keywords
-                          if kw.arg in ("default", "help") and isinstance(kw.value, (ast.Constant, ast.JoinedStr))]
+                found.append(f"add_argument({first.value})")
     return found
 
 
@@ -110,6 +110,7 @@ def test_no_run_option_is_declared_by_hand_outside_options_py():
     "PARAMETERS = {'save_replay': (False, 'keep the buffer')}",
     "every = data.get('checkpoint_every', 5000)",
     "p.add_argument('--checkpoint-every', type=int, default=5000)",
+    "p.add_argument('--checkpoint-every', type=int, default=option.default, help=option.help)",
 ])
 def test_the_scan_finds_each_way_of_writing_one_by_hand(source):
     assert hand_written(ast.parse(source))

@@ -218,7 +218,7 @@ def test_a_nan_skips_its_period_and_cuts_the_episode(tmp_path):
 def test_a_truncated_bag_is_refused_until_reindexed(tmp_path):
     """A robot bag whose recorder was killed (the benchmark's bag, cut at two thirds)."""
     from rswa_sim import config_path
-    from rswa_tools.bench.bag import write_robot_bag as write_long_bag
+    from rswa_bench.bag import write_robot_bag as write_long_bag
 
     bag, pendulum = tmp_path / "robot", yaml.safe_load(config_path("inverted_pendulum").read_text())
     write_long_bag(bag, 20000, pendulum["period"])

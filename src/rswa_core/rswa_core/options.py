@@ -27,3 +27,13 @@ RUN_OPTIONS = {
 
 def default(name: str):
     return RUN_OPTIONS[name].default
+
+
+def add_option_flag(parser, name: str, **extras) -> None:
+    """The option's command-line flag (argparse), with its declared default and help."""
+    option, flag = RUN_OPTIONS[name], f"--{name.replace('_', '-')}"
+    if isinstance(option.default, bool):  # a switch: off unless given
+        parser.add_argument(flag, action="store_true", help=option.help, **extras)
+    else:
+        parser.add_argument(flag, type=type(option.default), default=option.default,
+                            help=f"{option.help} (default {option.default})", **extras)

@@ -221,6 +221,19 @@ def cell_config(spec: ExperimentSpec, cell: Cell):
     return cfg
 
 
+def method_configs(spec: ExperimentSpec) -> list[tuple[str, object]]:
+    """One config per method and env of the spec (its first seed's cell), labelled "ENV METHOD"."""
+    grid = cells(spec)
+    first_seed = min(c.seed for c in grid)
+    seen, methods = set(), []
+    for cell in grid:
+        label = f"{cell.env} {cell.short()}"
+        if cell.seed == first_seed and label not in seen:
+            seen.add(label)
+            methods.append((label, cell_config(spec, cell)))
+    return methods
+
+
 def planned_runs(exp_dir: Path) -> dict[Path, dict]:
     """Every run the spec copied into exp_dir plans: its run directory -> its config ({} without a spec)."""
     spec_copy = Path(exp_dir) / EXPERIMENT_SPEC

@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 from rswa_core.local import run_local
-from rswa_core.options import RUN_OPTIONS, default
+from rswa_core.options import add_option_flag, default
 from rswa_core.progress import summary_line
 from rswa_core.signals import stop_on_signals
 from rswa_core.trainer import Trainer
@@ -42,8 +42,7 @@ def command(run_dir: Path, checkpoint_every: int) -> list[str]:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m rswa_launch.local_run", description=__doc__.split("\n\n")[0])
     p.add_argument("run_dir", type=Path)
-    option = RUN_OPTIONS["checkpoint_every"]
-    p.add_argument("--checkpoint-every", type=int, default=option.default, help=option.help)
+    add_option_flag(p, "checkpoint_every", metavar="STEPS")
     args = p.parse_args(argv)
     try:
         return train_local(args.run_dir, args.checkpoint_every)

@@ -8,6 +8,7 @@ import sys
 
 from rswa_core.config import DEVICES
 
+from . import child
 from .flags import add_flag, apply_flags
 
 
@@ -59,7 +60,7 @@ def run(args) -> int:
 
 
 def _run(args) -> int:
-    from rswa_tools.bench import machine
+    from rswa_bench import machine
 
     result = _measure(args)
     # After the measurement, which it must not disturb; the learner bench's CPU peak is not taken twice.
@@ -73,31 +74,32 @@ def _run(args) -> int:
 def _measure(args) -> dict:
     log = (lambda *_: None) if args.json else (lambda msg: print(msg, file=sys.stderr, flush=True))
     if args.target == "learner":
-        from rswa_tools.bench import learner
+        from rswa_bench import learner
 
         return learner.main(args)
     if args.target == "tax":
-        from rswa_tools.bench import tax
+        from rswa_bench import tax
 
-        return tax.main(args.config, args.steps, args.repeats, args.set, log, args.kinds.split(","))
+        return tax.main(child.rswa("train"), args.config, args.steps, args.repeats, args.set, log,
+                        args.kinds.split(","))
     if args.target == "bag":
-        from rswa_tools.bench import bag
+        from rswa_bench import bag
 
-        return bag.main(args)
+        return bag.main(child.rswa("bag", "transitions"), args.periods)
     if args.target == "flops":
-        import torch
-
-        from rswa_tools.bench import flops
+        from rswa_bench import flops
 
         if not args.spec:
             raise ValueError("flops needs --spec NAME_OR_FILE")
-        torch.set_num_threads(args.threads)
-        return flops.main(args.spec, log)
+        from rswa_launch.experiment import load_spec, method_configs
+
+        spec = load_spec(args.spec)
+        return flops.main(spec.name, method_configs(spec), log, args.threads)
     if args.target == "policy":
-        from rswa_tools.bench import policy
+        from rswa_bench import policy
 
         return policy.main(args.rate, args.seconds, log)
-    from rswa_tools.bench import ros
+    from rswa_bench import ros
 
     if args.target == "transport":
         return ros.transport([int(b) for b in args.batch_sizes.split(",")],

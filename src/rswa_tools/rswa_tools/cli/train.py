@@ -9,12 +9,12 @@ from pathlib import Path
 from rswa_core.config import (ALGORITHMS, DEVICES, PRECISIONS, ConfigError, config_field, config_help, load_config,
                               merge, overrides_from_items, set_dotted)
 from rswa_core.envs import make_env
-from rswa_core.options import RUN_OPTIONS
+from rswa_core.options import add_option_flag
 from rswa_core.run_dir import BAG, CONFIG, default_run_dir, new_run_dir, read_config
 from rswa_core.weighting import WEIGHTINGS
 from rswa_launch.launch import ACTOR_CPUS
+from . import child
 
-FOXGLOVE_COMMAND = [sys.executable, "-m", "rswa_tools.cli", "foxglove"]  # --foxglove: started beside the nodes
 
 # The flags that set a config key: flag -> (key, argparse extras). Their help and type are the key's.
 FLAG_KEYS = {"env": ("env", {}), "algo": ("algo", {"choices": ALGORITHMS}),
@@ -31,15 +31,6 @@ def add_config_flag(p, flag: str) -> None:
     typ = next((t for t in (int, float) if t is typ or t in getattr(typ, "__args__", ())), None)
     p.add_argument(f"--{flag.replace('_', '-')}", help=f"{config_help(key)} (config key {key})",
                    **({"type": typ} if typ else {}), **extras)
-
-
-def add_option_flag(p, name: str, **extras) -> None:
-    option, flag = RUN_OPTIONS[name], f"--{name.replace('_', '-')}"
-    if isinstance(option.default, bool):  # a switch: off unless given
-        p.add_argument(flag, action="store_true", help=option.help, **extras)
-    else:
-        p.add_argument(flag, type=type(option.default), default=option.default,
-                       help=f"{option.help} (default {option.default})", **extras)
 
 
 def add_parser(sub):
@@ -152,7 +143,7 @@ def train_distributed(run_dir: Path, args) -> int:
         run_dir = run_dir.resolve()
     try:
         return train(run_dir, len(robots) or args.actors, record=not args.no_record, robots=robots,
-                     save_replay=args.save_replay, foxglove=FOXGLOVE_COMMAND if args.foxglove else None,
+                     save_replay=args.save_replay, foxglove=child.rswa("foxglove") if args.foxglove else None,
                      checkpoint_every=args.checkpoint_every,
                      key_file=args.key, hosts=hosts, discovery_server=args.discovery_server,
                      actor_cpus=args.actor_cpus or ACTOR_CPUS)

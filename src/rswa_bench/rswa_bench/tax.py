@@ -11,7 +11,6 @@ from __future__ import annotations
 import os
 import statistics
 import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -26,14 +25,15 @@ COMPARED = {"distributed_vs_local": ("distributed", "local"), "signed_vs_unsigne
             "ray_vs_distributed": ("ray", "distributed")}
 
 
-def train(config: str, steps: int | None, out: Path, kind: str, sets: list[str], log, key: Path) -> dict:
-    cmd = [sys.executable, "-m", "rswa_tools.cli", "train", "--config", config, "--out", str(out)]
+def train(command: list[str], config: str, steps: int | None, out: Path, kind: str, sets: list[str], log,
+          key: Path) -> dict:
+    cmd = [*command, "--config", config, "--out", str(out)]
     cmd += {"local": ["--local"], "distributed": [], "signed": ["--key", str(key)], "ray": ["--ray"]}[kind]
     cmd += ["--steps", str(steps)] if steps else []
     for s in sets:
         cmd += ["--set", s]
     local = kind == "local"
-    log(f"{kind}: {' '.join(cmd[3:])}")
+    log(f"{kind}: {' '.join(cmd[len(command) - 1:])}")
     start, started_at = time.monotonic(), time.time()
     done = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     wall = time.monotonic() - start
@@ -41,6 +41,9 @@ def train(config: str, steps: int | None, out: Path, kind: str, sets: list[str],
         raise RuntimeError(f"{kind} run failed ({done.returncode}): {done.stdout.strip().splitlines()[-1:]}")
     summary = read_summary(out)
     timing = summary["update_timing"]
+    if "updates_per_s" not in timing:
+        raise RuntimeError(f"the {kind} run timed no updates in {summary['env_steps']} env steps: give --steps "
+                           "well past the config's warmup_steps")
     first = read_jsonl(out / STATS)[0]  # its trainer's clock had run wall_s when it was written
     run = {"wall_s": round(wall, 1), "start_s": round(first["time"] - first["wall_s"] - started_at, 1),
            "updates": summary["update_step"], "eval_return": summary["eval_return"],
@@ -59,7 +62,9 @@ def train(config: str, steps: int | None, out: Path, kind: str, sets: list[str],
     return run
 
 
-def main(config: str, steps: int | None, repeats: int, sets: list[str], log, kinds: list[str] = KINDS) -> dict:
+def main(command: list[str], config: str, steps: int | None, repeats: int, sets: list[str], log,
+         kinds: list[str] = KINDS) -> dict:
+    """command: the user's `rswa train`, as the CLI starts it (this package sits below the CLI)."""
     from rswa_ros.signing import write_key
 
     unknown = sorted(set(kinds) - set(KINDS))
@@ -70,7 +75,7 @@ def main(config: str, steps: int | None, repeats: int, sets: list[str], log, kin
         key = write_key(Path(tmp) / "run.key")
         for i in range(repeats):
             for kind in kinds:
-                runs[kind].append(train(config, steps, Path(tmp) / f"{kind}-{i}", kind, sets, log, key))
+                runs[kind].append(train(command, config, steps, Path(tmp) / f"{kind}-{i}", kind, sets, log, key))
 
     def ratio(kind, base, key):
         return round(statistics.median(r[key] for r in runs[kind]) / statistics.median(r[key] for r in runs[base]), 3)

@@ -10,7 +10,7 @@ from torch.utils.flop_counter import FlopCounterMode
 from rswa_core.buffers import synthetic_update_inputs
 from rswa_core.envs import make_env
 from rswa_core.factory import make_learner
-from rswa_tools.bench.machine import timed
+from rswa_bench.machine import timed
 
 
 def per_update(cfg, repeats: int = 2) -> dict:
@@ -37,22 +37,16 @@ def per_update(cfg, repeats: int = 2) -> dict:
     return {"gflop_per_update": round(flops / 1e9, 4), "ms_per_update": round(seconds * 1e3, 3)}
 
 
-def main(spec_name: str, log) -> dict:
-    from rswa_launch.experiment import cell_config, cells, load_spec
-
-    spec = load_spec(spec_name)
-    seen, rows = set(), []
-    first_seed = min(c.seed for c in cells(spec))
-    for cell in cells(spec):
-        if cell.seed != first_seed or cell.short() in seen:
-            continue
-        seen.add(cell.short())
-        cfg = cell_config(spec, cell)
-        row = {"cell": f"{cell.env} {cell.short()}", "hidden": cfg.network.hidden, "k": cfg.ensemble.k,
-               **per_update(cfg)}
+def main(spec_name: str, methods: list[tuple[str, object]], log, threads: int | None = None) -> dict:
+    """methods: (label, config) for each method of the spec (rswa_launch.experiment.method_configs)."""
+    if threads:
+        torch.set_num_threads(threads)
+    rows = []
+    for label, cfg in methods:
+        row = {"cell": label, "hidden": cfg.network.hidden, "k": cfg.ensemble.k, **per_update(cfg)}
         rows.append(row)
         log(f"{row['cell']}: {row['gflop_per_update']} GFLOP and {row['ms_per_update']} ms per update")
     base = rows[0]["gflop_per_update"]
     for row in rows:
         row["flops_vs_first"] = round(row["gflop_per_update"] / base, 3)
-    return {"bench": "flops", "spec": spec.name, "threads": torch.get_num_threads(), "methods": rows}
+    return {"bench": "flops", "spec": spec_name, "threads": torch.get_num_threads(), "methods": rows}

@@ -61,7 +61,7 @@ def publisher_main(batch: int, seconds: float, actor: str, key_file: str = "-") 
 
 
 def _spawn(args: list[str]) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "rswa_tools.bench.ros", *args], stdout=subprocess.PIPE, text=True)
+    return subprocess.Popen([sys.executable, "-m", "rswa_bench.ros", *args], stdout=subprocess.PIPE, text=True)
 
 
 def transport(batch_sizes: list[int], publishers: list[int], seconds: float, log, signing=(False, True)) -> dict:

@@ -54,10 +54,10 @@ def write_robot_bag(path: Path, periods: int, period: float, episode: int = 500)
     writer.close()
 
 
-def _convert_in_child(bag: Path, out: Path) -> dict:
+def _convert_in_child(command: list[str], bag: Path, out: Path) -> dict:
     """The conversion in a child process: its summary, and its peak resident memory."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    done = subprocess.run([sys.executable, "-m", "rswa_tools.cli", "bag", "transitions", str(bag), "--env",
+    done = subprocess.run([*command, str(bag), "--env",
                            f"ros:{CONFIG}", "--namespace", "robot0", "-o", str(out), "--json"],
                           capture_output=True, text=True)
     if done.returncode != 0:
@@ -67,25 +67,26 @@ def _convert_in_child(bag: Path, out: Path) -> dict:
     return summary
 
 
-def main(args) -> dict:
+def main(command: list[str], periods: int) -> dict:
+    """command: the user's `rswa bag transitions`, as the CLI starts it (this package sits below the CLI)."""
     from rswa_core.topic_spec import load_spec
 
     period = load_spec(str(CONFIG)).period
-    sizes = sorted({max(args.periods // 10, 1000), args.periods})
+    sizes = sorted({max(periods // 10, 1000), periods})
     results = []
     with tempfile.TemporaryDirectory(prefix="rswa-bench-bag-") as tmp:
-        for periods in sizes:
-            bag = Path(tmp) / f"robot-{periods}"
+        for size in sizes:
+            bag = Path(tmp) / f"robot-{size}"
             started = time.perf_counter()
-            write_robot_bag(bag, periods, period)
+            write_robot_bag(bag, size, period)
             written = time.perf_counter() - started
             bag_mb = sum(f.stat().st_size for f in bag.iterdir()) / 2**20
-            summary = _convert_in_child(bag, Path(tmp) / f"transitions-{periods}")
-            results.append({"periods": periods, "bag_mb": round(bag_mb, 1), "write_s": round(written, 2),
+            summary = _convert_in_child(command, bag, Path(tmp) / f"transitions-{size}")
+            results.append({"periods": size, "bag_mb": round(bag_mb, 1), "write_s": round(written, 2),
                             "periods_per_s": summary["periods_per_s"], "convert_s": summary["seconds"],
                             "transitions": summary["transitions"], "episodes": summary["episodes"],
                             "boundaries": summary["boundaries"], "peak_rss_mb": summary["peak_rss_mb"]})
-            print(f"{periods} periods ({bag_mb:.1f} MB): {summary['periods_per_s']} periods/s, peak RSS "
+            print(f"{size} periods ({bag_mb:.1f} MB): {summary['periods_per_s']} periods/s, peak RSS "
                   f"{summary['peak_rss_mb']} MB", file=sys.stderr, flush=True)
     return {"bench": "bag", "config": str(CONFIG), "sizes": results,
             "peak_rss_ratio": round(results[-1]["peak_rss_mb"] / results[0]["peak_rss_mb"], 3)}

@@ -1,0 +1,21 @@
+from setuptools import find_packages, setup
+
+PACKAGE = "rswa_bench"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+    ],
+    # The rswa packages this one imports, and its pip libraries at the versions in constraints.txt;
+    # rclpy and the interfaces come from ROS (package.xml).
+    install_requires=[
+        "setuptools", "rswa_core", "rswa_ros", "rswa_recorder", "rswa_actor", "rswa_sim",
+        "numpy==2.4.6", "torch==2.13.0",
+    ],
+    zip_safe=False,
+    python_requires=">=3.10",
+)
