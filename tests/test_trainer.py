@@ -46,16 +46,27 @@ def test_update_schedule_and_flow_budget(tmp_path):
     assert trainer.warming_up() and not trainer.update_due() and trainer.env_steps_allowed(lead=10) == WARMUP + 10
     trainer.add(random_transitions(WARMUP + 100), "a")
     assert trainer.schedule.target_updates(trainer.env_steps) == 50 and not trainer.warming_up()
-    assert trainer.step(max_updates=20).updates == 20, "a driver may take the due updates a few at a time"
+    assert trainer.step(max_updates=20) == 20, "a driver may take the due updates a few at a time"
     handed_out = []
-    result = trainer.step(on_updates=handed_out.append)
-    assert result.updates == 30 and handed_out == [30] and trainer.update_step == 50
-    assert trainer.step(on_updates=handed_out.append).updates == 0 and handed_out == [30], "none due: no hand-out"
+    assert trainer.step(on_updates=handed_out.append) == 30 and handed_out == [30] and trainer.update_step == 50
+    assert trainer.step(on_updates=handed_out.append) == 0 and handed_out == [30], "none due: no hand-out"
     assert trainer.env_steps_allowed(lead=10) == WARMUP + 100 + 10, "the budget keeps the ratio"
     trainer.add(random_transitions(1600, 1), "a")
     while trainer.update():
         pass
     assert trainer.done() and trainer.env_steps_allowed(lead=10) == 2000, "never past the total"
+
+
+def test_no_evaluation_follows_the_one_that_met_the_target(tmp_path):
+    """A distributed run's actors send data while it stops: the evaluation that met stop_at_return
+    stays the last one, however many multiples of eval_every the data passes."""
+    trainer = quiet_start(small(4000, stop_at_return=-1.0), tmp_path / "run")
+    trainer.add(random_transitions(WARMUP + 150), "a")
+    trainer.step()
+    assert trainer.reached_target is not None and trainer.reached_target["env_steps"] == WARMUP + 150
+    trainer.add(random_transitions(900, 1), "a")
+    assert trainer.step() == 0 and len(read_jsonl(trainer.run_dir / EVALUATIONS)) == 1
+    assert trainer.finish()["eval_env_steps"] == WARMUP + 150, "the final evaluation is the target's"
 
 
 def test_ppo_learns_from_each_full_rollout_and_lets_actors_fill_it_only(tmp_path):
@@ -68,7 +79,7 @@ def test_ppo_learns_from_each_full_rollout_and_lets_actors_fill_it_only(tmp_path
     trainer.add(acted(200, 0), "a")
     assert not trainer.update_due() and trainer.env_steps_allowed(lead=10_000) == 256
     trainer.add(acted(56, 1), "a")
-    assert trainer.step().updates == 1 and trainer.replay_size == 0 and trainer.env_steps_allowed(lead=0) == 512
+    assert trainer.step() == 1 and trainer.replay_size == 0 and trainer.env_steps_allowed(lead=0) == 512
     with pytest.raises(ValueError, match="off-policy"):
         trainer.seed(random_transitions(10))
 

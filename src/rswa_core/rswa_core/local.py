@@ -32,13 +32,13 @@ def run_local(trainer: Trainer, env=None, until: int | None = None, progress_eve
     env = make_env(cfg.env, cfg.seed) if env is None else env
     until = cfg.total_env_steps if until is None else min(until, cfg.total_env_steps)
     actor = trainer.acting_policy(seed=cfg.seed + seeds.LOCAL_ACTING)  # PPO acts with its initial policy from step 1
-    if "rng" in trainer.acting_state:
-        actor.rng.bit_generator.state = trainer.acting_state["rng"]
+    if "rng" in trainer.resumed_acting_state:
+        actor.rng.bit_generator.state = trainer.resumed_acting_state["rng"]
     # A new run resets with its seed; a resumed one starts a fresh episode, seeded apart from every other stream.
     adder = TransitionAdder(1, trainer.obs_dim, trainer.action_dim,
                             lambda t, version: trainer.add(t, STREAM, version))
     loop = EnvironmentLoop(env, adder, cfg.seed + (seeds.LOCAL_RESUME + trainer.env_steps if trainer.env_steps else 0),
-                           episodes=int(trainer.acting_state.get("episodes", 0)))
+                           episodes=int(trainer.resumed_acting_state.get("episodes", 0)))
     trainer.attach(transport=lambda: {"kind": "local"},
                    acting_state=lambda: {"rng": actor.rng.bit_generator.state, "episodes": loop.episodes})
 
@@ -51,8 +51,7 @@ def run_local(trainer: Trainer, env=None, until: int | None = None, progress_eve
     rates = {"updates_per_s": float("nan"), "env_steps_per_s": float("nan")}
     while trainer.env_steps < until and not trainer.done() and not (stop is not None and stop.is_set()):
         loop.step(actor, trainer.warming_up(), trainer.policy_version)
-        if trainer.step(on_updates=new_policy).checkpointed:
-            trainer.write_progress()
+        trainer.step(on_updates=new_policy)
         now = time.monotonic()
         if now - clock[0] >= progress_every:
             trainer.write_progress((trainer.env_steps - clock[1]) / (now - clock[0]))
@@ -66,6 +65,4 @@ def run_local(trainer: Trainer, env=None, until: int | None = None, progress_eve
     trainer.record_stats(trainer.last_stats, **rates)  # the last updates' stats, however short the run
     if trainer.env_steps >= cfg.total_env_steps or trainer.done():
         return trainer.finish()
-    summary = trainer.checkpoint()
-    trainer.write_progress()
-    return summary
+    return trainer.checkpoint()

@@ -52,15 +52,6 @@ class Episode:
 
 
 @dataclass
-class StepResult:
-    """What Trainer.step did."""
-
-    updates: int
-    evaluated: bool
-    checkpointed: bool
-
-
-@dataclass
 class Evaluation:
     returns: list[float]  # undiscounted, per episode
     discounted_returns: list[float]  # from each episode's first state, with the algorithm's gamma
@@ -123,8 +114,8 @@ class Trainer:
         self.next_eval = cfg.eval_every
         self.next_checkpoint = checkpoint_every
         self.seeded = 0
-        self.acting_state: dict = {}  # the driver's own (the local loop's exploration RNG), as last saved
-        self._read_acting_state: Callable[[], dict] = lambda: self.acting_state
+        self.resumed_acting_state: dict = {}  # the driver's own state as the checkpoint held it (the local loop's RNG)
+        self._read_acting_state: Callable[[], dict] = lambda: self.resumed_acting_state
         self._read_transport: Callable[[], dict] = dict
         self.open_episodes: dict[str, Episode | None] = {}  # per stream, the episode its last batch left open
         self.last_eval: tuple[int, float] | None = None  # (env_steps, return)
@@ -134,6 +125,7 @@ class Trainer:
         self.clock = RunClock()
         self.machines = [this_machine()]  # every machine that trained this run, in order, this one last
         self.last_stats: dict = {}
+        self._env_steps_per_s: float | None = None  # the driver's latest measured rate, for the progress file
         self.finished = False
         self._update_clock: tuple[int, float, float] | None = None  # (update, wall, process CPU) of the first update
         self.update_timing: dict = {}  # this process's pace (see _time_update)
@@ -263,20 +255,19 @@ class Trainer:
             return self.policy_version
 
     # --- learning, on the data schedule (rswa_core.schedule) ---
-    def step(self, max_updates: int | None = None, on_updates: Callable[[int], None] | None = None) -> StepResult:
+    def step(self, max_updates: int | None = None, on_updates: Callable[[int], None] | None = None) -> int:
         """What both drivers call after their data: every update due (at most max_updates), then
         on_updates(n) if there were n > 0 (a driver hands out the new policy), then an evaluation and
-        a checkpoint if due."""
+        a checkpoint if due. Returns n."""
         updates = 0
         while (max_updates is None or updates < max_updates) and self.update():
             updates += 1
         if updates and on_updates is not None:
             on_updates(updates)
-        evaluated = self.evaluate_if_due()
-        checkpointed = self.checkpoint_due()
-        if checkpointed:
+        self.evaluate_if_due()
+        if self.checkpoint_due():
             self.checkpoint()
-        return StepResult(updates, evaluated, checkpointed)
+        return updates
 
     def update_due(self) -> bool:
         return self.reached_target is None and self.schedule.update_due(self.env_steps, self.learner.update_step)
@@ -335,13 +326,14 @@ class Trainer:
         actor.load_weights(self.learner.policy_state())
         return actor
 
-    def evaluate_if_due(self) -> bool:
-        if not self.cfg.eval_episodes or self.env_steps < self.next_eval:
-            return False
+    def evaluate_if_due(self) -> None:
+        """At each multiple of eval_every, until an evaluation meets the target: a distributed run's
+        actors still send data while it stops, and its last evaluation is the one that met it."""
+        if self.reached_target is not None or not self.cfg.eval_episodes or self.env_steps < self.next_eval:
+            return
         at = self.evaluate()[0]
         while self.next_eval <= at:
             self.next_eval += self.cfg.eval_every
-        return True
 
     def evaluate(self) -> tuple[int, float]:
         """The deterministic policy's mean return, at the env steps read once as it starts: a
@@ -379,7 +371,7 @@ class Trainer:
         data of a policy that the resumed run may not reproduce), and so is the env's own state: a
         resumed run starts fresh episodes."""
         s = {"learner": self.learner.state(), "env_steps": self.env_steps, "policy_version": self.policy_version,
-             "next_eval": self.next_eval, "seeded": self.seeded, "acting": self.acting_state,
+             "next_eval": self.next_eval, "seeded": self.seeded, "acting": self._read_acting_state(),
              "wall_s": self.wall_s(), "cpu_s": self.cpu_s(), "reached_target": self.reached_target,
              "machines": self.machines}
         buffer_state = self.buffer.state() if self.save_replay else None
@@ -392,7 +384,8 @@ class Trainer:
     def load_state(self, s: dict) -> None:
         self.learner.load_state(s["learner"])
         self.env_steps, self.policy_version = int(s["env_steps"]), int(s["policy_version"])
-        self.next_eval, self.seeded, self.acting_state = int(s["next_eval"]), int(s["seeded"]), s["acting"]
+        self.next_eval, self.seeded = int(s["next_eval"]), int(s["seeded"])
+        self.resumed_acting_state = s["acting"]
         self.clock = RunClock(float(s.get("wall_s", 0.0)), float(s.get("cpu_s", 0.0)))
         self.reached_target = s.get("reached_target")
         here = self.machines[-1]
@@ -406,8 +399,7 @@ class Trainer:
             self.seeded = 0
 
     def checkpoint(self) -> dict:
-        """Saves the state and writes the summary; returns the summary written."""
-        self.acting_state = self._read_acting_state()
+        """Saves the state and writes the summary and the progress; returns the summary written."""
         with self.lock:
             state = self.state()
         save_checkpoint(self.run_log.checkpoint, state, {"update_step": self.learner.update_step,
@@ -415,7 +407,9 @@ class Trainer:
                                                          "env": self.cfg.env, "runner": self.runner})
         while self.next_checkpoint <= self.env_steps:
             self.next_checkpoint += self.checkpoint_every
-        return self.write_summary()
+        summary = self.write_summary()
+        self.write_progress()
+        return summary
 
     def finish(self) -> dict:
         """The end of the run: the final policy is always evaluated, then checkpointed."""
@@ -424,7 +418,6 @@ class Trainer:
         self.finished = True
         self.clock.stop()
         summary = self.checkpoint()
-        self.write_progress()
         reached = " (stop_at_return reached)" if self.reached_target else ""
         self.note(f"finished at env step {self.env_steps}{reached}")
         return summary
@@ -466,10 +459,13 @@ class Trainer:
         return summary
 
     def write_progress(self, env_steps_per_s: float | None = None) -> None:
+        """env_steps_per_s: the driver's newest measurement; without one, the last it gave."""
+        if env_steps_per_s is not None:
+            self._env_steps_per_s = env_steps_per_s
         self.run_log.progress({
             "env_steps": self.env_steps, "total_env_steps": self.cfg.total_env_steps,
             "update_step": self.learner.update_step,
             "eval_return": self.last_eval[1] if self.last_eval else None,
             "best_eval_return": self.best_eval[1] if self.best_eval else None,
             "stop_at_return": self.cfg.stop_at_return, "wall_s": round(self.wall_s(), 2),
-            "env_steps_per_s": env_steps_per_s, "time": time.time()})
+            "env_steps_per_s": self._env_steps_per_s, "time": time.time()})

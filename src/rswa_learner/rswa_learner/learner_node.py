@@ -144,7 +144,7 @@ class LearnerNode(Node):
         try:
             while not self.stop.is_set():
                 # One update a turn: publish_due sees every update step, and a stop is seen between updates.
-                if trainer.step(max_updates=1, on_updates=self.after_update).updates:
+                if trainer.step(max_updates=1, on_updates=self.after_update):
                     continue
                 if trainer.done():
                     self.publish_weights()
