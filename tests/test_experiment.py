@@ -169,7 +169,8 @@ def test_shipped_specs_load():
 
 
 def synthetic_run(path: Path, curve: list[tuple[int, float, float]], stopped: bool = False, **settings) -> Path:
-    """A finished run directory with the given evaluations (env steps, return, wall s), as a run writes it."""
+    """A finished run directory with the given evaluations (env steps, return, CPU s), as a run writes it;
+    its wall seconds are three times its CPU seconds, as on a machine it shared."""
     from rswa_core.config import load_config
     from rswa_core.run_dir import new_run_dir
 
@@ -182,10 +183,10 @@ def synthetic_run(path: Path, curve: list[tuple[int, float, float]], stopped: bo
         node[leaf] = value
     new_run_dir(path, load_config("default", over))
     (path / EVALUATIONS).write_text("".join(
-        json.dumps({"env_steps": s, "return": r, "episodes": 5, "update_step": s, "wall_s": w}) + "\n"
-        for s, r, w in curve))
+        json.dumps({"env_steps": s, "return": r, "episodes": 5, "update_step": s, "wall_s": 3 * c, "cpu_s": c})
+        + "\n" for s, r, c in curve))
     target = {"threshold": 900.0, "return": curve[-1][1], "env_steps": curve[-1][0], "update_step": curve[-1][0],
-              "wall_s": curve[-1][2]} if stopped else None
+              "wall_s": 3 * curve[-1][2]} if stopped else None
     (path / SUMMARY).write_text(json.dumps({"finished": True, "stopped_at_target": target}))
     return path
 
@@ -210,8 +211,8 @@ def test_the_report_times_every_seed_to_the_threshold_and_counts_those_that_neve
     assert set(cells) == {"TD3+RSWA", "TD3"}
     timed = cells["TD3+RSWA"]["time_to_threshold"]
     assert (timed["reached"], timed["seeds"], timed["env_steps"]) == (2, 3, [3000, 5000, None])
-    assert timed["median_env_steps"] == 5000 and timed["median_wall_s"] == 20.0
-    assert timed["wall_s"] == [12.0, 20.0, None]
+    assert timed["median_env_steps"] == 5000 and timed["median_cpu_s"] == 20.0
+    assert timed["cpu_s"] == [12.0, 20.0, None], "the time is CPU seconds, not the shared machine's wall"
     assert cells["TD3"]["time_to_threshold"]["env_steps"] == [2000, 2000, 4000, 2000]
     (pair,) = results["comparisons"]
     # TD3+RSWA is sooner only in its 3k seed against TD3's 4k one: 1 of 12 pairs.

@@ -57,6 +57,7 @@ class RunResult:
     recorded_in: Path | None = None  # a report's REPORT_RUNS it was read from (path: its run directory then)
     started: bool = True  # False: a cell its spec plans that has no run directory or record yet
     machines: list = field(default_factory=list)  # summary.json's: every machine that trained it (CPU, vector flags)
+    eval_cpu_s: list = field(default_factory=list)  # training CPU seconds at each evaluation (None: not recorded)
 
     @property
     def reported(self) -> bool:
@@ -112,7 +113,7 @@ def load_runs(exp_dir: Path) -> list[RunResult]:
                               critic_diagnostics(read_jsonl(run / STATS)), summary.get("cpu_s"),
                               int(summary.get("update_step", 0)), int(summary.get("env_steps", 0)),
                               tuple(e["return"] for e in read_jsonl(run / EPISODES)), cfg,
-                              machines=summary.get("machines", [])))
+                              machines=summary.get("machines", []), eval_cpu_s=[e.get("cpu_s") for e in evals]))
     label_runs(runs)
     return runs
 
@@ -136,6 +137,7 @@ def run_record(r: RunResult) -> dict:
     return {"config": r.config, "source": str(r.path), "finished": True, "stopped_at_target": r.stopped_at_target,
             "cpu_s": r.cpu_s, "update_step": r.update_step, "env_steps": r.env_steps, "critics": r.critics,
             "evaluations": {"env_steps": r.steps.tolist(), "return": r.returns.tolist(), "wall_s": r.wall_s,
+                            "cpu_s": r.eval_cpu_s,
                             "value_estimate": r.value_estimates, "discounted_return": r.discounted_returns},
             "last_training_returns": list(r.training_returns[-LAST_TRAINING_EPISODES:]), "machines": r.machines}
 
@@ -146,7 +148,8 @@ def from_record(d: dict, where: Path) -> RunResult:
                      np.asarray(e["env_steps"], float), np.asarray(e["return"], float),
                      e["wall_s"], e["value_estimate"], e["discounted_return"], True, d["stopped_at_target"],
                      Path(d["source"]), d["critics"], d["cpu_s"], int(d["update_step"]), int(d["env_steps"]),
-                     tuple(d["last_training_returns"]), cfg, where, machines=d.get("machines", []))
+                     tuple(d["last_training_returns"]), cfg, where, machines=d.get("machines", []),
+                     eval_cpu_s=e.get("cpu_s", [None] * len(e["env_steps"])))
 
 
 def read_records(path: Path, spec: dict | None = None) -> list[RunResult]:
@@ -264,16 +267,17 @@ def _mean_std(values: list[float]) -> tuple[float, float]:
 
 
 def _time_to(members: list[RunResult], threshold: float) -> dict:
-    """Env steps and wall seconds to the first evaluation >= threshold, per seed (None: never)."""
-    steps, walls = [], []
+    """Env steps and training CPU seconds to the first evaluation >= threshold, per seed (None: never).
+    CPU seconds, not wall: a cell paused or beside other work keeps its CPU seconds."""
+    steps, cpus = [], []
     for r in members:
         i = r.first_reaching(threshold)
         steps.append(None if i is None else int(r.steps[i]))
-        walls.append(None if i is None else r.wall_s[i])
+        cpus.append(None if i is None or i >= len(r.eval_cpu_s) else r.eval_cpu_s[i])
     reached = [s for s in steps if s is not None]
     return {"threshold": threshold, "reached": len(reached), "seeds": len(members), "env_steps": steps,
-            "wall_s": walls, "median_env_steps": _censored_median(steps),
-            "median_wall_s": _censored_median(walls) if all(w is not None for s, w in zip(steps, walls) if s) else None}
+            "cpu_s": cpus, "median_env_steps": _censored_median(steps),
+            "median_cpu_s": _censored_median(cpus) if all(c is not None for s, c in zip(steps, cpus) if s) else None}
 
 
 def _censored_median(values: list) -> float | None:
@@ -488,9 +492,10 @@ def _table(intro: str, header: list[str], aligns: str, rows: list[list[str]]) ->
 def _time_to_threshold_row(c: dict) -> list[str]:
     t = c["time_to_threshold"]
     median = _steps(t["median_env_steps"]) if t["median_env_steps"] is not None else "-"
-    walls = ", ".join(_seconds(w) if s is not None else "never" for s, w in zip(t["env_steps"], t["wall_s"]))
+    cpus = ", ".join("never" if s is None else "-" if c is None else _seconds(c)  # -: reached, CPU s not recorded
+                     for s, c in zip(t["env_steps"], t["cpu_s"]))
     return [c["label"], f"{t['reached']}/{t['seeds']}", median, ", ".join(map(_steps, t["env_steps"])),
-            _fmt(t["median_wall_s"], 0), walls]
+            _fmt(t["median_cpu_s"], 0), cpus]
 
 
 def _value_meanings(cells: list[dict]) -> str:
@@ -522,8 +527,9 @@ _PER_METHOD_TABLES = (
     ("time_to_threshold",
      lambda cells: f"Time to a return of {cells[0]['time_to_threshold']['threshold']:g} (the first evaluation at or "
                    "above it). A seed that never reached it counts as later than every seed that did; the median is "
-                   "`-` when half or more never did.",
-     ["method", "reached", "env steps: median", "env steps, per seed", "wall s: median", "wall s, per seed"],
+                   "`-` when half or more never did. The time is the run's training CPU seconds over all its "
+                   "processes, which a paused or shared machine does not inflate as it does wall seconds.",
+     ["method", "reached", "env steps: median", "env steps, per seed", "CPU s: median", "CPU s, per seed"],
      "lrrlrl", _time_to_threshold_row),
     ("final_value",
      lambda cells: "Value estimates at the final evaluation: the learner's value of the evaluation episodes' first "
