@@ -241,6 +241,12 @@ def test_rollout_buffer_marks_stream_ends():
     data = rb.concatenated()
     assert len(rb) == 6
     np.testing.assert_array_equal(data["segment_end"], [0, 1, 1, 0, 1, 1])
+    # a's actor restarts: what it sent ends where it is, and its new start is a trajectory of its own
+    rb.end_stream("a")
+    rb.add("a", np.zeros((2, 2)), np.zeros((2, 1)), np.ones(2), np.zeros((2, 2)), [0, 0], [0, 0], np.zeros(2))
+    data = rb.concatenated()
+    assert len(rb) == 8
+    np.testing.assert_array_equal(data["segment_end"], [0, 1, 1, 0, 1, 1, 0, 1])  # b, a's old start, a's new
 
 
 @pytest.mark.parametrize("kind_algo", ["td3", "sac", "ppo"])

@@ -67,6 +67,65 @@ def test_killed_actor_is_noticed_and_replaced(ros_env, tmp_path, listener):
         stop(*(p for p in (a, b, c, learner) if p is not None))
 
 
+def test_an_actor_restarted_under_its_own_id_rejoins_and_its_old_start_is_refused(ros_env, tmp_path, listener):
+    """SIGKILL an actor and start it again under the same id: the learner accepts the new start from
+    its sequence 0, and every transition once (the recorder's bag holds just what the learner
+    accepted). The bag's batches, replayed into the learner, are all refused: the old start's as
+    stale_incarnation, the new one's as duplicates."""
+    import subprocess
+    import sys
+
+    from rswa_core.run_dir import read_summary
+    from rswa_msgs.msg import TransitionBatch
+    from rswa_recorder.bag import read_messages
+    from rswa_recorder.bag_io import bag_info, decode
+    from rswa_ros.topics import TRANSITIONS, qualified
+
+    node, executor = listener
+    seen = subscribe_all(node)
+    out, bag = tmp_path / "run", tmp_path / "bag"
+    learner = start_node("rswa_learner.learner_node", learner_params(out), ros_env, tmp_path / "learner.log")
+    recorder = start_node("rswa_recorder.recorder_node", [f"bag:={bag}"], ros_env, tmp_path / "recorder.log")
+    actor = ["actor_id:=a", "min_subscribers:=2"]  # learner and recorder matched before its first batch
+    first = start_node("rswa_actor.actor_node", actor, ros_env, tmp_path / "first.log")
+    second = None
+    try:
+        spin_until(executor, lambda: seen["stats"] and seen["stats"][-1].env_steps >= 600, 90,
+                   "the first start training")
+        first_incarnation = seen["status"]["a"].incarnation
+        os.killpg(first.pid, signal.SIGKILL)
+        first.wait()
+        killed_at = seen["stats"][-1].env_steps
+        second = start_node("rswa_actor.actor_node", [*actor, "seed:=1"], ros_env, tmp_path / "second.log")
+        spin_until(executor, lambda: seen["status"]["a"].incarnation > first_incarnation
+                   and seen["stats"][-1].env_steps >= killed_at + 600, 90, "the second start accepted")
+        stop(second)
+        stop(recorder)
+        batches = [decode(m.data, TransitionBatch) for m in read_messages(bag, {qualified(TRANSITIONS)})]
+        starts = {b.incarnation for b in batches}
+        assert len(starts) == 2 and first_incarnation in starts, starts
+        keys = [(b.incarnation, b.sequence) for b in batches]
+        assert len(set(keys)) == len(keys), "no batch twice in the bag"
+        assert [b.sequence for b in batches if b.incarnation != first_incarnation][0] == 0, "rejoined from 0"
+        recorded = sum(b.num_steps for b in batches)
+        assert bag_info(bag)["incarnations"] == {"a": 2}
+        wait_for(lambda: stats_records(out)[-1]["env_steps"] == recorded, 30,
+                 f"the learner to have accepted the bag's {recorded} transitions", learner)
+        replay = subprocess.run([sys.executable, "-m", "rswa_tools.cli", "replay", str(bag), "--topics",
+                                 qualified(TRANSITIONS), "--rate", "20"], env=ros_env, capture_output=True, text=True,
+                                timeout=120)
+        assert replay.returncode == 0, replay.stdout + replay.stderr
+        old = sum(b.incarnation == first_incarnation for b in batches)
+        expected = {"stale_incarnation": old, "duplicate_or_stale_sequence": len(batches) - old}
+        wait_for(lambda: stats_records(out)[-1].get("rejected") == expected, 30,
+                 f"the replayed batches refused as {expected}", learner)
+    finally:
+        stop(*(p for p in (first, second, recorder, learner) if p is not None))
+    summary = read_summary(out)
+    assert summary["env_steps"] == recorded and summary["transport"]["rejoined"] == 1, summary["transport"]
+    assert summary["transport"]["sequence_gaps"] == 0
+
+
 def test_killed_learner_pauses_actors_and_resumes(ros_env, tmp_path, listener):
     from rswa_msgs.msg import ActorStatus
 

@@ -18,8 +18,8 @@ def transitions(n=4, value=0.0, obs_dim=3, log_prob=True):
                        episode_id=np.zeros(n, np.uint64))
 
 
-def msg(actor="a", seq=0, n=4, version=1, obs_dim=3):
-    return transitions_to_msg(transitions(n, obs_dim=obs_dim), actor, seq, version, "E-v5")
+def msg(actor="a", seq=0, n=4, version=1, obs_dim=3, incarnation=0):
+    return transitions_to_msg(transitions(n, obs_dim=obs_dim), actor, seq, version, "E-v5", incarnation=incarnation)
 
 
 class SimulatedActor:
@@ -55,6 +55,42 @@ def test_sequences_gaps_duplicates():
     assert intake.rejected["duplicate_or_stale_sequence"] == 1
 
 
+def test_a_restarted_actor_rejoins_under_its_id_and_its_old_start_is_refused():
+    """Sequences count per (actor_id, incarnation): a newer start is accepted from its own sequence
+    0 (no duplicate, no gap), retires the older one, and the older one's late batches are refused."""
+    intake = Intake("E-v5", 3, 1)
+    for seq in range(3):
+        intake.accept(msg(seq=seq, incarnation=100), 1, False, now=0.0)
+    intake.accept(msg(seq=0, incarnation=200), 1, False, now=1.0)
+    assert intake.take_retired() == ["a"] and intake.take_retired() == [] and intake.rejoined == 1
+    with pytest.raises(BatchError, match="stale_incarnation"):
+        intake.accept(msg(seq=3, incarnation=100), 1, False, now=1.0)
+    intake.accept(msg(seq=1, incarnation=200), 1, False, now=1.0)
+    assert intake.rejected == {"stale_incarnation": 1} and intake.sequence_gaps == 0
+    assert intake.accepted_steps == 5 * 4 and intake.actors["a"].accepted_steps == 2 * 4
+
+
+def test_a_restarted_actor_gets_grants_of_its_own_start_only():
+    """Its heartbeat registers the new start before its first batch, and the grant names that start:
+    the old start's late heartbeat neither revives it nor takes the grant."""
+    from rswa_actor.actor_node import grant_from_msg
+    from rswa_msgs.msg import FlowControl
+
+    intake = Intake("E-v5", 3, 1)
+    intake.heard_from("a", now=0.0, batch_size=4, incarnation=100)
+    for seq in range(2):
+        intake.accept(msg(seq=seq, incarnation=100), 1, False, now=0.0)
+    intake.heard_from("a", now=1.0, batch_size=4, incarnation=200)
+    intake.heard_from("a", now=1.5, batch_size=4, incarnation=100)  # late, from before the restart
+    budget = flow_budget(intake, 16, intake.accepted_steps, now=2.0)
+    assert budget == {"a": (200, -1, 8)}, "the new start, nothing received from it yet"
+    flow = FlowControl(actor_ids=["a"], actor_incarnation=[200], actor_last_sequence=[-1], actor_steps_granted=[8])
+    assert grant_from_msg(flow, "a", 200).steps_granted == 8
+    assert grant_from_msg(flow, "a", 100).last_sequence is None, "the old start is not on the list"
+    old = FlowControl(actor_ids=["a"], actor_last_sequence=[1], actor_steps_granted=[8])  # a learner of schema 2
+    assert grant_from_msg(old, "a", 200).steps_granted == 8
+
+
 def test_ppo_rejects_other_policy_versions():
     intake = Intake("E-v5", 3, 1)
     with pytest.raises(BatchError, match="stale_policy"):
@@ -71,26 +107,26 @@ def test_flow_budget_hands_out_exactly_the_budget(accepted, allowed, actors, exp
     intake.accepted_steps = accepted
     budget = flow_budget(intake, allowed, intake.accepted_steps, now=1.0)
     assert sorted(budget) == [f"a{i}" for i in range(actors)]
-    assert sorted(granted for _, granted in budget.values()) == expect_grants
-    assert all(seq == -1 for seq, _ in budget.values())
+    assert sorted(granted for _, _, granted in budget.values()) == expect_grants
+    assert all(seq == -1 for _, seq, _ in budget.values())
     assert flow_budget(intake, allowed, intake.accepted_steps, now=1.0) == budget, \
         "a repeated grant hands out nothing new"
     assert flow_budget(intake, allowed, intake.accepted_steps, now=100.0) == {}, "silent actors get no budget"
     intake.heard_from("a0", now=100.0)
-    assert flow_budget(intake, allowed, intake.accepted_steps, now=100.0) == {"a0": (-1, allowed - accepted)}, \
+    assert flow_budget(intake, allowed, intake.accepted_steps, now=100.0) == {"a0": (0, -1, allowed - accepted)}, \
         "their grants return"
 
 
 def test_rejected_batches_use_up_the_grant_and_free_the_budget():
     intake = Intake("E-v5", 3, 1)
     intake.heard_from("a", now=0.0)
-    assert flow_budget(intake, 8, intake.accepted_steps, now=0.0) == {"a": (-1, 8)}
+    assert flow_budget(intake, 8, intake.accepted_steps, now=0.0) == {"a": (0, -1, 8)}
     with pytest.raises(BatchError, match="stale_policy"):
         intake.accept(msg(seq=0, n=4, version=1), 2, True, now=0.0)
     # The actor counted those 4 steps as sent; the learner counts them as used and grants 4 more.
-    assert flow_budget(intake, 8, intake.accepted_steps, now=0.0) == {"a": (0, 8)}
+    assert flow_budget(intake, 8, intake.accepted_steps, now=0.0) == {"a": (0, 0, 8)}
     intake.accept(msg(seq=1, n=4, version=2), 2, True, now=0.0)
-    assert flow_budget(intake, 8, intake.accepted_steps, now=0.0) == {"a": (1, 4)}
+    assert flow_budget(intake, 8, intake.accepted_steps, now=0.0) == {"a": (0, 1, 4)}
 
 
 @pytest.mark.parametrize("seed", range(5))
@@ -112,7 +148,7 @@ def test_flow_protocol_never_overshoots_with_messages_in_flight(seed):
         event = rng.random()
         if event < 0.05:  # the learner publishes FlowControl (grants grow as it "updates")
             allowed = min(total, intake.accepted_steps + rng.randint(0, 300))
-            for a, (seq, granted) in flow_budget(intake, allowed, intake.accepted_steps, now=0.0).items():
+            for a, (_, seq, granted) in flow_budget(intake, allowed, intake.accepted_steps, now=0.0).items():
                 actors[a].grants.append((seq, granted))
         elif event < 0.25 and to_learner:  # a batch arrives, out of order between actors only
             a = rng.choice(sorted({m.actor_id for m in to_learner}))
@@ -165,7 +201,7 @@ def test_a_trickle_of_budget_is_shared_not_given_to_one_actor():
     allowed = 0
     for _ in range(100):
         allowed += 1  # one more update: one more step allowed
-        for actor, (_, granted) in flow_budget(intake, allowed, intake.accepted_steps, now=0.0).items():
+        for actor, (_, _, granted) in flow_budget(intake, allowed, intake.accepted_steps, now=0.0).items():
             if granted:  # the actor sends its whole grant at once
                 intake.accept(msg(actor=actor, seq=sequences[actor], n=granted), 1, False, now=0.0)
                 sequences[actor] += 1
@@ -179,10 +215,10 @@ def test_grants_come_in_whole_batches_unless_exact():
     intake = Intake("E-v5", 3, 1)
     for a in ("a", "b"):
         intake.heard_from(a, now=0.0, batch_size=64)
-    assert flow_budget(intake, 300, 0, now=0.0) == {"a": (-1, 128), "b": (-1, 128)}, "44 steps wait for a batch"
-    assert flow_budget(intake, 319, 0, now=0.0) == {"a": (-1, 128), "b": (-1, 128)}
-    assert flow_budget(intake, 320, 0, now=0.0) == {"a": (-1, 192), "b": (-1, 128)}
-    assert flow_budget(intake, 330, 0, exact=True, now=0.0) == {"a": (-1, 197), "b": (-1, 133)}
+    assert flow_budget(intake, 300, 0, now=0.0) == {"a": (0, -1, 128), "b": (0, -1, 128)}, "44 steps wait for a batch"
+    assert flow_budget(intake, 319, 0, now=0.0) == {"a": (0, -1, 128), "b": (0, -1, 128)}
+    assert flow_budget(intake, 320, 0, now=0.0) == {"a": (0, -1, 192), "b": (0, -1, 128)}
+    assert flow_budget(intake, 330, 0, exact=True, now=0.0) == {"a": (0, -1, 197), "b": (0, -1, 133)}
 
 
 @pytest.mark.parametrize("seed, lead", [(0, 512), (1, 512), (2, 512), (0, 32)])
@@ -210,8 +246,8 @@ def test_a_learner_bound_run_sends_full_batches_and_exactly_its_total(seed, lead
             allowed = min(warmup + updates + lead, total)
             waiting = updates >= intake.accepted_steps - warmup and not any(r.granted for r in intake.actors.values())
             exact = allowed >= total or waiting  # as the learner node decides
-            for a, grant in flow_budget(intake, allowed, intake.accepted_steps, exact, now=0.0).items():
-                actors[a].grants.append(grant)
+            for a, (_, seq, granted) in flow_budget(intake, allowed, intake.accepted_steps, exact, now=0.0).items():
+                actors[a].grants.append((seq, granted))
         if to_learner and rng.random() < 0.3:
             m = to_learner.pop(0)
             sizes.append(len(m.reward))

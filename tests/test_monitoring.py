@@ -5,6 +5,7 @@ from __future__ import annotations
 import re
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -51,6 +52,8 @@ def test_monitor_shows_the_learners_numbers(ros_env, tmp_path, listener):
     assert str(last.env_steps) in row and f"v{last.policy_version}" in row and str(last.replay_size) in row
     assert f"{last.update_to_data_ratio:.3f}" in row
     assert "actor-m" in text and f"mean {last.td_error_mean:.3g}" in text
+    started = time.strftime("%H:%M:%S", time.localtime(state.actors["actor-m"][0].incarnation / 1e9))
+    assert re.search(rf"actor-m\s*│\s*{started}", text), "the actor's row says when its process started"
     assert "weights w_k (sorted):" in text
 
 

@@ -99,10 +99,10 @@ def test_a_run_loses_an_actors_node_and_the_actor_rejoins_from_another(cluster, 
     proc = rswa(["train", "--ray", cluster.address, "--discovery-server", "--steps", "8000", "--set",
                  "stop_at_return=null", "--out", str(out)], ros_env, log)
 
-    def episodes_of(actor):  # a restarted actor-0 joins as actor-0-rXXXX
+    def episodes_of(actor):  # a restarted actor-0 rejoins under its own id
         if not (out / EPISODES).exists():
             return []
-        return [e for e in read_jsonl(out / EPISODES) if e["actor_id"].split("-r")[0] == actor]
+        return [e for e in read_jsonl(out / EPISODES) if e["actor_id"] == actor]
 
     wait_for(lambda: episodes_of("actor-0") and episodes_of("actor-1"), 300, "episodes from both actors", proc)
     output = log.read_text()
@@ -117,11 +117,11 @@ def test_a_run_loses_an_actors_node_and_the_actor_rejoins_from_another(cluster, 
     assert proc.returncode == 0, output
     summary = read_summary(out)
     assert summary["finished"] and summary["env_steps"] == 8000, summary
-    starts = re.findall(r"\]: (actor-0\S*) on InvertedPendulum-v5", node_log(out, "actor-0").read_text())
-    assert len(starts) == 2 and starts[0] == "actor-0" and re.fullmatch(r"actor-0-r[0-9a-f]{4}", starts[1]), \
-        f"actor-0's log holds both of its starts, the second under a new id: {starts}"
-    restarted = {e["actor_id"] for e in read_jsonl(out / EPISODES)} - {"actor-0", "actor-1"}
-    assert restarted == {starts[1]}, restarted
+    starts = re.findall(r"\]: (\S+) \(incarnation (\d+)\) on InvertedPendulum-v5", node_log(out, "actor-0").read_text())
+    assert [a for a, _ in starts] == ["actor-0", "actor-0"] and int(starts[1][1]) > int(starts[0][1]), \
+        f"actor-0's log holds both of its starts, under its own id, the second a newer incarnation: {starts}"
+    assert summary["transport"]["rejoined"] == 1, summary["transport"]
+    assert {e["actor_id"] for e in read_jsonl(out / EPISODES)} == {"actor-0", "actor-1"}
 
 
 def _marked(mark: str) -> list[str]:

@@ -87,6 +87,24 @@ def test_a_signature_binds_every_field_and_the_topic(key, make, topic):
     assert Verifier(key, "run-a").check(msg, "rswa/elsewhere") == "bad_signature"
 
 
+APPENDED = [(make, topic) for make, topic in MESSAGES if make is not weights]  # schema 3 appended to these
+
+
+@pytest.mark.parametrize("make, topic", APPENDED, ids=[t for _, t in APPENDED])
+def test_a_message_signed_before_fields_were_appended_still_verifies(key, make, topic, monkeypatch):
+    """What a node of the older schema signed (its MAC over the fields before the signature) verifies
+    where the newer fields are at their defaults; set, they are bound (the test above)."""
+    from rswa_ros import signing
+
+    msg = make()
+    full = signing._plan(type(msg))
+    assert any(appended for *_, appended in full), "the message has fields appended after its signature"
+    with monkeypatch.context() as m:
+        m.setitem(signing._plans, type(msg), [entry for entry in full if not entry[2]])  # the older schema
+        old = Signer(key, "run-a").sign(msg, topic)
+    assert Verifier(key, "run-a").check(old, topic) is None
+
+
 def test_refusals_are_counted_by_reason(key, tmp_path):
     other_key = read_key(write_key(tmp_path / "other.key"))
     verifier = Verifier(key, "run-a")

@@ -117,6 +117,11 @@ def test_episodes_come_from_the_transitions_across_batches_and_streams(tmp_path)
     records = read_jsonl(trainer.run_dir / EPISODES)
     assert [(r["actor_id"], r["episode_id"], r["return"], r["length"]) for r in records] == [
         ("b", 7, 30.0, 2), ("a", 0, 10.0, 4), ("a", 1, 2.0, 2), ("b", 8, 10.0, 2)]
+    # a's actor restarts inside its episode 2; its new start counts episodes from 2 again (a robot
+    # whose counter survived): the new episode 2 is not joined to the old one's 6.
+    trainer.end_stream("a")
+    (restarted,) = trainer.add(batch([1, 1], [2, 2], [1]), "a")
+    assert (restarted.episode_id, restarted.episode_return, restarted.length) == (2, 2.0, 2)
 
 
 def test_checkpoint_holds_one_schema_and_resumes_exactly(tmp_path):
@@ -223,7 +228,8 @@ def test_an_evaluation_is_dated_at_its_start_while_data_keeps_coming(tmp_path):
         return value_estimate(obs)
 
     trainer.learner.value_estimate = value_while_a_batch_arrives
-    assert trainer.evaluate_if_due() and trainer.env_steps == 464
+    trainer.evaluate_if_due()
+    assert trainer.env_steps == 464
     (record,) = read_jsonl(tmp_path / "run" / EVALUATIONS)
     assert record["env_steps"] == trainer.last_eval[0] == trainer.reached_target["env_steps"] == 400
     assert trainer.next_eval == 800, "the next evaluation is due from the data this one saw"

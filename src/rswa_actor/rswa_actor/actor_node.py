@@ -54,11 +54,13 @@ PARAMETERS = {
 }
 
 
-def grant_from_msg(msg: FlowControl, actor_id: str) -> Grant:
+def grant_from_msg(msg: FlowControl, actor_id: str, incarnation: int) -> Grant:
     ids = list(msg.actor_ids)
     if actor_id in ids:  # else not yet live at the learner: its heartbeat registers it
         i = ids.index(actor_id)
-        last_sequence, granted = msg.actor_last_sequence[i], msg.actor_steps_granted[i]
+        # A grant made for this id's previous start is not ours (a learner from before schema 3 names none).
+        ours = i >= len(msg.actor_incarnation) or msg.actor_incarnation[i] == incarnation
+        last_sequence, granted = (msg.actor_last_sequence[i], msg.actor_steps_granted[i]) if ours else (None, 0)
     else:
         last_sequence, granted = None, 0
     return Grant(msg.env_steps, msg.warmup_steps, msg.total_env_steps, last_sequence, granted)
@@ -70,6 +72,8 @@ class ActorNode(Node):
         p = self.params = declare_parameters(self, PARAMETERS)
         self.stop = stop
         self.actor_id = p["actor_id"] or f"actor-{socket.gethostname()}-{os.getpid()}"
+        # This start of the process: a restart under the same id rejoins as a newer incarnation.
+        self.incarnation = time.time_ns()
         self.env_id, self.seed = p["env"], p["seed"]
         self.signer, self.trust = trust_from_params(p["key_file"], p["run_id"])
         self.env = make_actor_env(self.env_id, self.seed, p["robot_namespace"])
@@ -94,7 +98,8 @@ class ActorNode(Node):
         self.create_timer(p["status_period"], self.publish_status)
         if hasattr(self.env, "deadline_report"):
             self.create_timer(10.0, self.report_deadlines)
-        self.get_logger().info(f"{self.actor_id} on {self.env_id} (obs {self.obs_dim}, action {self.action_dim})")
+        self.get_logger().info(f"{self.actor_id} (incarnation {self.incarnation}) on {self.env_id} "
+                               f"(obs {self.obs_dim}, action {self.action_dim})")
 
     # --- messages in (executor thread): checked here, applied by the acting loop between steps ---
     def on_weights(self, msg: PolicyWeights) -> None:
@@ -109,7 +114,7 @@ class ActorNode(Node):
     def on_flow(self, msg: FlowControl) -> None:
         if not self.trusted(msg, topics.FLOW):
             return
-        self.gate.offer(grant_from_msg(msg, self.actor_id), time.monotonic())
+        self.gate.offer(grant_from_msg(msg, self.actor_id, self.incarnation), time.monotonic())
         self._wake.set()
 
     def trusted(self, msg, topic: str) -> bool:
@@ -147,7 +152,7 @@ class ActorNode(Node):
     def _send(self, t: Transitions, policy_version: int) -> None:
         """The adder's sink: copies the batch into the reused message; publish() serialises it at once."""
         transitions_to_msg(t, self.actor_id, self.sequence, policy_version, self.env_id, self._clock.now().to_msg(),
-                           msg=self._batch_msg)
+                           msg=self._batch_msg, incarnation=self.incarnation)
         if self.signer is not None:
             self.signer.sign(self._batch_msg, topics.TRANSITIONS)
         publish_with_retry(self.batch_pub, self._batch_msg, self.stop)
@@ -158,7 +163,7 @@ class ActorNode(Node):
     def publish_status(self) -> None:
         msg = ActorStatus()
         msg.header.stamp = self._clock.now().to_msg()
-        msg.actor_id, msg.env_id, msg.state = self.actor_id, self.env_id, self.state
+        msg.actor_id, msg.env_id, msg.state, msg.incarnation = self.actor_id, self.env_id, self.state, self.incarnation
         msg.batch_size = self.adder.batch_size
         msg.policy_version, msg.last_sequence = self.policy_version, max(self.sequence - 1, 0)
         for key, value in self.progress.snapshot(self.loop.episodes, self.adder.pending).items():

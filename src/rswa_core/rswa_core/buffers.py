@@ -63,6 +63,9 @@ class ReplayBuffer:
     def add_transitions(self, t: Transitions, action_norm: np.ndarray, stream: str = "") -> None:
         self.add(t.obs, action_norm, t.reward, t.next_obs, t.terminated.astype(np.float32))
 
+    def end_stream(self, stream: str) -> None:
+        """Nothing: replayed transitions stand alone."""
+
     def next_batch(self, batch_size: int, device: torch.device | str = "cpu") -> dict[str, torch.Tensor]:
         return self.sample(batch_size, device)
 
@@ -153,6 +156,12 @@ class RolloutBuffer:
 
     def add_transitions(self, t: Transitions, action_norm: np.ndarray, stream: str) -> None:
         self.add(stream, t.obs, action_norm, t.reward, t.next_obs, t.terminated, t.truncated, t.log_prob)
+
+    def end_stream(self, stream: str) -> None:
+        """The stream stops where it is (its actor restarted): what it sends next is a new trajectory,
+        and GAE bootstraps at this one's last step."""
+        if stream in self.streams:
+            self.streams[f"{stream}#ended{len(self.streams)}"] = self.streams.pop(stream)
 
     def next_batch(self, batch_size: int = 0, device=None) -> dict[str, np.ndarray]:
         """The whole rollout, which then starts afresh (batch_size and device: the replay buffer's)."""

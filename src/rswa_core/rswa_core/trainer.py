@@ -229,6 +229,13 @@ class Trainer:
                                   "return": e.episode_return, "length": e.length, "policy_version": e.policy_version})
         return ended
 
+    def end_stream(self, stream: str) -> None:
+        """A stream's sender restarted: its open episode and trajectory end here, never joined to
+        what its next start sends under the same name."""
+        with self.lock:
+            self.buffer.end_stream(stream)
+            self.open_episodes.pop(stream, None)
+
     def seed(self, t: Transitions) -> None:
         """seed_from data into the offline buffer (offline_ratio > 0) or the replay buffer. It counts
         for neither total_env_steps nor the update-to-data ratio."""

@@ -15,7 +15,7 @@ from rswa_core.options import default
 from rswa_core.seeds import actor_seed
 from rswa_core.progress import Progress, RecentRate, progress_line, summary_line
 from rswa_core.run_dir import BAG, CHECKPOINT, LOGS, SUMMARY, node_log, read_config, read_summary, resumed_bag
-from rswa_launch.placement import (DISCOVERY_SERVER_PORT, RESTART_TAG, Local, RayCluster, Resources,
+from rswa_launch.placement import (DISCOVERY_SERVER_PORT, Local, RayCluster, Resources,
                                   discovery_server_command)
 
 ACTOR_CPUS = 0.5  # an actor steps one env: half a core leaves the learner its own on a 2-core node
@@ -151,9 +151,8 @@ def place_on_ray(cluster: RayCluster, cmds: dict[str, list[str]], run_dir: Path,
     if "recorder" in cmds:
         procs["recorder"] = cluster.place("recorder", Resources(0.0), near=learner, restarts=0).run(
             cmds["recorder"], node_log(run_dir, "recorder"), env)
-    for name in actor_names:  # restarted, it joins as a new actor: the learner refuses an id's old sequences
-        cmd = [c + RESTART_TAG if c == f"actor_id:={name}" else c for c in cmds[name]]
-        procs[name] = cluster.start(name, cmd, node_log(run_dir, name), env, Resources(actor_cpus), spread=True)
+    for name in actor_names:  # restarted, it rejoins under its id as a new incarnation
+        procs[name] = cluster.start(name, cmds[name], node_log(run_dir, name), env, Resources(actor_cpus), spread=True)
     return procs
 
 

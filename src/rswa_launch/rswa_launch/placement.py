@@ -23,9 +23,6 @@ from rswa_launch.supervise import spawn, stop_in_order
 # What a child on another node takes from the driver's environment: the run's DDS settings.
 FORWARDED_ENV_PREFIXES = ("ROS_", "RMW_", "FASTDDS_", "FASTRTPS_", "MUJOCO_GL")
 DISCOVERY_SERVER_PORT = 11811
-# In a command, replaced by "" on the first start and by a new "-rXXXX" on each restart: a restarted
-# actor node joins as a new actor (its sequence numbers start again; docs/cluster.md).
-RESTART_TAG = "{restart}"
 _DISCOVERY_SERVER = "fast-discovery-server"
 _DISCOVERY_SERVER_COMMAND = "42"  # the binary's own index of a plain server (what `fastdds discovery` passes)
 
@@ -174,10 +171,7 @@ class _ProcessHost:
         self.proc: subprocess.Popen | None = None
 
     def run(self, cmd: list[str], log_path: str, env: dict) -> int:
-        import ray
-
-        tag = f"-r{uuid.uuid4().hex[:4]}" if ray.get_runtime_context().was_current_actor_reconstructed else ""
-        cmd, extra = node_command([c.replace(RESTART_TAG, tag) for c in cmd])
+        cmd, extra = node_command(cmd)
         Path(log_path).parent.mkdir(parents=True, exist_ok=True)
         env = {k: v for k, v in {**os.environ, **env, **extra}.items() if v is not None}  # None: unset it here
         self.proc = spawn(cmd, Path(log_path), env, append=True)

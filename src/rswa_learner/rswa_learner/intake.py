@@ -15,6 +15,7 @@ from rswa_ros.convert import BATCH_SIZE, BatchError, msg_to_transitions
 
 @dataclass
 class ActorRecord:
+    incarnation: int = 0  # the start of the actor process this record counts (TransitionBatch.incarnation)
     next_sequence: int = 0
     accepted_steps: int = 0
     last_seen: float = 0.0
@@ -29,7 +30,11 @@ class ActorRecord:
 
 @dataclass
 class Intake:
-    """Validates TransitionBatch messages and tracks each actor's sequence numbers and counts."""
+    """Validates TransitionBatch messages and tracks each actor's sequence numbers and counts.
+
+    Sequences count per (actor_id, incarnation): one id has one live incarnation, the newest heard
+    (a batch or a heartbeat). A newer one retires the older, and rejoins from its own sequence 0;
+    the older one's late batches are refused (stale_incarnation)."""
 
     env_id: str
     obs_dim: int
@@ -40,16 +45,18 @@ class Intake:
     accepted_batches: int = 0
     accepted_steps: int = 0
     sequence_gaps: int = 0
+    rejoined: int = 0  # actors that came back under their id as a new incarnation
+    retired: list[str] = field(default_factory=list)  # ids whose older incarnation was retired, not yet taken
     version_lags: list[int] = field(default_factory=list)
 
     def accept(self, msg, current_version: int, current_policy_only: bool, now: float | None = None) -> Transitions:
         """Returns the decoded batch, or raises BatchError (counted under its reason). current_policy_only:
         the schedule's (PPO's): a batch must come from the current policy and carry its log-probs."""
         now = time.monotonic() if now is None else now
-        self._use_grant(msg)
         try:
+            record = self._record_of(msg.actor_id, msg.incarnation)
+            self._use_grant(record, msg)
             t = msg_to_transitions(msg, self.obs_dim, self.action_dim, self.env_id)
-            record = self.actors.get(msg.actor_id)
             if record is not None and record.accepted_steps == 0:
                 record = None  # known from heartbeats only
             if record is not None and msg.sequence < record.next_sequence:
@@ -63,8 +70,8 @@ class Intake:
         except BatchError as e:
             self.rejected[e.reason] += 1
             raise
-        if record is None:  # first batch of this actor (or of this learner process): no gap to count
-            record = self.actors.setdefault(msg.actor_id, ActorRecord())
+        if record is None:  # first batch of this incarnation (or of this learner process): no gap to count
+            record = self.actors.setdefault(msg.actor_id, ActorRecord(msg.incarnation))
             record.next_sequence = msg.sequence
         self.sequence_gaps += msg.sequence - record.next_sequence
         record.next_sequence = msg.sequence + 1
@@ -77,15 +84,40 @@ class Intake:
         self.version_lags.append(current_version - msg.policy_version)
         return t
 
-    def _use_grant(self, msg) -> None:
-        record = self.actors.get(msg.actor_id)
+    def _record_of(self, actor_id: str, incarnation: int) -> ActorRecord | None:
+        """The record of this incarnation of actor_id (None: the id is new). A newer incarnation
+        retires the record of the older; raises BatchError for an older one."""
+        record = self.actors.get(actor_id)
+        if record is None or record.incarnation == incarnation:
+            return record
+        if incarnation < record.incarnation:
+            raise BatchError("stale_incarnation", f"{actor_id} incarnation {incarnation} was followed by "
+                                                  f"{record.incarnation}")
+        self.rejoined += 1
+        self.retired.append(actor_id)
+        self.actors[actor_id] = ActorRecord(incarnation, batch_size=record.batch_size)
+        return self.actors[actor_id]
+
+    def take_retired(self) -> list[str]:
+        """The ids whose older incarnation was retired since the last call (their streams end)."""
+        retired, self.retired = self.retired, []
+        return retired
+
+    @staticmethod
+    def _use_grant(record: ActorRecord | None, msg) -> None:
         if record is not None and msg.sequence > record.received_sequence:
             record.received_sequence = msg.sequence
             record.granted = max(record.granted - len(msg.reward), 0)
 
-    def heard_from(self, actor_id: str, now: float | None = None, batch_size: int = 0) -> None:
-        """An actor's heartbeat: it counts as live even while paused and sending nothing."""
-        record = self.actors.setdefault(actor_id, ActorRecord(next_sequence=0))
+    def heard_from(self, actor_id: str, now: float | None = None, batch_size: int = 0, incarnation: int = 0) -> None:
+        """An actor's heartbeat: it counts as live even while paused and sending nothing. An older
+        incarnation's late heartbeat is ignored."""
+        try:
+            record = self._record_of(actor_id, incarnation)
+        except BatchError:
+            return
+        if record is None:
+            record = self.actors[actor_id] = ActorRecord(incarnation)
         record.last_seen = time.monotonic() if now is None else now
         if batch_size > 0:
             record.batch_size = batch_size
@@ -104,9 +136,9 @@ class Intake:
 
 
 def flow_budget(intake: Intake, allowed_total: int, accepted_total: int, exact: bool = False,
-                now: float | None = None) -> dict[str, tuple[int, int]]:
-    """Grant the live actors the budget not yet granted: actor -> (newest sequence received from it
-    or -1, transitions it may send after that one).
+                now: float | None = None) -> dict[str, tuple[int, int, int]]:
+    """Grant the live actors the budget not yet granted: actor -> (its incarnation, the newest
+    sequence received from that incarnation or -1, transitions it may send after that one).
 
     Grants come in whole batches of each actor's batch_size, so that a budget that trickles in a
     step per update (a learner-bound run) still travels in full batches; the rest waits until it
@@ -127,7 +159,7 @@ def flow_budget(intake: Intake, allowed_total: int, accepted_total: int, exact: 
     free = _grant(records, free, {id(r): r.batch_size for r in records})
     if exact:
         _grant(records, free, {id(r): 1 for r in records})
-    return {a: (r.received_sequence, r.granted) for a, r in zip(live, records)}
+    return {a: (r.incarnation, r.received_sequence, r.granted) for a, r in zip(live, records)}
 
 
 def _grant(records: list[ActorRecord], free: int, quantum: dict[int, int]) -> int:

@@ -104,6 +104,8 @@ class LearnerNode(Node):
             self.get_logger().warning(f"rejected batch {msg.sequence} from {msg.actor_id!r}: {e}",
                                       throttle_duration_sec=2.0)
             return
+        finally:
+            self.end_retired_streams()
         steps_before, actor_steps_before = trainer.env_steps, self.intake.actors[msg.actor_id].accepted_steps - len(t)
         for episode in trainer.add(t, msg.actor_id, msg.policy_version):
             self.publish_episode(episode, actor_steps_before + episode.env_steps - steps_before)
@@ -112,7 +114,14 @@ class LearnerNode(Node):
         if not self.trusted(msg, topics.ACTOR_STATUS):  # else a forged heartbeat would draw grants
             return
         if msg.state != ActorStatus.STATE_STOPPING:
-            self.intake.heard_from(msg.actor_id, batch_size=msg.batch_size)
+            self.intake.heard_from(msg.actor_id, batch_size=msg.batch_size, incarnation=msg.incarnation)
+            self.end_retired_streams()
+
+    def end_retired_streams(self) -> None:
+        """An actor back under its own id: the trajectory and episode its last start left open end."""
+        for actor_id in self.intake.take_retired():
+            self.trainer.end_stream(actor_id)
+            self.get_logger().info(f"{actor_id} restarted: its new start rejoins from sequence 0")
 
     def trusted(self, msg, topic: str) -> bool:
         return self.trust.accept(msg, topic, self.get_logger().error, "LearnerStats refused_counts")
@@ -134,8 +143,9 @@ class LearnerNode(Node):
                  or not (trainer.update_due() or any(r.granted for r in self.intake.actors.values())))
         budget = flow_budget(self.intake, msg.env_steps_allowed, trainer.env_steps, exact)
         msg.actor_ids = list(budget)
-        msg.actor_last_sequence = [seq for seq, _ in budget.values()]
-        msg.actor_steps_granted = [granted for _, granted in budget.values()]
+        msg.actor_incarnation = [incarnation for incarnation, _, _ in budget.values()]
+        msg.actor_last_sequence = [seq for _, seq, _ in budget.values()]
+        msg.actor_steps_granted = [granted for _, _, granted in budget.values()]
         self.flow_pub.publish(self.signed(msg, topics.FLOW))
 
     # --- updates (own thread: a K=100 update takes 100 ms) ---
@@ -190,7 +200,7 @@ class LearnerNode(Node):
         intake = self.intake
         return {"kind": "dds", "batches_accepted": intake.accepted_batches, "batches_rejected": dict(intake.rejected),
                 "refused": dict(self.trust.refused),
-                "sequence_gaps": intake.sequence_gaps,
+                "sequence_gaps": intake.sequence_gaps, "rejoined": intake.rejoined,
                 "actors": {a: r.accepted_steps for a, r in intake.actors.items()}}
 
     def publish_stats(self) -> None:

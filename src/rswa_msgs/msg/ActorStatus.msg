@@ -26,4 +26,6 @@ uint64[] refused_counts       # bad_signature, replayed, wrong_run, no_key); the
 # actors whose heartbeats verify. All empty or 0 when signing is off.
 string run_id
 uint64 nonce                  # per actor, strictly increasing (from the wall clock), also across restarts
-uint8[] signature             # HMAC-SHA256 of the topic and every field above
+uint8[] signature             # HMAC-SHA256 of the topic and every other field
+
+uint64 incarnation            # this start of the actor process (TransitionBatch.incarnation)

@@ -18,4 +18,7 @@ uint64[] actor_steps_granted  # transitions it may send after that batch; then i
 # Signing (see docs/deployment.md, "Trust on the wire"); all empty or 0 when signing is off.
 string run_id                 # the run this budget belongs to
 uint64 nonce                  # per sender and topic, strictly increasing (from the wall clock), also across restarts
-uint8[] signature             # HMAC-SHA256 of the topic and every field above
+uint8[] signature             # HMAC-SHA256 of the topic and every other field
+
+uint64[] actor_incarnation    # the incarnation each grant is for (same index as actor_ids): a restarted
+                              # actor takes no grant made for its previous start

@@ -1,7 +1,7 @@
 # A batch of consecutive environment steps from one actor.
 # Transitions always travel in batches: in rclpy the per-message cost, not the bytes, is the limit.
 # Per-step arrays are flat and row-major: step i of obs is obs[i*obs_dim:(i+1)*obs_dim].
-# Schema version 2 (1 plus the signing fields). Fields are only ever appended, so old bags stay readable.
+# Schema version 3 (2 plus the incarnation). Fields are only ever appended, so old bags stay readable.
 
 std_msgs/Header header        # stamp: when the batch was published; frame_id unused
 string actor_id               # unique per actor process, e.g. "actor-0"
@@ -23,4 +23,9 @@ uint64[] episode_id           # [num_steps] per-actor episode counter of each st
 # Signing (schema 2; see docs/deployment.md, "Trust on the wire"); empty or 0 when signing is off.
 string run_id                 # the run these transitions belong to
 uint64 nonce                  # per actor, strictly increasing (from the wall clock), also across restarts
-uint8[] signature             # HMAC-SHA256 of the topic and every field above
+uint8[] signature             # HMAC-SHA256 of the topic and every other field
+
+# Schema 3: which start of the actor process sent it. The learner counts sequences per (actor_id,
+# incarnation): a restarted actor rejoins under its own id from sequence 0, and its old incarnation's
+# late batches are refused (stale_incarnation). 0: an actor from before schema 3.
+uint64 incarnation            # set once per process start: its wall-clock start time in ns

@@ -116,6 +116,7 @@ def bag_info(bag) -> dict:
     read = ReadReport()
     topics: dict[str, dict] = {}
     envs, actors, versions, returns = Counter(), Counter(), [], []
+    incarnations: dict[str, set[int]] = {}  # actor id -> the starts of its process that sent (0: before schema 3)
     first = last = None
     for m in read_messages(bag, report=read):
         entry = topics.setdefault(m.topic, {"type": m.msgtype, "count": 0})
@@ -126,6 +127,7 @@ def bag_info(bag) -> dict:
             msg = decode(m.data, message_class(m.msgtype))
             envs[msg.env_id] += msg.num_steps
             actors[msg.actor_id] += msg.num_steps
+            incarnations.setdefault(msg.actor_id, set()).add(msg.incarnation)
             versions.append(msg.policy_version)
         elif m.msgtype.endswith("/EpisodeReturn"):
             msg = decode(m.data, message_class(m.msgtype))
@@ -135,6 +137,7 @@ def bag_info(bag) -> dict:
         raise BagError(f"{bag}: no readable messages" + (f" ({'; '.join(read.truncated)})" if read.truncated else ""))
     info = {"bag": str(bag), "files": read.files, "duration_s": round((last - first) / 1e9, 3),
             "messages": read.messages, "topics": topics, "env_ids": dict(envs), "actors": dict(actors),
+            "incarnations": {a: len(starts) for a, starts in sorted(incarnations.items())},
             "policy_versions": [min(versions), max(versions)] if versions else None,
             "episodes": len(returns)}
     if returns:

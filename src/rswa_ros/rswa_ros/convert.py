@@ -24,13 +24,15 @@ def _u8(values: np.ndarray) -> array.array:
 
 
 def transitions_to_msg(t: Transitions, actor_id: str, sequence: int, policy_version: int, env_id: str,
-                       stamp=None, msg: TransitionBatch | None = None) -> TransitionBatch:
+                       stamp=None, msg: TransitionBatch | None = None, incarnation: int = 0) -> TransitionBatch:
     """msg: overwrite every field of this message instead of making one (a TransitionBatch()
-    costs about 17 us, a quarter of what an actor spends per batch)."""
+    costs about 17 us, a quarter of what an actor spends per batch). incarnation: the sending
+    process's start (an actor's incarnation)."""
     n, obs_dim = t.obs.shape
     msg = TransitionBatch() if msg is None else msg
     msg.header.stamp = stamp if stamp is not None else Time()
     msg.actor_id, msg.sequence, msg.policy_version, msg.env_id = actor_id, sequence, policy_version, env_id
+    msg.incarnation = incarnation
     msg.obs_dim, msg.action_dim, msg.num_steps = obs_dim, t.action.shape[1], n
     msg.obs, msg.action, msg.reward, msg.next_obs = _f32(t.obs), _f32(t.action), _f32(t.reward), _f32(t.next_obs)
     msg.terminated, msg.truncated = _u8(t.terminated), _u8(t.truncated)

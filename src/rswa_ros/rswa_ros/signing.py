@@ -4,8 +4,11 @@ for a domain without DDS security (SROS2).
 
 The MAC covers the topic and every field of the message except `signature`, in declaration order:
 the payload, the sender, the sequence or version, the run id and the nonce are all bound, and a
-field appended to a message later is covered with no change here. A receiver refuses what is not
-newer than the newest nonce it accepted from that sender on that topic (a replay). No rclpy here.
+field appended to a message later is covered with no change here. A field declared after
+`signature` (appended by a later schema) enters only when it is not at its default, so that what a
+node of the older schema signed verifies, and an appended field set by the newer one is bound. A
+receiver refuses what is not newer than the newest nonce it accepted from that sender on that topic
+(a replay). No rclpy here.
 """
 
 from __future__ import annotations
@@ -73,23 +76,24 @@ _SCALARS = {"boolean": "?", "octet": "B", "uint8": "B", "int8": "b", "char": "B"
 _plans: dict[type, list] = {}
 
 
-def _plan(cls) -> list[tuple[str, str]]:
-    """Per message class, once: (field, how to feed it), signature left out."""
+def _plan(cls) -> list[tuple[str, str, bool]]:
+    """Per message class, once: (field, how to feed it, appended after the signature), signature left out."""
     if cls not in _plans:
-        plan = []
+        plan, appended = [], False
         for name, kind in cls.get_fields_and_field_types().items():
             if name == "signature":
+                appended = True
                 continue
             if kind in _SCALARS:
-                plan.append((name, "<" + _SCALARS[kind]))
+                plan.append((name, "<" + _SCALARS[kind], appended))
             elif kind == "string":
-                plan.append((name, "str"))
+                plan.append((name, "str", appended))
             elif kind == "sequence<string>":
-                plan.append((name, "strs"))
+                plan.append((name, "strs", appended))
             elif kind.startswith("sequence<") and kind[9:-1] in _SCALARS:
-                plan.append((name, "array"))
-            elif "/" in kind:
-                plan.append((name, "msg"))
+                plan.append((name, "array", appended))
+            elif "/" in kind and not appended:
+                plan.append((name, "msg", appended))
             else:
                 raise TypeError(f"cannot sign {cls.__name__}.{name} of type {kind}")
         _plans[cls] = plan
@@ -101,8 +105,10 @@ _LENGTH = struct.Struct("<Q").pack
 
 def _parts(msg, out: list) -> None:
     """Each field's bytes, with its length where it has one, so no two messages give the same bytes."""
-    for name, how in _plan(type(msg)):
+    for name, how, appended in _plan(type(msg)):
         value = getattr(msg, name)
+        if appended and not value:  # at its default: as an older schema signed it
+            continue
         if how == "array":  # array.array: its buffer, not a copy
             out.append(_LENGTH(len(value) * value.itemsize))
             out.append(value)

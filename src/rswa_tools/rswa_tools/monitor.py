@@ -30,6 +30,11 @@ def fmt(x, spec: str = ".3g") -> str:
     return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else format(x, spec)
 
 
+def started(incarnation: int) -> str:
+    """When this start of an actor process began (its incarnation: the start's wall clock in ns)."""
+    return time.strftime("%H:%M:%S", time.localtime(incarnation / 1e9)) if incarnation else "-"
+
+
 @dataclass
 class MonitorState:
     """Everything the dashboard shows; fed by the subscriptions, read by render()."""
@@ -92,12 +97,13 @@ def render(state: MonitorState, now: float | None = None, learner_timeout: float
     evals = [r for _, r in state.eval_history]
     ev = f"eval return: {fmt(s.eval_return, '.1f')} at {s.eval_env_steps} steps  {sparkline(evals, 50)}"
     actors = Table(title="actors", expand=True)
-    for col in ("actor", "state", "steps/s", "env steps", "episodes", "last return", "mean return", "heartbeat",
-                "policy lag", "refused"):
+    for col in ("actor", "started", "state", "steps/s", "env steps", "episodes", "last return", "mean return",
+                "heartbeat", "policy lag", "refused"):
         actors.add_column(col, justify="right")
     for actor_id, (a, t) in sorted(state.actors.items()):
-        actors.add_row(actor_id, STATES.get(a.state, str(a.state)), fmt(a.env_steps_per_s, ".0f"), str(a.env_steps),
-                       str(a.episodes), fmt(a.last_episode_return, ".1f"), fmt(a.mean_episode_return, ".1f"),
+        actors.add_row(actor_id, started(a.incarnation), STATES.get(a.state, str(a.state)),
+                       fmt(a.env_steps_per_s, ".0f"), str(a.env_steps), str(a.episodes),
+                       fmt(a.last_episode_return, ".1f"), fmt(a.mean_episode_return, ".1f"),
                        f"{now - t:.1f}s", str(max(s.policy_version - a.policy_version, 0)), refusals(a))
     return Group(learner, update, Text(td), Text(ws), Text(ev), actors)
 

@@ -67,7 +67,8 @@ def run(args) -> int:
     for topic, t in sorted(info["topics"].items()):
         print(f"  {topic:<22} {t['type']:<32} {t['count']:>8}")
     print(f"env ids:   {info['env_ids']}")
-    print(f"actors:    {info['actors']}")
+    print(f"actors:    {info['actors']} (transitions)")
+    print(f"starts:    {info['incarnations']} (incarnations of each actor process that sent)")
     print(f"policies:  versions {info['policy_versions']}")
     if "episode_return" in info:
         r = info["episode_return"]
