@@ -237,16 +237,27 @@ def test_rollout_buffer_marks_stream_ends():
     rb = RolloutBuffer()
     for stream in ("a", "b"):
         rb.add(stream, np.zeros((3, 2)), np.zeros((3, 1)), np.ones(3), np.zeros((3, 2)), [0, 0, 0], [0, 1, 0],
-               np.zeros(3))
+               np.zeros(3), [0, 0, 1])
     data = rb.concatenated()
     assert len(rb) == 6
     np.testing.assert_array_equal(data["segment_end"], [0, 1, 1, 0, 1, 1])
+    assert "episode_id" not in data
     # a's actor restarts: what it sent ends where it is, and its new start is a trajectory of its own
     rb.end_stream("a")
-    rb.add("a", np.zeros((2, 2)), np.zeros((2, 1)), np.ones(2), np.zeros((2, 2)), [0, 0], [0, 0], np.zeros(2))
+    rb.add("a", np.zeros((2, 2)), np.zeros((2, 1)), np.ones(2), np.zeros((2, 2)), [0, 0], [0, 0], np.zeros(2),
+           [0, 0])
     data = rb.concatenated()
     assert len(rb) == 8
     np.testing.assert_array_equal(data["segment_end"], [0, 1, 1, 0, 1, 1, 0, 1])  # b, a's old start, a's new
+
+
+def test_an_episode_ended_without_a_done_flag_ends_its_ppo_segment():
+    """An actor that ends an episode with no step (its robot lost or restarted) sends no terminated or
+    truncated flag; the next episode's id tells GAE not to carry advantages across."""
+    rb = RolloutBuffer()
+    rb.add("a", np.zeros((4, 2)), np.zeros((4, 1)), np.ones(4), np.zeros((4, 2)), [0, 0, 0, 0], [0, 0, 0, 0],
+           np.zeros(4), [7, 7, 8, 8])
+    np.testing.assert_array_equal(rb.concatenated()["segment_end"], [0, 1, 0, 1])
 
 
 @pytest.mark.parametrize("kind_algo", ["td3", "sac", "ppo"])

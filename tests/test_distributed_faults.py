@@ -124,6 +124,7 @@ def test_an_actor_restarted_under_its_own_id_rejoins_and_its_old_start_is_refuse
     summary = read_summary(out)
     assert summary["env_steps"] == recorded and summary["transport"]["rejoined"] == 1, summary["transport"]
     assert summary["transport"]["sequence_gaps"] == 0
+    assert summary["transport"]["actors"] == {"a": recorded}, "both starts' steps, under the one id"
 
 
 def test_killed_learner_pauses_actors_and_resumes(ros_env, tmp_path, listener):

@@ -68,6 +68,7 @@ def test_a_restarted_actor_rejoins_under_its_id_and_its_old_start_is_refused():
     intake.accept(msg(seq=1, incarnation=200), 1, False, now=1.0)
     assert intake.rejected == {"stale_incarnation": 1} and intake.sequence_gaps == 0
     assert intake.accepted_steps == 5 * 4 and intake.actors["a"].accepted_steps == 2 * 4
+    assert intake.actors["a"].earlier_steps == 3 * 4, "the id's total keeps its older start's steps"
 
 
 def test_a_restarted_actor_gets_grants_of_its_own_start_only():

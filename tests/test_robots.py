@@ -220,6 +220,76 @@ def test_a_latched_state_topic_is_read_latched_and_its_history_is_not_the_reset_
         env.close()
 
 
+def life_log_states(path) -> dict[bytes, list[tuple[int, int, str]]]:
+    """The robot's log of its lives: each state (as the float32 observation) -> (life, n, cause)."""
+    import json
+
+    states: dict[bytes, list[tuple[int, int, str]]] = {}
+    for line in path.read_text().splitlines():
+        s = json.loads(line)
+        key = np.asarray([*s["position"], *s["velocity"]], np.float32).tobytes()
+        states.setdefault(key, []).append((s["life"], s["n"], s["cause"]))
+    return states
+
+
+@pytest.mark.process
+def test_no_transition_spans_two_lives_of_a_robot_restarted_mid_episode(ros_env, tmp_path, listener):
+    """`rswa train --robots robot0` while the robot node is SIGKILLed and started again mid-episode,
+    six times, beside a busy loop on every core. The robot logs every state of each life; every
+    transition in the learner's replay is two consecutive states of one life, the second one a step's
+    (not a reset's, not the next life's first)."""
+    import os
+    import signal
+
+    from helpers import cpu_hog, rswa_train, spin_until, stop
+    from rswa_core.checkpoint import load_checkpoint
+    from rswa_msgs.msg import ActorStatus
+    from rswa_ros import topics
+
+    node, executor = listener
+    config = tmp_path / "pendulum.yaml"  # a wait long enough for the restart: it lands inside a step's wait
+    config.write_text(PENDULUM.read_text().replace("timeout: 2.0", "timeout: 20.0"))
+    lives = tmp_path / "lives.jsonl"
+    start = lambda i: robot(ros_env, tmp_path, "robot0", f"seed:={i}", f"life_log:={lives}",  # noqa: E731
+                            log=f"robot0-{i}")
+    statuses: list = []
+    node.create_subscription(ActorStatus, topics.ACTOR_STATUS, statuses.append, topics.TELEMETRY_QOS)
+    steps = lambda: statuses[-1].env_steps if statuses else 0  # noqa: E731
+    out, train, output, restarts = tmp_path / "run", None, "", 6
+    proc = start(0)
+    try:
+        train = rswa_train(ros_env, out, steps=10**6, actors=1, robots="robot0", save_replay=True, no_record=True,
+                           extra=[f"env=ros:{config}", "eval_episodes=0"])
+        spin_until(executor, lambda: steps() >= 200, 240, "the actor's first 200 steps")
+        with cpu_hog():
+            for i in range(1, restarts + 1):
+                os.kill(proc.pid, signal.SIGKILL)
+                proc.wait()
+                proc = start(i)  # its seed: each life's states are its own
+                at = steps()
+                spin_until(executor, lambda at=at: steps() >= at + 100, 240, f"100 steps in the robot's life {i}")
+    finally:
+        if train is not None:
+            os.killpg(train.pid, signal.SIGINT)
+            output = train.communicate(timeout=120)[0]
+        stop(proc)
+    assert train.returncode == 130, output[-3000:]
+    replay = load_checkpoint(out / CHECKPOINT)[0]["replay"]["arrays"]
+    logged = life_log_states(lives)
+    assert len({life for states in logged.values() for life, _, _ in states}) == restarts + 1
+    spanning = []
+    for obs, next_obs in zip(replay["obs"].astype(np.float32), replay["next_obs"].astype(np.float32)):
+        before, after = logged.get(obs.tobytes(), []), logged.get(next_obs.tobytes(), [])
+        if not any(life == life2 and n2 == n + 1 and cause == "step"
+                   for life, n, _ in before for life2, n2, cause in after):
+            spanning.append((before, after))
+    assert len(replay["obs"]) >= 200 + restarts * 100
+    assert not spanning, f"{len(spanning)} of {len(replay['obs'])} transitions are not one step of one life: " \
+                         f"{spanning[:3]}"
+    actor_log = node_log(out, "actor-0").read_text()
+    assert "Traceback" not in actor_log and "the robot restarted" in actor_log, actor_log[-3000:]
+
+
 @pytest.mark.process
 def test_bad_robot_input_is_one_line_naming_the_topic_and_field(ros_env, tmp_path, listener):
     """A topic env without a reset service on a JointState topic this test publishes: each bad

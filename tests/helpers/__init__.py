@@ -4,6 +4,7 @@ starting, stopping and waiting on real processes: always for a condition, never 
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import os
 import signal
 import subprocess
@@ -132,6 +133,19 @@ def stop(*procs):
             p.wait(timeout=30)
         except subprocess.TimeoutExpired:
             p.kill()
+
+
+@contextlib.contextmanager
+def cpu_hog(processes: int | None = None):
+    """A busy loop on every core (or `processes` of them) while the block runs: a loaded machine."""
+    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"], start_new_session=True)
+            for _ in range(processes or os.cpu_count() or 1)]
+    try:
+        yield hogs
+    finally:
+        for hog in hogs:
+            hog.kill()
+            hog.wait()
 
 
 def spin_until(executor, predicate, timeout, what):

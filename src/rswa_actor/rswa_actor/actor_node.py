@@ -33,7 +33,7 @@ from rswa_ros.signing import trust_from_params
 
 from .flow import FlowGate, Grant
 from .status import ActorProgress
-from .topic_env import RobotUnavailable, make_actor_env
+from .topic_env import RobotRestarted, RobotUnavailable, make_actor_env
 from .weights_client import WeightsClient
 
 # rosidl constants are class properties, slow to read in the step loop.
@@ -217,6 +217,9 @@ class ActorNode(Node):
                 for _ in range(room):  # the hot loop: nothing here but the step and one clock read
                     if step() or clock() >= refresh_at:
                         break
+            except RobotRestarted as e:  # nor this one: it would join two lives of the robot
+                self.get_logger().warning(f"{self.actor_id}: {e}; resetting")
+                self.loop.end_episode()
             except RobotUnavailable as e:  # that step never happened: nothing is added for it
                 self.robot_lost(str(e))
         else:

@@ -7,6 +7,13 @@ An observation later than `period` counts as a missed deadline (info["late_s"] s
 actor logs the count). Anything that makes the step impossible, a robot gone quiet, a JointState
 without a named joint, an array of the wrong length, a NaN, raises RobotUnavailable naming the topic
 and field: the actor takes no step from it and waits for the robot.
+
+A robot node that restarts starts a new life: a new writer (a new publisher GID) on its state
+topics. A step that would join two lives raises RobotRestarted instead: its transition's next_obs
+would come from another life than its obs. The episode ends at the old life's last step (the actor
+ends it there, with no step) and the next reset starts in the new life. A new life that shows up
+during a reset repeats the reset, so that its first (latched) state is not taken for the reset's.
+One writer per state topic is assumed: two live publishers on one would end every episode.
 """
 
 from __future__ import annotations
@@ -59,11 +66,24 @@ def action_message(sink: ActionSink, action, period: float):
     return Float64MultiArray(data=values)
 
 
+class RobotRestarted(RobotUnavailable):
+    """The robot started a new life (a new writer) during the episode."""
+
+
 class _Latest:
-    """The newest message of one topic: how many came, and its value or why it is unusable."""
+    """The newest message of one topic: how many came, its value or why it is unusable, and its
+    writer's life: bumped when a message comes from another writer (publisher GID) than the last."""
 
     def __init__(self):
         self.count, self.value, self.error = 0, None, ""
+        self.life, self.writer = 0, None
+
+    def add(self, value, error: str, writer: bytes | None) -> None:
+        if writer is not None:  # None: an rmw that does not say
+            if self.writer is not None and writer != self.writer:
+                self.life += 1
+            self.writer = writer
+        self.count, self.value, self.error = self.count + 1, value, error
 
 
 class TopicEnv:
@@ -99,7 +119,7 @@ class TopicEnv:
         self._spinner = threading.Thread(target=self._spin, name="rswa-topic-env", daemon=True)
         self._spinner.start()
         self.obs = None
-        self.episode_steps = 0
+        self.episode_steps, self.episode_lives = 0, {}
         self.steps, self.missed_deadlines, self.worst_late = 0, 0, 0.0
         self._reported_misses = 0
         if self.reset_client is None:
@@ -149,13 +169,14 @@ class TopicEnv:
     def _receiver(self, name: str, parse):
         latest = self.latest[name]
 
-        def on_message(msg):
+        def on_message(msg, info):
             try:
                 value, error = parse(msg), ""
             except ValueError as e:
                 value, error = None, f"{name}: {e}"
             with self.changed:
-                latest.count, latest.value, latest.error = latest.count + 1, value, error
+                gid = info.get("publisher_gid")
+                latest.add(value, error, bytes(gid["data"]) if gid else None)
                 self.changed.notify_all()
 
         return on_message
@@ -168,6 +189,14 @@ class TopicEnv:
     def _counts(self) -> dict[str, int]:
         with self.changed:
             return {name: latest.count for name, latest in self.latest.items()}
+
+    def _lives(self) -> dict[str, int]:
+        with self.changed:
+            return {name: self.latest[name].life for name in self.observation_topics}
+
+    def _restarted(self, since: dict[str, int]) -> str | None:
+        """The first observation topic whose writer started a new life since `since`, else None."""
+        return next((name for name, life in self._lives().items() if life != since.get(name, life)), None)
 
     def _wait_after(self, counts: dict[str, int], started: float, what: str, topics: list[str]) -> dict:
         """Each topic's first message after counts, within the timeout; every topic's newest value."""
@@ -199,29 +228,45 @@ class TopicEnv:
         unmatched = first_unmatched(endpoints, self.spec.timeout, lambda: not rclpy.ok(context=self.context))
         if unmatched is not None:
             raise RobotUnavailable(f"no {unmatched} within {self.spec.timeout:g} s (is the robot running?)")
-        started, counts = time.monotonic(), self._counts()
-        if self.reset_client is not None:
-            name = self.reset_client.srv_name
-            if not self.reset_client.wait_for_service(timeout_sec=self.spec.timeout):
-                raise RobotUnavailable(f"reset service {name} not available within {self.spec.timeout:g} s")
-            done = threading.Event()
-            future = self.reset_client.call_async(self.reset_client.srv_type.Request())
-            future.add_done_callback(lambda _: done.set())
-            if not done.wait(self.spec.timeout):
-                raise RobotUnavailable(f"reset service {name} did not answer within {self.spec.timeout:g} s")
-            result = future.result()
-            if getattr(result, "success", True) is False:
-                raise RobotUnavailable(f"reset service {name} refused: {result.message}")
-        self.obs = self._observation(self._wait_after(counts, started, "after the reset", self.observation_topics))
+        while True:
+            started, counts, lives = time.monotonic(), self._counts(), self._lives()
+            self._call_reset()
+            values = self._wait_after(counts, started, "after the reset", self.observation_topics)
+            if self._restarted(lives) is None:  # else the state may be the new life's first, not the reset's
+                break
+        self.obs, self.episode_lives = self._observation(values), lives
         self.episode_steps = 0
         return self.obs.copy(), {}
+
+    def _call_reset(self) -> None:
+        if self.reset_client is None:
+            return
+        name = self.reset_client.srv_name
+        if not self.reset_client.wait_for_service(timeout_sec=self.spec.timeout):
+            raise RobotUnavailable(f"reset service {name} not available within {self.spec.timeout:g} s")
+        done = threading.Event()
+        future = self.reset_client.call_async(self.reset_client.srv_type.Request())
+        future.add_done_callback(lambda _: done.set())
+        if not done.wait(self.spec.timeout):
+            raise RobotUnavailable(f"reset service {name} did not answer within {self.spec.timeout:g} s")
+        result = future.result()
+        if getattr(result, "success", True) is False:
+            raise RobotUnavailable(f"reset service {name} refused: {result.message}")
+
+    def _check_life(self) -> None:
+        restarted = self._restarted(self.episode_lives)
+        if restarted is not None:
+            raise RobotRestarted(f"the robot restarted (a new writer on {restarted}) after {self.episode_steps} steps "
+                                 "of the episode: it ends there")
 
     def step(self, action):
         action = np.asarray(action, np.float64)
         counts = self._counts()
+        self._check_life()  # a new life already: the action would go to a robot in another state
         self.action_pub.publish(action_message(self.spec.action, action, self.spec.period))
         started = time.monotonic()
         values = self._wait_after(counts, started, "after the action", list(self.latest))
+        self._check_life()
         latency = time.monotonic() - started
         next_obs = self._observation(values)
         late = latency - self.spec.period

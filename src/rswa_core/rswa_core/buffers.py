@@ -146,16 +146,16 @@ class RolloutBuffer:
     def __len__(self) -> int:
         return self.size
 
-    def add(self, stream: str, obs, action, reward, next_obs, terminated, truncated, log_prob) -> None:
+    def add(self, stream: str, obs, action, reward, next_obs, terminated, truncated, log_prob, episode_id) -> None:
         self.streams.setdefault(stream, []).append(dict(
             obs=np.asarray(obs, np.float32), action=np.asarray(action, np.float32),
             reward=np.asarray(reward, np.float32), next_obs=np.asarray(next_obs, np.float32),
             terminated=np.asarray(terminated, np.float32), truncated=np.asarray(truncated, np.float32),
-            log_prob=np.asarray(log_prob, np.float32)))
+            log_prob=np.asarray(log_prob, np.float32), episode_id=np.asarray(episode_id, np.uint64)))
         self.size += len(reward)
 
     def add_transitions(self, t: Transitions, action_norm: np.ndarray, stream: str) -> None:
-        self.add(stream, t.obs, action_norm, t.reward, t.next_obs, t.terminated, t.truncated, t.log_prob)
+        self.add(stream, t.obs, action_norm, t.reward, t.next_obs, t.terminated, t.truncated, t.log_prob, t.episode_id)
 
     def end_stream(self, stream: str) -> None:
         """The stream stops where it is (its actor restarted): what it sends next is a new trajectory,
@@ -186,6 +186,8 @@ class RolloutBuffer:
         for chunks in self.streams.values():
             stream = {k: np.concatenate([c[k] for c in chunks]) for k in chunks[0]}
             end = np.maximum(stream["terminated"], stream["truncated"])
+            episode = stream.pop("episode_id")
+            end[:-1][episode[1:] != episode[:-1]] = 1.0  # an episode the actor ended without a step (a robot lost)
             end[-1] = 1.0  # the stream stops here: bootstrap from V(next_obs), no advantage carried over
             stream["segment_end"] = end
             parts.append(stream)

@@ -17,7 +17,8 @@ from rswa_ros.convert import BATCH_SIZE, BatchError, msg_to_transitions
 class ActorRecord:
     incarnation: int = 0  # the start of the actor process this record counts (TransitionBatch.incarnation)
     next_sequence: int = 0
-    accepted_steps: int = 0
+    accepted_steps: int = 0  # of this incarnation
+    earlier_steps: int = 0  # accepted from the id's earlier incarnations
     last_seen: float = 0.0
     policy_version: int = 0
     # Flow control, in the actor's own frame: the newest sequence received from it (accepted or not)
@@ -95,7 +96,8 @@ class Intake:
                                                   f"{record.incarnation}")
         self.rejoined += 1
         self.retired.append(actor_id)
-        self.actors[actor_id] = ActorRecord(incarnation, batch_size=record.batch_size)
+        self.actors[actor_id] = ActorRecord(incarnation, batch_size=record.batch_size,
+                                            earlier_steps=record.earlier_steps + record.accepted_steps)
         return self.actors[actor_id]
 
     def take_retired(self) -> list[str]:

@@ -201,7 +201,7 @@ class LearnerNode(Node):
         return {"kind": "dds", "batches_accepted": intake.accepted_batches, "batches_rejected": dict(intake.rejected),
                 "refused": dict(self.trust.refused),
                 "sequence_gaps": intake.sequence_gaps, "rejoined": intake.rejoined,
-                "actors": {a: r.accepted_steps for a, r in intake.actors.items()}}
+                "actors": {a: r.earlier_steps + r.accepted_steps for a, r in intake.actors.items()}}  # all its starts
 
     def publish_stats(self) -> None:
         trainer, intake = self.trainer, self.intake

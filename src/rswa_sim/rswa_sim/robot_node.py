@@ -7,12 +7,17 @@ actuator commands from `command` (std_msgs/Float64MultiArray, or trajectory_msgs
 the first point's positions, one per actuated joint, as actuator controls), and offers
 std_srvs/Trigger `reset`. rate > 0: a control loop at that rate (1/dt is real time), holding the
 newest command; rate 0: lockstep, one control period per command, as fast as commands come.
+life_log: a file this process appends a JSON line to for every state before it publishes it (its
+life, the process's start in ns; n; the cause: start, step or reset; positions and velocities), so
+that a recording can be checked against what the robot did in each life.
 """
 
 from __future__ import annotations
 
+import json
 import sys
 import threading
+import time
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -35,6 +40,7 @@ PARAMETERS = {
     "rate": (-1.0, "control loop Hz (-1: real time, 1/dt; 0: lockstep, a period per command)"),
     "seed": (0, "reset noise seed"),
     "command_type": ("std_msgs/msg/Float64MultiArray", " | ".join(COMMAND_TYPES)),
+    "life_log": ("", "a JSON-lines file of every state this life publishes ('': none)"),
 }
 
 
@@ -49,6 +55,8 @@ class RobotNode(Node):
         self.robot.reset()
         self.command = [0.0] * self.robot.num_actuators
         self.bad_command = ""
+        self.life, self.published = time.time_ns(), 0
+        self.life_log = open(p["life_log"], "a", buffering=1) if p["life_log"] else None  # a line survives SIGKILL
         self.lock = threading.Lock()  # the reset service and the command callback or timer
         # A deep, latched history: a slow reader (a logger, a bag) loses nothing a reliable writer would
         # overwrite, and a late one gets the recent states (the topic env reads it latched, and awaits them).
@@ -61,7 +69,7 @@ class RobotNode(Node):
         rate = 1.0 / self.robot.dt if p["rate"] < 0 else p["rate"]
         self.lockstep = rate == 0
         self.timer = None if self.lockstep else self.create_timer(1.0 / rate, self.tick)
-        self.publish_state()
+        self.publish_state("start")
         self.get_logger().info(f"{p['model']}: joints {self.robot.joint_names}, {self.robot.num_actuators} actuators, "
                                + ("lockstep" if self.lockstep else f"{rate:g} Hz") + f", dt {self.robot.dt:g} s")
 
@@ -73,7 +81,7 @@ class RobotNode(Node):
                 self.command = self.robot.check_command(values)
                 if self.lockstep:
                     self.robot.step(self.command)
-                    self.publish_state()
+                    self.publish_state("step")
                 self.bad_command = ""
             except CommandError as e:
                 if str(e) != self.bad_command:  # once until a good command comes
@@ -84,31 +92,36 @@ class RobotNode(Node):
     def tick(self) -> None:
         with self.lock:
             self.robot.step(self.command)
-            self.publish_state()
+            self.publish_state("step")
 
     def on_reset(self, request, response):
         with self.lock:
             self.robot.reset()
             self.command = [0.0] * self.robot.num_actuators
-            self.publish_state()
+            self.publish_state("reset")
             if self.timer is not None:  # the next state a whole control period after the reset's
                 self.timer.reset()
         response.success, response.message = True, "reset"
         return response
 
-    def publish_state(self) -> None:
+    def publish_state(self, cause: str) -> None:
         msg = JointState()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.name = self.robot.joint_names
-        msg.position = self.robot.joint_positions().tolist()
-        msg.velocity = self.robot.joint_velocities().tolist()
+        msg.position = position = self.robot.joint_positions().tolist()
+        msg.velocity = velocity = self.robot.joint_velocities().tolist()
+        if self.life_log is not None:  # before the publish: a state a reader got is always in the log
+            self.life_log.write(json.dumps({"life": self.life, "n": self.published, "cause": cause,
+                                            "position": position, "velocity": velocity}) + "\n")
+        self.published += 1
         self.state_pub.publish(msg)
 
     def run(self) -> None:
         spin_until(self, self.stop)
 
     def close(self) -> None:
-        pass
+        if self.life_log is not None:
+            self.life_log.close()
 
 
 def main(args=None) -> int:
