@@ -1,5 +1,5 @@
-"""rswa bench learner | tax | transport | actor | record | policy | bag | flops: benchmarks that print JSON as their
-last line."""
+"""rswa bench learner | tax | transport | actor | record | policy | bag | flops | soak: benchmarks that print JSON as
+their last line (soak: and exit 1 when one of its checks failed)."""
 
 from __future__ import annotations
 
@@ -22,7 +22,11 @@ FLAGS = {
     "policy": {"rate": 500.0, "seconds": 3.0},
     "bag": {"periods": 200_000},
     "flops": {"spec": None, "threads": 1},
+    "soak": {"minutes": 30.0, "steps": None, "config": "default", "set": [], "actor_every": 180.0,
+             "recorder_every": 420.0, "learner_at": None, "out": None},
 }
+SOAK_STEPS_PER_MINUTE = 3000  # about what the default config trains in a minute on 2 cores (20,000 in 6-7 min)
+SOAK_CHECKPOINT_EVERY = 500  # env steps: what the learner's SIGKILL loses, about
 
 
 def add_parser(sub):
@@ -39,11 +43,19 @@ def add_parser(sub):
     add_flag(p, FLAGS, "--env", what="env id")
     add_flag(p, FLAGS, "--periods", type=int, what="control periods in the largest robot bag converted")
     add_flag(p, FLAGS, "--steps", type=int, what={"actor": "env steps per measurement",
-                                                   "tax": "env steps per run (default: the config's)"})
+                                                   "tax": "env steps per run (default: the config's)",
+                                                   "soak": f"the run's budget (default: {SOAK_STEPS_PER_MINUTE} "
+                                                           "per minute)"})
     add_flag(p, FLAGS, "--repeats", type=int, what={"actor": "interleaved measurements of each loop",
                                                      "tax": "interleaved pairs of runs"})
-    add_flag(p, FLAGS, "--config", what="the config both runs train")
+    add_flag(p, FLAGS, "--config", what={"tax": "the config both runs train", "soak": "the config it trains"})
     add_flag(p, FLAGS, "--set", action="append", metavar="KEY=VALUE", what="config overrides")
+    add_flag(p, FLAGS, "--minutes", type=float, what="the fault schedule's length")
+    add_flag(p, FLAGS, "--actor-every", type=float, what="seconds between actor SIGKILLs (each actor in turn)")
+    add_flag(p, FLAGS, "--recorder-every", type=float, what="seconds between recorder restarts")
+    add_flag(p, FLAGS, "--learner-at", type=float, what="second of the learner's SIGKILL and resume (default: "
+                                                        "half way)")
+    add_flag(p, FLAGS, "--out", what="its run directory (default runs/soak-TIME)")
     add_flag(p, FLAGS, "--spec", what="the experiment spec whose methods are counted (a shipped name or a file)")
     add_flag(p, FLAGS, "--kinds", what="the runs to compare, of local, distributed, signed, ray (--ray: a local "
                                         "Ray cluster places the distributed run's nodes)")
@@ -68,7 +80,7 @@ def _run(args) -> int:
     cpu_peak = {result["threads"]: result["sgemm_gflops"]} if on_cpu else None
     result["machine"] = machine.describe(measured=cpu_peak)
     print(json.dumps(result), flush=True)
-    return 0
+    return 1 if False in result.get("checks", {}).values() else 0
 
 
 def _measure(args) -> dict:
@@ -95,6 +107,8 @@ def _measure(args) -> dict:
 
         spec = load_spec(args.spec)
         return flops.main(spec.name, method_configs(spec), log, args.threads)
+    if args.target == "soak":
+        return _soak(args, log)
     if args.target == "policy":
         from rswa_bench import policy
 
@@ -112,3 +126,30 @@ def _measure(args) -> dict:
     result["record_vs_transport"] = round(result["record_transitions_per_s"] /
                                           max(transport["transitions_per_s"], 1), 3)
     return result
+
+
+def _soak(args, log) -> dict:
+    import time
+    from pathlib import Path
+
+    from rswa_bench import soak
+    from rswa_core.config import load_config, merge, overrides_from_items
+    from rswa_core.envs import make_env
+    from rswa_core.run_dir import new_run_dir
+    from rswa_launch.launch import node_commands
+
+    schedule = soak.Schedule(args.minutes, args.actor_every, args.recorder_every, args.learner_at)
+    steps = args.steps or int(args.minutes * SOAK_STEPS_PER_MINUTE)
+    cfg = load_config(args.config, merge({"total_env_steps": steps, "stop_at_return": None},
+                                                 overrides_from_items(args.set)))  # the budget, not a target, ends it
+    env = make_env(cfg.env)
+    obs_dim, action_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    env.close()
+    run_dir = new_run_dir(Path(args.out or f"runs/soak-{time.strftime('%Y%m%d-%H%M%S')}").resolve(), cfg)
+    log(f"soak: {cfg.env}, {steps} env steps, {schedule.minutes:g} min of faults -> {run_dir}")
+
+    def commands(bag: Path) -> dict[str, list[str]]:
+        return dict(node_commands(run_dir, 2, cfg, record=True, bag=bag, save_replay=True, foxglove=None,
+                                  checkpoint_every=SOAK_CHECKPOINT_EVERY))
+
+    return soak.main(commands, run_dir, schedule, cfg.env, obs_dim, action_dim, steps, log)

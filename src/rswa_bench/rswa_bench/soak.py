@@ -1,0 +1,284 @@
+"""`rswa bench soak`: a distributed run (learner, 2 actors, recorder) with faults on a schedule: an
+actor SIGKILLed and started again under its own id every `actor_every` s (the two in turn), the
+recorder stopped and started again into a new bag every `recorder_every` s, and the learner SIGKILLed
+once at `learner_at` s and resumed from its checkpoint. Every process's RSS, open file descriptors
+and threads are sampled every `sample_every` s (from /proc: Linux only). At the end:
+
+- finished: the run reached its budget (summary.json);
+- rejoined: every start of every actor made with a tenth of the budget or more left sent data (it
+  sends only on a grant the learner made to that start, so sending means the learner took it back
+  under its id), as the bags' incarnations show;
+- accepted once: the learner's replay holds no transition twice and as many as it counted; each
+  replay transition missing from the bags came while the recorder was away (the recorder's gap); each
+  bag transition missing from the replay was lost with the killed learner: sent after its last
+  checkpoint, before the resumed learner's first stats record (the earlier bound is not checked);
+- growth: each process's RSS, fds and threads from `warmup` s on (the learner's from its restart),
+  first minute's mean against last minute's.
+
+The CLI hands in the node commands (rswa_launch's, as `rswa train` starts them), so nothing here
+starts a node by name."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import signal
+import subprocess
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from rswa_core.run_dir import CHECKPOINT, STATS, SUMMARY, node_log, read_jsonl, read_summary
+
+SOAK_JSON, SOAK_PLOT = "soak.json", "soak.png"
+
+
+@dataclass
+class Schedule:
+    minutes: float
+    actor_every: float = 180.0
+    recorder_every: float = 420.0
+    learner_at: float | None = None  # default: half way
+    sample_every: float = 10.0
+    warmup: float = 300.0  # growth is measured after it
+
+    def __post_init__(self):
+        if self.learner_at is None:
+            self.learner_at = self.minutes * 30.0
+        for name in ("minutes", "actor_every", "recorder_every", "sample_every"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"soak: {name.replace('_', '-')} must be > 0")
+        if not 0 < self.learner_at < self.minutes * 60:
+            raise ValueError(f"soak: learner-at {self.learner_at:g} s is outside the {self.minutes:g}-minute schedule")
+
+
+@dataclass
+class Node:
+    name: str
+    argv: list[str]
+    log: Path
+    proc: subprocess.Popen | None = None
+    starts: list[float] = field(default_factory=list)  # soak seconds of each start
+    samples: list[tuple[float, int, int, int]] = field(default_factory=list)  # (s, rss bytes, fds, threads)
+
+    def start(self, at: float, argv: list[str] | None = None) -> None:
+        self.argv = argv or self.argv
+        self.log.parent.mkdir(parents=True, exist_ok=True)
+        with open(self.log, "a") as out:
+            self.proc = subprocess.Popen(self.argv, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+        self.starts.append(at)
+
+    def kill(self, sig: int) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            os.killpg(self.proc.pid, sig)
+            try:
+                self.proc.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait()
+
+    def sample(self, at: float) -> None:
+        if self.proc is None or self.proc.poll() is not None:
+            return
+        try:
+            status = Path(f"/proc/{self.proc.pid}/status").read_text()
+            fds = len(os.listdir(f"/proc/{self.proc.pid}/fd"))
+        except (FileNotFoundError, ProcessLookupError):  # it ended between the poll and the read
+            return
+        fields = dict(line.split(":", 1) for line in status.splitlines() if ":" in line)
+        rss = int(fields["VmRSS"].split()[0]) * 1024
+        self.samples.append((round(at, 1), rss, fds, int(fields["Threads"])))
+
+
+def growth(samples: list[tuple[float, int, int, int]], since: float) -> dict | None:
+    """RSS, fds and threads: the mean of the first minute from `since` against the last minute's."""
+    kept = [s for s in samples if s[0] >= since]
+    if len(kept) < 2 or kept[-1][0] - kept[0][0] < 120:
+        return None
+    first = [s for s in kept if s[0] < kept[0][0] + 60]
+    last = [s for s in kept if s[0] > kept[-1][0] - 60]
+    out = {}
+    for i, key in ((1, "rss"), (2, "fds"), (3, "threads")):
+        a, b = np.mean([s[i] for s in first]), np.mean([s[i] for s in last])
+        out[key] = {"first": round(float(a), 1), "last": round(float(b), 1), "growth": round(float(b / a - 1), 4)}
+    out["from_s"], out["to_s"] = kept[0][0], kept[-1][0]
+    return out
+
+
+def _row_keys(obs, reward, next_obs) -> list[bytes]:
+    """A transition's identity (the replay keeps actions normalised, a bag in env units: not the action)."""
+    rows = np.concatenate([np.asarray(obs, np.float32), np.asarray(reward, np.float32).reshape(-1, 1),
+                           np.asarray(next_obs, np.float32)], axis=1)
+    return [hashlib.blake2b(r.tobytes(), digest_size=16).digest() for r in rows]
+
+
+def _learner_back(run_dir: Path, restart: float, t0_ns: int) -> float | None:
+    """Soak seconds of the resumed learner's first stats record: from then on it takes batches again."""
+    after = [r["time"] - t0_ns / 1e9 for r in read_jsonl(run_dir / STATS) if r["time"] - t0_ns / 1e9 > restart]
+    return round(min(after), 1) if after else None
+
+
+def accounting(run_dir: Path, bags: list[Path], recorder_gaps: list[tuple[float, float]], learner_back: float | None,
+               t0_ns: int, env_id: str, obs_dim: int, action_dim: int) -> dict:
+    """The learner's replay against what the bags recorded (see the module's docstring)."""
+    from rswa_core.checkpoint import load_checkpoint
+    from rswa_recorder.bag_io import LoadReport, transitions_from_bag
+
+    replay = load_checkpoint(run_dir / CHECKPOINT)[0]["replay"]["arrays"]
+    replay_keys = _row_keys(replay["obs"], replay["reward"], replay["next_obs"])
+    recorded: dict[bytes, float] = {}  # transition -> soak seconds of its batch's stamp
+    starts: dict[str, dict[int, int]] = {}  # actor -> incarnation -> steps recorded
+    duplicates_in_bags = 0
+    for bag in bags:
+        for msg, t in transitions_from_bag(bag, env_id, obs_dim, action_dim, LoadReport()):
+            stamp = (msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec - t0_ns) / 1e9
+            for key in _row_keys(t.obs, t.reward, t.next_obs):
+                duplicates_in_bags += key in recorded
+                recorded[key] = stamp
+            by_start = starts.setdefault(msg.actor_id, {})
+            by_start[msg.incarnation] = by_start.get(msg.incarnation, 0) + len(t)
+    sent = {a: sorted((i - t0_ns) / 1e9 for i in s) for a, s in starts.items()}  # soak seconds of each start
+    unique = set(replay_keys)
+    lost = [s for k, s in recorded.items() if k not in unique]
+    return {"replay": len(replay_keys), "replay_twice": len(replay_keys) - len(unique), "recorded": len(recorded),
+            "recorded_twice": duplicates_in_bags, "recorder_gap": len(unique - recorded.keys()),
+            "recorder_gaps_s": [[round(a, 1), round(b, 1)] for a, b in recorder_gaps],
+            "lost_at_learner_kill": len(lost), "lost_s": [round(min(lost), 1), round(max(lost), 1)] if lost else None,
+            "lost_after_the_learner_was_back": sum(learner_back is None or s > learner_back for s in lost),
+            "starts_recorded": {a: len(s) for a, s in sorted(starts.items())}, "starts_sent_s": sent}
+
+
+def silent_starts(starts: dict[str, list[float]], sent: dict[str, list[float]], steps_at, budget: int) -> list:
+    """The actor starts owed data that sent none: each start made with a tenth of the budget or more
+    left (with less, the learner may have none to grant it) whose process sent nothing before the
+    actor's next start. starts: the soak's start times; sent: the bags' starts that sent."""
+    silent = []
+    for actor, times in starts.items():
+        for begun, then in zip(times, [*times[1:], float("inf")]):
+            owed = steps_at(begun) < 0.9 * budget
+            # An incarnation is the process's own clock at its start: after the soak's start, before the next.
+            if owed and not any(begun - 1.0 <= s < then for s in sent.get(actor, [])):
+                silent.append({"actor": actor, "started_s": round(begun, 1)})
+    return silent
+
+
+def _steps_at(run_dir: Path, t0_ns: int):
+    """env_steps at a soak second, from the learner's stats records (0 before the first)."""
+    records = [(r["time"] - t0_ns / 1e9, r["env_steps"]) for r in read_jsonl(run_dir / STATS)]
+    return lambda s: max([n for at, n in records if at <= s], default=0)
+
+
+def main(commands: Callable[[Path], dict[str, list[str]]], run_dir: Path, schedule: Schedule, env_id: str,
+         obs_dim: int, action_dim: int, budget: int, log) -> dict:
+    """commands(bag) -> {recorder, learner, actor-0, actor-1: argv}, the recorder writing into bag."""
+    run_dir = Path(run_dir)
+    bags = [run_dir / "bag"]
+    first = commands(bags[0])
+    nodes = {name: Node(name, argv, node_log(run_dir, name)) for name, argv in first.items()}
+    clock0, t0_ns = time.monotonic(), time.time_ns()
+    now = lambda: time.monotonic() - clock0  # noqa: E731
+    for node in nodes.values():  # the recorder first: it is subscribed before any transition is sent
+        node.start(now())
+    learner, recorder = nodes["learner"], nodes["recorder"]
+    actors = [n for name, n in nodes.items() if name.startswith("actor-")]
+    end = schedule.minutes * 60
+    next_actor, next_recorder, next_sample, turn = schedule.actor_every, schedule.recorder_every, 0.0, 0
+    learner_restart, recorder_gaps, events = None, [], []
+    try:
+        while learner.proc.poll() is None and now() < 3 * end:  # the budget done (or a failure), or far too long
+            t = now()
+            if t >= next_sample:
+                for node in nodes.values():
+                    node.sample(t)
+                next_sample += schedule.sample_every
+                log(f"[{t / 60:5.1f} min] " + ", ".join(f"{n.name} {n.samples[-1][1] / 2**20:.0f} MB" for n in
+                                                        nodes.values() if n.samples and n.samples[-1][0] == round(t, 1))
+                    + f" | {len(events)} faults")
+            if t < end and t >= next_actor:
+                actor = actors[turn % len(actors)]
+                actor.kill(signal.SIGKILL)
+                actor.start(now())
+                events.append({"s": round(t, 1), "fault": f"{actor.name} SIGKILLed and started again"})
+                next_actor, turn = next_actor + schedule.actor_every, turn + 1
+            if t < end and t >= next_recorder:
+                recorder.kill(signal.SIGTERM)  # the bag closed: its index written
+                bags.append(run_dir / f"bag-{len(bags)}")
+                recorder.start(now(), commands(bags[-1])["recorder"])
+                recorder_gaps.append((t, now()))
+                events.append({"s": round(t, 1), "fault": f"recorder stopped, started again into {bags[-1].name}"})
+                next_recorder += schedule.recorder_every
+            if learner_restart is None and t >= schedule.learner_at:
+                learner.kill(signal.SIGKILL)
+                learner.start(now())  # resume:=run_dir: from its latest checkpoint
+                learner_restart = now()
+                events.append({"s": round(t, 1), "fault": "learner SIGKILLed and resumed"})
+            time.sleep(0.5)  # the schedule's own tick: nothing here waits on another process
+    finally:
+        for node in (*actors, recorder, learner):
+            node.kill(signal.SIGINT)
+    summary = read_summary(run_dir) if (run_dir / SUMMARY).exists() else {}
+    result = {"minutes": schedule.minutes, "ran_s": round(now(), 1), "schedule": {
+        "actor_every_s": schedule.actor_every, "recorder_every_s": schedule.recorder_every,
+        "learner_at_s": schedule.learner_at, "sample_every_s": schedule.sample_every, "warmup_s": schedule.warmup},
+        "events": events, "finished": bool(summary.get("finished")), "env_steps": summary.get("env_steps"),
+        "learner_exit": learner.proc.returncode}
+    back = _learner_back(run_dir, learner_restart, t0_ns) if learner_restart is not None else None
+    result["learner_back_s"] = back
+    result["accounting"] = accounting(run_dir, bags, recorder_gaps, back, t0_ns, env_id, obs_dim, action_dim)
+    result["starts"] = {a.name: len(a.starts) for a in actors}
+    result["accounting"]["budget"] = budget
+    result["accounting"]["silent_starts"] = silent_starts({a.name: a.starts for a in actors},
+                                                          result["accounting"]["starts_sent_s"],
+                                                          _steps_at(run_dir, t0_ns), budget)
+    result["growth"] = {n.name: growth(n.samples, max(schedule.warmup, n.starts[-1] if n is learner else 0.0))
+                        for n in nodes.values()}
+    result["samples"] = {n.name: n.samples for n in nodes.values()}
+    result["checks"] = checks(result)
+    (run_dir / SOAK_JSON).write_text(json.dumps(result, indent=1))
+    plot(result, run_dir / SOAK_PLOT)
+    del result["samples"]  # in soak.json and the plot; the printed line stays readable
+    result["files"] = [str(run_dir / SOAK_JSON), str(run_dir / SOAK_PLOT)]
+    return result
+
+
+def checks(result: dict) -> dict[str, bool | None]:
+    """Each check: True, False, or None where the soak was too short to measure it (growth: after warmup)."""
+    acc = result["accounting"]
+    grown = [g for g in result["growth"].values() if g is not None]
+    return {"finished": result["finished"],
+            "rejoined": not acc["silent_starts"],
+            "accepted_once": acc["replay_twice"] == 0 and acc["recorded_twice"] == 0
+            and acc["replay"] == result["env_steps"] and acc["lost_after_the_learner_was_back"] == 0,
+            "rss_within_5_percent": all(g["rss"]["growth"] <= 0.05 for g in grown) if grown else None,
+            "fds_and_threads_flat": all(g[k]["last"] <= g[k]["first"] + 1 for g in grown for k in ("fds", "threads"))
+            if grown else None}
+
+
+def plot(result: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    for name, samples in result["samples"].items():
+        if not samples:
+            continue
+        s = np.asarray(samples, float)
+        for ax, i, scale in zip(axes, (1, 2, 3), (2**-20, 1, 1)):
+            ax.plot(s[:, 0] / 60, s[:, i] * scale, ".", ms=3, label=name)
+    for ax, label in zip(axes, ("RSS (MB)", "open fds", "threads")):
+        ax.set_ylabel(label)
+        for e in result["events"]:
+            ax.axvline(e["s"] / 60, color="0.85", lw=0.8, zorder=0)
+    axes[0].legend(fontsize=8, ncol=4)
+    axes[-1].set_xlabel("minutes (grey: a fault)")
+    fig.suptitle(f"rswa bench soak: {result['minutes']:g} min, {len(result['events'])} faults, "
+                 f"{result['env_steps']} env steps")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,97 @@
+"""`rswa bench soak`: the distributed default config with faults on a schedule (actors SIGKILLed and
+started again under their ids, the recorder restarted, the learner SIGKILLed and resumed), checked
+against its bags and its replay; and the arithmetic of its growth and checks."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from rswa_bench.soak import SOAK_JSON, SOAK_PLOT, Schedule, checks, growth, silent_starts
+
+
+def test_growth_compares_the_first_and_last_minute_after_the_warmup():
+    samples = [(float(s), 100 + (50 if s < 300 else 0) + (s - 300) // 60, 10, 20) for s in range(0, 1201, 10)]
+    g = growth(samples, since=300)
+    assert g["from_s"] == 300 and g["to_s"] == 1200
+    assert g["rss"]["first"] == pytest.approx(100.0) and g["rss"]["last"] == pytest.approx(114.0, abs=1)
+    assert g["fds"]["growth"] == 0 and g["threads"]["growth"] == 0
+    assert growth(samples, since=1150) is None, "under two minutes measured: no figure"
+
+
+def _result(**accounting):
+    acc = {"silent_starts": [], "replay_twice": 0, "recorded_twice": 0,
+           "replay": 100, "lost_after_the_learner_was_back": 0} | accounting
+    return {"finished": True, "env_steps": 100, "starts": {"actor-0": 2}, "accounting": acc, "growth": {}}
+
+
+@pytest.mark.parametrize("change, failed", [
+    ({}, None), ({"replay_twice": 1}, "accepted_once"), ({"lost_after_the_learner_was_back": 3}, "accepted_once"),
+    ({"replay": 99}, "accepted_once"), ({"silent_starts": [{"actor": "actor-0", "started_s": 20.0}]}, "rejoined")])
+def test_each_soak_check_fails_on_its_own_fault(change, failed):
+    result = checks(_result(**change))
+    assert [k for k, v in result.items() if v is False] == ([failed] if failed else [])
+    assert result["rss_within_5_percent"] is None, "a soak shorter than its warmup does not measure growth"
+
+
+def test_a_start_owes_data_only_with_budget_left_and_is_matched_by_its_own_clock():
+    """actor-0 started at 0, 20 and 60 s; its bags' starts at 3 and 62 s (each process's clock, a few
+    seconds after the soak's): the start at 20 s sent nothing. It is owed data while under 90% of the
+    budget is done: at 60 s the budget is spent, so that start owes none."""
+    steps_at = lambda s: 1000 * s  # noqa: E731  10,000 env steps by 10 s
+    starts, sent = {"actor-0": [0.0, 20.0, 60.0]}, {"actor-0": [3.0, 62.0]}
+    assert silent_starts(starts, sent, steps_at, budget=100_000) == [{"actor": "actor-0", "started_s": 20.0}]
+    assert silent_starts(starts, sent, steps_at, budget=21_000) == [], "at 20 s, over 90% of 21,000 was done"
+    assert silent_starts(starts, {"actor-0": [3.0, 22.0]}, steps_at, budget=100_000) == [
+        {"actor": "actor-0", "started_s": 60.0}]
+
+
+def test_a_grown_rss_fails_the_soak():
+    result = _result()
+    result["growth"] = {"learner": {"rss": {"growth": 0.08}, "fds": {"first": 20, "last": 20},
+                                    "threads": {"first": 22, "last": 22}}}
+    assert checks(result)["rss_within_5_percent"] is False and checks(result)["fds_and_threads_flat"] is True
+
+
+@pytest.mark.parametrize("flags, message", [
+    (["--minutes", "2", "--learner-at", "500"], "learner-at 500 s is outside the 2-minute schedule"),
+    (["--minutes", "0"], "minutes must be > 0"), (["--periods", "5"], "--periods applies to rswa bench bag only")])
+def test_a_bad_soak_flag_is_one_line(tmp_path, flags, message):
+    done = subprocess.run([sys.executable, "-m", "rswa_tools.cli", "bench", "soak", *flags, "--out",
+                           str(tmp_path / "soak")], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and message in done.stderr and "Traceback" not in done.stderr, done.stderr
+    assert not (tmp_path / "soak").exists(), "nothing started"
+
+
+def test_schedule_defaults_put_the_learners_kill_half_way():
+    assert Schedule(30).learner_at == 900
+
+
+@pytest.mark.process
+@pytest.mark.slow
+def test_a_two_minute_soak_holds_every_transition_once_through_its_faults(ros_env, tmp_path):
+    """Two minutes of faults, the first four at 20-40 s: actor-0 SIGKILLed and started again, the
+    recorder restarted, actor-1 SIGKILLed and started again, the learner SIGKILLed and resumed (more
+    follow while the budget lasts). The run finishes its budget; every start sent data; the replay
+    holds each transition once, and every bag transition it lacks was lost with the killed learner."""
+    out = tmp_path / "soak"
+    done = subprocess.run([sys.executable, "-m", "rswa_tools.cli", "bench", "soak", "--json", "--minutes", "2",
+                           "--steps", "4000", "--actor-every", "20", "--recorder-every", "30", "--learner-at", "40",
+                           "--set", "threads=1", "--out", str(out)], env=ros_env, capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, (done.stdout + done.stderr)[-3000:]
+    result = json.loads(done.stdout.splitlines()[-1])
+    assert result == {k: v for k, v in json.loads((out / SOAK_JSON).read_text()).items() if k != "samples"} | {
+        "files": result["files"], "machine": result["machine"]}
+    faults = [e["fault"].split()[0] for e in result["events"]]
+    assert faults[:4] == ["actor-0", "recorder", "actor-1", "learner"], result["events"]
+    assert result["checks"] == {"finished": True, "rejoined": True, "accepted_once": True,
+                                "rss_within_5_percent": None, "fds_and_threads_flat": None}, result
+    acc = result["accounting"]
+    assert result["starts"] == {a: 1 + faults.count(a) for a in ("actor-0", "actor-1")}
+    assert acc["starts_recorded"]["actor-1"] >= 2, "actor-1's restart at 40 s came with most of the budget left"
+    assert acc["replay"] == result["env_steps"] == 4000
+    assert (out / SOAK_PLOT).stat().st_size > 10_000
