@@ -19,7 +19,7 @@ from rswa_tools.cli.flags import apply_flags
      "rswa bench tax: --seconds applies to rswa bench learner, transport, record and policy only"),
     (["bench", "record", "--batch-sizes", "64"],
      "rswa bench record: --batch-sizes applies to rswa bench transport only"),
-    (["bench", "actor", "--set", "seed=1"], "rswa bench actor: --set applies to rswa bench tax only"),
+    (["bench", "actor", "--set", "seed=1"], "rswa bench actor: --set applies to rswa bench tax and soak only"),
     (["bench", "transport", "--env", "Hopper-v5"], "rswa bench transport: --env applies to rswa bench actor only"),
     (["bench", "policy", "--rate", "0"], "rswa bench policy: --rate and --seconds must be > 0"),
     (["topic", "list", "--once"], "rswa topic list: --once applies to rswa topic echo only"),

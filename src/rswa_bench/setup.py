@@ -14,7 +14,7 @@ setup(
     # rclpy and the interfaces come from ROS (package.xml).
     install_requires=[
         "setuptools", "rswa_core", "rswa_ros", "rswa_recorder", "rswa_actor", "rswa_sim",
-        "numpy==2.4.6", "torch==2.13.0",
+        "matplotlib==3.11.2", "numpy==2.4.6", "torch==2.13.0",
     ],
     zip_safe=False,
     python_requires=">=3.10",

@@ -69,6 +69,9 @@ def run(args) -> int:
     except (ValueError, RuntimeError) as e:  # a bad flag or config, no CUDA, a run that failed: one line
         print(f"rswa bench {args.target}: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # the processes a bench started are stopped on the way out
+        print(f"rswa bench {args.target}: interrupted", file=sys.stderr)
+        return 130
 
 
 def _run(args) -> int:
