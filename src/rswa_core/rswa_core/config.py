@@ -15,7 +15,8 @@ from typing import Any, Union, get_args, get_origin, get_type_hints
 
 import yaml
 
-from .weighting import WEIGHTINGS
+# How the K critics are mixed (rswa_core.weighting); a name the CLI offers without importing torch.
+WEIGHTINGS = ("rswa", "rswu", "averaged", "bootstrapped", "none")
 
 ALGORITHMS = ("td3", "sac", "ppo")
 PRECISIONS = ("fp32", "bf16")

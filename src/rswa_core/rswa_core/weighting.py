@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import torch
 
-WEIGHTINGS = ("rswa", "rswu", "averaged", "bootstrapped", "none")
+from .config import WEIGHTINGS
 
 
 def random_simplex_weights(k: int, n: int, generator: torch.Generator | None, device=None) -> torch.Tensor:

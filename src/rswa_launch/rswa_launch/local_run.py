@@ -12,14 +12,17 @@ import argparse
 import sys
 from pathlib import Path
 
-from rswa_core.local import run_local
 from rswa_core.options import add_option_flag, default
 from rswa_core.progress import summary_line
 from rswa_core.signals import stop_on_signals
-from rswa_core.trainer import Trainer
 
 
 def train_local(run_dir: Path, checkpoint_every: int = default("checkpoint_every")) -> int:
+    # Here, not at the top: the experiment runner imports this module for command() alone, and the
+    # CLI answers --help and bad flags without loading torch.
+    from rswa_core.local import run_local
+    from rswa_core.trainer import Trainer
+
     def log(line):
         print(line, flush=True)
 

@@ -6,12 +6,11 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from rswa_core.config import (ALGORITHMS, DEVICES, PRECISIONS, ConfigError, config_field, config_help, load_config,
-                              merge, overrides_from_items, set_dotted)
+from rswa_core.config import (ALGORITHMS, DEVICES, PRECISIONS, WEIGHTINGS, ConfigError, config_field, config_help,
+                              load_config, merge, overrides_from_items, set_dotted)
 from rswa_core.envs import make_env
 from rswa_core.options import add_option_flag
 from rswa_core.run_dir import BAG, CONFIG, default_run_dir, new_run_dir, read_config
-from rswa_core.weighting import WEIGHTINGS
 from rswa_launch.launch import ACTOR_CPUS
 from . import child
 
