@@ -1,17 +1,13 @@
-"""Real MuJoCo training loops: every algorithm and weighting trains, RSWA learns, same seed same run."""
+"""Real MuJoCo training loops: every algorithm and weighting trains, TD3 + RSWA learns, same seed same run."""
 
 from __future__ import annotations
 
 import math
 
-import numpy as np
 import pytest
 import torch
-from helpers import ENV, small_config, train
-from rswa_core.acting import PolicyActor
-from rswa_core.envs import make_env
-from rswa_core.factory import make_learner
-from rswa_core.trainer import evaluate
+from helpers import small_config, train
+from rswa_bench import learning
 
 COMBOS = [(a, w) for a in ("td3", "sac", "ppo") for w in ("rswa", "rswu", "averaged", "bootstrapped", "none")
           if not (a == "ppo" and w == "bootstrapped")]
@@ -32,34 +28,18 @@ def test_every_algorithm_and_weighting_trains(algo, weighting, tmp_path):
         assert torch.isfinite(p).all()
 
 
-def random_policy_return(episodes=20):
-    env = make_env(ENV, 0)
-    actor = PolicyActor(make_learner(small_config("td3", "rswa"), 4, 1, env.action_space.low,
-                                     env.action_space.high).spec, seed=0)
-    returns = []
-    for i in range(episodes):
-        env.reset(seed=i)
-        done, total = False, 0.0
-        while not done:
-            _, a, _ = actor.act(None, random=True)
-            _, r, term, trunc, _ = env.step(a)
-            total, done = total + r, term or trunc
-        returns.append(total)
-    return float(np.mean(returns))
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("algo, precision", [("td3", "fp32"), ("sac", "fp32"), ("td3", "bf16")])
-def test_rswa_learns_inverted_pendulum(algo, precision, tmp_path):
-    cfg = small_config(algo, "rswa", steps=3000, warmup_steps=500, ensemble={"k": 5},
-                       network={"hidden": [64, 64]}, precision=precision)
-    learner = train(cfg, tmp_path / "run").learner
-    actor = PolicyActor(learner.spec, seed=0)
-    actor.load_weights(learner.policy_state())
-    trained = evaluate(actor, make_env(ENV, 1), episodes=5, seed=100)
-    baseline = random_policy_return()
-    print(f"{algo}+rswa ({precision}) after 3000 steps: eval return {trained:.1f}, random policy {baseline:.1f}")
-    assert trained > max(4 * baseline, 25.0)
+def test_td3_rswa_learns_inverted_pendulum(tmp_path):
+    """The cheapest of `rswa bench learning`'s cases (SAC and bf16 take minutes on a slow CPU: the bench
+    runs them)."""
+    result = learning.check("td3-fp32", 3000, tmp_path / "run")
+    print(result)
+    assert result["learned"] and result["eval_return"] > result["threshold"] >= 25.0, result
+
+
+def test_the_learning_bench_refuses_an_unknown_case_naming_the_known_ones():
+    with pytest.raises(ValueError, match="unknown td3-fp16; the cases are td3-fp32, sac-fp32, td3-bf16"):
+        learning.main(["td3-fp32", "td3-fp16"], 3000, log=print)
 
 
 def test_same_seed_same_run(tmp_path):

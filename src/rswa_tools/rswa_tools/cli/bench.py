@@ -1,5 +1,5 @@
-"""rswa bench learner | tax | transport | actor | record | policy | bag | flops | soak: benchmarks that print JSON as
-their last line (soak: and exit 1 when one of its checks failed)."""
+"""rswa bench learner | tax | transport | actor | record | policy | bag | flops | soak | learning: benchmarks that
+print JSON as their last line (soak and learning: and exit 1 when one of their checks failed)."""
 
 from __future__ import annotations
 
@@ -24,6 +24,7 @@ FLAGS = {
     "flops": {"spec": None, "threads": 1},
     "soak": {"minutes": 30.0, "steps": None, "config": "default", "set": [], "actor_every": 180.0,
              "recorder_every": 420.0, "learner_at": None, "out": None},
+    "learning": {"cases": "td3-fp32,sac-fp32,td3-bf16", "steps": 3000},
 }
 SOAK_STEPS_PER_MINUTE = 3000  # about what the default config trains in a minute on 2 cores (20,000 in 6-7 min)
 SOAK_CHECKPOINT_EVERY = 500  # env steps: what the learner's SIGKILL loses, about
@@ -45,7 +46,8 @@ def add_parser(sub):
     add_flag(p, FLAGS, "--steps", type=int, what={"actor": "env steps per measurement",
                                                    "tax": "env steps per run (default: the config's)",
                                                    "soak": f"the run's budget (default: {SOAK_STEPS_PER_MINUTE} "
-                                                           "per minute)"})
+                                                           "per minute)",
+                                                   "learning": "env steps per case"})
     add_flag(p, FLAGS, "--repeats", type=int, what={"actor": "interleaved measurements of each loop",
                                                      "tax": "interleaved pairs of runs"})
     add_flag(p, FLAGS, "--config", what={"tax": "the config both runs train", "soak": "the config it trains"})
@@ -57,6 +59,7 @@ def add_parser(sub):
                                                         "half way)")
     add_flag(p, FLAGS, "--out", what="its run directory (default runs/soak-TIME)")
     add_flag(p, FLAGS, "--spec", what="the experiment spec whose methods are counted (a shipped name or a file)")
+    add_flag(p, FLAGS, "--cases", what="the algorithm-precision cases trained")
     add_flag(p, FLAGS, "--kinds", what="the runs to compare, of local, distributed, signed, ray (--ray: a local "
                                         "Ray cluster places the distributed run's nodes)")
     return p
@@ -112,6 +115,10 @@ def _measure(args) -> dict:
         return flops.main(spec.name, method_configs(spec), log, args.threads)
     if args.target == "soak":
         return _soak(args, log)
+    if args.target == "learning":
+        from rswa_bench import learning
+
+        return learning.main(args.cases.split(","), args.steps, log)
     if args.target == "policy":
         from rswa_bench import policy
 
