@@ -3,26 +3,15 @@ tests share are in the helpers package beside this file."""
 
 from __future__ import annotations
 
-import itertools
-import os
 
 import pytest
-
-# Linux leaves domain ids 0..101 usable; start from the pid so parallel runs rarely collide.
-_domains = itertools.count(os.getpid() % 50 + 1)
+from helpers import cpu_hog, ros_environment
 
 
 @pytest.fixture
 def ros_env(tmp_path):
     """Environment for child processes: a fresh domain id, discovery on localhost only."""
-    env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(next(_domains) % 100 + 1)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["RMW_IMPLEMENTATION"] = "rmw_fastrtps_cpp"
-    env["ROS_LOG_DIR"] = str(tmp_path / "ros_log")
-    env["MUJOCO_GL"] = "egl"
-    env["PYTHONUNBUFFERED"] = "1"
-    return env
+    return ros_environment(tmp_path / "ros_log")
 
 
 @pytest.fixture
@@ -42,3 +31,19 @@ def listener(ros_env, monkeypatch):
     yield node, executor
     node.destroy_node()
     rclpy.shutdown(context=context)
+
+
+def pytest_addoption(parser):
+    parser.addoption("--cpu-hog", action="store_true",
+                     help="run the tests beside a busy loop on every core (make test-stress: the process tests)")
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _beside_a_cpu_hog(request):
+    """With --cpu-hog, from the first test to the last every core is busy: a loaded machine, where
+    races show. Session-wide, so that runs shared by several tests start beside it too."""
+    if request.config.getoption("cpu_hog"):
+        with cpu_hog():
+            yield
+    else:
+        yield

@@ -12,8 +12,7 @@ import pytest
 import yaml
 from rich.console import Console
 
-from helpers import (finish, learner_params, rswa_train, spin_until, start_node,
-                              stop, wait_for)
+from helpers import learner_params, small_config, spin_until, start_node, stop, train, wait_for
 
 pytestmark = pytest.mark.process  # real processes over real DDS
 
@@ -91,13 +90,11 @@ def test_topic_errors_are_one_line(ros_env):
 
 
 def test_plot_two_configs_two_seeds(ros_env, tmp_path):
-    runs = []
-    for weighting, k in (("rswa", 3), ("none", 1)):
+    runs = []  # local runs: their run directories are a distributed run's (test_trainer.py)
+    for weighting in ("rswa", "none"):
         for seed in (0, 1):
             out = tmp_path / f"{weighting}-{seed}"
-            finish(rswa_train(ros_env, out, steps=500, actors=1,
-                              extra=[f"ensemble.weighting={weighting}", f"ensemble.k={k}", f"seed={seed}",
-                                     "eval_every=100", "eval_episodes=1"], no_record=True))
+            train(small_config("td3", weighting, steps=500, seed=seed, eval_every=100, eval_episodes=1), out)
             runs.append(out)
     from rswa_analysis.plot import curves_figure, save
     from rswa_tools.curves import load_all

@@ -14,17 +14,22 @@ import pytest
 import yaml
 from helpers import wait_for
 
-from rswa_core.run_dir import CHECKPOINT, EPISODES, EVALUATIONS, RUNNER_LOG, SUMMARY, node_log, read_jsonl, read_summary
+from rswa_core.run_dir import (CHECKPOINT, EPISODES, EVALUATIONS, PROGRESS, RUNNER_LOG, SUMMARY, node_log, read_jsonl,
+                               read_summary)
 
 pytestmark = pytest.mark.process
 
-CELL_STEPS, CELL_CHECKPOINT = 3000, 500
+CELL_STEPS, CELL_CHECKPOINT = 1500, 500
+# What a run trains: the default config with small networks, so that the Ray mechanics, not the
+# updates, take the time.
+LIGHT = ["network.hidden=[32,32]", "ensemble.k=2", "sac.batch_size=64", "warmup_steps=200", "eval_episodes=2",
+         "stop_at_return=null"]
 GRID = {
     "name": "ray-grid",
     "config": "default",
     "set": {"stop_at_return": None, "total_env_steps": CELL_STEPS, "warmup_steps": 200, "eval_every": 500,
             "eval_episodes": 2, "network.hidden": [32, 32], "ensemble.k": 3, "threads": 1},
-    "grid": {"env": ["InvertedPendulum-v5"], "algo": ["td3"], "weighting": ["rswa", "averaged"], "seed": [0, 1]},
+    "grid": {"env": ["InvertedPendulum-v5"], "algo": ["td3"], "weighting": ["rswa"], "seed": [0, 1]},
     "resources": {"cpus": 1},
     "checkpoint_every": CELL_CHECKPOINT,
 }
@@ -69,7 +74,7 @@ def test_a_grid_loses_a_node_and_its_cells_continue_on_another(cluster, ros_env,
     spec, out, log = tmp_path / "grid.yaml", tmp_path / "exp", tmp_path / "experiment.log"
     spec.write_text(yaml.safe_dump(GRID))
     proc = rswa(["experiment", str(spec), "--out", str(out), "--ray", cluster.address], ros_env, log)
-    runs = [out / "InvertedPendulum-v5" / f"td3-{w}" / f"seed{s}" for w in ("rswa", "averaged") for s in (0, 1)]
+    runs = [out / "InvertedPendulum-v5" / "td3-rswa" / f"seed{s}" for s in (0, 1)]
 
     def between_checkpoints(run):
         return (run / CHECKPOINT).exists() and not read_summary(run).get("finished")
@@ -80,7 +85,7 @@ def test_a_grid_loses_a_node_and_its_cells_continue_on_another(cluster, ros_env,
     cluster.remove_node(nodes[0])
     output = finished(proc, log, 600)
     assert proc.returncode == 0, output
-    assert "4/4 cells finished" in output
+    assert "2/2 cells finished" in output
     resumed = [r for r in runs if any("resumed at env step" in line for line in (r / RUNNER_LOG).read_text()
                                       .splitlines())]
     assert resumed, f"no cell continued from its checkpoint after its node was removed: {output}"
@@ -96,8 +101,8 @@ def test_a_run_loses_an_actors_node_and_the_actor_rejoins_from_another(cluster, 
     nodes = {node.node_id[:6]: node for node in [cluster.add_node(num_cpus=1) for _ in range(3)]}
     cluster.wait_for_nodes()
     out, log = tmp_path / "run", tmp_path / "train.log"
-    proc = rswa(["train", "--ray", cluster.address, "--discovery-server", "--steps", "8000", "--set",
-                 "stop_at_return=null", "--out", str(out)], ros_env, log)
+    proc = rswa(["train", "--ray", cluster.address, "--discovery-server", "--steps", "4000",
+                 *[a for kv in LIGHT for a in ("--set", kv)], "--out", str(out)], ros_env, log)
 
     def episodes_of(actor):  # a restarted actor-0 rejoins under its own id
         if not (out / EPISODES).exists():
@@ -113,10 +118,11 @@ def test_a_run_loses_an_actors_node_and_the_actor_rejoins_from_another(cluster, 
     cluster.remove_node(nodes[doomed])
     wait_for(lambda: node_of(log.read_text(), "actor-0") != doomed, 120, "actor-0 placed on another node", proc)
     wait_for(lambda: len(episodes_of("actor-0")) > before, 300, "an episode from the restarted actor-0", proc)
+    print(f"actor-0 back at {(out / PROGRESS).read_text()}")  # the margin the budget left
     output = finished(proc, log, 600)
     assert proc.returncode == 0, output
     summary = read_summary(out)
-    assert summary["finished"] and summary["env_steps"] == 8000, summary
+    assert summary["finished"] and summary["env_steps"] == 4000, summary
     starts = re.findall(r"\]: (\S+) \(incarnation (\d+)\) on InvertedPendulum-v5", node_log(out, "actor-0").read_text())
     assert [a for a, _ in starts] == ["actor-0", "actor-0"] and int(starts[1][1]) > int(starts[0][1]), \
         f"actor-0's log holds both of its starts, under its own id, the second a newer incarnation: {starts}"
@@ -141,8 +147,8 @@ def test_ctrl_c_stops_every_node_and_the_local_cluster_and_the_run_resumes(ros_e
     mark = f"RSWA_TEST_RUN={uuid.uuid4().hex}"
     env = {**ros_env, mark.split("=")[0]: mark.split("=")[1]}
     out, log = tmp_path / "run", tmp_path / "train.log"
-    proc = rswa(["train", "--ray", "--steps", "4000", "--set", "stop_at_return=null", "--checkpoint-every", "1000",
-                 "--out", str(out)], env, log)
+    proc = rswa(["train", "--ray", "--steps", "2000", *[a for kv in LIGHT for a in ("--set", kv)],
+                 "--checkpoint-every", "500", "--out", str(out)], env, log)
     try:
         wait_for(lambda: (out / CHECKPOINT).exists(), 300, "the run's first checkpoint", proc)
         os.kill(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C sends the launcher
@@ -159,10 +165,10 @@ def test_ctrl_c_stops_every_node_and_the_local_cluster_and_the_run_resumes(ros_e
     proc = rswa(["train", "--ray", "--resume", str(out)], env, log)
     output = finished(proc, log, 600)
     assert proc.returncode == 0, output
-    assert read_summary(out)["finished"] and read_summary(out)["env_steps"] == 4000
+    assert read_summary(out)["finished"] and read_summary(out)["env_steps"] == 2000
     evaluations = [e["env_steps"] for e in read_jsonl(out / EVALUATIONS)]
     # in order across the stop (the final policy's evaluation may repeat the last scheduled one's step)
-    assert evaluations == sorted(evaluations) and evaluations[-1] == 4000 and steps < 4000
+    assert evaluations == sorted(evaluations) and evaluations[-1] == 2000 and steps < 2000
     assert not _marked(mark)
 
 

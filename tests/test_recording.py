@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import yaml
 
-from helpers import finish, result_line, rswa_train, start_node, stop, wait_for
+from helpers import finish, result_line, ros_environment, rswa_train, start_node, stop, wait_for
 from rswa_core.run_dir import BAG, CHECKPOINT, read_summary
 
 pytestmark = pytest.mark.process  # real processes over real DDS
@@ -61,9 +61,20 @@ def rosbags_transitions(bag: Path):
         return count, {k: np.concatenate(v) for k, v in parts.items()}
 
 
-def test_recorded_run_matches_what_the_learner_received(ros_env, tmp_path):
-    out = tmp_path / "run"
-    finish(rswa_train(ros_env, out, steps=1500, actors=2, extra=["warmup_steps=1500"], save_replay=True))
+WARMUP_RUN_STEPS = 1500
+
+
+@pytest.fixture(scope="module")
+def warmup_run(tmp_path_factory):
+    """A recorded run that is all warm-up (nothing in its replay overwritten), read by two tests."""
+    out = tmp_path_factory.mktemp("warmup") / "run"
+    finish(rswa_train(ros_environment(out.parent / "ros_log"), out, steps=WARMUP_RUN_STEPS, actors=2,
+                      extra=[f"warmup_steps={WARMUP_RUN_STEPS}"], save_replay=True))
+    return out
+
+
+def test_recorded_run_matches_what_the_learner_received(warmup_run):
+    out = warmup_run
     bag = out / BAG
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert meta["version"] >= 5 and meta["storage_identifier"] == "mcap"
@@ -79,7 +90,7 @@ def test_recorded_run_matches_what_the_learner_received(ros_env, tmp_path):
     assert batches == topics[TRANSITIONS]["message_count"]
     summary = read_summary(out)
     assert batches == summary["transport"]["batches_accepted"]
-    assert len(bag_data["reward"]) == summary["env_steps"] == 1500
+    assert len(bag_data["reward"]) == summary["env_steps"] == WARMUP_RUN_STEPS
 
     # What the learner received is what its replay buffer holds (all warm-up: nothing overwritten).
     from rswa_core.envs import make_env
@@ -99,9 +110,8 @@ def test_recorded_run_matches_what_the_learner_received(ros_env, tmp_path):
     np.testing.assert_allclose(learner_actions, bag_actions, rtol=0, atol=1e-6)
 
 
-def test_learner_seeded_from_bag_holds_the_recorded_transitions(ros_env, tmp_path):
-    out = tmp_path / "run"
-    finish(rswa_train(ros_env, out, steps=1000, actors=2, extra=["warmup_steps=1000"]))
+def test_learner_seeded_from_bag_holds_the_recorded_transitions(warmup_run, ros_env, tmp_path):
+    out = warmup_run
     _, bag_data = rosbags_transitions(out / BAG)
 
     seeded = tmp_path / "seeded"
@@ -120,13 +130,13 @@ def test_learner_seeded_from_bag_holds_the_recorded_transitions(ros_env, tmp_pat
     replay = state["replay"]["arrays"]
     space = make_env("InvertedPendulum-v5").action_space
     action_env = ActionScale(space.low, space.high).to_env(replay["action"])
-    assert len(replay["reward"]) == len(bag_data["reward"]) == 1000
+    assert len(replay["reward"]) == len(bag_data["reward"]) == WARMUP_RUN_STEPS
     np.testing.assert_array_equal(replay["obs"], bag_data["obs"])
     np.testing.assert_array_equal(replay["next_obs"], bag_data["next_obs"])
     np.testing.assert_array_equal(replay["reward"], bag_data["reward"])
     np.testing.assert_array_equal(replay["terminated"], bag_data["terminated"])
     np.testing.assert_allclose(action_env, bag_data["action"], rtol=0, atol=1e-6)
-    assert "1000 transitions" in (tmp_path / "learner.log").read_text()
+    assert f"{WARMUP_RUN_STEPS} transitions" in (tmp_path / "learner.log").read_text()
 
 
 def test_sigkill_recorder_then_reindex(ros_env, tmp_path):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import contextlib
+import itertools
 import os
 import signal
 import subprocess
@@ -20,6 +21,23 @@ from rswa_core.trainer import Trainer
 
 ROOT = Path(__file__).resolve().parent.parent.parent
 HELPERS = Path(__file__).resolve().parent  # the helper scripts beside this module, run as processes
+
+
+# Linux leaves domain ids 0..101 usable; start from the pid so parallel runs rarely collide.
+_domains = itertools.count(os.getpid() % 50 + 1)
+
+
+def ros_environment(log_dir: Path) -> dict:
+    """Environment for child processes: a fresh domain id, discovery on localhost only (the ros_env
+    fixture's; a module-scoped run that several tests read takes one of its own)."""
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(next(_domains) % 100 + 1)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["RMW_IMPLEMENTATION"] = "rmw_fastrtps_cpp"
+    env["ROS_LOG_DIR"] = str(log_dir)
+    env["MUJOCO_GL"] = "egl"
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
 
 
 def run_python(script: Path, *args: str, env: dict, timeout: float = 60) -> subprocess.CompletedProcess:
