@@ -3,7 +3,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 export MUJOCO_GL ?= egl
 
-.PHONY: run test test-fast lint bootstrap bench clean
+.PHONY: run test test-fast test-stress lint bootstrap bench clean
 
 bootstrap:
 	@bash scripts/bootstrap.sh
@@ -20,6 +20,10 @@ lint: bootstrap
 # The edit loop: what runs in this process in seconds (no DDS, no child processes, no long training).
 test-fast: bootstrap lint
 	$(PY) -m pytest tests -m "not process and not slow"
+
+# The tests that start processes, each beside a busy loop on every core: a loaded machine, where races show.
+test-stress: bootstrap lint
+	$(PY) -m pytest tests -m process --cpu-hog
 
 bench: bootstrap
 	$(VENV)/bin/rswa bench learner --json
