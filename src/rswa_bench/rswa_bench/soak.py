@@ -116,14 +116,19 @@ def _row_keys(obs, reward, next_obs) -> list[bytes]:
     return [hashlib.blake2b(r.tobytes(), digest_size=16).digest() for r in rows]
 
 
-def _learner_back(run_dir: Path, restart: float, t0_ns: int) -> float | None:
+def _stats_timeline(run_dir: Path, t0_ns: int) -> list[tuple[float, int]]:
+    """(soak seconds, env_steps) of each of the learner's stats records, both of its lives."""
+    return [(r["time"] - t0_ns / 1e9, r["env_steps"]) for r in read_jsonl(run_dir / STATS)]
+
+
+def _learner_back(timeline: list[tuple[float, int]], restart: float) -> float | None:
     """Soak seconds of the resumed learner's first stats record: from then on it takes batches again."""
-    after = [r["time"] - t0_ns / 1e9 for r in read_jsonl(run_dir / STATS) if r["time"] - t0_ns / 1e9 > restart]
+    after = [at for at, _ in timeline if at > restart]
     return round(min(after), 1) if after else None
 
 
-def accounting(run_dir: Path, bags: list[Path], recorder_gaps: list[tuple[float, float]], learner_back: float | None,
-               t0_ns: int, env_id: str, obs_dim: int, action_dim: int) -> dict:
+def accounting(run_dir: Path, bags: list[Path], learner_back: float | None, t0_ns: int, env_id: str, obs_dim: int,
+               action_dim: int) -> dict:
     """The learner's replay against what the bags recorded (see the module's docstring)."""
     from rswa_core.checkpoint import load_checkpoint
     from rswa_recorder.bag_io import LoadReport, transitions_from_bag
@@ -131,7 +136,7 @@ def accounting(run_dir: Path, bags: list[Path], recorder_gaps: list[tuple[float,
     replay = load_checkpoint(run_dir / CHECKPOINT)[0]["replay"]["arrays"]
     replay_keys = _row_keys(replay["obs"], replay["reward"], replay["next_obs"])
     recorded: dict[bytes, float] = {}  # transition -> soak seconds of its batch's stamp
-    starts: dict[str, dict[int, int]] = {}  # actor -> incarnation -> steps recorded
+    starts: dict[str, set[int]] = {}  # actor -> the incarnations that sent what the bags hold
     duplicates_in_bags = 0
     for bag in bags:
         for msg, t in transitions_from_bag(bag, env_id, obs_dim, action_dim, LoadReport()):
@@ -139,14 +144,12 @@ def accounting(run_dir: Path, bags: list[Path], recorder_gaps: list[tuple[float,
             for key in _row_keys(t.obs, t.reward, t.next_obs):
                 duplicates_in_bags += key in recorded
                 recorded[key] = stamp
-            by_start = starts.setdefault(msg.actor_id, {})
-            by_start[msg.incarnation] = by_start.get(msg.incarnation, 0) + len(t)
+            starts.setdefault(msg.actor_id, set()).add(msg.incarnation)
     sent = {a: sorted((i - t0_ns) / 1e9 for i in s) for a, s in starts.items()}  # soak seconds of each start
     unique = set(replay_keys)
     lost = [s for k, s in recorded.items() if k not in unique]
     return {"replay": len(replay_keys), "replay_twice": len(replay_keys) - len(unique), "recorded": len(recorded),
             "recorded_twice": duplicates_in_bags, "recorder_gap": len(unique - recorded.keys()),
-            "recorder_gaps_s": [[round(a, 1), round(b, 1)] for a, b in recorder_gaps],
             "lost_at_learner_kill": len(lost), "lost_s": [round(min(lost), 1), round(max(lost), 1)] if lost else None,
             "lost_after_the_learner_was_back": sum(learner_back is None or s > learner_back for s in lost),
             "starts_recorded": {a: len(s) for a, s in sorted(starts.items())}, "starts_sent_s": sent}
@@ -164,12 +167,6 @@ def silent_starts(starts: dict[str, list[float]], sent: dict[str, list[float]], 
             if owed and not any(begun - 1.0 <= s < then for s in sent.get(actor, [])):
                 silent.append({"actor": actor, "started_s": round(begun, 1)})
     return silent
-
-
-def _steps_at(run_dir: Path, t0_ns: int):
-    """env_steps at a soak second, from the learner's stats records (0 before the first)."""
-    records = [(r["time"] - t0_ns / 1e9, r["env_steps"]) for r in read_jsonl(run_dir / STATS)]
-    return lambda s: max([n for at, n in records if at <= s], default=0)
 
 
 def main(commands: Callable[[Path], dict[str, list[str]]], run_dir: Path, schedule: Schedule, env_id: str,
@@ -226,14 +223,18 @@ def main(commands: Callable[[Path], dict[str, list[str]]], run_dir: Path, schedu
         "learner_at_s": schedule.learner_at, "sample_every_s": schedule.sample_every, "warmup_s": schedule.warmup},
         "events": events, "finished": bool(summary.get("finished")), "env_steps": summary.get("env_steps"),
         "learner_exit": learner.proc.returncode}
-    back = _learner_back(run_dir, learner_restart, t0_ns) if learner_restart is not None else None
+    timeline = _stats_timeline(run_dir, t0_ns)
+    back = _learner_back(timeline, learner_restart) if learner_restart is not None else None
     result["learner_back_s"] = back
-    result["accounting"] = accounting(run_dir, bags, recorder_gaps, back, t0_ns, env_id, obs_dim, action_dim)
+    result["accounting"] = acc = accounting(run_dir, bags, back, t0_ns, env_id, obs_dim, action_dim)
+    acc["recorder_gaps_s"] = [[round(a, 1), round(b, 1)] for a, b in recorder_gaps]
     result["starts"] = {a.name: len(a.starts) for a in actors}
-    result["accounting"]["budget"] = budget
-    result["accounting"]["silent_starts"] = silent_starts({a.name: a.starts for a in actors},
-                                                          result["accounting"]["starts_sent_s"],
-                                                          _steps_at(run_dir, t0_ns), budget)
+    acc["budget"] = budget
+
+    def steps_at(second: float) -> int:  # env_steps at a soak second (0 before the first stats record)
+        return max([n for at, n in timeline if at <= second], default=0)
+
+    acc["silent_starts"] = silent_starts({a.name: a.starts for a in actors}, acc["starts_sent_s"], steps_at, budget)
     result["growth"] = {n.name: growth(n.samples, max(schedule.warmup, n.starts[-1] if n is learner else 0.0))
                         for n in nodes.values()}
     result["samples"] = {n.name: n.samples for n in nodes.values()}
