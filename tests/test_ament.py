@@ -22,7 +22,8 @@ def colcon_install(tmp_path_factory):
     result = subprocess.run(
         [colcon, "--log-base", str(base / "log"), "build", "--base-paths", str(ROOT / "ros2_ws" / "src"),
          "--build-base", str(base / "build"), "--install-base", str(base / "install")],
-        cwd=base, capture_output=True, text=True, timeout=300,
+        # A hang guard, under pytest's own 900 s: the build takes ~2 min on 2 idle cores, over 5 with both busy.
+        cwd=base, capture_output=True, text=True, timeout=840,
         # The pip ROS wheels live in the venv prefix; a native install would have sourced /opt/ros/<distro>.
         env={**os.environ, "CMAKE_PREFIX_PATH": sys.prefix, "AMENT_PREFIX_PATH": sys.prefix,
              "PATH": os.path.dirname(sys.executable) + os.pathsep + os.environ["PATH"]})

@@ -22,11 +22,12 @@ EVAL_EPISODES, EVAL_SEED, RANDOM_EPISODES = 5, 100, 20
 
 
 def case_config(algo: str, precision: str, steps: int):
-    """TD3 or SAC + RSWA, K=5 critics of 2x64, no early stop and no evaluations during the run."""
+    """TD3 or SAC + RSWA, K=5 critics of 2x64, no early stop and no evaluations during the run. One
+    torch thread: at this size a second gains nothing, and on a busy machine OpenMP's spin-waits stall it."""
     return load_config(None, {"algo": algo, "env": ENV, "total_env_steps": steps, "warmup_steps": min(500, steps // 2),
                               "seed": 0, "precision": precision, "ensemble": {"weighting": "rswa", "k": 5},
                               "network": {"hidden": [64, 64]}, "eval_every": 10**9, "eval_episodes": 0,
-                              "stop_at_return": None})
+                              "stop_at_return": None, "threads": 1})
 
 
 def random_policy_return(spec, episodes: int = RANDOM_EPISODES) -> float:
