@@ -194,12 +194,18 @@ def test_a_reused_message_carries_only_the_new_batch():
     assert len(t) == 2 and (t.obs == 3.0).all() and (t.reward == 3.0).all() and t.log_prob.size == 0
 
 
-def test_a_trickle_of_budget_is_shared_not_given_to_one_actor():
+@pytest.mark.parametrize("ahead", [0, 1000])
+def test_a_trickle_of_budget_is_shared_not_given_to_one_actor(ahead):
     """A learner-bound run grants about one step per FlowControl: the remainder step must rotate (it
-    went to the first actor every time, and `make run` split 8000 steps 7334 / 666)."""
+    went to the first actor every time, and `make run` split 8000 steps 7334 / 666), also when one
+    actor ran ahead before (it got nothing until the other caught up: a 15 s pause on DDS)."""
     intake = Intake("E-v5", 3, 1)
     sequences = {"a": 0, "b": 0}
-    allowed = 0
+    if ahead:
+        intake.accept(msg(actor="a", seq=0, n=ahead), 1, False, now=0.0)
+        sequences["a"] = 1
+        intake.heard_from("b", now=0.0)
+    allowed = intake.accepted_steps
     for _ in range(100):
         allowed += 1  # one more update: one more step allowed
         for actor, (_, _, granted) in flow_budget(intake, allowed, intake.accepted_steps, now=0.0).items():
@@ -209,6 +215,7 @@ def test_a_trickle_of_budget_is_shared_not_given_to_one_actor():
         for actor in sequences:
             intake.heard_from(actor, now=0.0)
     steps = {a: intake.actors[a].accepted_steps for a in sequences}
+    steps["a"] -= ahead
     assert sum(steps.values()) == 100 and abs(steps["a"] - steps["b"]) <= 1, steps
 
 

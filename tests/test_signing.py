@@ -261,9 +261,7 @@ def test_a_signed_run_trains_and_refuses_an_attacker(ros_env, tmp_path, listener
     assert not summary["finished"] and summary["update_step"] >= after_attack + 300
     assert summary["env_steps"] >= summary["update_step"] + 300
     assert set(transport["actors"]) == {"actor-0", "actor-1"} and transport["batches_rejected"] == {}
-    # Each actor took the learner's newer policies, as its heartbeats say. Not from its episodes: in a
-    # learner-bound run the trickle of grants goes to the actor that sent least, and one that raced
-    # ahead in the warm-up may then wait out the whole test (seen on a loaded machine).
+    # Each actor took the learner's newer policies, as its heartbeats say.
     for actor in actors:
         versions = [s.policy_version for s in statuses[actor]]
         assert max(versions) > min(versions) + 5, f"{actor} never received newer weights: {versions[-5:]}"

@@ -27,6 +27,7 @@ class ActorRecord:
     received_sequence: int = -1
     granted: int = 0
     batch_size: int = 1  # its full TransitionBatch (from its heartbeat): grants come in multiples of it
+    last_trickle: int = 0  # when it last got one of the quanta left after the even shares (their serial)
 
 
 @dataclass
@@ -166,7 +167,9 @@ def flow_budget(intake: Intake, allowed_total: int, accepted_total: int, exact: 
 
 def _grant(records: list[ActorRecord], free: int, quantum: dict[int, int]) -> int:
     """Even shares of `free` in whole quanta, then a quantum at a time to the actors holding the
-    least and, of those, to the ones that sent the least (so a trickle rotates). Returns the rest."""
+    least and, of those, to the one that got such a quantum longest ago: a trickle rotates. (Not to
+    the one that sent least: one that ran ahead in the warm-up then waited until the others caught
+    up, seen as a 15 s pause.) Returns the rest."""
     if free <= 0:
         return free
     share = free // len(records)
@@ -178,6 +181,7 @@ def _grant(records: list[ActorRecord], free: int, quantum: dict[int, int]) -> in
         fits = [r for r in records if quantum[id(r)] <= free]
         if not fits:
             return free
-        r = min(fits, key=lambda r: (r.granted, r.accepted_steps))
+        r = min(fits, key=lambda r: (r.granted, r.last_trickle))
+        r.last_trickle = max(x.last_trickle for x in records) + 1
         r.granted += quantum[id(r)]
         free -= quantum[id(r)]
