@@ -25,7 +25,8 @@ def test_growth_compares_the_first_and_last_minute_after_the_warmup():
 def _result(**accounting):
     acc = {"silent_starts": [], "replay_twice": 0, "recorded_twice": 0,
            "replay": 100, "lost_after_the_learner_was_back": 0} | accounting
-    return {"finished": True, "env_steps": 100, "starts": {"actor-0": 2}, "accounting": acc, "growth": {}}
+    return {"finished": True, "env_steps": 100, "starts": {"actor-0": 2}, "accounting": acc, "growth": {},
+            "minutes": 1.0, "ran_s": 75.0}
 
 
 @pytest.mark.parametrize("change, failed", [
@@ -35,6 +36,14 @@ def test_each_soak_check_fails_on_its_own_fault(change, failed):
     result = checks(_result(**change))
     assert [k for k, v in result.items() if v is False] == ([failed] if failed else [])
     assert result["rss_within_5_percent"] is None, "a soak shorter than its warmup does not measure growth"
+
+
+def test_a_budget_that_ends_before_the_schedule_fails_the_soak():
+    """Its later faults never happened: the soak says so rather than pass on what it did not test."""
+    result = _result()
+    result["ran_s"] = 38.2  # a 2-minute schedule's 4,000 env steps, done at 38 s on a fast machine
+    result["minutes"] = 2.0
+    assert [k for k, v in checks(result).items() if v is False] == ["lasted_the_schedule"]
 
 
 def test_a_start_owes_data_only_with_budget_left_and_is_matched_by_its_own_clock():
@@ -73,13 +82,15 @@ def test_schedule_defaults_put_the_learners_kill_half_way():
 @pytest.mark.process
 @pytest.mark.slow
 def test_a_two_minute_soak_holds_every_transition_once_through_its_faults(ros_env, tmp_path):
-    """Two minutes of faults, the first four at 20-40 s: actor-0 SIGKILLed and started again, the
-    recorder restarted, actor-1 SIGKILLed and started again, the learner SIGKILLed and resumed (more
-    follow while the budget lasts). The run finishes its budget; every start sent data; the replay
+    """27 s of faults, at 10-25 s: actor-0 SIGKILLed and started again, the recorder restarted,
+    actor-1 SIGKILLed and started again, the learner SIGKILLed and resumed. The budget outlasts the
+    schedule (on a 2-core EPYC of family 25, 6000 env steps took 55 s; 4000 ended at 38 s, before
+    the learner's kill was due at 40), and each start lives 10 s or more (3x the time an actor there
+    took to send its first batch). The run finishes its budget; every start sent data; the replay
     holds each transition once, and every bag transition it lacks was lost with the killed learner."""
     out = tmp_path / "soak"
-    done = subprocess.run([sys.executable, "-m", "rswa_tools.cli", "bench", "soak", "--json", "--minutes", "2",
-                           "--steps", "4000", "--actor-every", "20", "--recorder-every", "30", "--learner-at", "40",
+    done = subprocess.run([sys.executable, "-m", "rswa_tools.cli", "bench", "soak", "--json", "--minutes", "0.45",
+                           "--steps", "6000", "--actor-every", "10", "--recorder-every", "15", "--learner-at", "25",
                            "--set", "threads=1", "--out", str(out)], env=ros_env, capture_output=True, text=True,
                           timeout=600)
     assert done.returncode == 0, (done.stdout + done.stderr)[-3000:]
@@ -87,11 +98,12 @@ def test_a_two_minute_soak_holds_every_transition_once_through_its_faults(ros_en
     assert result == {k: v for k, v in json.loads((out / SOAK_JSON).read_text()).items() if k != "samples"} | {
         "files": result["files"], "machine": result["machine"]}
     faults = [e["fault"].split()[0] for e in result["events"]]
-    assert faults[:4] == ["actor-0", "recorder", "actor-1", "learner"], result["events"]
-    assert result["checks"] == {"finished": True, "rejoined": True, "accepted_once": True,
-                                "rss_within_5_percent": None, "fds_and_threads_flat": None}, result
+    assert faults == ["actor-0", "recorder", "actor-1", "learner"], result["events"]
+    assert result["checks"] == {"finished": True, "lasted_the_schedule": True, "rejoined": True,
+                                "accepted_once": True, "rss_within_5_percent": None,
+                                "fds_and_threads_flat": None}, result
     acc = result["accounting"]
     assert result["starts"] == {a: 1 + faults.count(a) for a in ("actor-0", "actor-1")}
-    assert acc["starts_recorded"]["actor-1"] >= 2, "actor-1's restart at 40 s came with most of the budget left"
-    assert acc["replay"] == result["env_steps"] == 4000
+    assert acc["starts_recorded"]["actor-1"] >= 2, "actor-1's restart at 20 s came with most of the budget left"
+    assert acc["replay"] == result["env_steps"] == 6000
     assert (out / SOAK_PLOT).stat().st_size > 10_000

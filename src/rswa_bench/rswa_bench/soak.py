@@ -5,6 +5,9 @@ once at `learner_at` s and resumed from its checkpoint. Every process's RSS, ope
 and threads are sampled every `sample_every` s (from /proc: Linux only). At the end:
 
 - finished: the run reached its budget (summary.json);
+- lasted the schedule: it reached the budget no sooner than the schedule's end, so every planned
+  fault happened (the budget is in env steps, the schedule in seconds, and machines differ by 5x:
+  on a fast one a small budget ends first; give more `--steps`);
 - rejoined: every start of every actor made with a tenth of the budget or more left sent data (it
   sends only on a grant the learner made to that start, so sending means the learner took it back
   under its id), as the bags' incarnations show;
@@ -251,6 +254,7 @@ def checks(result: dict) -> dict[str, bool | None]:
     acc = result["accounting"]
     grown = [g for g in result["growth"].values() if g is not None]
     return {"finished": result["finished"],
+            "lasted_the_schedule": result["ran_s"] >= result["minutes"] * 60,
             "rejoined": not acc["silent_starts"],
             "accepted_once": acc["replay_twice"] == 0 and acc["recorded_twice"] == 0
             and acc["replay"] == result["env_steps"] and acc["lost_after_the_learner_was_back"] == 0,
