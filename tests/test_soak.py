@@ -81,7 +81,7 @@ def test_schedule_defaults_put_the_learners_kill_half_way():
 
 @pytest.mark.process
 @pytest.mark.slow
-def test_a_two_minute_soak_holds_every_transition_once_through_its_faults(ros_env, tmp_path):
+def test_a_short_soak_holds_every_transition_once_through_its_faults(ros_env, tmp_path):
     """27 s of faults, at 10-25 s: actor-0 SIGKILLed and started again, the recorder restarted,
     actor-1 SIGKILLed and started again, the learner SIGKILLed and resumed. The budget outlasts the
     schedule (on a 2-core EPYC of family 25, 6000 env steps took 55 s; 4000 ended at 38 s, before
