@@ -9,8 +9,10 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 
+import gymnasium
 import numpy as np
 import pytest
 import torch
@@ -18,6 +20,7 @@ from helpers import ROOT, SMALL, finish, rswa_train, stats_records, wait_for
 
 from rswa_core.checkpoint import STATE_FILE, TENSORS_FILE, load_checkpoint
 from rswa_core.config import ConfigError, load_config, overrides_from_items
+from rswa_core.envs import make_env
 from rswa_core.local import run_local
 from rswa_core.run_dir import (BAG, CHECKPOINT, CONFIG, EPISODES, EVALUATIONS, LOGS, PROGRESS, RUNNER_LOG, STATS,
                                SUMMARY, TENSORBOARD, new_run_dir, read_jsonl, read_summary)
@@ -82,6 +85,42 @@ def test_ppo_learns_from_each_full_rollout_and_lets_actors_fill_it_only(tmp_path
     assert trainer.step() == 1 and trainer.replay_size == 0 and trainer.env_steps_allowed(lead=0) == 512
     with pytest.raises(ValueError, match="off-policy"):
         trainer.seed(random_transitions(10))
+
+
+class _StopsAfter(gymnasium.Wrapper):
+    """Sets stop at its n-th step, as a Ctrl-C would land mid-rollout."""
+
+    def __init__(self, env, n: int, stop: threading.Event):
+        super().__init__(env)
+        self.n, self.stop, self.steps = n, stop, 0
+
+    def step(self, action):
+        self.steps += 1
+        if self.steps == self.n:
+            self.stop.set()
+        return self.env.step(action)
+
+
+@pytest.mark.parametrize("algo, stopped_at", [("ppo", 512), ("td3", 300)])
+def test_a_local_run_stopped_mid_rollout_checkpoints_only_steps_it_learned_from(tmp_path, algo, stopped_at):
+    """PPO's checkpoint drops a partial rollout: a stopped local run first ends its rollout and
+    updates, so the resumed run counts no step it never learned from. Off-policy stops at once."""
+    cfg = small(1024, algo=algo, ppo={"rollout_steps": 256, "minibatch_size": 64})
+    run, stop, lines = tmp_path / "run", threading.Event(), []
+    summary = run_local(quiet_start(cfg, run), env=_StopsAfter(make_env(cfg.env, cfg.seed), 300, stop), stop=stop,
+                        log=lines.append)
+    assert stop.is_set() and not summary["finished"]
+    state, _ = load_checkpoint(run / CHECKPOINT)
+    assert state["env_steps"] == stopped_at
+    finishing = [line for line in lines if line.startswith("stopping after this rollout")]
+    if algo == "ppo":
+        per_rollout = cfg.ppo.epochs * 256 // 64  # the learner counts minibatch steps
+        assert state["learner"]["update_step"] == 2 * per_rollout and finishing == [
+            "stopping after this rollout's last 212 env steps and its update, so that the checkpoint loses none"]
+        summary = run_local(Trainer.resume(run, "local", log=lambda _: None), log=lambda _: None)
+        assert summary["finished"] and summary["env_steps"] == 1024 and summary["update_step"] == 4 * per_rollout
+    else:
+        assert finishing == []
 
 
 def test_no_driver_branches_on_the_kind_of_algorithm_or_reaches_past_the_trainer():

@@ -26,8 +26,9 @@ def run_local(trainer: Trainer, env=None, until: int | None = None, progress_eve
               print_every: float = 5.0) -> dict:
     """Steps the env into the trainer until `until` env steps (default: the run's total), until an
     evaluation meets stop_at_return, or until stop is set, checkpointing on the trainer's schedule
-    and when it stops early. Logs the progress line every print_every s. Returns the summary; the run
-    is finished when it reached its total or its target."""
+    and when it stops early. An early stop first completes PPO's rollout and its update, so that the
+    resumed run continues the same rollouts. Logs the progress line every print_every s. Returns the
+    summary; the run is finished when it reached its total or its target."""
     cfg = trainer.cfg
     env = make_env(cfg.env, cfg.seed) if env is None else env
     until = cfg.total_env_steps if until is None else min(until, cfg.total_env_steps)
@@ -49,7 +50,16 @@ def run_local(trainer: Trainer, env=None, until: int | None = None, progress_eve
     clock = (time.monotonic(), trainer.env_steps)
     step_rate, update_rate, printed = RecentRate(), RecentRate(), clock[0]
     rates = {"updates_per_s": float("nan"), "env_steps_per_s": float("nan")}
-    while trainer.env_steps < until and not trainer.done() and not (stop is not None and stop.is_set()):
+    finishing_rollout = False
+    while trainer.env_steps < cfg.total_env_steps and not trainer.done():
+        if trainer.env_steps >= until or (stop is not None and stop.is_set()):
+            rest = trainer.schedule.steps_to_clean_stop()
+            if not rest:
+                break
+            if not finishing_rollout:
+                finishing_rollout = True
+                log(f"stopping after this rollout's last {rest} env steps and its update, so that the "
+                    "checkpoint loses none")
         loop.step(actor, trainer.warming_up(), trainer.policy_version)
         trainer.step(on_updates=new_policy)
         now = time.monotonic()

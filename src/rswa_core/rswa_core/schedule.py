@@ -52,6 +52,10 @@ class OffPolicySchedule:
     def resume_note(self) -> str:
         return "" if len(self.buffer) else ", empty replay buffer"
 
+    def steps_to_clean_stop(self) -> int:
+        """Env steps before a checkpoint loses no data: none, the replay buffer is kept whole."""
+        return 0
+
 
 class OnPolicySchedule:
     current_policy_only = True  # a batch from an older policy is rejected, and must carry log-probs
@@ -82,6 +86,11 @@ class OnPolicySchedule:
 
     def resume_note(self) -> str:
         return ""
+
+    def steps_to_clean_stop(self) -> int:
+        """Env steps to the rollout's end: a checkpoint drops a partial rollout, whose steps would be
+        counted and never learned from."""
+        return self.rollout_steps - len(self.buffer) if len(self.buffer) else 0
 
 
 def make_schedule(cfg, obs_dim: int, action_dim: int, seed: int) -> OffPolicySchedule | OnPolicySchedule:

@@ -375,8 +375,9 @@ class Trainer:
 
     def state(self) -> dict:
         """The checkpoint schema, the same for every driver. PPO's partial rollout is dropped (on-policy
-        data of a policy that the resumed run may not reproduce), and so is the env's own state: a
-        resumed run starts fresh episodes."""
+        data of a policy that the resumed run may not reproduce; the local driver stops at a rollout's
+        end, distributed learners lose it), and so is the env's own state: a resumed run starts fresh
+        episodes."""
         s = {"learner": self.learner.state(), "env_steps": self.env_steps, "policy_version": self.policy_version,
              "next_eval": self.next_eval, "seeded": self.seeded, "acting": self._read_acting_state(),
              "wall_s": self.wall_s(), "cpu_s": self.cpu_s(), "reached_target": self.reached_target,

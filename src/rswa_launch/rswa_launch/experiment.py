@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,6 +35,7 @@ SPEC_KEYS = ("name", "description", "config", "set", "grid", "vary", "parallel",
              "reference", "threshold", "published")
 KEY_ALIASES = {"weighting": "ensemble.weighting", "k": "ensemble.k"}  # grid and vary may use the short names
 CELL_FIELDS = {"env": "env", "algo": "algo", "ensemble.weighting": "weighting", "seed": "seed"}  # in every path
+CELL_STOP_TIMEOUT_S = 120  # a stopped PPO cell first ends its rollout: seconds on a slow CPU, never a lost checkpoint
 
 
 @dataclass
@@ -354,9 +356,12 @@ def _run_cells(spec: ExperimentSpec, out: Path, grid: list[Cell], todo: list[Cel
                 log(_progress_line(out, len(grid), done_before + len(finished_times), running, failed, todo,
                                    finished_times, parallel, now - start, on_ray))
             time.sleep(0.2)
-    finally:
-        for proc, _ in running.values():  # each checkpoints; a rerun continues
-            proc.stop(timeout=30)
+    finally:  # every cell at once: each ends its rollout and checkpoints, and a rerun continues
+        stoppers = [threading.Thread(target=proc.stop, args=(CELL_STOP_TIMEOUT_S,)) for proc, _ in running.values()]
+        for stopper in stoppers:
+            stopper.start()
+        for stopper in stoppers:
+            stopper.join()
     if interrupted.is_set():
         log(f"rswa experiment: interrupted; run it again to continue ({out})")
         return 130
