@@ -11,8 +11,12 @@ bootstrap:
 run: bootstrap
 	$(VENV)/bin/rswa train --config default
 
+# Two pytest-xdist workers, a test file each at a time (its module-scoped runs stay in one worker):
+# the process tests wait on discovery and start-up about half the time, and the second fills it.
+XDIST := -n 2 --dist loadfile
+
 test: bootstrap lint
-	$(PY) -m pytest tests
+	$(PY) -m pytest tests $(XDIST)
 
 lint: bootstrap
 	$(VENV)/bin/ruff check src tests
@@ -21,9 +25,10 @@ lint: bootstrap
 test-fast: bootstrap lint
 	$(PY) -m pytest tests -m "not process and not slow"
 
-# The tests that start processes, each beside a busy loop on every core: a loaded machine, where races show.
+# The tests that start processes, as make test runs them, beside a busy loop on every core: a loaded
+# machine, where races show.
 test-stress: bootstrap lint
-	$(PY) -m pytest tests -m process --cpu-hog
+	$(PY) -m pytest tests -m process --cpu-hog $(XDIST)
 
 bench: bootstrap
 	$(VENV)/bin/rswa bench learner --json

@@ -23,15 +23,20 @@ ROOT = Path(__file__).resolve().parent.parent.parent
 HELPERS = Path(__file__).resolve().parent  # the helper scripts beside this module, run as processes
 
 
-# Linux leaves domain ids 0..101 usable; start from the pid so parallel runs rarely collide.
-_domains = itertools.count(os.getpid() % 50 + 1)
+# Domain ids 1..100 (Linux leaves 0..101 usable), split between pytest-xdist's workers so that two
+# workers never share one; within its share each worker starts from its pid, so that two suites
+# on one machine rarely collide.
+_WORKERS = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+_WORKER = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0").removeprefix("gw"))
+_SHARE = 100 // _WORKERS
+_domains = (_WORKER * _SHARE + n % _SHARE + 1 for n in itertools.count(os.getpid()))
 
 
 def ros_environment(log_dir: Path) -> dict:
     """Environment for child processes: a fresh domain id, discovery on localhost only (the ros_env
     fixture's; a module-scoped run that several tests read takes one of its own)."""
     env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(next(_domains) % 100 + 1)
+    env["ROS_DOMAIN_ID"] = str(next(_domains))
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env["RMW_IMPLEMENTATION"] = "rmw_fastrtps_cpp"
     env["ROS_LOG_DIR"] = str(log_dir)
