@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import itertools
 import json
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,7 +27,7 @@ from rswa_core.options import default
 from rswa_core.run_dir import CELL_LOG, CHECKPOINT, EXPERIMENT_SPEC, PROGRESS, SUMMARY, new_run_dir
 from rswa_core.signals import stop_on_signals
 from rswa_launch import local_run
-from rswa_launch.placement import Local, RayCluster, Resources, connect, resources_from
+from rswa_launch.placement import Local, RayCluster, Resources, connect, resources_from, stop_together
 
 SPEC_DIR = Path(__file__).resolve().parent / "experiments"
 SPEC_KEYS = ("name", "description", "config", "set", "grid", "vary", "parallel", "resources", "checkpoint_every",
@@ -356,12 +355,8 @@ def _run_cells(spec: ExperimentSpec, out: Path, grid: list[Cell], todo: list[Cel
                 log(_progress_line(out, len(grid), done_before + len(finished_times), running, failed, todo,
                                    finished_times, parallel, now - start, on_ray))
             time.sleep(0.2)
-    finally:  # every cell at once: each ends its rollout and checkpoints, and a rerun continues
-        stoppers = [threading.Thread(target=proc.stop, args=(CELL_STOP_TIMEOUT_S,)) for proc, _ in running.values()]
-        for stopper in stoppers:
-            stopper.start()
-        for stopper in stoppers:
-            stopper.join()
+    finally:  # each cell ends its rollout and checkpoints, and a rerun continues
+        stop_together([proc for proc, _ in running.values()], CELL_STOP_TIMEOUT_S)
     if interrupted.is_set():
         log(f"rswa experiment: interrupted; run it again to continue ({out})")
         return 130

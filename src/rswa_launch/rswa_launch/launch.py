@@ -16,7 +16,7 @@ from rswa_core.seeds import actor_seed
 from rswa_core.progress import Progress, RecentRate, progress_line, summary_line
 from rswa_core.run_dir import BAG, CHECKPOINT, LOGS, SUMMARY, node_log, read_config, read_summary, resumed_bag
 from rswa_launch.placement import (DISCOVERY_SERVER_PORT, Local, RayCluster, Resources,
-                                  discovery_server_command)
+                                  discovery_server_command, stop_together)
 
 ACTOR_CPUS = 0.5  # an actor steps one env: half a core leaves the learner its own on a 2-core node
 
@@ -107,11 +107,12 @@ def train(run_dir: Path, actors: int, record: bool = True, save_replay: bool = d
                 print(f"rswa train: all actors exited (see {logs}); stopping", file=sys.stderr)
                 break
     finally:
-        # Learner first (it checkpoints and writes the summary), then the actors, the recorder last.
-        order = ["learner", *[n for n in procs if n.startswith("actor")], "foxglove", "recorder", "discovery-server"]
-        for name in order:
-            if name in procs:
-                procs[name].stop(timeout=60)
+        # Learner first (it checkpoints and writes the summary), then the actors together, the
+        # recorder after them (it records what they sent last), the discovery server last.
+        order = [["learner"], [n for n in procs if n.startswith("actor")] + ["foxglove"], ["recorder"],
+                 ["discovery-server"]]
+        for names in order:
+            stop_together([procs[name] for name in names if name in procs], timeout=60)
         node.destroy_node()
         rclpy.try_shutdown()
     if (run_dir / SUMMARY).exists():

@@ -12,6 +12,7 @@ import socket
 import subprocess
 import sys
 import sysconfig
+import threading
 import uuid
 from dataclasses import dataclass
 from pathlib import Path
@@ -65,6 +66,16 @@ def node_command(cmd: Sequence[str]) -> tuple[list[str], dict]:
 
 def discovery_server_command(ip: str, port: int = DISCOVERY_SERVER_PORT) -> list[str]:
     return [_DISCOVERY_SERVER, _DISCOVERY_SERVER_COMMAND, "-i", "0", "-l", ip, "-p", str(port)]
+
+
+def stop_together(procs: Sequence, timeout: float) -> None:
+    """Stops every Process at once (Ctrl-C first, each its own timeout) and returns when all have
+    ended: n processes take the longest one's time, not the sum."""
+    stoppers = [threading.Thread(target=proc.stop, args=(timeout,)) for proc in procs]
+    for stopper in stoppers:
+        stopper.start()
+    for stopper in stoppers:
+        stopper.join()
 
 
 class LocalProcess:
