@@ -26,8 +26,8 @@ def run_local(trainer: Trainer, env=None, until: int | None = None, progress_eve
               print_every: float = 5.0) -> dict:
     """Steps the env into the trainer until `until` env steps (default: the run's total), until an
     evaluation meets stop_at_return, or until stop is set, checkpointing on the trainer's schedule
-    and when it stops early. An early stop first completes PPO's rollout and its update, so that the
-    resumed run continues the same rollouts. Logs the progress line every print_every s. Returns the
+    and when it stops early. An early stop first completes PPO's rollout and its update, so that a
+    resumed run has learned from every env step it counts. Logs the progress line every print_every s. Returns the
     summary; the run is finished when it reached its total or its target."""
     cfg = trainer.cfg
     env = make_env(cfg.env, cfg.seed) if env is None else env
