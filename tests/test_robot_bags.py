@@ -262,6 +262,79 @@ def test_the_cdr_decoders_read_what_rclpy_reads():
         decoder("sensor_msgs/msg/JointState", JointState)(bytes(serialize_message(state))[:20])
 
 
+def test_an_episode_starts_where_the_robot_answered_its_reset_as_it_did_live(tmp_path):
+    """The pendulum robot's topics at 5 Hz, three resets: answered at once, answered 1.6 periods late
+    (the robot ran a period on its own: the live env starts from that state), and never answered
+    (no episode, as the live env gave up). State k has the slider at k."""
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+    from std_srvs.srv import Trigger
+
+    from rswa_recorder.bag import BagWriter, qos_yaml
+    from rswa_sim import config_path
+
+    config = yaml.safe_load(config_path("inverted_pendulum").read_text())
+    config.update(period=0.2, timeout=1.0)
+    period = 200 * MS
+    writer = BagWriter(tmp_path / "robot")
+    for topic, msgtype in {"joint_states": "sensor_msgs/msg/JointState", "command": "std_msgs/msg/Float64MultiArray",
+                           "reset/_service_event": "std_srvs/srv/Trigger_Event"}.items():
+        writer.add_topic(f"/robot0/{topic}", msgtype, qos_yaml(True, False, 10))
+    messages, event = [], Trigger.Event()
+
+    def state(at, k):
+        messages.append((at, "joint_states", JointState(name=["slider", "hinge"], position=[float(k), 0.0],
+                                                        velocity=[0.0, 0.0])))
+
+    def command(at, value):
+        messages.append((at, "command", Float64MultiArray(data=[value])))
+
+    def reset(at, call, answered_after=None):
+        for kind, when in ((event.info.REQUEST_RECEIVED, at), (event.info.RESPONSE_SENT, answered_after)):
+            if when is not None:
+                event.info.event_type, event.info.sequence_number = kind, call
+                messages.append((at + (when if kind == event.info.RESPONSE_SENT else 0), "reset/_service_event",
+                                 serialize_message(event)))
+
+    # Reset 0 at T0, answered at once: states 0-4 one period apart, each command 5 ms after its state.
+    reset(T0, 0, 2 * MS)
+    for k in range(5):
+        state(T0 + k * period + MS, k)
+        command(T0 + k * period + 5 * MS, 0.1 * k)
+    # Reset 1, answered 1.6 periods late: state 10 (the reset's) at once, 11 a period later, then the
+    # response; the first command (1.1) comes after it, the next ones 5 ms after states 12-14.
+    at = T0 + 6 * period
+    reset(at, 1, 1.6 * period)
+    for k in range(10, 15):
+        state(at + (k - 10) * period + MS, k)
+        if k >= 12:
+            command(at + (k - 10) * period + 5 * MS, 0.1 * k)
+    command(at + 1.65 * period, 1.1)
+    # Reset 2, never answered within the timeout (1 s): states 20-27 go unused; then reset 3, answered.
+    at = T0 + 12 * period
+    reset(at, 2)
+    for k in range(20, 28):
+        state(at + (k - 20) * period + MS, k)
+    at = T0 + 20 * period
+    reset(at, 3, 2 * MS)
+    for k in range(30, 33):
+        state(at + (k - 30) * period + MS, k)
+        command(at + (k - 30) * period + 5 * MS, 0.1 * k)
+    for at, topic, msg in sorted(messages, key=lambda m: m[0]):
+        writer.write(f"/robot0/{topic}", msg if isinstance(msg, bytes) else serialize_message(msg), int(at))
+    writer.close()
+
+    code, out, err, out_bag = convert(tmp_path, tmp_path / "robot", config)
+    assert code == 0, err
+    t, summary = converted(out_bag), json.loads(out)
+    assert t["obs"][:, 0].tolist() == [0, 1, 2, 3, 11, 12, 13, 30, 31]
+    assert t["next_obs"][:, 0].tolist() == [1, 2, 3, 4, 12, 13, 14, 31, 32]
+    np.testing.assert_allclose(t["action"][:, 0], [0.0, 0.1, 0.2, 0.3, 1.1, 1.2, 1.3, 3.0, 3.0], rtol=1e-6)  # clipped
+    assert summary["skipped_periods"]["reset without a response"] == 1
+    assert summary["boundaries"] == {"reset": 2, "end": 1}, summary
+
+
 # --- the same robot run, live and from its bag ---
 @pytest.mark.process
 def test_the_live_topic_env_and_the_converted_bag_agree(ros_env, tmp_path, listener):
@@ -306,7 +379,7 @@ def test_the_live_topic_env_and_the_converted_bag_agree(ros_env, tmp_path, liste
     code, out, err, out_bag = convert(tmp_path, tmp_path / "robot.bag", config)
     assert code == 0, err
     t = converted(out_bag)
-    assert len(t["reward"]) == len(live), (json.loads(out), len(live))
+    assert len(t["reward"]) == len(live), f"{len(live)} live transitions; the conversion: {out}"
     for name, i in [("obs", 0), ("action", 1), ("reward", 2), ("next_obs", 3), ("terminated", 4), ("truncated", 5)]:
         np.testing.assert_allclose(t[name], np.asarray([step[i] for step in live], np.float32).reshape(t[name].shape),
                                    rtol=0, atol=1e-6, err_msg=name)

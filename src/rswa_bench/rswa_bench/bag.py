@@ -42,9 +42,11 @@ def write_robot_bag(path: Path, periods: int, period: float, episode: int = 500)
     step = int(period * 1e9)
     for k in range(periods):
         at = start + k * step
-        if k % episode == 0:
-            event.info.event_type, event.info.sequence_number = 1, k // episode
-            writer.write("/robot0/reset/_service_event", serialize_message(event), at - 1_000_000)
+        if k % episode == 0:  # the service's two events of each reset, its request and its response
+            event.info.sequence_number = k // episode
+            for event.info.event_type, before in ((event.info.REQUEST_RECEIVED, 1_000_000),
+                                                  (event.info.RESPONSE_SENT, 500_000)):
+                writer.write("/robot0/reset/_service_event", serialize_message(event), at - before)
         state.header.stamp.sec, state.header.stamp.nanosec = divmod(at, 10**9)
         phase = 0.05 * k
         state.position = [0.1 * math.sin(phase), 0.1 * math.cos(phase)]

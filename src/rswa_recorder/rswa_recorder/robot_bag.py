@@ -23,6 +23,15 @@ After a terminated or time-limited episode, a bag with reset events is read on f
 reset: before it, the robot is not in a start state. The last transition of an episode cut by a
 reset, a gap, a NaN or the end is marked truncated (its value is bootstrapped).
 
+The episode after a reset starts as a live topic env starts it: from the newest observation when
+the reset's response came (its first response event), of those received after the request, and its
+first action is the first command after that. The clock keeps the reset's phase (a tick half a
+period after the request). A robot that answers late, as a service can on a client it has just
+discovered, has run a period on its own by then: the episode starts from the state it reached, as
+it did live. A reset with no response within the `timeout` starts no episode (the live env gave up
+on it too); the bag is read on from the next reset. Times are the bag's log times, when the
+recorder received each message; "after the request" is in the order the recorder received them.
+
 It streams: memory holds one batch of transitions, whatever the bag's length.
 """
 
@@ -71,6 +80,16 @@ class _Source:
         if self._value is None:
             self._value = self.parse(self.decode(self.raw))
         return self._value
+
+
+@dataclass
+class _ResetCall:
+    """A reset between its request and its episode's first action."""
+    key: tuple
+    request_ns: int
+    response_ns: int | None = None
+    start: np.ndarray | None = None  # the episode's first observation, once the response came
+    start_ns: int = 0
 
 
 @dataclass
@@ -224,7 +243,8 @@ class _Converter:
         self.next_sample: int | None = None  # ns; None: the clock waits for the next observation
         self.previous: tuple | None = None  # (obs, action, time) of the last sample, the next step's start
         self.waiting_reset = False
-        self.resets_seen: dict[tuple, None] = {}  # the calls seen (client, sequence number), the newest 100
+        self.resets_seen: dict[tuple, bool] = {}  # the calls seen (client, sequence number): responded?
+        self.reset_call: _ResetCall | None = None  # the reset whose episode has not started yet
 
     def run(self, progress, started: float) -> None:
         topics, shown, last_ns = set(self.by_topic) | ({self.reset_topic} if self.resets else set()), 0, 0
@@ -237,11 +257,17 @@ class _Converter:
             if progress is not None and self.report.periods >= shown + 20000:
                 shown, self.report.seconds = self.report.periods, time.perf_counter() - started
                 progress(self.report)
+            call = self.reset_call
+            if call is not None and call.response_ns is None and at - call.request_ns > self.timeout:
+                self.report.skipped["reset without a response"] += 1
+                self.reset_call, self.waiting_reset = None, True
             if m.topic == self.reset_topic:
                 self.reset_event(m.data, at)
                 continue
             self.by_topic[m.topic].update(m.data, at)
-            if self.next_sample is None and m.topic == self.observation[0].topic and not self.waiting_reset:
+            if self.reset_call is not None:
+                self.start_episode(m.topic, at)
+            elif self.next_sample is None and m.topic == self.observation[0].topic and not self.waiting_reset:
                 self.next_sample = at + self.half
         if self.next_sample is not None:  # the last period: every message up to its sample is in
             self.sample(self.next_sample)
@@ -251,8 +277,13 @@ class _Converter:
         event = deserialize_message(data, self.reset_cls).info
         key = (bytes(event.client_gid), event.sequence_number)
         if key in self.resets_seen:  # the call's first event is the boundary: the request, before its effects
+            if _is_response(event) and not self.resets_seen[key]:
+                self.resets_seen[key] = True
+                if self.reset_call is not None and self.reset_call.key == key:
+                    self.reset_call.response_ns = at
+                    self.start_episode(self.observation[0].topic, at)
             return
-        self.resets_seen[key] = None
+        self.resets_seen[key] = False
         if len(self.resets_seen) > 100:
             self.resets_seen.pop(next(iter(self.resets_seen)))
         # A controller resets as soon as it sees the state that ends the episode, within the period:
@@ -261,7 +292,43 @@ class _Converter:
                 and self.observation[0].time_ns > self.previous[2]:
             self.sample(at)
         self.episodes.end("reset", at)
-        self.next_sample, self.previous, self.waiting_reset = at + self.half, None, False
+        self.next_sample, self.previous, self.waiting_reset = None, None, False
+        self.reset_call = _ResetCall(key, at)
+        if _is_response(event):  # a bag whose first event of the call is its response
+            self.resets_seen[key], self.reset_call.response_ns = True, at
+            self.start_episode(self.observation[0].topic, at)
+
+    def start_episode(self, topic: str, at: int) -> None:
+        """The reset's episode, as a live env starts it: its first observation once the response came,
+        then its first action (the module's docstring)."""
+        call, first = self.reset_call, self.observation[0]
+        if call.response_ns is None or first.time_ns <= call.request_ns:
+            return
+        if call.start is None:
+            if any(s.raw is None for s in self.observation):
+                return
+            try:
+                call.start, call.start_ns = self.observation_vector(), first.time_ns
+            except NonFinite:
+                self.report.skipped["nan"] += 1  # the next observation may start it
+            return
+        if topic != self.action.topic or self.action.time_ns <= max(call.start_ns, call.response_ns):
+            return
+        try:
+            command = self.action.value()
+        except ValueError as e:
+            raise BagError(f"{self.action.topic} at {at / 1e9:.3f} s: {e}") from None
+        clipped = np.clip(command, self.low, self.high)
+        self.report.clipped_actions += int(np.any(clipped != command))
+        self.previous = (call.start, clipped, at)
+        # The reset's clock: ticks half a period after the request; the first that may hold the next state.
+        tick = call.request_ns + self.half
+        after = max(at, call.start_ns + self.half)
+        self.next_sample = tick + ((after - tick) // self.period + 1) * self.period
+        self.reset_call = None
+
+    def observation_vector(self) -> np.ndarray:
+        return np.concatenate([s.value() for s in self.observation])
 
     def sample(self, at: int) -> None:
         report, episodes = self.report, self.episodes
@@ -285,7 +352,7 @@ class _Converter:
             report.skipped["no new observation"] += 1
             return
         try:
-            obs = np.concatenate([s.value() for s in self.observation])
+            obs = self.observation_vector()
             command = self.action.value()
             values = {name: s.value() for name, s in self.signals.items()}
         except NonFinite:
@@ -312,6 +379,11 @@ class _Converter:
     def close(self) -> None:
         self.episodes.close()
         self.writer.close()
+
+
+def _is_response(info) -> bool:
+    """A service event of the response (the service's sending it or the client's receiving it)."""
+    return info.event_type in (type(info).RESPONSE_SENT, type(info).RESPONSE_RECEIVED)
 
 
 def _fails(source: _Source) -> bool:
