@@ -82,15 +82,15 @@ def test_schedule_defaults_put_the_learners_kill_half_way():
 @pytest.mark.process
 @pytest.mark.slow
 def test_a_short_soak_holds_every_transition_once_through_its_faults(ros_env, tmp_path):
-    """27 s of faults, at 10-25 s: actor-0 SIGKILLed and started again, the recorder restarted,
-    actor-1 SIGKILLed and started again, the learner SIGKILLed and resumed. The budget outlasts the
-    schedule (on a 2-core EPYC of family 25, 6000 env steps took 55 s; 4000 ended at 38 s, before
-    the learner's kill was due at 40), and each start lives 10 s or more (3x the time an actor there
-    took to send its first batch). The run finishes its budget; every start sent data; the replay
-    holds each transition once, and every bag transition it lacks was lost with the killed learner."""
+    """21 s of faults, counted from the learner's first accepted batch, at 8-18 s: actor-0 SIGKILLed
+    and started again, the recorder restarted, actor-1 SIGKILLed and started again, the learner
+    SIGKILLed and resumed. The budget outlasts the schedule where runs are fastest (on a 2-core EPYC of
+    family 26, 6000 env steps took 24 s from the first batch), and a slower or busier machine only
+    takes longer. The run finishes its budget; every start sent data; the replay holds each
+    transition once, and every bag transition it lacks was lost with the killed learner."""
     out = tmp_path / "soak"
-    done = subprocess.run([sys.executable, "-m", "rswa_tools.cli", "bench", "soak", "--json", "--minutes", "0.45",
-                           "--steps", "6000", "--actor-every", "10", "--recorder-every", "15", "--learner-at", "25",
+    done = subprocess.run([sys.executable, "-m", "rswa_tools.cli", "bench", "soak", "--json", "--minutes", "0.35",
+                           "--steps", "8000", "--actor-every", "8", "--recorder-every", "12", "--learner-at", "18",
                            "--set", "threads=1", "--out", str(out)], env=ros_env, capture_output=True, text=True,
                           timeout=600)
     assert done.returncode == 0, (done.stdout + done.stderr)[-3000:]
@@ -104,6 +104,6 @@ def test_a_short_soak_holds_every_transition_once_through_its_faults(ros_env, tm
                                 "fds_and_threads_flat": None}, result
     acc = result["accounting"]
     assert result["starts"] == {a: 1 + faults.count(a) for a in ("actor-0", "actor-1")}
-    assert acc["starts_recorded"]["actor-1"] >= 2, "actor-1's restart at 20 s came with most of the budget left"
-    assert acc["replay"] == result["env_steps"] == 6000
+    assert acc["starts_recorded"]["actor-1"] >= 2, "actor-1's restart at 16 s came with most of the budget left"
+    assert acc["replay"] == result["env_steps"] == 8000
     assert (out / SOAK_PLOT).stat().st_size > 10_000

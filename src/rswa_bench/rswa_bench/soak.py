@@ -2,7 +2,10 @@
 actor SIGKILLed and started again under its own id every `actor_every` s (the two in turn), the
 recorder stopped and started again into a new bag every `recorder_every` s, and the learner SIGKILLed
 once at `learner_at` s and resumed from its checkpoint. Every process's RSS, open file descriptors
-and threads are sampled every `sample_every` s (from /proc: Linux only). At the end:
+and threads are sampled every `sample_every` s (from /proc: Linux only). The schedule's seconds count
+from the learner's first accepted batch, so a slow start on a busy machine takes nothing from it;
+the soak ends when the run's budget is done, or 120 s after the schedule without a new env step.
+At the end:
 
 - finished: the run reached its budget (summary.json);
 - lasted the schedule: it reached the budget no sooner than the schedule's end, so every planned
@@ -179,17 +182,25 @@ def main(commands: Callable[[Path], dict[str, list[str]]], run_dir: Path, schedu
     bags = [run_dir / "bag"]
     first = commands(bags[0])
     nodes = {name: Node(name, argv, node_log(run_dir, name)) for name, argv in first.items()}
-    clock0, t0_ns = time.monotonic(), time.time_ns()
-    now = lambda: time.monotonic() - clock0  # noqa: E731
     for node in nodes.values():  # the recorder first: it is subscribed before any transition is sent
-        node.start(now())
+        node.start(0.0)
     learner, recorder = nodes["learner"], nodes["recorder"]
     actors = [n for name, n in nodes.items() if name.startswith("actor-")]
+    # The schedule's clock starts at the learner's first accepted batch: a busy machine's slow start
+    # (imports, discovery) is not taken from the schedule, and a start is not killed before it could send.
+    launched = time.monotonic()
+    startup = _await_training(run_dir, learner, log)
+    clock0, t0_ns = time.monotonic(), time.time_ns()
+    now = lambda: time.monotonic() - clock0  # noqa: E731
+    for node in nodes.values():
+        node.starts = [round(launched - clock0, 1)]
     end = schedule.minutes * 60
     next_actor, next_recorder, next_sample, turn = schedule.actor_every, schedule.recorder_every, 0.0, 0
     learner_restart, recorder_gaps, events = None, [], []
+    progress = _Progress(run_dir / STATS)
     try:
-        while learner.proc.poll() is None and now() < 3 * end:  # the budget done (or a failure), or far too long
+        # Until the budget is done (the learner exits), or a failure: no new env step for STALL_S after the schedule.
+        while startup is not None and learner.proc.poll() is None and not (now() > end and progress.stalled(STALL_S)):
             t = now()
             if t >= next_sample:
                 for node in nodes.values():
@@ -221,7 +232,7 @@ def main(commands: Callable[[Path], dict[str, list[str]]], run_dir: Path, schedu
         for node in (*actors, recorder, learner):
             node.kill(signal.SIGINT)
     summary = read_summary(run_dir) if (run_dir / SUMMARY).exists() else {}
-    result = {"minutes": schedule.minutes, "ran_s": round(now(), 1), "schedule": {
+    result = {"minutes": schedule.minutes, "ran_s": round(now(), 1), "startup_s": startup, "schedule": {
         "actor_every_s": schedule.actor_every, "recorder_every_s": schedule.recorder_every,
         "learner_at_s": schedule.learner_at, "sample_every_s": schedule.sample_every, "warmup_s": schedule.warmup},
         "events": events, "finished": bool(summary.get("finished")), "env_steps": summary.get("env_steps"),
@@ -247,6 +258,53 @@ def main(commands: Callable[[Path], dict[str, list[str]]], run_dir: Path, schedu
     del result["samples"]  # in soak.json and the plot; the printed line stays readable
     result["files"] = [str(run_dir / SOAK_JSON), str(run_dir / SOAK_PLOT)]
     return result
+
+
+STARTUP_LIMIT_S = 300.0  # from the nodes' start to the learner's first accepted batch
+STALL_S = 120.0  # after the schedule: this long without a new env step ends the soak
+
+
+def _latest_env_steps(stats: Path) -> int:
+    """The env_steps of the learner's newest stats record (0 before the first)."""
+    try:
+        with open(stats, "rb") as f:
+            f.seek(max(f.seek(0, os.SEEK_END) - 4096, 0))
+            lines = f.read().splitlines()
+    except FileNotFoundError:
+        return 0
+    for line in reversed(lines):
+        try:
+            return int(json.loads(line)["env_steps"])
+        except (ValueError, KeyError):  # a line being written, or the tail's cut first line
+            continue
+    return 0
+
+
+class _Progress:
+    """When the learner's env_steps last grew."""
+
+    def __init__(self, stats: Path):
+        self.stats, self.steps, self.since = stats, -1, time.monotonic()
+
+    def stalled(self, seconds: float) -> bool:
+        steps = _latest_env_steps(self.stats)
+        if steps > self.steps:
+            self.steps, self.since = steps, time.monotonic()
+        return time.monotonic() - self.since > seconds
+
+
+def _await_training(run_dir: Path, learner: Node, log) -> float | None:
+    """Seconds from the start to the learner's first accepted batch (its first stats record with an
+    env step); None when the learner exits or STARTUP_LIMIT_S passes first."""
+    started = time.monotonic()
+    while time.monotonic() - started < STARTUP_LIMIT_S and learner.proc.poll() is None:
+        if _latest_env_steps(run_dir / STATS) > 0:
+            waited = round(time.monotonic() - started, 1)
+            log(f"first batch accepted {waited:g} s after the start: the schedule starts")
+            return waited
+        time.sleep(0.5)
+    log(f"no batch accepted within {STARTUP_LIMIT_S:g} s of the start (see the node logs in {run_dir})")
+    return None
 
 
 def checks(result: dict) -> dict[str, bool | None]:
