@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 
 import pytest
-from helpers import cpu_hog, ros_environment
+from helpers import XDIST_WORKERS, cpu_hog, ros_environment
 
 
 @pytest.fixture
@@ -44,8 +44,7 @@ def _beside_a_cpu_hog(request):
     """With --cpu-hog, from the first test to the last every core is busy: a loaded machine, where
     races show. Session-wide, so that runs shared by several tests start beside it too."""
     if request.config.getoption("cpu_hog"):
-        workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))  # each worker's share of the cores
-        with cpu_hog(max((os.cpu_count() or 1) // workers, 1)):
+        with cpu_hog(max((os.cpu_count() or 1) // XDIST_WORKERS, 1)):  # each worker's share of the cores
             yield
     else:
         yield

@@ -26,9 +26,9 @@ HELPERS = Path(__file__).resolve().parent  # the helper scripts beside this modu
 # Domain ids 1..100 (Linux leaves 0..101 usable), split between pytest-xdist's workers so that two
 # workers never share one; within its share each worker starts from its pid, so that two suites
 # on one machine rarely collide.
-_WORKERS = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+XDIST_WORKERS = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))  # 1: no pytest-xdist
 _WORKER = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0").removeprefix("gw"))
-_SHARE = 100 // _WORKERS
+_SHARE = 100 // XDIST_WORKERS
 _domains = (_WORKER * _SHARE + n % _SHARE + 1 for n in itertools.count(os.getpid()))
 
 
