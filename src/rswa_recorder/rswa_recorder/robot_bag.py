@@ -243,7 +243,7 @@ class _Converter:
         self.next_sample: int | None = None  # ns; None: the clock waits for the next observation
         self.previous: tuple | None = None  # (obs, action, time) of the last sample, the next step's start
         self.waiting_reset = False
-        self.resets_seen: dict[tuple, bool] = {}  # the calls seen (client, sequence number): responded?
+        self.resets_seen: dict[tuple, None] = {}  # the calls seen (client, sequence number), the newest 100
         self.reset_call: _ResetCall | None = None  # the reset whose episode has not started yet
 
     def run(self, progress, started: float) -> None:
@@ -277,13 +277,12 @@ class _Converter:
         event = deserialize_message(data, self.reset_cls).info
         key = (bytes(event.client_gid), event.sequence_number)
         if key in self.resets_seen:  # the call's first event is the boundary: the request, before its effects
-            if _is_response(event) and not self.resets_seen[key]:
-                self.resets_seen[key] = True
-                if self.reset_call is not None and self.reset_call.key == key:
-                    self.reset_call.response_ns = at
-                    self.start_episode(self.observation[0].topic, at)
+            call = self.reset_call
+            if _is_response(event) and call is not None and call.key == key and call.response_ns is None:
+                call.response_ns = at
+                self.start_episode(self.observation[0].topic, at)
             return
-        self.resets_seen[key] = False
+        self.resets_seen[key] = None
         if len(self.resets_seen) > 100:
             self.resets_seen.pop(next(iter(self.resets_seen)))
         # A controller resets as soon as it sees the state that ends the episode, within the period:
@@ -295,7 +294,7 @@ class _Converter:
         self.next_sample, self.previous, self.waiting_reset = None, None, False
         self.reset_call = _ResetCall(key, at)
         if _is_response(event):  # a bag whose first event of the call is its response
-            self.resets_seen[key], self.reset_call.response_ns = True, at
+            self.reset_call.response_ns = at
             self.start_episode(self.observation[0].topic, at)
 
     def start_episode(self, topic: str, at: int) -> None:
@@ -318,14 +317,18 @@ class _Converter:
             command = self.action.value()
         except ValueError as e:
             raise BagError(f"{self.action.topic} at {at / 1e9:.3f} s: {e}") from None
-        clipped = np.clip(command, self.low, self.high)
-        self.report.clipped_actions += int(np.any(clipped != command))
-        self.previous = (call.start, clipped, at)
+        self.previous = (call.start, self.clipped(command), at)
         # The reset's clock: ticks half a period after the request; the first that may hold the next state.
         tick = call.request_ns + self.half
         after = max(at, call.start_ns + self.half)
         self.next_sample = tick + ((after - tick) // self.period + 1) * self.period
         self.reset_call = None
+
+    def clipped(self, command: np.ndarray) -> np.ndarray:
+        """The command within the config's bounds; a clipped one is counted."""
+        clipped = np.clip(command, self.low, self.high)
+        self.report.clipped_actions += int(np.any(clipped != command))
+        return clipped
 
     def observation_vector(self) -> np.ndarray:
         return np.concatenate([s.value() for s in self.observation])
@@ -362,9 +365,7 @@ class _Converter:
         except ValueError as e:
             bad = next(s for s in self.sources if _fails(s))
             raise BagError(f"{bad.topic} at {bad.time_ns / 1e9:.3f} s: {e}") from None
-        clipped = np.clip(command, self.low, self.high)
-        report.clipped_actions += int(np.any(clipped != command))
-        self.previous = (obs, clipped, at)
+        self.previous = (obs, self.clipped(command), at)
         if previous is None:
             return
         obs0, action0, at0 = previous
