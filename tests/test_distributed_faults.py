@@ -90,8 +90,8 @@ def test_an_actor_restarted_under_its_own_id_rejoins_and_its_old_start_is_refuse
     first = start_node("rswa_actor.actor_node", actor, ros_env, tmp_path / "first.log")
     second = None
     try:
-        spin_until(executor, lambda: seen["stats"] and seen["stats"][-1].env_steps >= 600, 90,
-                   "the first start training")
+        spin_until(executor, lambda: seen["stats"] and seen["stats"][-1].env_steps >= 600 and "a" in seen["status"],
+                   90, "the first start training and its status heard")
         first_incarnation = seen["status"]["a"].incarnation
         os.killpg(first.pid, signal.SIGKILL)
         first.wait()
