@@ -8,6 +8,7 @@ import threading
 
 import numpy as np
 import pytest
+import rclpy.duration
 from helpers import ROOT
 
 from rswa_core.config import ConfigError, TrainConfig
@@ -214,6 +215,64 @@ def test_a_latched_state_topic_is_read_latched_and_its_history_is_not_the_reset_
         assert env.latest["/latched/joint_states"].count == 1, "the history arrived before the reset"
         obs, _ = env.reset()
         assert obs[0] == pytest.approx(0.25), obs
+    finally:
+        spinning.set()
+        spinner.join()
+        env.close()
+
+
+@pytest.mark.process
+def test_a_state_the_robot_stamped_before_its_reset_is_not_the_resets(ros_env, listener):
+    """A robot's tick published just before it took the reset can reach the env after the request,
+    even after the response. Where the robot publishes its reset service's events and stamps its
+    states, the env waits for the first state stamped after the robot took the request."""
+    import dataclasses
+
+    from rclpy.qos import QoSProfile
+    from rclpy.service_introspection import ServiceIntrospectionState
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+    from std_srvs.srv import Trigger
+
+    node, executor = listener
+    pub = node.create_publisher(JointState, "/stamped/joint_states", 10)
+
+    def state(x, stamp):
+        msg = JointState(name=["slider", "hinge"], position=[x, 0.0], velocity=[0.0, 0.0])
+        msg.header.stamp = stamp.to_msg()
+        pub.publish(msg)
+
+    answered = threading.Event()
+
+    def on_reset(request, response):  # the old tick goes out first, the reset's state after the response
+        state(0.5, node.get_clock().now() - rclpy.duration.Duration(seconds=1.0))
+        answered.set()
+        response.success = True
+        return response
+
+    service = node.create_service(Trigger, "/stamped/reset", on_reset)
+    service.configure_introspection(node.get_clock(), QoSProfile(depth=10), ServiceIntrospectionState.METADATA)
+    node.create_subscription(Float64MultiArray, "/stamped/command", lambda msg: None, 10)
+    spec = dataclasses.replace(load_spec(str(PENDULUM)), timeout=30.0)
+    env = topic_env(listener, spec, "stamped")
+    spinning = threading.Event()
+
+    def spin():
+        while not spinning.is_set():
+            executor.spin_once(timeout_sec=0.02)
+            if answered.is_set():  # a robot slow to send the reset's state: it comes well after the response
+                answered.clear()
+                stamp = node.get_clock().now()
+                spinning.wait(0.3)
+                state(0.25, stamp)
+
+    spinner = threading.Thread(target=spin)
+    spinner.start()
+    try:
+        state(0.75, node.get_clock().now())  # the robot's state before the env reads
+        obs, _ = env.reset()
+        assert obs[0] == pytest.approx(0.25), obs
+        assert env.latest["/stamped/joint_states"].count >= 2, "the old tick came too"
     finally:
         spinning.set()
         spinner.join()

@@ -14,6 +14,13 @@ would come from another life than its obs. The episode ends at the old life's la
 ends it there, with no step) and the next reset starts in the new life. A new life that shows up
 during a reset repeats the reset, so that its first (latched) state is not taken for the reset's.
 One writer per state topic is assumed: two live publishers on one would end every episode.
+
+The reset's state is the newest observation at the reset's response, of those received after the
+request. Where the robot says when it took the request (its reset service's introspection events,
+`<reset>/_service_event`) and stamps its states (a header), a state it stamped before that is not
+the reset's: a tick published just before the reset can still be in flight when the reset is
+called, and arrive after it (even after the response). The reset then waits for the first state
+stamped after the request. `rswa bag transitions` applies the same rule to a bag.
 """
 
 from __future__ import annotations
@@ -32,8 +39,8 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from rswa_core.envs import make_env
 from rswa_core.errors import EnvError
-from rswa_core.topic_spec import (ActionSink, TopicEnvSpec, TopicTask, load_spec, observation_vector,
-                                  robot_topic)
+from rswa_core.topic_spec import (ActionSink, TopicEnvSpec, TopicTask, after_reset, load_spec, observation_vector,
+                                  robot_topic, stamp_ns)
 from rswa_ros.topics import all_latched, first_unmatched
 
 MESSAGE_TYPES = {"sensor_msgs/msg/JointState": JointState, "std_msgs/msg/Float32MultiArray": Float32MultiArray,
@@ -71,19 +78,20 @@ class RobotRestarted(RobotUnavailable):
 
 
 class _Latest:
-    """The newest message of one topic: how many came, its value or why it is unusable, and its
-    writer's life: bumped when a message comes from another writer (publisher GID) than the last."""
+    """The newest message of one topic: how many came, its value or why it is unusable, the robot's
+    stamp of it (None: unstamped), and its writer's life: bumped when a message comes from another
+    writer (publisher GID) than the last."""
 
     def __init__(self):
-        self.count, self.value, self.error = 0, None, ""
+        self.count, self.value, self.error, self.stamp = 0, None, "", None
         self.life, self.writer = 0, None
 
-    def add(self, value, error: str, writer: bytes | None) -> None:
+    def add(self, value, error: str, writer: bytes | None, stamp: int | None = None) -> None:
         if writer is not None:  # None: an rmw that does not say
             if self.writer is not None and writer != self.writer:
                 self.life += 1
             self.writer = writer
-        self.count, self.value, self.error = self.count + 1, value, error
+        self.count, self.value, self.error, self.stamp = self.count + 1, value, error, stamp
 
 
 class TopicEnv:
@@ -113,6 +121,9 @@ class TopicEnv:
         self.action_pub = self.node.create_publisher(MESSAGE_TYPES[spec.action.type], under(spec.action.topic), 10)
         self.reset_client = (self.node.create_client(SERVICE_TYPES[spec.reset_type], under(spec.reset_service))
                              if spec.reset_service else None)
+        self.requests = _Latest()  # the reset service's requests as the robot took them: stamp, its time
+        self._request_events = None  # the subscription to them, once the robot is seen to publish them
+        self._warned_no_request_event = False
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
         self._spinning = True
@@ -150,8 +161,26 @@ class TopicEnv:
                 latched.append(name)
             self.subscriptions[name] = self.node.create_subscription(msg_type, name, self._receiver(name, parse), qos)
         self._unopened = []
+        self._watch_requests()
         if latched:
             self._await_history(counts, latched)
+
+    def _watch_requests(self) -> None:
+        """Subscribes to the reset service's events, where the robot publishes them."""
+        if self.reset_client is None or self._request_events is not None:
+            return
+        topic = self.reset_client.srv_name + "/_service_event"
+        if not self.node.get_publishers_info_by_topic(topic):
+            return
+
+        def on_event(msg):
+            info = msg.info
+            if info.event_type == info.REQUEST_RECEIVED:
+                with self.changed:
+                    self.requests.add(None, "", None, info.stamp.sec * 10**9 + info.stamp.nanosec or None)
+                    self.changed.notify_all()
+
+        self._request_events = self.node.create_subscription(self.reset_client.srv_type.Event, topic, on_event, 10)
 
     def _await_history(self, counts: dict[str, int], topics: list[str]) -> None:
         """A message on each topic after counts, then no new one for a control period (the history is
@@ -176,7 +205,7 @@ class TopicEnv:
                 value, error = None, f"{name}: {e}"
             with self.changed:
                 gid = info.get("publisher_gid")
-                latest.add(value, error, bytes(gid["data"]) if gid else None)
+                latest.add(value, error, bytes(gid["data"]) if gid else None, stamp_ns(msg))
                 self.changed.notify_all()
 
         return on_message
@@ -198,12 +227,15 @@ class TopicEnv:
         """The first observation topic whose writer started a new life since `since`, else None."""
         return next((name for name, life in self._lives().items() if life != since.get(name, life)), None)
 
-    def _wait_after(self, counts: dict[str, int], started: float, what: str, topics: list[str]) -> dict:
-        """Each topic's first message after counts, within the timeout; every topic's newest value."""
+    def _wait_after(self, counts: dict[str, int], started: float, what: str, topics: list[str],
+                    request_stamp: int | None = None) -> dict:
+        """Each topic's first message after counts (and stamped after the robot took the reset's
+        request, where both are known), within the timeout; every topic's newest value."""
         deadline = started + self.spec.timeout
         with self.changed:
             while True:
-                waiting = [n for n in topics if self.latest[n].count <= counts[n]]
+                waiting = [n for n in topics if self.latest[n].count <= counts[n]
+                           or not after_reset(self.latest[n].stamp, request_stamp)]
                 if not waiting:
                     break
                 left = deadline - time.monotonic()
@@ -225,18 +257,38 @@ class TopicEnv:
             self.connect()
         endpoints = [(f"publisher on {name}", sub.get_publisher_count) for name, sub in self.subscriptions.items()]
         endpoints.append((f"subscriber to {self.action_pub.topic_name}", self.action_pub.get_subscription_count))
+        if self._request_events is not None:
+            endpoints.append((f"publisher on {self._request_events.topic_name}",
+                              self._request_events.get_publisher_count))
         unmatched = first_unmatched(endpoints, self.spec.timeout, lambda: not rclpy.ok(context=self.context))
         if unmatched is not None:
             raise RobotUnavailable(f"no {unmatched} within {self.spec.timeout:g} s (is the robot running?)")
         while True:
-            started, counts, lives = time.monotonic(), self._counts(), self._lives()
+            started, counts, lives, requests = time.monotonic(), self._counts(), self._lives(), self.requests.count
             self._call_reset()
-            values = self._wait_after(counts, started, "after the reset", self.observation_topics)
+            values = self._wait_after(counts, started, "after the reset", self.observation_topics,
+                                      self._request_stamp(requests))
             if self._restarted(lives) is None:  # else the state may be the new life's first, not the reset's
                 break
         self.obs, self.episode_lives = self._observation(values), lives
         self.episode_steps = 0
         return self.obs.copy(), {}
+
+    def _request_stamp(self, before: int) -> int | None:
+        """The robot's time of taking the reset's request: its event's stamp (the robot publishes it
+        before the response, but on another writer: it may come after), within the timeout; None
+        where the robot publishes no events, or a stamp of 0."""
+        if self._request_events is None:
+            return None
+        with self.changed:
+            if self.changed.wait_for(lambda: self.requests.count > before, self.spec.timeout):
+                return self.requests.stamp
+        if not self._warned_no_request_event:
+            self._warned_no_request_event = True
+            self.node.get_logger().warning(
+                f"no request event on {self._request_events.topic_name} within {self.spec.timeout:g} s of the "
+                "reset's response: this reset's state is the newest after the response")
+        return None
 
     def _call_reset(self) -> None:
         if self.reset_client is None:
@@ -244,6 +296,7 @@ class TopicEnv:
         name = self.reset_client.srv_name
         if not self.reset_client.wait_for_service(timeout_sec=self.spec.timeout):
             raise RobotUnavailable(f"reset service {name} not available within {self.spec.timeout:g} s")
+        self._watch_requests()
         done = threading.Event()
         future = self.reset_client.call_async(self.reset_client.srv_type.Request())
         future.add_done_callback(lambda _: done.set())

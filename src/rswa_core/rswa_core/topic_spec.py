@@ -233,6 +233,22 @@ def observation_vector(msg, source: ObservationSource) -> np.ndarray:
     return values
 
 
+def stamp_ns(msg) -> int | None:
+    """The robot's own time of a message, its header stamp, in ns; None for a type without a header
+    or a zero stamp (a robot that does not stamp its messages)."""
+    header = getattr(msg, "header", None)
+    if header is None:
+        return None
+    return header.stamp.sec * 10**9 + header.stamp.nanosec or None
+
+
+def after_reset(stamp: int | None, request_stamp: int | None) -> bool:
+    """Whether the robot published a state after it took the reset's request, by the robot's own
+    clock (the state's stamp, the request event's); true where either is unknown. A state it
+    published before, still in flight when the reset was called, is not the reset's."""
+    return stamp is None or request_stamp is None or stamp >= request_stamp
+
+
 class NonFinite(ValueError):
     """A NaN or inf in a message: the step is unusable, the message's layout is not wrong."""
 

@@ -53,15 +53,18 @@ class _Reader:
     def doubles(self) -> np.ndarray:
         return self.array("<f8", 8)
 
-    def header(self) -> None:
-        self.pos += 8  # stamp
+    def header(self) -> SimpleNamespace:
+        self.align(4)
+        sec, nanosec = struct.unpack_from("<iI", self.data, self.pos)
+        self.pos += 8
         self.string()  # frame_id
+        return SimpleNamespace(stamp=SimpleNamespace(sec=sec, nanosec=nanosec))
 
 
 def _joint_state(r: _Reader):
-    r.header()
+    header = r.header()
     name = r.strings()
-    return SimpleNamespace(name=name, position=r.doubles(), velocity=r.doubles(), effort=r.doubles())
+    return SimpleNamespace(header=header, name=name, position=r.doubles(), velocity=r.doubles(), effort=r.doubles())
 
 
 def _multi_array(dtype: str, size: int):
