@@ -244,8 +244,10 @@ def test_the_cdr_decoders_read_what_rclpy_reads():
     state = JointState(name=["x", "longer_name", "z"], position=[1.0, -2.5, 3.25], velocity=[0.5, 0.25, 1e-9],
                        effort=[])
     state.header.frame_id = "base"
+    state.header.stamp.sec, state.header.stamp.nanosec = 1_766_000_000, 123_456_789
     got = decoder("sensor_msgs/msg/JointState", JointState)(bytes(serialize_message(state)))
     assert got.name == list(state.name)
+    assert (got.header.stamp.sec, got.header.stamp.nanosec) == (1_766_000_000, 123_456_789)
     for field in ("position", "velocity", "effort"):
         np.testing.assert_array_equal(getattr(got, field), getattr(state, field))
     for cls in (Float64MultiArray, Float32MultiArray):
@@ -265,7 +267,10 @@ def test_the_cdr_decoders_read_what_rclpy_reads():
 def test_an_episode_starts_where_the_robot_answered_its_reset_as_it_did_live(tmp_path):
     """The pendulum robot's topics at 5 Hz, three resets: answered at once, answered 1.6 periods late
     (the robot ran a period on its own: the live env starts from that state), and never answered
-    (no episode, as the live env gave up). State k has the slider at k."""
+    (no episode, as the live env gave up). State k has the slider at k, and the robot's stamp 0.5 ms
+    before it is logged. One state comes 0.6 periods after its tick, past its sample: it still makes
+    its own step, with the command that answered it. One state the robot stamped before it took a
+    reset is logged after the request: it is not the reset's."""
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
@@ -283,9 +288,11 @@ def test_an_episode_starts_where_the_robot_answered_its_reset_as_it_did_live(tmp
         writer.add_topic(f"/robot0/{topic}", msgtype, qos_yaml(True, False, 10))
     messages, event = [], Trigger.Event()
 
-    def state(at, k):
-        messages.append((at, "joint_states", JointState(name=["slider", "hinge"], position=[float(k), 0.0],
-                                                        velocity=[0.0, 0.0])))
+    def state(at, k, stamped=None):
+        msg = JointState(name=["slider", "hinge"], position=[float(k), 0.0], velocity=[0.0, 0.0])
+        stamp = at - MS // 2 if stamped is None else stamped
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp), 10**9)
+        messages.append((at, "joint_states", msg))
 
     def command(at, value):
         messages.append((at, "command", Float64MultiArray(data=[value])))
@@ -293,15 +300,19 @@ def test_an_episode_starts_where_the_robot_answered_its_reset_as_it_did_live(tmp
     def reset(at, call, answered_after=None):
         for kind, when in ((event.info.REQUEST_RECEIVED, at), (event.info.RESPONSE_SENT, answered_after)):
             if when is not None:
+                logged = at + (when if kind == event.info.RESPONSE_SENT else 0)
                 event.info.event_type, event.info.sequence_number = kind, call
-                messages.append((at + (when if kind == event.info.RESPONSE_SENT else 0), "reset/_service_event",
-                                 serialize_message(event)))
+                event.info.stamp.sec, event.info.stamp.nanosec = divmod(int(logged), 10**9)
+                messages.append((logged, "reset/_service_event", serialize_message(event)))
 
-    # Reset 0 at T0, answered at once: states 0-4 one period apart, each command 5 ms after its state.
-    reset(T0, 0, 2 * MS)
+    # Reset 0 at T0, answered at once: states 0-4 one period apart (state 2 0.6 periods late), each
+    # command 4 ms after its state; the recorder logs the first command (sent after the response)
+    # before the response.
+    reset(T0, 0, 6 * MS)
     for k in range(5):
-        state(T0 + k * period + MS, k)
-        command(T0 + k * period + 5 * MS, 0.1 * k)
+        at = T0 + k * period + (int(0.6 * period) if k == 2 else MS)
+        state(at, k)
+        command(at + 4 * MS, 0.1 * k)
     # Reset 1, answered 1.6 periods late: state 10 (the reset's) at once, 11 a period later, then the
     # response; the first command (1.1) comes after it, the next ones 5 ms after states 12-14.
     at = T0 + 6 * period
@@ -316,10 +327,13 @@ def test_an_episode_starts_where_the_robot_answered_its_reset_as_it_did_live(tmp
     reset(at, 2)
     for k in range(20, 28):
         state(at + (k - 20) * period + MS, k)
+    # Reset 3, answered: state 29, stamped 5 ms before the robot took the request, is logged 1 ms
+    # after it, before the response; the reset's state 30 after the response.
     at = T0 + 20 * period
     reset(at, 3, 2 * MS)
+    state(at + MS, 29, stamped=at - 5 * MS)
     for k in range(30, 33):
-        state(at + (k - 30) * period + MS, k)
+        state(at + (k - 30) * period + 3 * MS, k)
         command(at + (k - 30) * period + 5 * MS, 0.1 * k)
     for at, topic, msg in sorted(messages, key=lambda m: m[0]):
         writer.write(f"/robot0/{topic}", msg if isinstance(msg, bytes) else serialize_message(msg), int(at))
@@ -332,6 +346,9 @@ def test_an_episode_starts_where_the_robot_answered_its_reset_as_it_did_live(tmp
     assert t["next_obs"][:, 0].tolist() == [1, 2, 3, 4, 12, 13, 14, 31, 32]
     np.testing.assert_allclose(t["action"][:, 0], [0.0, 0.1, 0.2, 0.3, 1.1, 1.2, 1.3, 3.0, 3.0], rtol=1e-6)  # clipped
     assert summary["skipped_periods"]["reset without a response"] == 1
+    # State 2's sample waited for it, and so did the last of the periods before resets 1 and 2, with
+    # nothing new by then: the controller stopped stepping.
+    assert summary["late_samples"] == 3, summary
     assert summary["boundaries"] == {"reset": 2, "end": 1}, summary
 
 

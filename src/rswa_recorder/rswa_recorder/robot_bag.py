@@ -6,8 +6,10 @@ half a period after a tick of the period's clock: an observation up to half a pe
 counts for its period, and the command counts for the period it was sent in (the one the robot
 holds until the next tick). The clock starts at the first observation of the bag, and again at each
 reset and after each gap. A period in which the first observation source sent nothing new makes no
-sample: the step runs on to the next period that has one, as a live step waits for its
-observation. A step's observation, reward and termination are made by the code the
+sample at its tick: the sample waits for that source's next message, as a live step waits for its
+observation, and is taken when it comes (with the newest of every other source then). A robot
+whose state comes late (a tick or its delivery delayed under load) so still makes one transition
+per state. A step's observation, reward and termination are made by the code the
 live topic env uses (rswa_core.topic_spec), so a robot seen live and the same robot in a bag give
 the same transitions.
 
@@ -25,7 +27,11 @@ reset, a gap, a NaN or the end is marked truncated (its value is bootstrapped).
 
 The episode after a reset starts as a live topic env starts it: from the newest observation when
 the reset's response came (its first response event), of those received after the request, and its
-first action is the first command after that. The clock keeps the reset's phase (a tick half a
+first action is the first command after that observation (logged before the response or after:
+the command and the response come from two writers, with no order between them). Where the
+request event and the first observation source carry the robot's stamps (a header), a state
+stamped before the robot took the request is not the reset's (rswa_core.topic_spec.after_reset),
+as live. The clock keeps the reset's phase (a tick half a
 period after the request). A robot that answers late, as a service can on a client it has just
 discovered, has run a period on its own by then: the episode starts from the state it reached, as
 it did live. A reset with no response within the `timeout` starts no episode (the live env gave up
@@ -50,7 +56,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 
 from rswa_core import run_dir
 from rswa_core.topic_spec import (REWARD_TYPE, TERMINATED_TYPE, NonFinite, TopicEnvSpec, TopicTask, action_vector,
-                                  observation_vector, robot_topic)
+                                  after_reset, observation_vector, robot_topic, stamp_ns)
 from rswa_core.transitions import Transitions
 from rswa_msgs.msg import EpisodeReturn
 from rswa_ros.convert import transitions_to_msg
@@ -71,14 +77,19 @@ class _Source:
         self.decode = decoder(msgtype, installed_type(msgtype))
         self.raw: bytes | None = None
         self.time_ns = 0
-        self._value = None
+        self._msg = self._value = None
 
     def update(self, data: bytes, time_ns: int) -> None:
-        self.raw, self.time_ns, self._value = data, time_ns, None
+        self.raw, self.time_ns, self._msg, self._value = data, time_ns, None, None
+
+    def message(self):
+        if self._msg is None:
+            self._msg = self.decode(self.raw)
+        return self._msg
 
     def value(self):
         if self._value is None:
-            self._value = self.parse(self.decode(self.raw))
+            self._value = self.parse(self.message())
         return self._value
 
 
@@ -87,8 +98,12 @@ class _ResetCall:
     """A reset between its request and its episode's first action."""
     key: tuple
     request_ns: int
+    request_stamp: int | None  # the robot's time of taking the request (the event's stamp)
     response_ns: int | None = None
-    start: np.ndarray | None = None  # the episode's first observation, once the response came
+    candidate: np.ndarray | None = None  # the newest observation after the request, and when it came
+    candidate_ns: int = 0
+    command: tuple | None = None  # (the first command after the candidate, when it came)
+    start: np.ndarray | None = None  # the episode's first observation: the candidate at the response
     start_ns: int = 0
 
 
@@ -100,6 +115,7 @@ class ConversionReport:
     boundaries: Counter = field(default_factory=Counter)
     skipped: Counter = field(default_factory=Counter)  # periods that made no transition, by why
     clipped_actions: int = 0
+    late_samples: int = 0  # periods whose sample waited for the observation after its tick
     returns: list = field(default_factory=list)
     read: ReadReport = field(default_factory=ReadReport)
     seconds: float = 0.0
@@ -109,6 +125,7 @@ class ConversionReport:
         return {"bag": str(bag), "out": str(out), "env_id": env_id, "periods": self.periods,
                 "transitions": self.transitions, "episodes": self.episodes, "boundaries": dict(self.boundaries),
                 "skipped_periods": dict(self.skipped), "clipped_actions": self.clipped_actions,
+                "late_samples": self.late_samples,
                 "messages": self.read.messages, "seconds": round(self.seconds, 3),
                 "periods_per_s": round(self.periods / max(self.seconds, 1e-9)),
                 "episode_return": {"mean": float(np.mean(r)), "min": float(np.min(r)), "max": float(np.max(r))}
@@ -243,6 +260,7 @@ class _Converter:
         self.next_sample: int | None = None  # ns; None: the clock waits for the next observation
         self.previous: tuple | None = None  # (obs, action, time) of the last sample, the next step's start
         self.waiting_reset = False
+        self.late_sample = False  # a sample found nothing new: taken at the first observation's next message
         self.resets_seen: dict[tuple, None] = {}  # the calls seen (client, sequence number), the newest 100
         self.reset_call: _ResetCall | None = None  # the reset whose episode has not started yet
 
@@ -267,6 +285,10 @@ class _Converter:
             self.by_topic[m.topic].update(m.data, at)
             if self.reset_call is not None:
                 self.start_episode(m.topic, at)
+            elif self.late_sample and m.topic == self.observation[0].topic:
+                self.sample(at, late=True)
+            elif m.topic == self.action.topic and self.previous is not None and self.previous[1] is None:
+                self.previous = (self.previous[0], self.command(at), self.previous[2])
             elif self.next_sample is None and m.topic == self.observation[0].topic and not self.waiting_reset:
                 self.next_sample = at + self.half
         if self.next_sample is not None:  # the last period: every message up to its sample is in
@@ -280,7 +302,7 @@ class _Converter:
             call = self.reset_call
             if _is_response(event) and call is not None and call.key == key and call.response_ns is None:
                 call.response_ns = at
-                self.start_episode(self.observation[0].topic, at)
+                self.start_episode(None, at)
             return
         self.resets_seen[key] = None
         if len(self.resets_seen) > 100:
@@ -291,38 +313,49 @@ class _Converter:
                 and self.observation[0].time_ns > self.previous[2]:
             self.sample(at)
         self.episodes.end("reset", at)
-        self.next_sample, self.previous, self.waiting_reset = None, None, False
-        self.reset_call = _ResetCall(key, at)
+        self.next_sample, self.previous, self.waiting_reset, self.late_sample = None, None, False, False
+        self.reset_call = _ResetCall(key, at, _taken_at(event))
         if _is_response(event):  # a bag whose first event of the call is its response
             self.reset_call.response_ns = at
-            self.start_episode(self.observation[0].topic, at)
+            self.start_episode(None, at)
 
-    def start_episode(self, topic: str, at: int) -> None:
-        """The reset's episode, as a live env starts it: its first observation once the response came,
-        then its first action (the module's docstring)."""
+    def start_episode(self, topic: str | None, at: int) -> None:
+        """The reset's episode, as a live env starts it (the module's docstring): a message of `topic`
+        at `at` came while the call was open, or (topic None) its response. Until the response, the
+        newest observation after the request is the candidate start, and the first command after it
+        its action: the recorder can log a command, sent after the response, before the response."""
         call, first = self.reset_call, self.observation[0]
-        if call.response_ns is None or first.time_ns <= call.request_ns:
-            return
         if call.start is None:
-            if any(s.raw is None for s in self.observation):
+            if topic == first.topic and first.time_ns > call.request_ns \
+                    and all(s.raw is not None for s in self.observation) and self.after_reset(first, call):
+                try:
+                    call.candidate, call.candidate_ns, call.command = self.observation_vector(), at, None
+                except NonFinite:
+                    self.report.skipped["nan"] += 1  # the next observation may start it
+            if call.response_ns is None or call.candidate is None:
+                if topic == self.action.topic and call.candidate is not None and call.command is None:
+                    call.command = (self.command(at), at)
                 return
-            try:
-                call.start, call.start_ns = self.observation_vector(), first.time_ns
-            except NonFinite:
-                self.report.skipped["nan"] += 1  # the next observation may start it
+            call.start, call.start_ns = call.candidate, call.candidate_ns
+        if topic == self.action.topic and call.command is None:
+            call.command = (self.command(at), at)
+        if call.command is None:
             return
-        if topic != self.action.topic or self.action.time_ns <= max(call.start_ns, call.response_ns):
-            return
+        action, command_ns = call.command
+        self.previous = (call.start, action, command_ns)
+        # The reset's clock: ticks half a period after the request; the first that may hold the next state.
+        tick = call.request_ns + self.half
+        after = max(command_ns, call.start_ns + self.half)
+        self.next_sample = tick + ((after - tick) // self.period + 1) * self.period
+        self.reset_call = None
+
+    def command(self, at: int) -> np.ndarray:
+        """The newest command, within the config's bounds; a clipped one is counted."""
         try:
             command = self.action.value()
         except ValueError as e:
             raise BagError(f"{self.action.topic} at {at / 1e9:.3f} s: {e}") from None
-        self.previous = (call.start, self.clipped(command), at)
-        # The reset's clock: ticks half a period after the request; the first that may hold the next state.
-        tick = call.request_ns + self.half
-        after = max(at, call.start_ns + self.half)
-        self.next_sample = tick + ((after - tick) // self.period + 1) * self.period
-        self.reset_call = None
+        return self.clipped(command)
 
     def clipped(self, command: np.ndarray) -> np.ndarray:
         """The command within the config's bounds; a clipped one is counted."""
@@ -330,13 +363,23 @@ class _Converter:
         self.report.clipped_actions += int(np.any(clipped != command))
         return clipped
 
+    def after_reset(self, source: _Source, call: _ResetCall) -> bool:
+        try:
+            stamp = stamp_ns(source.message())
+        except ValueError as e:
+            raise BagError(f"{source.topic} at {source.time_ns / 1e9:.3f} s: {e}") from None
+        return after_reset(stamp, call.request_stamp)
+
     def observation_vector(self) -> np.ndarray:
         return np.concatenate([s.value() for s in self.observation])
 
-    def sample(self, at: int) -> None:
+    def sample(self, at: int, late: bool = False) -> None:
+        """The period's sample at `at`: its tick's, or (late) the observation's that came after it. A
+        late sample's action is the first command after it (the controller answers the state it
+        sees); until one comes, the one the robot holds."""
         report, episodes = self.report, self.episodes
-        report.periods += 1
-        previous, self.previous = self.previous, None
+        report.periods += not late
+        previous, self.previous, self.late_sample = self.previous, None, False
         if self.waiting_reset:
             report.skipped["waiting for a reset"] += 1
             return
@@ -349,10 +392,10 @@ class _Converter:
             self.next_sample = None  # the clock starts again with the next observation
             return
         if previous is not None and self.observation[0].time_ns <= previous[2]:
-            # Nothing new from the first observation source: the step goes on to the next period
-            # that has something, as a live step waits for its observation (until the timeout).
-            self.previous = previous
-            report.skipped["no new observation"] += 1
+            # Nothing new from the first observation source yet: the sample waits for its next
+            # message, as a live step waits for its observation (until the timeout: a gap).
+            self.previous, self.late_sample = previous, True
+            report.late_samples += 1
             return
         try:
             obs = self.observation_vector()
@@ -365,10 +408,12 @@ class _Converter:
         except ValueError as e:
             bad = next(s for s in self.sources if _fails(s))
             raise BagError(f"{bad.topic} at {bad.time_ns / 1e9:.3f} s: {e}") from None
-        self.previous = (obs, self.clipped(command), at)
+        self.previous = (obs, None if late else self.clipped(command), at)
         if previous is None:
             return
         obs0, action0, at0 = previous
+        if action0 is None:
+            action0 = self.clipped(command)
         reward, terminated, truncated = self.task.outcome(obs0, action0, obs, episodes.steps + 1,
                                                           values.get("reward"), values.get("terminated", False))
         episodes.add(obs0, action0, reward, obs, terminated, truncated, at0, at)
@@ -380,6 +425,13 @@ class _Converter:
     def close(self) -> None:
         self.episodes.close()
         self.writer.close()
+
+
+def _taken_at(info) -> int | None:
+    """The robot's time of taking the request, where this event is the service's taking it."""
+    if info.event_type != type(info).REQUEST_RECEIVED:
+        return None
+    return info.stamp.sec * 10**9 + info.stamp.nanosec or None
 
 
 def _is_response(info) -> bool:
