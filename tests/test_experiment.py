@@ -472,6 +472,10 @@ def test_a_sweep_gets_a_verdict_per_cell_against_its_base_and_waits_for_every_ru
     summary.write_text(json.dumps({"finished": False, "stopped_at_target": None}))
     rows = write_report(out, resamples=200, figure=False)["verdicts"]
     assert {v["verdict"] for v in rows} == {"not yet measured"} and rows[0]["pending_runs"] == 1
+    rows = {v["baseline"]: v for v in rows}  # each side counts its own cell's seeds
+    assert rows["TD3"]["baseline_seeds"] == {"finished": 2, "all": 3}
+    assert rows["TD3"]["reference_seeds"] == rows["TD3+RSWA hidden=128x128"]["baseline_seeds"] == {"finished": 3,
+                                                                                                  "all": 3}
 
 
 def test_a_run_that_stops_at_its_target_gets_the_auc_of_one_that_holds_it_to_the_budget(tmp_path):

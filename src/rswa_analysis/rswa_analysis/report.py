@@ -119,10 +119,17 @@ def load_runs(exp_dir: Path) -> list[RunResult]:
 
 
 def label_runs(runs: list[RunResult]) -> None:
-    """Labels among the runs reported (finished, with evaluations), as `rswa plot` labels the same runs."""
+    """Labels among the runs reported (finished, with evaluations), as `rswa plot` labels the same
+    runs. A run not reported yet takes the label of the reported runs it would share a label with
+    among all runs (its cell's), where there are such."""
     reported = [r for r in runs if r.reported]
     for r, text in zip(reported, run_labels([r.config for r in reported])):
         r.label = text
+    among_all = dict(zip(map(id, runs), run_labels([r.config for r in runs])))
+    cell_of = {(r.env, among_all[id(r)]): r.label for r in reported}
+    for r in runs:
+        if not r.reported:
+            r.label = cell_of.get((r.env, among_all[id(r)]), r.label)
 
 
 def config_key(config: dict) -> str:
@@ -367,7 +374,7 @@ def verdicts(runs: list[RunResult], cells: list[dict], comparisons: list[dict], 
     supported where neither does; not yet measured while a seed of either is still to finish. In a
     grid of one run per (env, weighting, seed) the methods are the weightings; in a sweep (`vary`)
     they are its cells, the reference its base, and any run of the env unfinished leaves every row
-    not yet measured (an unfinished run has no label to say which cell it belongs to)."""
+    not yet measured (a cell's seeds count its own unfinished runs)."""
     rows = []
     for env in sorted({r.env for r in runs}):
         in_env = [r for r in runs if r.env == env]
@@ -403,15 +410,18 @@ def _sweep_verdicts(env: str, in_env: list[RunResult], cells: list[dict], compar
     base = reference_cell(env_cells, reference)
     if base is None:
         return []
-    pending = sum(not r.reported for r in in_env)
+    def pending(c: dict) -> int:  # the cell's planned runs not finished yet
+        return sum(not r.reported for r in in_env if r.label == c["label"])
+
     rows = []
     for cell in env_cells:
         if cell is base:
             continue
-        row = {"env": env, "reference": base["label"], "baseline": cell["label"], "pending_runs": pending,
+        row = {"env": env, "reference": base["label"], "baseline": cell["label"],
+               "pending_runs": sum(not r.reported for r in in_env),  # a verdict waits for the env's every run
                "reference_cell": _verdict_cell(base), "baseline_cell": _verdict_cell(cell)}
         for side, c in (("reference", base), ("baseline", cell)):
-            row[f"{side}_seeds"] = {"finished": len(c["seeds"]), "all": len(c["seeds"]) + pending}
+            row[f"{side}_seeds"] = {"finished": len(c["seeds"]), "all": len(c["seeds"]) + pending(c)}
         rows.append(_decide(row, comparisons))
     return rows
 
