@@ -38,7 +38,7 @@ from typing import Callable
 
 import numpy as np
 
-from rswa_core.run_dir import CHECKPOINT, STATS, SUMMARY, node_log, read_jsonl, read_summary
+from rswa_core.run_dir import CHECKPOINT, STATS, SUMMARY, node_log, read_jsonl, read_progress, read_summary
 
 SOAK_JSON, SOAK_PLOT = "soak.json", "soak.png"
 
@@ -197,7 +197,7 @@ def main(commands: Callable[[Path], dict[str, list[str]]], run_dir: Path, schedu
     end = schedule.minutes * 60
     next_actor, next_recorder, next_sample, turn = schedule.actor_every, schedule.recorder_every, 0.0, 0
     learner_restart, recorder_gaps, events = None, [], []
-    progress = _Progress(run_dir / STATS)
+    progress = _Progress(run_dir)
     try:
         # Until the budget is done (the learner exits), or a failure: no new env step for STALL_S after the schedule.
         while startup is not None and learner.proc.poll() is None and not (now() > end and progress.stalled(STALL_S)):
@@ -264,30 +264,19 @@ STARTUP_LIMIT_S = 300.0  # from the nodes' start to the learner's first accepted
 STALL_S = 120.0  # after the schedule: this long without a new env step ends the soak
 
 
-def _latest_env_steps(stats: Path) -> int:
-    """The env_steps of the learner's newest stats record (0 before the first)."""
-    try:
-        with open(stats, "rb") as f:
-            f.seek(max(f.seek(0, os.SEEK_END) - 4096, 0))
-            lines = f.read().splitlines()
-    except FileNotFoundError:
-        return 0
-    for line in reversed(lines):
-        try:
-            return int(json.loads(line)["env_steps"])
-        except (ValueError, KeyError):  # a line being written, or the tail's cut first line
-            continue
-    return 0
+def _latest_env_steps(run_dir: Path) -> int:
+    """The learner's env steps at its newest stats period (0 before the first)."""
+    return (read_progress(run_dir) or {}).get("env_steps", 0)
 
 
 class _Progress:
     """When the learner's env_steps last grew."""
 
-    def __init__(self, stats: Path):
-        self.stats, self.steps, self.since = stats, -1, time.monotonic()
+    def __init__(self, run_dir: Path):
+        self.run_dir, self.steps, self.since = run_dir, -1, time.monotonic()
 
     def stalled(self, seconds: float) -> bool:
-        steps = _latest_env_steps(self.stats)
+        steps = _latest_env_steps(self.run_dir)
         if steps > self.steps:
             self.steps, self.since = steps, time.monotonic()
         return time.monotonic() - self.since > seconds
@@ -298,7 +287,7 @@ def _await_training(run_dir: Path, learner: Node, log) -> float | None:
     env step); None when the learner exits or STARTUP_LIMIT_S passes first."""
     started = time.monotonic()
     while time.monotonic() - started < STARTUP_LIMIT_S and learner.proc.poll() is None:
-        if _latest_env_steps(run_dir / STATS) > 0:
+        if _latest_env_steps(run_dir) > 0:
             waited = round(time.monotonic() - started, 1)
             log(f"first batch accepted {waited:g} s after the start: the schedule starts")
             return waited

@@ -55,6 +55,14 @@ def read_summary(run_dir: str | Path) -> dict:
     return json.loads((Path(run_dir) / SUMMARY).read_text())
 
 
+def read_progress(run_dir: str | Path) -> dict | None:
+    """The run's newest progress record (env steps, budget, returns, rate); None before the first."""
+    try:
+        return json.loads((Path(run_dir) / PROGRESS).read_text())
+    except (FileNotFoundError, json.JSONDecodeError):
+        return None
+
+
 def is_run_dir(path: str | Path) -> bool:
     """A run directory that has something to plot: its config and evaluations or stats."""
     path = Path(path)

@@ -24,7 +24,7 @@ from rswa_analysis.report import config_key, read_records
 from rswa_core.config import (ConfigError, load_config, merge, overrides_from_items, resolve_shipped, set_dotted,
                               to_dict)
 from rswa_core.options import default
-from rswa_core.run_dir import CELL_LOG, CHECKPOINT, EXPERIMENT_SPEC, PROGRESS, SUMMARY, new_run_dir
+from rswa_core.run_dir import CELL_LOG, CHECKPOINT, EXPERIMENT_SPEC, SUMMARY, new_run_dir, read_progress
 from rswa_core.signals import stop_on_signals
 from rswa_launch import local_run
 from rswa_launch.placement import Local, RayCluster, Resources, connect, resources_from, stop_together
@@ -257,11 +257,8 @@ def cell_state(run_dir: Path) -> str:
 
 
 def _progress_of(run_dir: Path) -> float:
-    try:
-        p = json.loads((run_dir / PROGRESS).read_text())
-        return p["env_steps"] / max(p["total_env_steps"], 1)
-    except (FileNotFoundError, json.JSONDecodeError, KeyError):
-        return 0.0
+    p = read_progress(run_dir) or {}
+    return p.get("env_steps", 0) / max(p.get("total_env_steps", 1), 1)
 
 
 def run_experiment(spec_name: str, out: Path | None = None, parallel: int | None = None,
