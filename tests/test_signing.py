@@ -289,10 +289,13 @@ def test_a_signed_run_trains_and_refuses_an_attacker(ros_env, tmp_path, listener
     report = verify_bag(out / BAG, read_key(key_file))
     keyless_beats = sum(deserialize_message(m.data, ActorStatus).actor_id == "keyless"
                         for m in read_messages(out / BAG, {"/rswa/actor_status"}))
-    # The recorder keeps every 10th policy (weights_every): the replay and the forgery may be among them.
+    # The recorder keeps every 10th policy message (weights_every): the replay and the forgery may be
+    # among them. A replay is one the bag holds after a newer policy, whether or not it holds the
+    # original (the learner's nonces grow with its versions).
     versions = [deserialize_message(m.data, PolicyWeights).version for m in read_messages(out / BAG, {"/rswa/policy"})]
+    signed = [v for v in versions if v != 10**6]
     expected = {"bad_signature": 1, "unsigned": keyless_beats + 1 + versions.count(10**6),
-                "replayed": len(versions) - len(set(versions))}
+                "replayed": sum(v <= max(signed[:i], default=-1) for i, v in enumerate(signed))}
     assert report["failed"] == {reason: n for reason, n in expected.items() if n}, (report, versions)
     assert len(report["run_ids"]) == 2 and report["run_ids"]["another-run"] == 1
     # One byte flipped in one recorded batch of the run is one more bad signature.
