@@ -40,7 +40,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from rswa_core.envs import make_env
 from rswa_core.errors import EnvError
 from rswa_core.topic_spec import (ActionSink, TopicEnvSpec, TopicTask, after_reset, load_spec, observation_vector,
-                                  robot_topic, stamp_ns)
+                                  robot_topic, stamp_ns, time_ns)
 from rswa_ros.topics import all_latched, first_unmatched
 
 MESSAGE_TYPES = {"sensor_msgs/msg/JointState": JointState, "std_msgs/msg/Float32MultiArray": Float32MultiArray,
@@ -177,7 +177,7 @@ class TopicEnv:
             info = msg.info
             if info.event_type == info.REQUEST_RECEIVED:
                 with self.changed:
-                    self.requests.add(None, "", None, info.stamp.sec * 10**9 + info.stamp.nanosec or None)
+                    self.requests.add(None, "", None, time_ns(info.stamp))
                     self.changed.notify_all()
 
         self._request_events = self.node.create_subscription(self.reset_client.srv_type.Event, topic, on_event, 10)

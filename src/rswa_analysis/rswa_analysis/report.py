@@ -413,12 +413,13 @@ def _sweep_verdicts(env: str, in_env: list[RunResult], cells: list[dict], compar
     def pending(c: dict) -> int:  # the cell's planned runs not finished yet
         return sum(not r.reported for r in in_env if r.label == c["label"])
 
+    unfinished = sum(not r.reported for r in in_env)  # a verdict waits for the env's every run
     rows = []
     for cell in env_cells:
         if cell is base:
             continue
         row = {"env": env, "reference": base["label"], "baseline": cell["label"],
-               "pending_runs": sum(not r.reported for r in in_env),  # a verdict waits for the env's every run
+               "pending_runs": unfinished,
                "reference_cell": _verdict_cell(base), "baseline_cell": _verdict_cell(cell)}
         for side, c in (("reference", base), ("baseline", cell)):
             row[f"{side}_seeds"] = {"finished": len(c["seeds"]), "all": len(c["seeds"]) + pending(c)}

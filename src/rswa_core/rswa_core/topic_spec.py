@@ -233,13 +233,16 @@ def observation_vector(msg, source: ObservationSource) -> np.ndarray:
     return values
 
 
+def time_ns(t) -> int | None:
+    """A builtin_interfaces Time (sec, nanosec) in ns; None for 0 (not stamped)."""
+    return t.sec * 10**9 + t.nanosec or None
+
+
 def stamp_ns(msg) -> int | None:
     """The robot's own time of a message, its header stamp, in ns; None for a type without a header
     or a zero stamp (a robot that does not stamp its messages)."""
     header = getattr(msg, "header", None)
-    if header is None:
-        return None
-    return header.stamp.sec * 10**9 + header.stamp.nanosec or None
+    return None if header is None else time_ns(header.stamp)
 
 
 def after_reset(stamp: int | None, request_stamp: int | None) -> bool:

@@ -56,7 +56,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 
 from rswa_core import run_dir
 from rswa_core.topic_spec import (REWARD_TYPE, TERMINATED_TYPE, NonFinite, TopicEnvSpec, TopicTask, action_vector,
-                                  after_reset, observation_vector, robot_topic, stamp_ns)
+                                  after_reset, observation_vector, robot_topic, stamp_ns, time_ns)
 from rswa_core.transitions import Transitions
 from rswa_msgs.msg import EpisodeReturn
 from rswa_ros.convert import transitions_to_msg
@@ -100,11 +100,9 @@ class _ResetCall:
     request_ns: int
     request_stamp: int | None  # the robot's time of taking the request (the event's stamp)
     response_ns: int | None = None
-    candidate: np.ndarray | None = None  # the newest observation after the request, and when it came
-    candidate_ns: int = 0
-    command: tuple | None = None  # (the first command after the candidate, when it came)
-    start: np.ndarray | None = None  # the episode's first observation: the candidate at the response
+    start: np.ndarray | None = None  # the newest observation after the request; fixed once the response came
     start_ns: int = 0
+    command: tuple | None = None  # (the first command after the start, when it came)
 
 
 @dataclass
@@ -322,24 +320,19 @@ class _Converter:
     def start_episode(self, topic: str | None, at: int) -> None:
         """The reset's episode, as a live env starts it (the module's docstring): a message of `topic`
         at `at` came while the call was open, or (topic None) its response. Until the response, the
-        newest observation after the request is the candidate start, and the first command after it
-        its action: the recorder can log a command, sent after the response, before the response."""
+        newest observation after the request is the start, and the first command after it its
+        action: the recorder can log a command, sent after the response, before the response."""
         call, first = self.reset_call, self.observation[0]
-        if call.start is None:
-            if topic == first.topic and first.time_ns > call.request_ns \
-                    and all(s.raw is not None for s in self.observation) and self.after_reset(first, call):
-                try:
-                    call.candidate, call.candidate_ns, call.command = self.observation_vector(), at, None
-                except NonFinite:
-                    self.report.skipped["nan"] += 1  # the next observation may start it
-            if call.response_ns is None or call.candidate is None:
-                if topic == self.action.topic and call.candidate is not None and call.command is None:
-                    call.command = (self.command(at), at)
-                return
-            call.start, call.start_ns = call.candidate, call.candidate_ns
-        if topic == self.action.topic and call.command is None:
+        fixed = call.response_ns is not None and call.start is not None
+        if not fixed and topic == first.topic and first.time_ns > call.request_ns \
+                and all(s.raw is not None for s in self.observation) and self.after_reset(first, call):
+            try:
+                call.start, call.start_ns, call.command = self.observation_vector(), at, None
+            except NonFinite:
+                self.report.skipped["nan"] += 1  # the next observation may start it
+        if topic == self.action.topic and call.start is not None and call.command is None:
             call.command = (self.command(at), at)
-        if call.command is None:
+        if call.response_ns is None or call.start is None or call.command is None:
             return
         action, command_ns = call.command
         self.previous = (call.start, action, command_ns)
@@ -429,9 +422,7 @@ class _Converter:
 
 def _taken_at(info) -> int | None:
     """The robot's time of taking the request, where this event is the service's taking it."""
-    if info.event_type != type(info).REQUEST_RECEIVED:
-        return None
-    return info.stamp.sec * 10**9 + info.stamp.nanosec or None
+    return time_ns(info.stamp) if info.event_type == type(info).REQUEST_RECEIVED else None
 
 
 def _is_response(info) -> bool:
