@@ -14,11 +14,13 @@ from rswa_core.reference import LoopCriticUpdate, LoopMLPs
 from rswa_core.weighting import Weighting, allocate_by_td_error, mix, random_simplex_weights
 
 
-@pytest.mark.parametrize("members, shared_input, layer_norm", [(1, True, False), (7, True, False), (7, False, False),
-                                                               (7, True, True), (20, False, True)])
-def test_vectorised_ensemble_matches_loop_forward_and_gradients(members, shared_input, layer_norm):
+@pytest.mark.parametrize("members, shared_input, layer_norm, chunk, dot_output",
+                         [(1, True, False, None, False), (7, True, False, None, False), (7, False, False, 2, False),
+                          (7, True, True, 3, False), (20, False, True, 6, False), (7, True, False, 2, True),
+                          (7, False, True, None, True)])
+def test_vectorised_ensemble_matches_loop_forward_and_gradients(members, shared_input, layer_norm, chunk, dot_output):
     torch.manual_seed(0)
-    ens = EnsembleMLP(members, 9, [32, 16], 1, layer_norm=layer_norm)
+    ens = EnsembleMLP(members, 9, [32, 16], 1, layer_norm=layer_norm, chunk=chunk, dot_output=dot_output)
     if layer_norm:  # not the identity init, so that a scale or shift given to the wrong member would show
         for norm in ens.norms:
             torch.nn.init.uniform_(norm.scale, 0.5, 1.5)
@@ -43,6 +45,23 @@ def test_vectorised_ensemble_matches_loop_forward_and_gradients(members, shared_
             reference = [x for x in loop.members[m] if isinstance(x, torch.nn.LayerNorm)][li]
             torch.testing.assert_close(norm.scale.grad[m, 0], reference.weight.grad, rtol=1e-10, atol=1e-12)
             torch.testing.assert_close(norm.shift.grad[m, 0], reference.bias.grad, rtol=1e-10, atol=1e-12)
+
+
+def test_a_members_outputs_and_gradients_do_not_depend_on_its_chunk():
+    """Chunks of 2, 3 and all 11 members (the last two split 5+6 and 11): the same bits, so the
+    chunk size, which follows the batch, never changes a run."""
+    torch.manual_seed(0)
+    x, grad = torch.randn(40, 9), torch.randn(11, 40, 1)
+    results = []
+    for chunk in (2, 3, 11):
+        ens = EnsembleMLP(11, 9, [32, 16], 1, chunk=chunk)
+        ens.load_state_dict(EnsembleMLP(11, 9, [32, 16], 1).state_dict() if not results else results[0][2])
+        out = ens(x)
+        out.backward(grad)
+        results.append((out.detach(), [p.grad for p in ens.parameters()], ens.state_dict()))
+    for out, grads, _ in results[1:]:
+        assert torch.equal(out, results[0][0])
+        assert all(torch.equal(a, b) for a, b in zip(grads, results[0][1]))
 
 
 def test_member_slice_selects_one_group():

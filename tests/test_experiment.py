@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from helpers import wait_for
+from helpers import ROOT, wait_for
 
 from rswa_analysis.report import area_under_curve, improvement_interval, iqm_interval, write_report
 from rswa_core.config import ConfigError
@@ -347,6 +347,29 @@ def test_the_paper_scale_ppo_spec_pairs_each_seed_on_the_recipe():
         assert cfg.ensemble.k == (100 if cell.weighting == "rswa" else 1)
         assert cfg.ppo.normalize_obs and cfg.ppo.normalize_rewards and cfg.ppo.anneal_lr
     assert spec.checkpoint_every % load_config("ppo-none").ppo.rollout_steps == 0  # checkpoints fall between rollouts
+
+
+def test_recorded_runs_keep_their_keys_when_a_config_field_is_added():
+    """paper-ppo-1m's runs.json predates ppo.value_targets. Read today, a record's config takes the
+    field's default, and its key is what it was; a departure from the default is a new key. So the
+    own-target grid finds its plain PPO cells among those records, and runs only its new ones."""
+    from rswa_analysis.report import config_key, read_records
+    from rswa_core.config import TrainConfig, from_dict, merge, to_dict
+
+    recorded = ROOT / "docs/results/paper-ppo-1m"
+    raw = json.loads((recorded / REPORT_RUNS).read_text())["runs"][0]["config"]
+    assert "value_targets" not in raw["ppo"]  # recorded before the field existed
+    today = to_dict(from_dict(TrainConfig, raw))
+    assert today["ppo"]["value_targets"] == "shared" and config_key(today) == config_key(raw)
+    assert config_key(merge(today, {"ppo": {"value_targets": "own"}})) != config_key(raw)
+
+    spec = load_spec("paper-ppo-1m-own-targets")
+    keys = {config_key(r.config) for r in read_records(recorded, yaml.safe_load(
+        (ROOT / "src/rswa_launch/rswa_launch/experiments/paper-ppo-1m-own-targets.yaml").read_text()))}
+    found = [c for c in cells(spec) if config_key(to_dict(cell_config(spec, c))) in keys]
+    assert [(c.env, c.weighting, c.seed) for c in found] == [("Walker2d-v5", "none", s) for s in range(5)]
+    own = [cell_config(spec, c) for c in cells(spec) if c.weighting == "rswa"]
+    assert len(own) == 10 and all(cfg.ppo.value_targets == "own" and cfg.ensemble.k == 100 for cfg in own)
 
 
 def test_the_verdict_table_says_supported_not_supported_or_not_yet_measured(tmp_path):

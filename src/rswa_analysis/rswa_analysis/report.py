@@ -12,6 +12,7 @@ probability of improvement of the reference method over each other one.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from collections import defaultdict
@@ -22,7 +23,7 @@ import numpy as np
 import yaml
 
 from rswa_core import seeds
-from rswa_core.config import to_dict
+from rswa_core.config import TrainConfig, to_dict
 from rswa_core.run_dir import (CONFIG, EPISODES, EVALUATIONS, EXPERIMENT_SPEC, REPORT, REPORT_JSON, REPORT_MD,
                                REPORT_RUNS, STATS, SUMMARY, read_config, read_jsonl)
 from .labels import run_labels
@@ -133,8 +134,28 @@ def label_runs(runs: list[RunResult]) -> None:
 
 
 def config_key(config: dict) -> str:
-    """Two runs with the same key are the same run (deterministic on one machine)."""
-    return json.dumps(config, sort_keys=True)
+    """Two runs with the same key are the same run (deterministic on one machine). The key holds what
+    departs from TrainConfig's defaults, so that a field added later, at a default that keeps the old
+    behaviour, leaves the keys of recorded runs as they were."""
+    return json.dumps(departures(config, _default_config()), sort_keys=True)
+
+
+@functools.cache
+def _default_config() -> dict:
+    return to_dict(TrainConfig())
+
+
+def departures(config: dict, defaults: dict) -> dict:
+    """The nested entries of config that are not defaults' own."""
+    out = {}
+    for key, value in config.items():
+        if isinstance(value, dict) and isinstance(defaults.get(key), dict):
+            nested = departures(value, defaults[key])
+            if nested:
+                out[key] = nested
+        elif key not in defaults or defaults[key] != value:
+            out[key] = value
+    return out
 
 
 # --- a report's runs, kept beside it (REPORT_RUNS) ---

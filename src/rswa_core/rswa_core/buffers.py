@@ -227,12 +227,13 @@ def generalized_advantages(reward: np.ndarray, value: np.ndarray, next_value: np
                            terminated: np.ndarray, segment_end: np.ndarray, gamma: float,
                            lam: float) -> np.ndarray:
     """GAE over rows in time order. Terminated: no bootstrap; truncated or stream end: bootstrap from
-    V(next_obs) but carry no advantage across the boundary. All inputs [T] -> advantages [T]."""
-    delta = reward + gamma * (1.0 - terminated) * next_value - value  # [T]
+    V(next_obs) but carry no advantage across the boundary. reward, terminated, segment_end [T];
+    value, next_value [T], or [K, T] for K value functions at once -> advantages of value's shape."""
+    delta = reward + gamma * (1.0 - terminated) * next_value - value  # [T] or [K, T]
     carry = gamma * lam * (1.0 - segment_end)  # [T]
     advantages = np.zeros_like(delta)
-    running = 0.0
-    for t in range(len(delta) - 1, -1, -1):
-        running = delta[t] + carry[t] * running
-        advantages[t] = running
+    running = 0.0 if delta.ndim == 1 else np.zeros(delta.shape[:-1], delta.dtype)  # [] or [K]
+    for t in range(delta.shape[-1] - 1, -1, -1):
+        running = delta[..., t] + carry[t] * running
+        advantages[..., t] = running
     return advantages

@@ -19,6 +19,8 @@ import yaml
 WEIGHTINGS = ("rswa", "rswu", "averaged", "bootstrapped", "none")
 
 ALGORITHMS = ("td3", "sac", "ppo")
+# How PPO's K value nets read eq. 4 (rswa_core.ppo; docs/algorithm.md, "PPO").
+PPO_VALUE_TARGETS = ("shared", "own")
 PRECISIONS = ("fp32", "bf16")
 DEVICES = ("auto", "cpu", "cuda")
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
@@ -97,6 +99,10 @@ class PPOConfig:
     normalize_rewards: bool = doc("rewards divided by the running std of the discounted return (CleanRL, "
                                   "SB3 VecNormalize)", True)
     reward_clip: float = doc("clip of the scaled rewards", 10.0)
+    value_targets: str = doc("how the K value nets read eq. 4. shared: all regress to the GAE return of the mixed "
+                             "value, with one draw of weights per rollout. own: each net to its own GAE return, "
+                             "the loss's weights redrawn every minibatch and of mean 1, and the ensemble's gradient "
+                             "norm counted as one net's in the clip", "shared")
 
 
 @dataclass
@@ -175,6 +181,8 @@ class TrainConfig:
             (self.td3.policy_delay >= 1, "td3.policy_delay must be >= 1"),
             (self.ppo.rollout_steps >= self.ppo.minibatch_size > 0, "ppo.rollout_steps must be >= minibatch_size > 0"),
             (self.ppo.obs_clip > 0 and self.ppo.reward_clip > 0, "ppo.obs_clip and ppo.reward_clip must be > 0"),
+            (self.ppo.value_targets in PPO_VALUE_TARGETS,
+             f"ppo.value_targets must be one of {PPO_VALUE_TARGETS}, not {self.ppo.value_targets!r}"),
         ]
         for ok, message in checks:
             if not ok:

@@ -33,12 +33,25 @@ class EnsembleLayerNorm(nn.Module):
         self.shift = nn.Parameter(torch.zeros(members, 1, features))
 
 
+# Floats of one layer's activations that a chunk of members holds (2 MB): the fastest chunks on a
+# 2-core EPYC (family 26) for PPO's K=100 64x64 value nets on a minibatch of 64 (all in one) and on
+# a rollout of 2,048 (4 a chunk), and for TD3's 2x256 critics on 256 (8 a chunk).
+ACTIVATION_BUDGET = 1 << 19
+
+
 class EnsembleMLP(nn.Module):
     """M MLPs with ReLU hidden layers; output [M, B, out].
 
-    Members are evaluated `chunk` at a time, each chunk through the whole MLP: every chunk is one
-    batched matmul per layer, and its activations stay in cache. All M at once would stream
-    activations of M*B*hidden floats (52 MB per layer at M=200, B=256) through memory.
+    Members are evaluated in chunks, each chunk through the whole MLP: every chunk is one batched
+    matmul per layer, and its activations stay in cache. All M at once would stream activations of
+    M*B*hidden floats (52 MB per layer at M=200, B=256) through memory. A chunk holds as many
+    members as fit ACTIVATION_BUDGET, and at least 2 (`chunk` sets the least instead). Every
+    member's arithmetic is the same whatever the chunk, but in a chunk of one, which takes another
+    matmul kernel: so none is made.
+
+    dot_output: an output layer of one unit as a product and a sum over its inputs, not a batched
+    matrix-vector product (which runs at a small fraction of the hidden layers' rate on CPUs). It
+    rounds differently, so it is an option: PPO's own-target reading takes it.
 
     precision "bf16": the matmuls (forward and backward) run in bfloat16 under autocast, on CPU
     (AMX) or CUDA; the parameters, their gradients and the output stay fp32.
@@ -48,10 +61,12 @@ class EnsembleMLP(nn.Module):
     """
 
     def __init__(self, members: int, in_features: int, hidden: Sequence[int], out_features: int,
-                 chunk: int = 16, precision: str = "fp32", layer_norm: bool = False):
+                 chunk: int | None = None, precision: str = "fp32", layer_norm: bool = False,
+                 dot_output: bool = False):
         super().__init__()
         sizes = [in_features, *hidden, out_features]
-        self.members, self.chunk, self.precision = members, chunk, precision
+        self.members, self.chunk, self.precision, self.widest = members, chunk, precision, max(sizes)
+        self.dot_output = dot_output and out_features == 1
         self.layers = nn.ModuleList(EnsembleLinear(members, a, b) for a, b in zip(sizes[:-1], sizes[1:]))
         self.norms = nn.ModuleList(EnsembleLayerNorm(members, h) for h in hidden) if layer_norm else None
 
@@ -69,22 +84,26 @@ class EnsembleMLP(nn.Module):
         if members is not None:
             params = [tuple(t[members] for t in p) for p in params]
         count = params[0][0].shape[0]
-        if count <= self.chunk:
+        chunk = self.chunk or max(2, ACTIVATION_BUDGET // (x.shape[-2] * self.widest))
+        chunks = count // chunk  # chunks of at least `chunk` members each, their sizes 1 apart at most
+        if chunks <= 1:
             return self._mlp(x, params)
-        pieces = [[t.split(self.chunk) for t in p] for p in params]
-        xs = x.split(self.chunk) if x.dim() == 3 else [x] * len(pieces[0][0])
+        pieces = [[t.tensor_split(chunks) for t in p] for p in params]
+        xs = x.tensor_split(chunks) if x.dim() == 3 else [x] * chunks
         return torch.cat([self._mlp(xc, [tuple(t[c] for t in p) for p in pieces]) for c, xc in enumerate(xs)])
 
-    @staticmethod
-    def _mlp(x: torch.Tensor, params) -> torch.Tensor:
+    def _mlp(self, x: torch.Tensor, params) -> torch.Tensor:
+        last = len(params) - 1
         for i, (weight, bias, *norm) in enumerate(params):
             if x.dim() == 2:
                 x = x.expand(weight.shape[0], *x.shape)  # a view: the shared input is not copied per member
+            if i == last and self.dot_output:  # [M, B, in] . [M, 1, in] -> [M, B, 1]
+                return (x * weight.transpose(1, 2)).sum(-1, keepdim=True) + bias
             x = torch.baddbmm(bias, x, weight)
             if norm:
                 scale, shift = norm
                 x = torch.addcmul(shift, nn.functional.layer_norm(x, x.shape[-1:]), scale)
-            if i < len(params) - 1:
+            if i < last:
                 x = x.relu_()  # in place: baddbmm's (and addcmul's) backward does not need its output
         return x
 

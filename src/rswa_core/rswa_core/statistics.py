@@ -35,6 +35,8 @@ STATISTICS = (
     Statistic("td_error_max", "update"),
     Statistic("approx_kl", "update", "ppo/approx_kl", monitor="KL"),
     Statistic("entropy", "update", "ppo/entropy", monitor="entropy"),
+    Statistic("grad_clip_rate", "update", "ppo/grad_clip_rate", monitor="clipped", shown_as="{:.2f}"),
+    Statistic("value_diversity", "update", "ppo/value_diversity"),
     Statistic("critic_weights", "update", "critics/weight_max", per_critic=True),
     Statistic("critic_td_errors", "update", per_critic=True),
     Statistic("policy_version", "node", monitor="policy", shown_as="v{}"),

@@ -22,6 +22,8 @@ float64 td_error_min
 float64 td_error_max
 float64 approx_kl             # PPO: mean approximate KL of the new policy to the rollout's, over the epochs; NaN else
 float64 entropy               # PPO: mean entropy of the policy over the epochs; NaN else
+float64 grad_clip_rate        # PPO: share of the last rollout's minibatch steps whose gradient-norm clip cut the step; NaN else
+float64 value_diversity       # PPO: std over the K value nets of their values on the last rollout, over the mean |value|; NaN else
 float32[] critic_weights      # the K weights w_k of the last update, in critic order (RSWA: sorted by TD error)
 float32[] critic_td_errors    # the K online critics' |TD errors| of the last update (RSWA may sort by the target's)
 float64 version_lag_mean      # mean (latest version - batch policy_version) of batches accepted in the period
