@@ -1,6 +1,7 @@
 """`rswa experiment` and `rswa report`: a real tiny grid (real MuJoCo, real training processes), a
 kill in the middle of a cell, the resume, and the report's numbers against the run directories."""
 
+import itertools
 import json
 import os
 import signal
@@ -447,7 +448,88 @@ def test_a_verdict_waits_for_every_run_its_spec_plans_also_those_not_started(tmp
     assert verdict["verdict"] == "not yet measured"
     assert verdict["reference_seeds"] == verdict["baseline_seeds"] == {"finished": 2, "all": 3}
     assert waiting["not_started"] == 2 and len(waiting["unfinished"]) == 2
-    assert "Left out, not finished: 2 runs, 2 of them not started." in (tmp_path / "with" / REPORT_MD).read_text()
+    waiting_text = (tmp_path / "with" / REPORT_MD).read_text()
+    assert "Left out, not finished: 2 runs, 2 of them not started." in waiting_text
+    # P(final higher) is 1.00 [1.00, 1.00] on the 2 seeds of each: every pair goes one way, so every
+    # resample agrees, and the interval says nothing. No star until every planned seed has finished.
+    row = next(line for line in waiting_text.splitlines() if line.startswith("| InvertedPendulum-v5 | TD3+RSWA vs"))
+    assert "1.00 [1.00, 1.00]" in row and "*" not in row
+    decided_text = (tmp_path / "without" / REPORT_MD).read_text()
+    assert "1.00 [1.00, 1.00] *" in decided_text  # without the spec's plan, the 2 seeds are all there are
+
+
+def test_the_smallest_callable_p_is_the_least_that_clears_half_over_every_order_of_the_seeds():
+    """3 seeds against 3: P = 7/9 cannot clear 0.5 whatever the order, 8/9 can; 2 against 2 only a
+    clean sweep, whose interval is a point. (5 against 5, at the report's 2,000 resamples: 0.84
+    [0.52, 1.00].)"""
+    from rswa_analysis.report import improvement_interval, smallest_callable_p
+
+    p, lo, hi = smallest_callable_p(3, 3, 200)
+    assert p == pytest.approx(8 / 9) and lo > 0.5
+    sevens = [(x, [v for v in range(6) if v not in x]) for x in itertools.combinations(range(6), 3)
+              if sum(a > b for a in x for b in range(6) if b not in x) == 7]
+    assert sevens and all(improvement_interval(x, y, 200)[1] <= 0.5 for x, y in sevens)
+    assert smallest_callable_p(2, 2, 200) == [1.0, 1.0, 1.0]
+
+
+def test_runs_json_keeps_each_runs_source_within_its_experiment(tmp_path):
+    from rswa_analysis.report import source_within
+
+    exp = tmp_path / "exp"
+    synthetic_run(exp / "InvertedPendulum-v5" / "td3-rswa" / "seed0", [(1000, 10.0, 1.0)])
+    write_report(exp, figure=False, resamples=100)
+    (record,) = json.loads((exp / REPORT / REPORT_RUNS).read_text())["runs"]
+    assert record["source"] == "InvertedPendulum-v5/td3-rswa/seed0"
+    # A record from another machine's experiment directory keeps the cell's path within it.
+    old = Path("/work/ppo-grid/runs/paper-ppo-1m/Walker2d-v5/ppo-none/seed0")
+    assert source_within(old, Path("runs/paper-ppo-1m")) == Path("Walker2d-v5/ppo-none/seed0")
+
+
+def test_a_spec_holds_a_method_to_several_published_tables_of_evaluations(tmp_path):
+    """Two published tables of evaluation returns (learning curves' points at the budget): the
+    final evaluation's mean over seeds is held to each, in a table per source."""
+    out = tmp_path / "exp"
+    for seed in range(3):
+        synthetic_run(out / f"seed{seed}", [(5000, 100.0, 1.0), (10_000, 300.0 + 10 * seed, 2.0)], seed=seed,
+                      ensemble__weighting="none", ensemble__k=1)
+    tables = [{"source": "low", "method": "none", "metric": "evaluation", "scores": {"InvertedPendulum-v5": [200, 50]}},
+              {"source": "high", "method": "none", "metric": "evaluation",
+               "scores": {"InvertedPendulum-v5": [320, 20]}}]
+    (out / EXPERIMENT_SPEC).write_text(yaml.safe_dump({"name": "synthetic", "published": tables}))
+    results = write_report(out, figure=False, resamples=100)
+    assert [(p["source"], p["versus"]) for p in results["parity"]] == [("low", "above"), ("high", "within")]
+    text = (out / REPORT / REPORT_MD).read_text()
+    assert text.count("## Against the published table") == 2
+    assert "| InvertedPendulum-v5 | none | 3 | - | 310.0 ± 10.0 | 200.0 ± 50.0 | above |" in text
+    with pytest.raises(ConfigError, match="published must be"):
+        load_spec(str(_spec_file(tmp_path, {**SPEC, "published": [{**tables[0], "metric": "best"}]})))
+
+
+def _spec_file(tmp_path: Path, spec: dict) -> Path:
+    path = tmp_path / "spec.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    return path
+
+
+def test_the_verdict_sets_the_clip_rates_of_both_arms_side_by_side(tmp_path):
+    """PPO's stats records carry grad_clip_rate: the report takes their second half's mean per run,
+    its cells the mean over seeds, and the verdict row marks rates more than 2x apart."""
+    out = tmp_path / "exp"
+    for weighting, rate, level in (("rswa", 0.6, 900), ("none", 0.2, 100)):
+        for seed in range(2):
+            run = synthetic_run(out / weighting / f"seed{seed}", [(5000, level, 1.0), (10_000, level + seed, 2.0)],
+                                seed=seed, algo="ppo", ensemble__weighting=weighting,
+                                ensemble__k=1 if weighting == "none" else 3)
+            (run / "stats.jsonl").write_text("".join(json.dumps(
+                {"grad_clip_rate": 1.0 if i < 2 else rate, "value_diversity": 0.0 if weighting == "none" else 0.1})
+                + "\n" for i in range(4)))  # the first half (1.0) is left out
+    results = write_report(out, figure=False, resamples=100)
+    by_label = {c["weighting"]: c for c in results["cells"]}
+    assert by_label["rswa"]["updates"] == {"grad_clip_rate": pytest.approx(0.6), "value_diversity": pytest.approx(0.1),
+                                           "seeds": 2}
+    text = (out / REPORT / REPORT_MD).read_text()
+    assert "| 0.60 vs 0.20 (differ) |" in text
+    assert "| PPO+RSWA | 2 | 0.600 | 0.1000 |" in text
 
 
 def test_the_report_names_the_machines_its_runs_trained_on(tmp_path):

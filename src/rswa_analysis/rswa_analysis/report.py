@@ -13,6 +13,7 @@ probability of improvement of the reference method over each other one.
 from __future__ import annotations
 
 import functools
+import itertools
 import json
 import math
 from collections import defaultdict
@@ -50,6 +51,7 @@ class RunResult:
     stopped_at_target: dict | None
     path: Path
     critics: dict | None = None  # critic_diagnostics of its stats.jsonl (None: no per-critic records)
+    updates: dict | None = None  # update_diagnostics of its stats.jsonl (None: not recorded)
     cpu_s: float | None = None  # training CPU seconds over all its processes (None: predates the record)
     update_step: int = 0
     env_steps: int = 0
@@ -111,7 +113,7 @@ def load_runs(exp_dir: Path) -> list[RunResult]:
                               np.asarray([e["return"] for e in evals], float), [e.get("wall_s") for e in evals],
                               [e.get("value_estimate") for e in evals], [e.get("discounted_return") for e in evals],
                               bool(summary.get("finished")), summary.get("stopped_at_target"), run,
-                              critic_diagnostics(read_jsonl(run / STATS)), summary.get("cpu_s"),
+                              *_diagnostics(read_jsonl(run / STATS)), summary.get("cpu_s"),
                               int(summary.get("update_step", 0)), int(summary.get("env_steps", 0)),
                               tuple(e["return"] for e in read_jsonl(run / EPISODES)), cfg,
                               machines=summary.get("machines", []), eval_cpu_s=[e.get("cpu_s") for e in evals]))
@@ -159,11 +161,13 @@ def departures(config: dict, defaults: dict) -> dict:
 
 
 # --- a report's runs, kept beside it (REPORT_RUNS) ---
-def run_record(r: RunResult) -> dict:
+def run_record(r: RunResult, exp_dir: Path | None = None) -> dict:
     """What the report reads of a finished run: its evaluations, its summary's counters, its critics'
-    diagnostics and the training episodes' window (not the episodes, stats or checkpoint)."""
-    return {"config": r.config, "source": str(r.path), "finished": True, "stopped_at_target": r.stopped_at_target,
-            "cpu_s": r.cpu_s, "update_step": r.update_step, "env_steps": r.env_steps, "critics": r.critics,
+    and updates' diagnostics and the training episodes' window (not the episodes, stats or
+    checkpoint). Its source: the run directory within its experiment directory."""
+    return {"config": r.config, "source": str(source_within(r.path, exp_dir)), "finished": True,
+            "stopped_at_target": r.stopped_at_target, "cpu_s": r.cpu_s, "update_step": r.update_step,
+            "env_steps": r.env_steps, "critics": r.critics, "updates": r.updates,
             "evaluations": {"env_steps": r.steps.tolist(), "return": r.returns.tolist(), "wall_s": r.wall_s,
                             "cpu_s": r.eval_cpu_s,
                             "value_estimate": r.value_estimates, "discounted_return": r.discounted_returns},
@@ -175,7 +179,8 @@ def from_record(d: dict, where: Path) -> RunResult:
     return RunResult(*identity(cfg),
                      np.asarray(e["env_steps"], float), np.asarray(e["return"], float),
                      e["wall_s"], e["value_estimate"], e["discounted_return"], True, d["stopped_at_target"],
-                     Path(d["source"]), d["critics"], d["cpu_s"], int(d["update_step"]), int(d["env_steps"]),
+                     Path(d["source"]), d["critics"], d.get("updates"), d["cpu_s"], int(d["update_step"]),
+                     int(d["env_steps"]),
                      tuple(d["last_training_returns"]), cfg, where, machines=d.get("machines", []),
                      eval_cpu_s=e.get("cpu_s", [None] * len(e["env_steps"])))
 
@@ -200,11 +205,24 @@ def read_records(path: Path, spec: dict | None = None) -> list[RunResult]:
     return records
 
 
-def write_records(path: Path, runs: list[RunResult], spec: dict) -> None:
-    """runs: the reported ones."""
+def write_records(path: Path, runs: list[RunResult], spec: dict, exp_dir: Path | None = None) -> None:
+    """runs: the reported ones; exp_dir: the experiment directory their sources are within."""
     kept = sorted(runs, key=lambda r: (r.env, r.label, r.seed))
     path.write_text(json.dumps({"experiment": {k: spec.get(k) for k in ("name", "config", "set")},
-                                "runs": [run_record(r) for r in kept]}, indent=1) + "\n")
+                                "runs": [run_record(r, exp_dir) for r in kept]}, indent=1) + "\n")
+
+
+def source_within(path: Path, exp_dir: Path | None) -> Path:
+    """A run directory relative to its experiment directory: a cell's path (ENV/ALGO-WEIGHTING/.../seedN).
+    An absolute path that another machine's experiment directory held (a record of an older report)
+    keeps what follows that directory's name, the experiment's."""
+    path = Path(path)
+    if exp_dir is not None and path.is_relative_to(exp_dir):
+        return path.relative_to(exp_dir)
+    if path.is_absolute() and exp_dir is not None and exp_dir.name in path.parts:
+        parts = path.parts
+        return Path(*parts[len(parts) - parts[::-1].index(exp_dir.name):])
+    return path
 
 
 def not_started(path: Path, cfg: dict) -> RunResult:
@@ -217,7 +235,9 @@ def not_started(path: Path, cfg: dict) -> RunResult:
 def with_planned(runs: list[RunResult], planned: dict[Path, dict]) -> list[RunResult]:
     """runs, and a not-started run for each planned config (run directory -> config) none of them is."""
     present = {config_key(r.config) for r in runs}
-    return runs + [not_started(path, cfg) for path, cfg in planned.items() if config_key(cfg) not in present]
+    out = runs + [not_started(path, cfg) for path, cfg in planned.items() if config_key(cfg) not in present]
+    label_runs(out)
+    return out
 
 
 def with_records(runs: list[RunResult], records: list[RunResult]) -> list[RunResult]:
@@ -229,6 +249,22 @@ def with_records(runs: list[RunResult], records: list[RunResult]) -> list[RunRes
     out = [r for r in runs if r.reported or config_key(r.config) not in recorded] + records
     label_runs(out)
     return out
+
+
+def _diagnostics(records: list[dict]) -> tuple[dict | None, dict | None]:
+    return critic_diagnostics(records), update_diagnostics(records)
+
+
+def update_diagnostics(records: list[dict], from_fraction: float = 0.5) -> dict | None:
+    """What PPO's updates did over the later part of training, mean over the stats records (each
+    the newest rollout's): the share of minibatch steps whose gradient-norm clip cut the step, and
+    how far apart the K value nets' values are (value_diversity). None where no record has them."""
+    rows = [r for r in records if math.isfinite(r.get("grad_clip_rate", math.nan))]
+    rows = rows[int(len(rows) * from_fraction):]
+    if not rows:
+        return None
+    return {"records": len(rows), **{key: float(np.mean([r[key] for r in rows]))
+                                     for key in ("grad_clip_rate", "value_diversity")}}
 
 
 def critic_diagnostics(records: list[dict], from_fraction: float = 0.5) -> dict | None:
@@ -287,6 +323,23 @@ def improvement_interval(x, y, resamples: int = RESAMPLES, seed: int = 0) -> tup
 
     pair = (np.asarray(x, float).reshape(-1, 1), np.asarray(y, float).reshape(-1, 1))
     return _interval(pair, metrics.probability_of_improvement, resamples, seed)
+
+
+@functools.cache
+def smallest_callable_p(n: int, m: int, resamples: int = RESAMPLES) -> list[float] | None:
+    """The least P(X > Y) that n seeds against m could show with its interval above 0.5, as
+    improvement_interval computes it: over every order of n + m distinct returns, the smallest P
+    whose interval clears 0.5, with that interval ([P, lo, hi]). None where no order clears it."""
+    orders = []
+    for ranks in itertools.combinations(range(n + m), n):  # the reference's seeds' ranks among all
+        x = np.asarray(ranks, float)
+        y = np.setdiff1d(np.arange(n + m), ranks).astype(float)
+        orders.append((float(np.mean(x[:, None] > y[None, :])), x, y))
+    for p, x, y in sorted((o for o in orders if o[0] > 0.5), key=lambda o: o[0]):
+        point, lo, hi = improvement_interval(x, y, resamples)
+        if lo > 0.5:
+            return [point, lo, hi]
+    return None
 
 
 def _mean_std(values: list[float]) -> tuple[float, float]:
@@ -354,6 +407,11 @@ def summarize(runs: list[RunResult], reference: str = "rswa", thresholds: dict[s
             cell["critics"] = {key: float(np.mean([d[key] for d in diagnostics]))
                                for key in ("td_error_spread", "same_worst_critic", "weight_of_worst_critic")}
             cell["critics"].update(k=diagnostics[0]["k"], seeds=len(diagnostics))
+        updates = [r.updates for r in members if r.updates is not None]
+        if updates:
+            cell["updates"] = {key: float(np.mean([d[key] for d in updates]))
+                               for key in ("grad_clip_rate", "value_diversity")}
+            cell["updates"]["seeds"] = len(updates)
         if all(r.cpu_s for r in members):
             cell["cost"] = {"cpu_s_per_1m_env_steps": float(np.mean([r.cpu_s / r.env_steps * 1e6 for r in members])),
                             "updates_per_cpu_s": float(np.mean([r.update_step / r.cpu_s for r in members]))}
@@ -363,6 +421,9 @@ def summarize(runs: list[RunResult], reference: str = "rswa", thresholds: dict[s
             cell["final_value"] = {"estimate": [r.value_estimates[-1] for r in members],
                                    "discounted_return": [r.discounted_returns[-1] for r in members]}
         cells.append(cell)
+    planned = defaultdict(int)  # (env, label) -> its runs, finished or not
+    for r in runs:
+        planned[(r.env, r.label)] += 1
     comparisons = []
     for env in sorted({c["env"] for c in cells}):
         in_env = [c for c in cells if c["env"] == env]
@@ -373,7 +434,9 @@ def summarize(runs: list[RunResult], reference: str = "rswa", thresholds: dict[s
             if other is ref:
                 continue
             row = {"env": env, "reference": ref["label"], "baseline": other["label"],
-                   "seeds": [len(ref["seeds"]), len(other["seeds"])]}
+                   "seeds": [len(ref["seeds"]), len(other["seeds"])],
+                   "planned": [planned[(env, ref["label"])], planned[(env, other["label"])]]}
+            row["complete"] = row["seeds"] == row["planned"]
             for metric in ("final", "auc"):
                 p, lo, hi = improvement_interval(ref[metric], other[metric], resamples)
                 row[metric] = {"p_improvement": p, "ci95": [lo, hi], "excludes_half": bool(lo > 0.5 or hi < 0.5)}
@@ -383,6 +446,7 @@ def summarize(runs: list[RunResult], reference: str = "rswa", thresholds: dict[s
                                                  _sooner_scores(other["time_to_threshold"]["env_steps"], budget),
                                                  resamples)
                 row["sooner"] = {"p_improvement": p, "ci95": [lo, hi], "excludes_half": bool(lo > 0.5 or hi < 0.5)}
+            row["smallest_callable_p"] = smallest_callable_p(*row["planned"], resamples)
             comparisons.append(row)
     return {"cells": cells, "comparisons": comparisons, "unfinished": unfinished,
             "not_started": sum(not r.started for r in runs), "machines": machines_of(runs), "reference": reference,
@@ -449,14 +513,24 @@ def _sweep_verdicts(env: str, in_env: list[RunResult], cells: list[dict], compar
 
 
 def _verdict_cell(cell: dict) -> dict:
-    return {k: cell.get(k) for k in ("label", "final_iqm", "final_iqm_ci95", "auc_iqm", "auc_iqm_ci95", "cost")}
+    return {k: cell.get(k) for k in ("label", "final_iqm", "final_iqm_ci95", "auc_iqm", "auc_iqm_ci95", "cost",
+                                     "updates")}
+
+
+def clip_rates_differ(reference: dict | None, baseline: dict | None) -> bool:
+    """Whether the two cells' gradient-norm clips cut their steps at rates more than 2x apart, where
+    either cuts more than 5% of them: then the clip, not only the method, tells the arms apart."""
+    rates = [((c or {}).get("updates") or {}).get("grad_clip_rate") for c in (reference, baseline)]
+    if None in rates or max(rates) <= 0.05:
+        return False
+    return max(rates) > 2 * min(rates)
 
 
 def _decide(row: dict, comparisons: list[dict]) -> dict:
     labels = (row.get("reference_cell", {}).get("label"), row.get("baseline_cell", {}).get("label"))
     match = [c for c in comparisons if c["env"] == row["env"] and (c["reference"], c["baseline"]) == labels]
     if match:
-        row.update({m: match[0][m] for m in ("final", "auc")})
+        row.update({m: match[0][m] for m in ("final", "auc", "smallest_callable_p") if m in match[0]})
     complete = not row.get("pending_runs") and all(row[f"{side}_seeds"]["finished"] == row[f"{side}_seeds"]["all"]
                                                    for side in ("reference", "baseline"))
     if not (complete and match):
@@ -470,19 +544,33 @@ def _decide(row: dict, comparisons: list[dict]) -> dict:
     return row
 
 
-def parity(cells: list[dict], published: dict | None) -> list[dict]:
-    """A method held to a published table ({source, method, scores: {env: [mean, std]}}): its
-    training return (each seed's last LAST_TRAINING_EPISODES training episodes, the metric such
-    tables give) against the published mean ± std (within, above or below), beside its evaluation
-    return."""
+def published_tables(spec: dict) -> list[dict]:
+    """A spec's `published:`, one table or a list of them."""
+    value = spec.get("published") or []
+    return value if isinstance(value, list) else [value]
+
+
+def parity(cells: list[dict], tables: list[dict]) -> list[dict]:
+    """A method held to published tables ({source, method, scores: {env: [mean, std]}, metric}):
+    the metric each table gives, mean over seeds, against the published mean ± std (within, above
+    or below). metric "training" (the default): each seed's last LAST_TRAINING_EPISODES training
+    episodes, beside the final evaluation; "evaluation": the final evaluation, as learning curves of
+    deterministic evaluations give it (std with ddof 1 both)."""
+    return [row for published in tables for row in _parity_rows(cells, published)]
+
+
+def _parity_rows(cells: list[dict], published: dict) -> list[dict]:
     rows = []
-    for env, (mean, std) in (published or {}).get("scores", {}).items():
+    metric = published.get("metric", "training")
+    for env, (mean, std) in published["scores"].items():
         found = [c for c in cells if c["env"] == env and c["weighting"] == published["method"]]
-        row = {"env": env, "method": published["method"], "published": [mean, std], "source": published["source"]}
-        if found and "training_return" in found[0]:
+        row = {"env": env, "method": published["method"], "published": [mean, std], "source": published["source"],
+               "metric": metric}
+        if found and (metric == "evaluation" or "training_return" in found[0]):
             c = found[0]
-            ours, ours_std = _mean_std(c["training_return"])
-            row.update({"seeds": len(c["seeds"]), "training_return": [ours, ours_std],
+            training = _mean_std(c["training_return"]) if "training_return" in c else None
+            ours = training[0] if metric == "training" else c["final_mean"]
+            row.update({"seeds": len(c["seeds"]), "training_return": training,
                         "final": [c["final_mean"], c["final_std"]],
                         "versus": "within" if abs(ours - mean) <= std else "above" if ours > mean else "below"})
         rows.append(row)
@@ -511,8 +599,10 @@ def _seconds(x) -> str:
     return "never" if x is None else f"{x:.0f}"
 
 
-def _probability(m: dict) -> str:
-    return f"{m['p_improvement']:.2f} [{m['ci95'][0]:.2f}, {m['ci95'][1]:.2f}]" + (" *" if m["excludes_half"] else "")
+def _probability(m: dict, complete: bool = True) -> str:
+    """P [interval], starred where the interval excludes 0.5 and every planned seed of both finished."""
+    star = " *" if m["excludes_half"] and complete else ""
+    return f"{m['p_improvement']:.2f} [{m['ci95'][0]:.2f}, {m['ci95'][1]:.2f}]{star}"
 
 
 def _table(intro: str, header: list[str], aligns: str, rows: list[list[str]]) -> list[str]:
@@ -554,6 +644,11 @@ def _critics_row(c: dict) -> list[str]:
             f"{d['weight_of_worst_critic']:.3f}"]
 
 
+def _updates_row(c: dict) -> list[str]:
+    d = c["updates"]
+    return [c["label"], str(d["seeds"]), f"{d['grad_clip_rate']:.3f}", f"{d['value_diversity']:.4f}"]
+
+
 # The tables a cell gets when its runs have the data: (its key, the paragraph, header, alignment, row)
 _PER_METHOD_TABLES = (
     ("time_to_threshold",
@@ -574,6 +669,12 @@ _PER_METHOD_TABLES = (
                    "with the largest error is the one that had it at the record before (1/K by chance), and the "
                    "weight that critic got (1/K with equal weights).",
      ["method", "K", "TD-error spread", "same largest-error critic", "its weight"], "lrrrr", _critics_row),
+    ("updates",
+     lambda cells: "PPO's updates over the second half of training, from `stats.jsonl`, mean over the seeds that "
+                   "recorded them: the share of minibatch steps whose gradient-norm clip cut the step, and how far "
+                   "apart the K value nets' values are on a rollout (their std over the nets / the mean |value|; 0 "
+                   "for one net).",
+     ["method", "seeds", "clip rate", "value diversity"], "lrrr", _updates_row),
 )
 
 def protocol_text(results: dict) -> str:
@@ -618,15 +719,17 @@ def markdown(results: dict, title: str) -> str:
         lines += ["## The reference against each other method", "",
                   "P(higher) is the probability that a random seed of the reference beats a random seed of the "
                   "other (ties count half), with its 95% interval; 0.5 is no difference, and * marks an interval "
-                  "that excludes 0.5." + (" P(sooner) is the probability that it reaches the threshold in fewer "
+                  "that excludes 0.5, once every seed the spec plans for both has finished."
+                  + (" P(sooner) is the probability that it reaches the threshold in fewer "
                                           "env steps." if timed else ""), "",
                   "| env | reference vs method | seeds | P(final higher) | P(AUC higher) |"
                   + (" P(sooner) |" if timed else ""),
                   "|---|---|---|---:|---:|" + ("---:|" if timed else "")]
         for row in results["comparisons"]:
-            cols = [_probability(row["final"]), _probability(row["auc"])]
+            complete = row.get("complete", True)
+            cols = [_probability(row["final"], complete), _probability(row["auc"], complete)]
             if timed:
-                cols.append(_probability(row["sooner"]) if "sooner" in row else "-")
+                cols.append(_probability(row["sooner"], complete) if "sooner" in row else "-")
             lines.append(f"| {row['env']} | {row['reference']} vs {row['baseline']} | {row['seeds'][0]} vs "
                          f"{row['seeds'][1]} | " + " | ".join(cols) + " |")
         lines.append("")
@@ -683,37 +786,64 @@ def _verdict_lines(rows: list[dict]) -> list[str]:
         ref, base = v.get("reference_cell"), v.get("baseline_cell")
         seeds = (f"{v['reference_seeds']['finished']}/{v['reference_seeds']['all']} vs "
                  f"{v['baseline_seeds']['finished']}/{v['baseline_seeds']['all']}")
+        complete = v["verdict"] != "not yet measured"
+        callable_p = v.get("smallest_callable_p")
         table.append([v["env"], f"{v['reference']} vs {v['baseline']}", f"**{v['verdict']}**", seeds,
                       f"{_iqm_text(ref, 'final')} vs {_iqm_text(base, 'final')}",
                       f"{_iqm_text(ref, 'auc')} vs {_iqm_text(base, 'auc')}",
-                      _probability(v["final"]) if "final" in v else "-", _probability(v["auc"]) if "auc" in v else "-",
+                      _probability(v["final"], complete) if "final" in v else "-",
+                      _probability(v["auc"], complete) if "auc" in v else "-",
+                      f"{callable_p[0]:.2f} [{callable_p[1]:.2f}, {callable_p[2]:.2f}]" if callable_p else "none",
+                      _clip_text(ref, base),
                       *(f"{_cost_text(ref, key, digits)} vs {_cost_text(base, key, digits)}"
                         for key, digits in (("cpu_s_per_1m_env_steps", 0), ("updates_per_cpu_s", 1)))])
     return _table("## Verdict\n\nThe reference against each method, per env: *supported* where the 95% interval of "
                   "P(final higher) or of P(AUC higher) lies above 0.5, *not supported* where neither does, *not yet "
-                  "measured* while a seed of either has not finished (seeds: finished/all). The cost is CPU seconds "
-                  "of training (every thread, over every process of a run) per 1M env steps, and updates per CPU "
-                  "second, mean over the finished seeds.",
+                  "measured* while a seed of either has not finished (seeds: finished/all). *Callable from* is the "
+                  "least P(higher) that this many seeds could show with its interval above 0.5 (over every order "
+                  "of their returns, the interval computed as here), so a smaller gain could not have been called. "
+                  "The clip rate is the share of PPO's minibatch steps whose gradient-norm clip cut the step, over "
+                  "the second half of training; *differ* marks rates more than 2x apart where either is above 5%. "
+                  "The cost is CPU seconds of training (every thread, over every process of a run) per 1M env "
+                  "steps, and updates per CPU second, mean over the finished seeds.",
                   ["env", "claim", "verdict", "seeds", "IQM final [95% CI]", "IQM AUC [95% CI]", "P(final higher)",
-                   "P(AUC higher)", "CPU s per 1M env steps", "updates per CPU s"], "lllrrrrrrr", table) + [""]
+                   "P(AUC higher)", "callable from", "clip rate", "CPU s per 1M env steps", "updates per CPU s"],
+                  "lllrrrrrrlrr", table) + [""]
+
+
+def _clip_text(reference: dict | None, baseline: dict | None) -> str:
+    rates = [((c or {}).get("updates") or {}).get("grad_clip_rate") for c in (reference, baseline)]
+    if rates == [None, None]:
+        return "-"
+    text = " vs ".join("not recorded" if r is None else f"{r:.2f}" for r in rates)
+    return text + (" (differ)" if clip_rates_differ(reference, baseline) else "")
 
 
 def _parity_lines(rows: list[dict]) -> list[str]:
-    if not rows:
-        return []
+    lines = []
+    for source in dict.fromkeys(p["source"] for p in rows):
+        lines += _parity_table([p for p in rows if p["source"] == source])
+    return lines
+
+
+def _parity_table(rows: list[dict]) -> list[str]:
     table = []
     for p in rows:
-        if "training_return" not in p:
+        if "versus" not in p:
             table.append([p["env"], p["method"], "0", "-", "-", f"{_fmt(p['published'][0])} ± "
                           f"{_fmt(p['published'][1])}", "not yet measured"])
             continue
-        table.append([p["env"], p["method"], str(p["seeds"]), f"{_fmt(p['training_return'][0])} ± "
-                      f"{_fmt(p['training_return'][1])}", f"{_fmt(p['final'][0])} ± {_fmt(p['final'][1])}",
+        training = p["training_return"]
+        table.append([p["env"], p["method"], str(p["seeds"]),
+                      f"{_fmt(training[0])} ± {_fmt(training[1])}" if training else "-",
+                      f"{_fmt(p['final'][0])} ± {_fmt(p['final'][1])}",
                       f"{_fmt(p['published'][0])} ± {_fmt(p['published'][1])}", p["versus"]])
-    return _table(f"## Against the published table\n\n{rows[0]['source']}: mean ± std over seeds of the training "
-                  f"episodes' return, here each finished seed's last {LAST_TRAINING_EPISODES} training episodes "
-                  "(stochastic policy), beside the final deterministic evaluation. *Versus published*: whether the "
-                  "training return's mean lies within the published mean ± std, above it or below it.",
+    what = (f"the training episodes' return, here each finished seed's last {LAST_TRAINING_EPISODES} training "
+            "episodes (stochastic policy), beside the final deterministic evaluation" if rows[0]["metric"] == "training"
+            else "the deterministic evaluation's return at the budget, here each finished seed's final evaluation")
+    return _table(f"## Against the published table\n\n{rows[0]['source']}: mean ± std over seeds of {what}. "
+                  f"*Versus published*: whether the mean of the {rows[0]['metric']} return lies within the published "
+                  "mean ± std, above it or below it.",
                   ["env", "method", "seeds", "training return", "final evaluation", "published", "versus published"],
                   "llrrrrl", table) + [""]
 
@@ -752,13 +882,13 @@ def write_report(exp_dir: Path, out_dir: Path | None = None, figure: bool = True
     runs = with_planned(runs, planned or {})
     results = summarize(runs, str(spec.get("reference", "rswa")), spec_thresholds(spec, {r.env for r in runs}),
                         resamples)
-    results["parity"] = parity(results["cells"], spec.get("published"))
+    results["parity"] = parity(results["cells"], published_tables(spec))
     if not results["cells"]:
         raise ValueError(f"{exp_dir}: no finished run with evaluations yet")
     out_dir.mkdir(parents=True, exist_ok=True)
     text = markdown(results, f"Experiment {spec.get('name', exp_dir.name)}")
     reported = [r for r in runs if r.reported]
-    write_records(out_dir / REPORT_RUNS, reported, spec)
+    write_records(out_dir / REPORT_RUNS, reported, spec, exp_dir)
     written = [str(out_dir / REPORT_RUNS)]
     if figure:
         from . import plot
@@ -770,10 +900,10 @@ def write_report(exp_dir: Path, out_dir: Path | None = None, figure: bool = True
         if all(v is not None for r in reported for v in r.value_estimates):
             written += plot.save(plot.value_figure(reported), str(out_dir / "values.png"))
             text += "\n![value estimates against discounted returns](values.png)\n"
-        published = spec.get("published") or {}
-        if published:
+        tables = published_tables(spec)
+        if tables:  # the first table's means
             profile = plot.performance_profile_figure(results["cells"],
-                                                      {env: ms[0] for env, ms in published["scores"].items()})
+                                                      {env: ms[0] for env, ms in tables[0]["scores"].items()})
             if profile is not None:
                 written += plot.save(profile, str(out_dir / "profile.png"))
                 text += ("\n![performance profile: final returns over the published means; a method without the same "

@@ -51,7 +51,7 @@ class ExperimentSpec:
     checkpoint_every: int = default("checkpoint_every")
     reference: str = "rswa"  # the weighting (or the label) the report compares with each other method
     threshold: float | dict[str, float] | None = None  # the return the report times each run to
-    published: dict | None = None  # a published table to hold a method to: {source, method, scores: {env: [mean, std]}}
+    published: list[dict] | None = None  # published tables to hold a method to: [{source, method, scores, metric}]
 
     def threshold_for(self, env: str) -> float | None:
         return self.threshold.get(env) if isinstance(self.threshold, dict) else self.threshold
@@ -81,18 +81,28 @@ def _threshold(path: Path, value):
     raise ConfigError(f"{path}: threshold must be a number or a mapping env -> number, not {value!r}")
 
 
-def _published(path: Path, value) -> dict | None:
-    """published: {source: TEXT, method: WEIGHTING, scores: {ENV: [MEAN, STD]}}."""
+PUBLISHED_METRICS = ("training", "evaluation")  # what a published table's scores are: see rswa_analysis.report.parity
+
+
+def _published(path: Path, value) -> list[dict] | None:
+    """published: a table {source: TEXT, method: WEIGHTING, scores: {ENV: [MEAN, STD]}, metric:
+    training|evaluation}, or a list of such tables."""
     if value is None:
         return None
+    return [_published_table(path, table) for table in (value if isinstance(value, list) else [value])]
+
+
+def _published_table(path: Path, value) -> dict:
     scores = value.get("scores") if isinstance(value, dict) else None
     if not (isinstance(value, dict) and isinstance(value.get("source"), str) and isinstance(value.get("method"), str)
             and isinstance(scores, dict) and scores
             and all(isinstance(v, list) and len(v) == 2 and all(isinstance(x, (int, float)) for x in v)
-                    for v in scores.values())):
+                    for v in scores.values())
+            and value.get("metric", "training") in PUBLISHED_METRICS and set(value) <= {"source", "method", "scores",
+                                                                                       "metric"}):
         raise ConfigError(f"{path}: published must be "
-                          "{source: TEXT, method: WEIGHTING, scores: {ENV: [MEAN, STD]}}")
-    return {"source": value["source"], "method": value["method"],
+                          "{source: TEXT, method: WEIGHTING, scores: {ENV: [MEAN, STD]}, metric: training|evaluation}")
+    return {"source": value["source"], "method": value["method"], "metric": value.get("metric", "training"),
             "scores": {str(env): [float(m), float(sd)] for env, (m, sd) in scores.items()}}
 
 

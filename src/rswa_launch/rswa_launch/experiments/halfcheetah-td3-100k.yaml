@@ -23,3 +23,12 @@ vary:
 parallel: 2
 checkpoint_every: 10000
 reference: rswa
+# Fujimoto et al.'s TD3 learning curves (github.com/sfujim/TD3, learning_curves/HalfCheetah, the
+# paper's 10 seeds on HalfCheetah-v1): evaluation 20, at 100k env steps, is the mean return of 10
+# deterministic episodes; mean and std (ddof 1) over the seeds. v1 and v5 differ (MuJoCo versions).
+published:
+  source: Fujimoto et al. 2018, TD3 learning curves, HalfCheetah-v1, 100k env steps, 10 seeds
+  method: none
+  metric: evaluation
+  scores:
+    HalfCheetah-v5: [5513.5, 583.6]
