@@ -159,3 +159,51 @@ def test_the_acting_loop_stores_the_unclipped_sample_and_numbers_the_episodes(al
     assert ended == loop.episodes == int(t.terminated.sum() + t.truncated.sum()) > 0
     np.testing.assert_array_equal(t.episode_id, np.concatenate([[0], np.cumsum(t.terminated | t.truncated)[:-1]]))
     assert resets[0] == 5 and set(resets[1:]) == {None} and len(resets) == ended + (loop.obs is not None)
+
+
+def test_a_refused_reload_keeps_the_old_weights_and_a_new_one_acts_at_once():
+    """load_weights copies into the actor's own buffers: a refused set leaves them untouched, and
+    an accepted one is what the next action uses, as the learner's torch actor computes it."""
+    import torch
+
+    learner = make_learner(load_config("td3-none"), 4, 1, [-3.0], [3.0])
+    actor = PolicyActor(learner.spec, seed=0)
+    actor.load_weights(learner.policy_state())
+    obs = np.linspace(-1, 1, 4).astype(np.float32)
+    before = actor.act(obs, deterministic=True)[0]
+    bad = {k: v.clone() for k, v in learner.policy_state().items()}
+    next(iter(bad.values())).view(-1)[0] = float("inf")
+    with pytest.raises(ValueError, match="non-finite"):
+        actor.load_weights(bad)
+    np.testing.assert_array_equal(actor.act(obs, deterministic=True)[0], before)
+    with torch.no_grad():
+        for p in learner.actor.parameters():
+            p.mul_(-1.5)
+    actor.load_weights(learner.policy_state())
+    with torch.no_grad():
+        want = learner.actor(torch.as_tensor(obs)[None]).numpy()[0]
+    np.testing.assert_allclose(actor.act(obs, deterministic=True)[0], want, rtol=1e-5, atol=1e-6)
+    assert not np.allclose(actor.act(obs, deterministic=True)[0], before)
+
+
+@pytest.mark.parametrize("algo, updates, changes", [("td3", 4, 2), ("sac", 3, 3)])
+def test_actor_changes_counts_the_updates_that_change_the_acting_policy(algo, updates, changes):
+    """The local run reloads its acting policy only when it changed: TD3's actor every policy_delay
+    (2) updates, SAC's every update."""
+    import torch
+
+    learner = make_learner(load_config(f"{algo}-none", {"network": {"hidden": [16, 16]}}), 3, 2, [-1.0] * 2,
+                           [1.0] * 2)
+    g = torch.Generator().manual_seed(0)
+    batch = {"obs": torch.randn(8, 3, generator=g), "action": torch.rand(8, 2, generator=g) * 2 - 1,
+             "reward": torch.randn(8, generator=g), "next_obs": torch.randn(8, 3, generator=g),
+             "terminated": torch.zeros(8)}
+    seen = []
+    for _ in range(updates):
+        before = [p.clone() for p in learner.actor.parameters()]
+        learner.update(batch)
+        moved = any(not torch.equal(a, b) for a, b in zip(before, learner.actor.parameters()))
+        seen.append((moved, learner.actor_changes))
+    assert learner.actor_changes == changes
+    counts = [c for _, c in seen]
+    assert all(moved == (count != previous) for (moved, count), previous in zip(seen, [0] + counts[:-1]))

@@ -32,21 +32,29 @@ class PolicyActor:
         self.rng = np.random.default_rng(seed)
         self.has_weights = False
         self.exploration_noise = float(spec.extra.get("exploration_noise", 0.1))
+        self._state = self.policy.state_dict()
+        self._linears = [m for m in self.policy.net if isinstance(m, torch.nn.Linear)]
+        self.layers = [(np.empty(m.weight.shape[::-1], np.float32), np.empty(m.bias.shape, np.float32))
+                       for m in self._linears]
 
     def load_weights(self, tensors: dict[str, torch.Tensor]) -> None:
         """Strict: a missing, extra or mis-shaped tensor raises, and the old weights stay."""
-        expected = self.policy.state_dict()
+        expected = self._state  # the policy's own tensors (state_dict's share their storage)
         if set(tensors) != set(expected):
             raise ValueError(f"weights have tensors {sorted(tensors)}, the network needs {sorted(expected)}")
         for name, value in tensors.items():
             if value.shape != expected[name].shape:
                 raise ValueError(f"weights tensor {name} has shape {tuple(value.shape)}, "
                                  f"the network needs {tuple(expected[name].shape)}")
-            if not torch.isfinite(value).all():
+        values = [tensors[name] for name in expected]
+        for name, value in zip(expected, values):
+            if not np.isfinite(value.detach().cpu().numpy()).all():  # numpy's: a tenth of torch's time here
                 raise ValueError(f"weights tensor {name} has non-finite values")
-        self.policy.load_state_dict(tensors)
-        linears = [m for m in self.policy.net if isinstance(m, torch.nn.Linear)]
-        self.layers = [(m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy()) for m in linears]
+        with torch.no_grad():
+            torch._foreach_copy_(list(expected.values()), values)
+        for (weight, bias), linear in zip(self.layers, self._linears):  # x @ weight: the transpose, in place
+            np.copyto(weight, linear.weight.detach().numpy().T)
+            np.copyto(bias, linear.bias.detach().numpy())
         self.log_std = (np.clip(self.policy.log_std.detach().numpy(), LOG_STD_MIN, LOG_STD_MAX)
                         if self.spec.kind == "gaussian" else None)
         self.hidden_activation = np.tanh if self.spec.kind == "gaussian" else (lambda x: np.maximum(x, 0.0))

@@ -33,6 +33,9 @@ class Learner:
         torch.manual_seed(cfg.seed)  # network initialisation
         self.generator = torch.Generator(device=self.device).manual_seed(cfg.seed + seeds.LEARNER)
         self.update_step = 0
+        # How often the acting policy changed (its weights or its normalisation): an in-process driver
+        # reloads it only then (TD3's actor changes every policy_delay updates).
+        self.actor_changes = 0
         self.spec = PolicySpec(kind=self.policy_kind, obs_dim=obs_dim, action_dim=action_dim,
                                hidden=tuple(cfg.network.hidden), action_low=tuple(map(float, action_low)),
                                action_high=tuple(map(float, action_high)), algorithm=self.algorithm)

@@ -43,8 +43,13 @@ def run_local(trainer: Trainer, env=None, until: int | None = None, progress_eve
     trainer.attach(transport=lambda: {"kind": "local"},
                    acting_state=lambda: {"rng": actor.rng.bit_generator.state, "episodes": loop.episodes})
 
+    loaded = trainer.learner.actor_changes  # the acting policy's version in `actor`
+
     def new_policy(updates: int) -> None:
-        actor.load_weights(trainer.policy_state())
+        nonlocal loaded
+        if trainer.learner.actor_changes != loaded:  # TD3's critic-only updates leave the actor as it was
+            actor.load_weights(trainer.policy_state())
+            loaded = trainer.learner.actor_changes
 
     trainer.step(on_updates=new_policy)  # a resumed run's backlog of updates, if its updates lagged its data
     clock = (time.monotonic(), trainer.env_steps)

@@ -143,6 +143,7 @@ class PPOLearner(Learner):
             self._publish_obs_moments()
         self.update_step += minibatches
         self.iterations += 1
+        self.actor_changes += 1
         td = td_abs.mean(1)
         means = {k: v / max(minibatches, 1) for k, v in totals.items()}
         last_weights = w[:, 0] if own_targets else weights[:, 0]

@@ -45,6 +45,7 @@ class TD3Learner(Learner):
             actor_loss.backward()
             self.actor_optimizer.step()
             self.last_actor_loss = float(actor_loss.detach())
+            self.actor_changes += 1
             self.critics.soft_update(p.tau)
             polyak_update(self.actor_target.parameters(), self.actor.parameters(), p.tau)
 
