@@ -32,6 +32,9 @@ UPSTREAM_KEYS = {"python3-numpy": "numpy", "python3-yaml": "PyYAML", "python3-ma
 INDIRECT = {"rswa_core": {"mujoco", "tensorboard"}, "rswa_analysis": {"pandas"}}
 
 ROSDEP = os.path.join(os.path.dirname(sys.executable), "rosdep")
+# Scripts a package ships to run in another interpreter: the peers' venv of `rswa bench peers`, which
+# holds neither rswa nor its pins. Their imports are that venv's, not the package's.
+OTHER_INTERPRETERS = {"rswa_bench/rswa_bench/peer_run.py"}
 
 def canonical(name: str) -> str:
     return re.sub(r"[-_.]+", "-", name).lower()
@@ -64,6 +67,8 @@ def imported_top_modules(package: str) -> dict[str, set[str]]:
     """top-level module -> the files of `package` that import it (anywhere in the file)."""
     found: dict[str, set[str]] = {}
     for path in (SRC / package / package).rglob("*.py"):
+        if str(path.relative_to(SRC)) in OTHER_INTERPRETERS:
+            continue
         for node in ast.walk(ast.parse(path.read_text(), str(path))):
             if isinstance(node, ast.Import):
                 names = [a.name for a in node.names]
@@ -87,6 +92,14 @@ def declared(package: str) -> tuple[set[str], dict[str, str | None]]:
         name, _, version = entry.partition("==")
         requires[name if name.startswith("rswa_") else canonical(name)] = version or None
     return exec_deps, requires
+
+
+def test_a_script_for_another_interpreter_imports_no_rswa_module():
+    for script in OTHER_INTERPRETERS:
+        tree = ast.parse((SRC / script).read_text())
+        modules = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+        modules |= {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
+        assert not {m for m in modules if m.split(".")[0].startswith("rswa") or m.split(".")[0] == "rclpy"}, script
 
 
 @pytest.mark.parametrize("package", PYTHON_PACKAGES)

@@ -1,5 +1,5 @@
-"""rswa bench learner | tax | transport | actor | record | policy | bag | flops | soak | learning: benchmarks that
-print JSON as their last line (soak and learning: and exit 1 when one of their checks failed)."""
+"""rswa bench learner | tax | transport | actor | record | policy | bag | flops | soak | learning | peers:
+benchmarks that print JSON as their last line (soak and learning: and exit 1 when one of their checks failed)."""
 
 from __future__ import annotations
 
@@ -25,6 +25,7 @@ FLAGS = {
     "soak": {"minutes": 30.0, "steps": None, "config": "default", "set": [], "actor_every": 180.0,
              "recorder_every": 420.0, "learner_at": None, "out": None},
     "learning": {"cases": "td3-fp32,sac-fp32,td3-bf16", "steps": 3000},
+    "peers": {"algos": "td3,sac", "envs": "HalfCheetah-v5,Hopper-v5", "peers": "sb3,sbx", "steps": 10_000, "seed": 0},
 }
 SOAK_STEPS_PER_MINUTE = 3000  # about what the default config trains in a minute on 2 cores (20,000 in 6-7 min)
 SOAK_CHECKPOINT_EVERY = 500  # env steps: what the learner's SIGKILL loses, about
@@ -47,7 +48,8 @@ def add_parser(sub):
                                                    "tax": "env steps per run (default: the config's)",
                                                    "soak": f"the run's budget (default: {SOAK_STEPS_PER_MINUTE} "
                                                            "per minute)",
-                                                   "learning": "env steps per case"})
+                                                   "learning": "env steps per case",
+                                                   "peers": "env steps per run"})
     add_flag(p, FLAGS, "--repeats", type=int, what={"actor": "interleaved measurements of each loop",
                                                      "tax": "interleaved pairs of runs"})
     add_flag(p, FLAGS, "--config", what={"tax": "the config both runs train", "soak": "the config it trains"})
@@ -60,6 +62,10 @@ def add_parser(sub):
     add_flag(p, FLAGS, "--out", what="its run directory (default runs/soak-TIME)")
     add_flag(p, FLAGS, "--spec", what="the experiment spec whose methods are counted (a shipped name or a file)")
     add_flag(p, FLAGS, "--cases", what="the algorithm-precision cases trained")
+    add_flag(p, FLAGS, "--algos", what="the algorithms compared, of td3, sac")
+    add_flag(p, FLAGS, "--envs", what="the Gymnasium ids they train on")
+    add_flag(p, FLAGS, "--peers", what="the peer libraries, of sb3, sbx")
+    add_flag(p, FLAGS, "--seed", type=int, what="the seed of every run")
     add_flag(p, FLAGS, "--kinds", what="the runs to compare, of local, distributed, signed, ray (--ray: a local "
                                         "Ray cluster places the distributed run's nodes)")
     return p
@@ -119,6 +125,11 @@ def _measure(args) -> dict:
         from rswa_bench import learning
 
         return learning.main(args.cases.split(","), args.steps, log)
+    if args.target == "peers":
+        from rswa_bench import peers
+
+        return peers.main(child.rswa("train"), args.algos.split(","), args.envs.split(","), args.peers.split(","),
+                          args.steps, args.seed, log)
     if args.target == "policy":
         from rswa_bench import policy
 
