@@ -74,3 +74,28 @@ def test_a_flag_read_by_two_choices_says_each_ones_default():
     add_flag(parser, flags, "--n", type=int, what="how many")
     assert parser._actions[-1].help == "a, c: how many (default 3); b: how many (default 5)"
     assert parser.parse_args([]).n is None  # not given: apply_flags fills the choice's default
+
+
+@pytest.mark.parametrize("algo", ["td3", "sac"])
+def test_the_peers_bench_hands_the_peer_rswas_own_settings(algo):
+    """rswa bench peers: what the peer script is told is what rswa's run trains with, key for key,
+    so that no setting drifts between the two sides of a pair."""
+    from rswa_bench import peer_run
+    from rswa_bench.peers import settings
+    from rswa_core import seeds
+    from rswa_core.config import load_config, merge, overrides_from_items
+
+    rswa, peer = settings(algo, "Hopper-v5", 10_000, 3)
+    args = peer_run.parser().parse_args(["--library", "sb3", *peer])
+    sets = [rswa[i + 1] for i, flag in enumerate(rswa) if flag == "--set"]
+    cfg = load_config(rswa[rswa.index("--config") + 1], merge({"env": rswa[rswa.index("--env") + 1]},
+                                                                overrides_from_items(sets)))
+    p = cfg.algo_params()
+    assert (args.algo, args.env, args.seed, args.steps) == (algo, cfg.env, 3, 10_000)
+    assert args.warmup == cfg.warmup_steps == 1000 and args.eval_every == cfg.eval_every == 5000
+    assert args.eval_episodes == cfg.eval_episodes and args.eval_seed == 3 + seeds.EVALUATION
+    assert args.hidden == cfg.network.hidden and args.batch_size == p.batch_size
+    assert args.lr == p.actor_lr == p.critic_lr and (args.gamma, args.tau) == (p.gamma, p.tau)
+    assert (args.policy_delay, args.policy_noise, args.noise_clip, args.exploration_noise) == (
+        cfg.td3.policy_delay, cfg.td3.policy_noise, cfg.td3.noise_clip, cfg.td3.exploration_noise)
+    assert args.init_alpha == cfg.sac.init_alpha and cfg.ensemble.weighting == "none"

@@ -26,7 +26,7 @@ def evaluate(model, env, episodes: int, seed: int) -> float:
     return sum(returns) / len(returns)
 
 
-def main() -> None:
+def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--library", choices=("sb3", "sbx"), required=True)
     p.add_argument("--algo", choices=("td3", "sac"), required=True)
@@ -47,7 +47,11 @@ def main() -> None:
     p.add_argument("--noise-clip", type=float, required=True)
     p.add_argument("--exploration-noise", type=float, required=True)
     p.add_argument("--init-alpha", type=float, required=True)
-    args = p.parse_args()
+    return p
+
+
+def main() -> None:
+    args = parser().parse_args()
     if args.library == "sbx":  # XLA on one thread, as torch gets one
         os.environ["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1"
     start = time.monotonic()
