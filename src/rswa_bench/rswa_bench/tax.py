@@ -3,8 +3,9 @@
 distributed and signed (`--key`), and distributed with Ray placing the nodes on a local cluster
 (`--ray`), interleaved `repeats` times so the machine's drift hits each kind alike; each run's own
 summary.json gives its updates/s and CPU seconds per update (Trainer.update_timing), its stats.jsonl
-when its trainer's clock started (the start-up: from the command to there), and a distributed run's
-bag how its transitions travelled."""
+when its trainer's clock started (the start-up: from the command to there), where the learner's
+process spent its time per update (summary.json's time_by_phase), and a distributed run's bag how
+its transitions travelled."""
 
 from __future__ import annotations
 
@@ -47,7 +48,10 @@ def train(command: list[str], config: str, steps: int | None, out: Path, kind: s
     first = read_jsonl(out / STATS)[0]  # its trainer's clock had run wall_s when it was written
     run = {"wall_s": round(wall, 1), "start_s": round(first["time"] - first["wall_s"] - started_at, 1),
            "updates": summary["update_step"], "eval_return": summary["eval_return"],
-           "updates_per_s": timing["updates_per_s"], "cpu_s_per_update": timing["cpu_s_per_update"]}
+           "updates_per_s": timing["updates_per_s"], "cpu_s_per_update": timing["cpu_s_per_update"],
+           # where the learner's process spent its time, per update (a distributed run's phases overlap: threads)
+           "ms_per_update_by_phase": {phase: round(1e3 * s / max(summary["update_step"], 1), 3)
+                                      for phase, s in summary["time_by_phase"].items()}}
     if not local:
         sizes = batch_lengths(out / BAG)
         full = BATCH_SIZE

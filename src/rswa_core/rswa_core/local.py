@@ -39,17 +39,19 @@ def run_local(trainer: Trainer, env=None, until: int | None = None, progress_eve
     adder = TransitionAdder(1, trainer.obs_dim, trainer.action_dim,
                             lambda t, version: trainer.add(t, STREAM, version))
     loop = EnvironmentLoop(env, adder, cfg.seed + (seeds.LOCAL_RESUME + trainer.env_steps if trainer.env_steps else 0),
-                           episodes=int(trainer.resumed_acting_state.get("episodes", 0)))
+                           episodes=int(trainer.resumed_acting_state.get("episodes", 0)), phases=trainer.phases)
     trainer.attach(transport=lambda: {"kind": "local"},
                    acting_state=lambda: {"rng": actor.rng.bit_generator.state, "episodes": loop.episodes})
 
-    loaded = trainer.learner.actor_changes  # the acting policy's version in `actor`
+    loaded = trainer.actor_changes  # the acting policy's version in `actor`
 
     def new_policy(updates: int) -> None:
         nonlocal loaded
-        if trainer.learner.actor_changes != loaded:  # TD3's critic-only updates leave the actor as it was
+        if trainer.actor_changes != loaded:  # TD3's critic-only updates leave the actor as it was
+            t = trainer.phases.mark()
             actor.load_weights(trainer.policy_state())
-            loaded = trainer.learner.actor_changes
+            loaded = trainer.actor_changes
+            trainer.phases.add("policy reload", t)
 
     trainer.step(on_updates=new_policy)  # a resumed run's backlog of updates, if its updates lagged its data
     clock = (time.monotonic(), trainer.env_steps)

@@ -107,3 +107,36 @@ class RunClock:
 
     def stop(self) -> None:
         self.stopped = self.read()
+
+
+class PhaseTimes:
+    """Wall seconds a process spends in each phase of its run: the update, replay sampling, acting
+    (the policy's forward, the env step, the adder), policy reloads, evaluation, checkpoints and
+    statistics. summary.json keeps them (`time_by_phase`), so that a run shows where its time went.
+    Each measurement is two perf_counter calls: cheap beside an env step.
+
+        t = phases.mark()
+        ...
+        t = phases.add("env", t)  # the seconds since t go to "env"; returns now
+    """
+
+    def __init__(self):
+        self.seconds: dict[str, float] = {}
+        self.start = time.perf_counter()
+
+    @staticmethod
+    def mark() -> float:
+        return time.perf_counter()
+
+    def add(self, phase: str, since: float) -> float:
+        now = time.perf_counter()
+        self.seconds[phase] = self.seconds.get(phase, 0.0) + now - since
+        return now
+
+    def summary(self, other: bool) -> dict[str, float]:
+        """Seconds per phase since this process started; other: the wall time no phase holds (for a
+        driver whose phases run on one thread, one after another)."""
+        out = {phase: round(s, 3) for phase, s in sorted(self.seconds.items(), key=lambda kv: -kv[1])}
+        if other:
+            out["other"] = round(time.perf_counter() - self.start - sum(self.seconds.values()), 3)
+        return out

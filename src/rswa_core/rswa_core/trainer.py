@@ -31,7 +31,7 @@ from .factory import make_learner
 from .machine import this_machine
 from . import seeds
 from .networks import ActionScale
-from .progress import Progress, RunClock
+from .progress import PhaseTimes, Progress, RunClock
 from .statistics import PER_CRITIC_UPDATE_KEYS, update_values
 from .run_dir import RunLog, new_run_dir, read_config
 from .schedule import make_schedule
@@ -123,6 +123,7 @@ class Trainer:
         self.last_eval_update = -1  # the update step of the policy last evaluated
         self.reached_target: dict | None = None  # the evaluation that met stop_at_return, once one has
         self.clock = RunClock()
+        self.phases = PhaseTimes()  # where this process's time goes (summary.json's time_by_phase)
         self.machines = [this_machine()]  # every machine that trained this run, in order, this one last
         self.last_stats: dict = {}
         self._env_steps_per_s: float | None = None  # the driver's latest measured rate, for the progress file
@@ -137,6 +138,11 @@ class Trainer:
     @property
     def update_step(self) -> int:
         return self.learner.update_step
+
+    @property
+    def actor_changes(self) -> int:
+        """How often the acting policy changed: a driver that acts in-process reloads it then."""
+        return self.learner.actor_changes
 
     @property
     def replay_size(self) -> int:
@@ -283,13 +289,16 @@ class Trainer:
         """One update if one is due (PPO: one iteration over a full rollout). False: none was due."""
         if not self.update_due():
             return False
+        t = self.phases.mark()
         with self.lock:
             if self.offline is not None:
                 batch = mixed_batch(self.buffer, self.offline, self.schedule.batch_size, self.cfg.offline_ratio,
                                     self.learner.device)
             else:
                 batch = self.buffer.next_batch(self.schedule.batch_size, self.learner.device)
+        t = self.phases.add("sampling", t)
         self.last_stats = self.learner.update(batch)
+        self.phases.add("update", t)
         self._time_update()
         return True
 
@@ -338,7 +347,9 @@ class Trainer:
         actors still send data while it stops, and its last evaluation is the one that met it."""
         if self.reached_target is not None or not self.cfg.eval_episodes or self.env_steps < self.next_eval:
             return
+        t = self.phases.mark()
         at = self.evaluate()[0]
+        self.phases.add("evaluation", t)
         while self.next_eval <= at:
             self.next_eval += self.cfg.eval_every
 
@@ -408,6 +419,7 @@ class Trainer:
 
     def checkpoint(self) -> dict:
         """Saves the state and writes the summary and the progress; returns the summary written."""
+        t = self.phases.mark()
         with self.lock:
             state = self.state()
         save_checkpoint(self.run_log.checkpoint, state, {"update_step": self.learner.update_step,
@@ -415,6 +427,7 @@ class Trainer:
                                                          "env": self.cfg.env, "runner": self.runner})
         while self.next_checkpoint <= self.env_steps:
             self.next_checkpoint += self.checkpoint_every
+        self.phases.add("checkpoint", t)
         summary = self.write_summary()
         self.write_progress()
         return summary
@@ -442,7 +455,8 @@ class Trainer:
                 "stopped_at_target": self.reached_target, "wall_s": round(self.wall_s(), 2),
                 "cpu_s": round(self.cpu_s(), 2), "eval_return": eval_return, "eval_env_steps": eval_steps,
                 "best_eval_return": best_return, "best_eval_env_steps": best_steps, "seeded_transitions": self.seeded,
-                "transport": self._read_transport(), "update_timing": self.update_timing, "machines": self.machines}
+                "transport": self._read_transport(), "update_timing": self.update_timing, "machines": self.machines,
+                "time_by_phase": self.phases.summary(other=self.runner == "local")}
 
     def progress(self, env_steps_per_s: float, updates_per_s: float) -> Progress:
         eval_return = self.last_eval[1] if self.last_eval else math.nan
@@ -453,6 +467,7 @@ class Trainer:
     def record_stats(self, stats: dict, **driver: float | int | dict) -> None:
         """A line of stats.jsonl: counters, the update stats (a snapshot of last_stats: the update
         thread replaces it whole) with the K critics' |TD errors| and weights, and the driver's own."""
+        t = self.phases.mark()
         values = update_values(stats)
         for name in PER_CRITIC_UPDATE_KEYS:
             if name in values:  # K numbers a line: six decimals keep the file small
@@ -460,6 +475,7 @@ class Trainer:
         record = {"time": time.time(), "wall_s": round(self.wall_s(), 2), "update_step": self.learner.update_step,
                   "env_steps": self.env_steps, "replay_size": len(self.buffer), **values}
         self.run_log.stats({**record, **driver})
+        self.phases.add("statistics", t)
 
     def write_summary(self) -> dict:
         summary = self.summary()
@@ -470,6 +486,7 @@ class Trainer:
         """env_steps_per_s: the driver's newest measurement; without one, the last it gave."""
         if env_steps_per_s is not None:
             self._env_steps_per_s = env_steps_per_s
+        t = self.phases.mark()
         self.run_log.progress({
             "env_steps": self.env_steps, "total_env_steps": self.cfg.total_env_steps,
             "update_step": self.learner.update_step,
@@ -477,3 +494,4 @@ class Trainer:
             "best_eval_return": self.best_eval[1] if self.best_eval else None,
             "stop_at_return": self.cfg.stop_at_return, "wall_s": round(self.wall_s(), 2),
             "env_steps_per_s": self._env_steps_per_s, "time": time.time()})
+        self.phases.add("statistics", t)

@@ -96,6 +96,7 @@ class LearnerNode(Node):
     # --- intake (executor thread) ---
     def on_batch(self, msg: TransitionBatch) -> None:
         trainer = self.trainer
+        started = trainer.phases.mark()
         if not self.trusted(msg, topics.TRANSITIONS):  # before intake: a forgery must not use up a real grant
             return
         try:
@@ -109,6 +110,7 @@ class LearnerNode(Node):
         steps_before, actor_steps_before = trainer.env_steps, self.intake.actors[msg.actor_id].accepted_steps - len(t)
         for episode in trainer.add(t, msg.actor_id, msg.policy_version):
             self.publish_episode(episode, actor_steps_before + episode.env_steps - steps_before)
+        trainer.phases.add("intake", started)
 
     def on_status(self, msg: ActorStatus) -> None:
         if not self.trusted(msg, topics.ACTOR_STATUS):  # else a forged heartbeat would draw grants
@@ -176,12 +178,14 @@ class LearnerNode(Node):
     # --- outputs ---
     def publish_weights(self) -> None:
         trainer = self.trainer
+        started = trainer.phases.mark()
         version = trainer.next_policy_version()
         cfg = trainer.cfg
         msg = weights_to_msg(trainer.policy_state(), version, trainer.update_step,
                              cfg.algo, cfg.ensemble.weighting, trainer.policy_spec.to_json(),
                              self.get_clock().now().to_msg())
         self.weights_pub.publish(self.signed(msg, topics.POLICY))
+        trainer.phases.add("publishing", started)
 
     def signed(self, msg, topic: str):
         return msg if self.signer is None else self.signer.sign(msg, topic)
