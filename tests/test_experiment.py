@@ -373,6 +373,24 @@ def test_recorded_runs_keep_their_keys_when_a_config_field_is_added():
     assert len(own) == 10 and all(cfg.ppo.value_targets == "own" and cfg.ensemble.k == 100 for cfg in own)
 
 
+def test_a_report_takes_only_the_recorded_runs_its_spec_plans(tmp_path):
+    """The own-target grid's report over paper-ppo-1m's records: its 5 plain Walker2d runs join,
+    the shared-target RSWA and Hopper runs (not this spec's) stay out, and the verdict waits for the
+    RSWA cells it plans."""
+    from rswa_launch.experiment import planned_runs
+
+    exp = tmp_path / "exp"
+    exp.mkdir()
+    spec_text = (ROOT / "src/rswa_launch/rswa_launch/experiments/paper-ppo-1m-own-targets.yaml").read_text()
+    (exp / EXPERIMENT_SPEC).write_text(spec_text)
+    results = write_report(exp, figure=False, resamples=100, recorded=ROOT / "docs/results/paper-ppo-1m",
+                           planned=planned_runs(exp))
+    assert [(c["env"], c["weighting"], c["seeds"]) for c in results["cells"]] == [("Walker2d-v5", "none",
+                                                                                   [0, 1, 2, 3, 4])]
+    assert results["recorded"] == 5 and results["not_started"] == 15
+    assert {v["verdict"] for v in results["verdicts"]} <= {"not yet measured"}
+
+
 def test_the_verdict_table_says_supported_not_supported_or_not_yet_measured(tmp_path):
     """Synthetic run directories: RSWA far above plain TD3 on one env (supported), level with it on
     another (not supported), a plain seed unfinished on a third (not yet measured); the cost per

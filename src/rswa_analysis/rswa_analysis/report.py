@@ -863,7 +863,8 @@ def write_report(exp_dir: Path, out_dir: Path | None = None, figure: bool = True
                  planned: dict[Path, dict] | None = None) -> dict:
     """Writes REPORT_MD, REPORT_JSON, REPORT_RUNS and the figures into out_dir (default
     EXPERIMENT_DIR/REPORT). recorded: a report directory of the same experiment whose runs join those
-    under exp_dir (where both hold a run, exp_dir's finished one counts). planned: every run the
+    under exp_dir (where both hold a run, exp_dir's finished one counts), or of an experiment with the
+    same config and set, of whose runs those the spec plans join. planned: every run the
     experiment's spec plans (its run directory -> its config); one that neither exp_dir nor the
     records hold counts as not finished, so that a verdict waits for it."""
     exp_dir = Path(exp_dir)
@@ -874,9 +875,13 @@ def write_report(exp_dir: Path, out_dir: Path | None = None, figure: bool = True
     runs = load_runs(exp_dir)
     if recorded is not None:
         try:
-            runs = with_records(runs, read_records(recorded, spec or None))
+            records = read_records(recorded, spec or None)
         except ValueError as e:
             raise ValueError(f"--recorded {e}") from None
+        if planned:
+            wanted = {config_key(cfg) for cfg in planned.values()}
+            records = [r for r in records if config_key(r.config) in wanted]
+        runs = with_records(runs, records)
     if not runs:
         raise ValueError(f"{exp_dir}: no run directories ({CONFIG}) under it")
     runs = with_planned(runs, planned or {})
