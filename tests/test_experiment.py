@@ -388,7 +388,9 @@ def test_a_report_takes_only_the_recorded_runs_its_spec_plans(tmp_path):
     assert [(c["env"], c["weighting"], c["seeds"]) for c in results["cells"]] == [("Walker2d-v5", "none",
                                                                                    [0, 1, 2, 3, 4])]
     assert results["recorded"] == 5 and results["not_started"] == 15
-    assert {v["verdict"] for v in results["verdicts"]} <= {"not yet measured"}
+    assert [(v["env"], v["verdict"], v["reference_seeds"], v["baseline_seeds"]) for v in results["verdicts"]] == [
+        ("Ant-v5", "not yet measured", {"finished": 0, "all": 5}, {"finished": 0, "all": 5}),
+        ("Walker2d-v5", "not yet measured", {"finished": 0, "all": 5}, {"finished": 5, "all": 5})]
 
 
 def test_the_verdict_table_says_supported_not_supported_or_not_yet_measured(tmp_path):

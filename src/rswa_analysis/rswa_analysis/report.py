@@ -24,7 +24,7 @@ import numpy as np
 import yaml
 
 from rswa_core import seeds
-from rswa_core.config import TrainConfig, to_dict
+from rswa_core.config import TrainConfig, from_dict, to_dict
 from rswa_core.run_dir import (CONFIG, EPISODES, EVALUATIONS, EXPERIMENT_SPEC, REPORT, REPORT_JSON, REPORT_MD,
                                REPORT_RUNS, STATS, SUMMARY, read_config, read_jsonl)
 from .labels import run_labels
@@ -131,8 +131,8 @@ def label_runs(runs: list[RunResult]) -> None:
     among_all = dict(zip(map(id, runs), run_labels([r.config for r in runs])))
     cell_of = {(r.env, among_all[id(r)]): r.label for r in reported}
     for r in runs:
-        if not r.reported:
-            r.label = cell_of.get((r.env, among_all[id(r)]), r.label)
+        if not r.reported:  # a cell none of whose runs is reported yet: its label among all runs
+            r.label = cell_of.get((r.env, among_all[id(r)]), among_all[id(r)])
 
 
 def config_key(config: dict) -> str:
@@ -175,7 +175,9 @@ def run_record(r: RunResult, exp_dir: Path | None = None) -> dict:
 
 
 def from_record(d: dict, where: Path) -> RunResult:
-    cfg, e = d["config"], d["evaluations"]
+    """A record as today's config reads it: a field added since takes its default, as a run
+    directory's config.yaml does (read_config)."""
+    cfg, e = to_dict(from_dict(TrainConfig, d["config"])), d["evaluations"]
     return RunResult(*identity(cfg),
                      np.asarray(e["env_steps"], float), np.asarray(e["return"], float),
                      e["wall_s"], e["value_estimate"], e["discounted_return"], True, d["stopped_at_target"],
@@ -474,8 +476,11 @@ def verdicts(runs: list[RunResult], cells: list[dict], comparisons: list[dict], 
 def _grid_verdicts(env: str, in_env: list[RunResult], cells: list[dict], comparisons: list[dict],
                    reference: str) -> list[dict]:
     weightings = {r.weighting for r in in_env}
-    if reference not in weightings:
-        return []
+    if reference not in weightings:  # a label (the spec's reference): its weighting is the reference
+        named = [r.weighting for r in in_env if r.label == reference]
+        if not named:
+            return []
+        reference = named[0]
     rows = []
     for method in sorted(weightings - {reference}):
         row = {"env": env, "reference": reference, "baseline": method}
