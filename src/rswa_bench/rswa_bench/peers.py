@@ -84,11 +84,19 @@ def _start(cmd: list[str], core: int, log_path: Path) -> tuple[subprocess.Popen,
     return proc, time.monotonic()
 
 
-def _wait(proc: subprocess.Popen, started: float) -> tuple[float, float, int]:
-    """(wall s, CPU s of the child, exit code)."""
-    _, status, usage = os.wait4(proc.pid, 0)
-    proc.returncode = os.waitstatus_to_exitcode(status)
-    return time.monotonic() - started, usage.ru_utime + usage.ru_stime, proc.returncode
+def _wait_all(procs: dict[str, tuple[subprocess.Popen, float]]) -> dict[str, tuple[float, float, int]]:
+    """name -> (wall s, CPU s, exit code) of each child, as each ends (whichever ends first)."""
+    by_pid = {proc.pid: name for name, (proc, _) in procs.items()}
+    out = {}
+    while by_pid:
+        pid, status, usage = os.wait4(-1, 0)
+        if pid not in by_pid:
+            continue
+        name = by_pid.pop(pid)
+        proc, started = procs[name]
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        out[name] = (time.monotonic() - started, usage.ru_utime + usage.ru_stime, proc.returncode)
+    return out
 
 
 def pair(rswa_train: list[str], python: Path, library: str, algo: str, env: str, steps: int, seed: int,
@@ -99,7 +107,7 @@ def pair(rswa_train: list[str], python: Path, library: str, algo: str, env: str,
     procs = {"rswa": _start([*rswa_train, *rswa_flags, "--out", str(run_dir)], 0, work / f"{run_dir.name}.log"),
              library: _start([str(python), str(PEER_SCRIPT), "--library", library, *peer_flags], 1,
                              work / f"{library}-{algo}-{env}-{seed}.log")}
-    measured = {name: _wait(*started) for name, started in procs.items()}
+    measured = _wait_all(procs)
     result = {}
     for name, (wall, cpu, code) in measured.items():
         log_file = work / (f"{run_dir.name}.log" if name == "rswa" else f"{library}-{algo}-{env}-{seed}.log")
@@ -111,7 +119,9 @@ def pair(rswa_train: list[str], python: Path, library: str, algo: str, env: str,
             evaluations = [json.loads(line) for line in (run_dir / "evaluations.jsonl").read_text().splitlines()]
             updates = summary["update_step"]
             timing = summary["update_timing"]
-            extra = {"run_cpu_s_per_update": timing["cpu_s_per_update"]}
+            extra = {"run_cpu_s_per_update": timing["cpu_s_per_update"],
+                     # the update phase of the same run, timed in its own process (the machine's drift alike)
+                     "run_update_phase_ms": round(1e3 * summary["time_by_phase"]["update"] / updates, 3)}
         else:
             peer = json.loads(log_file.read_text().strip().splitlines()[-1])
             evaluations, updates, extra = peer["evaluations"], peer["updates"], {"start_s": peer["start_s"]}
@@ -174,10 +184,13 @@ def main(rswa_train: list[str], algos: list[str], envs: list[str], libraries: li
                     run = result["rswa"]["run_cpu_s_per_update"] * 1e3
                     result["rswa_run_vs_update_only"] = round(result["rswa"]["run_cpu_s_per_update"] * 1e3
                                                               / case["rswa_update_only_ms"], 3)
+                    result["rswa_run_vs_its_update_phase"] = round(result["rswa"]["run_cpu_s_per_update"] * 1e3
+                                                                   / result["rswa"]["run_update_phase_ms"], 3)
                     log(f"  rswa {result['rswa']['wall_s']:.0f} s, {library} {result[library]['wall_s']:.0f} s: "
                         f"{result['rswa_speedup']:.2f}x; finals {result['rswa']['final_return']:.0f} and "
                         f"{result[library]['final_return']:.0f}; rswa's run {run:.2f} ms per update against "
-                        f"{case['rswa_update_only_ms']:.2f} alone")
+                        f"{case['rswa_update_only_ms']:.2f} alone and {result['rswa']['run_update_phase_ms']:.2f} "
+                        "in its update phase")
                 cases.append(case)
     return {"bench": "peers", "steps": steps, "seed": seed,
             "versions": {name: version(name) for name in ("torch", "mujoco", "gymnasium")},
