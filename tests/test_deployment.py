@@ -129,6 +129,7 @@ def test_the_policy_node_acts_clips_and_falls_back_to_the_safe_action(trained_ru
     (["env_config:=WIDER", "autostart:=true"], "a policy for obs 4 / action 1, not obs 7 / action 1"),
     (["env_config:=PENDULUM", "obs_topic:=x", "autostart:=true"], "obs_topic/action_topic and env_config exclude"),
     (["robot_namespace:=robot0", "autostart:=true"], "robot_namespace applies with env_config only"),
+    (["stop_action:=[5.0]", "autostart:=true"], "stop_action [5.0] must have 1 values within the action bounds"),
 ])
 def test_the_policy_node_refuses_bad_setups_with_one_line(trained_run, tmp_path, ros_env, params, message):
     import yaml
@@ -220,3 +221,116 @@ def test_the_policy_node_is_brought_up_through_its_lifecycle(trained_run, tmp_pa
     finally:
         stop(good, bad)
     assert "configure refused" in (tmp_path / "bad.log").read_text()
+
+
+@pytest.mark.process
+@pytest.mark.parametrize("how", ["deactivate", "shutdown", "SIGINT", "SIGTERM"])
+def test_the_policy_node_stops_the_robot_when_it_stops_acting(trained_run, tmp_path, ros_env, listener, how):
+    """While it drives the robot, each way of stopping the node sends the configured stop command
+    (not the last action, not silence), which the robot acknowledges, and nothing after it."""
+    import signal
+
+    from helpers import spin_until, start_node, stop
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
+    from std_msgs.msg import Float64MultiArray
+
+    run_dir, _ = trained_run
+    path = tmp_path / "policy.safetensors"
+    export_policy(run_dir, path)
+    node, executor = listener
+    received: list[list[float]] = []
+    node.create_subscription(Float64MultiArray, "robot/command", lambda m: received.append(list(m.data)), 1000)
+    obs_pub = node.create_publisher(Float64MultiArray, "robot/obs", 10)
+    change = node.create_client(ChangeState, "rswa_policy/change_state")
+    log = tmp_path / "policy.log"
+    proc = start_node("rswa_actor.policy_node", [f"policy_file:={path}", "obs_topic:=robot/obs",
+                                                 "action_topic:=robot/command", "action_low:=[-0.5]",
+                                                 "action_high:=[0.5]", "stop_action:=[0.25]", "max_obs_age:=5.0",
+                                                 "autostart:=true"], ros_env, log)
+    observation = Float64MultiArray(data=[0.3, -0.1, 0.05, 0.2])
+    try:
+        spin_until(executor, lambda: change.service_is_ready() and obs_pub.get_subscription_count(), 60,
+                   "the policy node")
+
+        def acting() -> bool:
+            obs_pub.publish(observation)
+            return len(received) >= 5
+        spin_until(executor, acting, 30, "actions for observations")
+        assert [0.25] not in received, "the stop command is not an action of this policy"
+        if how in ("deactivate", "shutdown"):
+            tid = Transition.TRANSITION_DEACTIVATE if how == "deactivate" else Transition.TRANSITION_ACTIVE_SHUTDOWN
+            future = change.call_async(ChangeState.Request(transition=Transition(id=tid)))
+            spin_until(executor, lambda: (obs_pub.publish(observation), future.done())[1], 30, how)
+            assert future.result().success
+        else:
+            proc.send_signal(getattr(signal, how))
+            spin_until(executor, lambda: (obs_pub.publish(observation), proc.poll() is not None)[1], 30,
+                       "the node to exit")
+            assert proc.returncode == 0, log.read_text()
+        spin_until(executor, lambda: [0.25] in received, 10, "the stop command")
+        drain = time.monotonic() + 0.5  # observations keep coming: nothing may answer them now
+        while time.monotonic() < drain:
+            obs_pub.publish(observation)
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        stop(proc)
+    assert received[-1] == [0.25] and received.count([0.25]) == 1, received[-5:]
+    text = log.read_text()
+    assert "stop command [0.25] sent" in text and "not acknowledged" not in text, text
+
+
+def test_an_error_in_a_transition_still_stops_the_robot(trained_run, tmp_path, ros_env, monkeypatch):
+    """The node's own process, its robot beside it: the stop command's first publish fails while it
+    deactivates, the transition raises, and the lifecycle's error handling (on_error) sends it again
+    before the node goes back to unconfigured."""
+    import threading
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import Float64MultiArray
+
+    from rswa_actor.policy_node import PolicyNode
+
+    for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
+        monkeypatch.setenv(k, ros_env[k])
+    run_dir, _ = trained_run
+    path = tmp_path / "policy.safetensors"
+    export_policy(run_dir, path)
+    params = {"policy_file": str(path), "obs_topic": "robot/obs", "action_topic": "robot/command",
+              "stop_action": "[0.25]", "max_obs_age": "5.0", "autostart": "true"}
+    rclpy.init(args=["--ros-args", *[a for k, v in params.items() for a in ("-p", f"{k}:={v}")]])
+    try:
+        policy = PolicyNode(threading.Event())
+        robot = rclpy.create_node("robot")
+        received = []
+        robot.create_subscription(Float64MultiArray, "robot/command", lambda m: received.append(list(m.data)), 100)
+        obs_pub = robot.create_publisher(Float64MultiArray, "robot/obs", 10)
+        executor = SingleThreadedExecutor()
+        for n in (policy, robot):
+            executor.add_node(n)
+        deadline = time.monotonic() + 30
+        while len(received) < 3 and time.monotonic() < deadline:
+            obs_pub.publish(Float64MultiArray(data=[0.3, -0.1, 0.05, 0.2]))
+            executor.spin_once(timeout_sec=0.05)
+        assert len(received) >= 3, "the node acts"
+        publish = policy.action_pub.publish
+        failures = []
+
+        def fails_once(msg):
+            if not failures:
+                failures.append(msg)
+                raise RuntimeError("the middleware refused the message")
+            publish(msg)
+        monkeypatch.setattr(policy.action_pub, "publish", fails_once)
+        policy.trigger_deactivate()
+        deadline = time.monotonic() + 10
+        while [0.25] not in received and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        assert failures and received[-1] == [0.25]
+        assert policy._state_machine.current_state[1] == "unconfigured"
+        executor.shutdown()
+        policy.destroy_node()
+        robot.destroy_node()
+    finally:
+        rclpy.try_shutdown()

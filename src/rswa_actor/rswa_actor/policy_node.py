@@ -16,7 +16,9 @@ config's action type; without it, Float64MultiArray in and out.
 
 Safety: every action is clipped to the configured bounds; an observation that is NaN, of the
 wrong length (a JointState without a named joint), or older than max_obs_age (or none yet) makes
-it publish the safe action instead, and say why, once, until observations are good again.
+it publish the safe action instead, and say why, once, until observations are good again. When it
+stops acting (deactivate, shutdown, an error in a transition, SIGINT or SIGTERM) it sends the stop
+command, never "hold", and waits up to stop_timeout for the robot to acknowledge it.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ import time
 from dataclasses import replace
 
 import numpy as np
+from rclpy.duration import Duration
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.timer import Timer
 from std_msgs.msg import Float64MultiArray
@@ -63,6 +66,10 @@ PARAMETERS = {
     "max_obs_age": (0.1, "seconds; with no observation newer than this, the safe action goes out"),
     "safe_action": ("zero", "zero | hold (the last good action)"),
     "safety_period": (0.01, "seconds between checks for a stale observation"),
+    "stop_action": ([math.nan], "the command sent when the node stops acting (deactivate, shutdown, error, "
+                                "SIGINT): within the action bounds ([nan]: zeros, clipped into them)"),
+    "stop_timeout": (5.0, "seconds to wait for the robot to acknowledge the stop command (a reliable "
+                          "subscriber acknowledges at the writer's next heartbeat: Fast DDS sends one every 3 s)"),
     "autostart": (False, "configure and activate at start-up"),
     "key_file": ("", "following a signed run: its key file"),
     "run_id": ("", "following a signed run: its run id"),
@@ -75,13 +82,13 @@ class PolicyNode(LifecycleNode):
         p = self.params = declare_parameters(self, PARAMETERS)
         if p["safe_action"] not in SAFE_ACTIONS:
             raise ValueError(f"safe_action must be one of {SAFE_ACTIONS}, not {p['safe_action']!r}")
-        if p["max_obs_age"] <= 0 or p["safety_period"] <= 0:
-            raise ValueError("max_obs_age and safety_period must be > 0")
+        if p["max_obs_age"] <= 0 or p["safety_period"] <= 0 or p["stop_timeout"] < 0:
+            raise ValueError("max_obs_age and safety_period must be > 0, stop_timeout >= 0")
         self.stop = stop
         self.trust = trust_from_params(p["key_file"], p["run_id"])[1]
         self.policy = None
         self.version = 0
-        self.low = self.high = None
+        self.low = self.high = self.stop_command = None
         self.last_action = None
         self.last_obs_time = -math.inf
         self.told: set[str] = set()  # why the safe action went out since the last good action (logged once each)
@@ -91,10 +98,12 @@ class PolicyNode(LifecycleNode):
         self.configure_error = ""
         self.spec = self.sink = None
         self.sources, self.latest = [], []
+        self.stopped = False  # the stop command went out: nothing follows it until activated again
         if p["autostart"]:
             if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
                 raise ValueError(f"configure refused: {self.configure_error}")  # node_main's one line
-            self.trigger_activate()
+            if self.trigger_activate() != TransitionCallbackReturn.SUCCESS:
+                raise ValueError("activate refused: the node is not acting (see its log)")
 
     # --- lifecycle transitions ---
     def on_configure(self, state) -> TransitionCallbackReturn:
@@ -108,9 +117,11 @@ class PolicyNode(LifecycleNode):
             if p["policy_file"]:
                 self.policy, meta = load_policy(p["policy_file"], obs_dim or None, action_dim or None)
                 self.version = int(meta.get("policy_version", 0))
+            self.low, self.high = self._bounds(action_dim)
+            self.stop_command = self._stop_command()
+            if p["policy_file"]:
                 self.get_logger().info(f"policy from {p['policy_file']}: {meta.get('env', '?')}, "
                                        f"update {meta.get('update_step', '?')}")
-            self.low, self.high = self._bounds(action_dim)
         except (PolicyFileError, ValueError) as e:
             self.configure_error = str(e)
             if not p["autostart"]:  # a managed bring-up: the node stays, unconfigured, and says why
@@ -157,12 +168,56 @@ class PolicyNode(LifecycleNode):
 
     @property
     def active(self) -> bool:
-        """The lifecycle state, as the action publisher (a managed entity) holds it."""
-        return self.action_pub is not None and self.action_pub.is_activated
+        """The lifecycle state, as the action publisher (a managed entity) holds it, until the stop."""
+        return self.action_pub is not None and self.action_pub.is_activated and not self.stopped
 
     def on_activate(self, state) -> TransitionCallbackReturn:
         self.get_logger().info(f"active: {', '.join(self.sources)} -> {self.sink.topic}")
+        self.stopped = False
         return super().on_activate(state)
+
+    def on_deactivate(self, state) -> TransitionCallbackReturn:
+        self.send_stop("deactivate")
+        return super().on_deactivate(state)
+
+    def on_shutdown(self, state) -> TransitionCallbackReturn:
+        self.send_stop("shutdown")
+        return super().on_shutdown(state)
+
+    def on_error(self, state) -> TransitionCallbackReturn:
+        """A transition failed with an exception: stop the robot, then back to unconfigured."""
+        self.send_stop("error")
+        if self.action_pub is not None:
+            self.on_cleanup(state)
+        return TransitionCallbackReturn.SUCCESS
+
+    def send_stop(self, why: str) -> None:
+        """While acting: publish the stop command and wait, bounded, for the robot's acknowledgement;
+        nothing is published after it."""
+        if not self.active:
+            return
+        self.action_pub.publish(action_message(self.sink, self.stop_command, self._period()))
+        self.stopped = True
+        timeout, start = self.params["stop_timeout"], time.monotonic()
+        acked = self.action_pub.wait_for_all_acked(Duration(nanoseconds=int(timeout * 1e9)))
+        if not self.action_pub.get_subscription_count():
+            outcome = "but no robot subscribes to it"
+        elif acked:
+            outcome = f"acknowledged in {time.monotonic() - start:.3f} s"
+        else:
+            outcome = f"not acknowledged within stop_timeout {timeout:g} s"
+        self.get_logger().info(f"{why}: stop command {self.stop_command.tolist()} sent, {outcome}")
+
+    def _stop_command(self) -> np.ndarray:
+        given = self.params["stop_action"]
+        if len(given) == 1 and math.isnan(given[0]):
+            return np.clip(np.zeros(len(self.low)), self.low, self.high)
+        command = np.asarray(given, np.float64)
+        if command.shape != self.low.shape or not (np.isfinite(command).all() and (self.low <= command).all()
+                                                   and (command <= self.high).all()):
+            raise ValueError(f"stop_action {given} must have {len(self.low)} values within the action bounds "
+                             f"{self.low.tolist()} .. {self.high.tolist()}")
+        return command
 
     def _bounds(self, action_dim: int) -> tuple[np.ndarray, np.ndarray]:
         """Given bounds, else the env config's, else the policy's."""
@@ -232,6 +287,8 @@ class PolicyNode(LifecycleNode):
             return self.safe("nan", f"NaN or inf in the observation on {where}")
         self.last_obs_time = time.monotonic()
         _, action, _ = self.policy.act(obs, deterministic=True)
+        if not np.isfinite(action).all():  # clip keeps a NaN
+            return self.safe("nan_action", f"the policy gave a NaN or inf action for the observation on {where}")
         action = np.clip(action.astype(np.float64), self.low, self.high)
         if self.told:
             self.get_logger().info("acting again: observations are good")
@@ -256,16 +313,19 @@ class PolicyNode(LifecycleNode):
 
     def publish(self, action: np.ndarray) -> None:
         if self.active:
-            period = self.spec.period if self.spec is not None else self.params["safety_period"]
-            self.action_pub.publish(action_message(self.sink, action, period))
+            self.action_pub.publish(action_message(self.sink, action, self._period()))
             self.sent += 1
+
+    def _period(self) -> float:
+        return self.spec.period if self.spec is not None else self.params["safety_period"]
 
     # --- the node process (rswa_ros.node.node_main) ---
     def run(self) -> None:
         spin_until(self, self.stop)
 
     def close(self) -> None:
-        pass
+        """SIGINT or SIGTERM: stop the robot before the process ends."""
+        self.send_stop("signal")
 
 
 def main(args=None) -> int:
