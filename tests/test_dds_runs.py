@@ -149,9 +149,11 @@ def test_resume_continues_counters_and_policy(ros_env, tmp_path):
 
 def test_node_parameters_are_described_over_ros(ros_env, tmp_path, listener):
     """What `ros2 param describe /rswa_actor env` asks: the running node's DescribeParameters service."""
+    from rcl_interfaces.msg import ParameterType
     from rcl_interfaces.srv import DescribeParameters
 
     from rswa_actor.actor_node import PARAMETERS
+    from rswa_ros.params import as_param
 
     node, executor = listener
     actor = start_node("rswa_actor.actor_node", ["batch_size:=32"], ros_env, tmp_path / "actor.log")
@@ -160,7 +162,11 @@ def test_node_parameters_are_described_over_ros(ros_env, tmp_path, listener):
         spin_until(executor, lambda: client.service_is_ready(), 60, "the actor's parameter services")
         future = client.call_async(DescribeParameters.Request(names=["env", "batch_size"]))
         spin_until(executor, future.done, 20, "the parameter descriptions")
-        described = {d.name: d.description for d in future.result().descriptors}
-        assert described == {"env": PARAMETERS["env"][1], "batch_size": PARAMETERS["batch_size"][1]}
+        described = {d.name: d for d in future.result().descriptors}
+        assert {name: d.description for name, d in described.items()} == {
+            name: as_param(PARAMETERS[name]).description for name in ("env", "batch_size")}
+        batch = described["batch_size"]
+        assert batch.read_only and batch.type == ParameterType.PARAMETER_INTEGER
+        assert (batch.integer_range[0].from_value, batch.integer_range[0].to_value) == (1, 1_000_000)
     finally:
         stop(actor)

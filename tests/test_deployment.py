@@ -125,7 +125,8 @@ def test_the_policy_node_acts_clips_and_falls_back_to_the_safe_action(trained_ru
 @pytest.mark.parametrize("params, message", [
     (["obs_dim:=17", "autostart:=true"], "a policy for obs 4 / action 1, not obs 17 / action 1"),
     (["obs_dim:=four"], "parameter obs_dim must be an integer, not 'four'"),
-    (["safe_action:=brake"], "safe_action must be one of ('zero', 'hold'), not 'brake'"),
+    (["safe_action:=brake"], "parameter safe_action must be one of zero, hold, not 'brake'"),
+    (["max_obs_age:=-1"], "parameter max_obs_age must be in [0.0001, 3600], not -1.0"),
     (["env_config:=WIDER", "autostart:=true"], "a policy for obs 4 / action 1, not obs 7 / action 1"),
     (["env_config:=PENDULUM", "obs_topic:=x", "autostart:=true"], "obs_topic/action_topic and env_config exclude"),
     (["robot_namespace:=robot0", "autostart:=true"], "robot_namespace applies with env_config only"),
@@ -182,16 +183,29 @@ def test_the_policy_node_is_brought_up_through_its_lifecycle(trained_run, tmp_pa
     change = node.create_client(ChangeState, "rswa_policy/change_state")
     get = node.create_client(GetState, "rswa_policy/get_state")
 
-    def call(client, request):
+    def call(client, request, seconds=10.0):
+        """The reply, or None: a reply can be lost while discovery still matches the client's reply
+        reader (rmw_fastrtps: "failed to send response (timeout)")."""
         future = client.call_async(request)
-        spin_until(executor, future.done, 20, f"{client.srv_name}")
-        return future.result()
-
-    def transition(tid):
-        return call(change, ChangeState.Request(transition=Transition(id=tid))).success
+        deadline = time.monotonic() + seconds
+        while not future.done() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        if future.done():
+            return future.result()
+        client.remove_pending_request(future)
+        return None
 
     def state():
-        return call(get, GetState.Request()).current_state.label
+        for _ in range(3):  # asking again is harmless
+            reply = call(get, GetState.Request())
+            if reply is not None:
+                return reply.current_state.label
+        raise AssertionError("no reply from get_state in 3 tries")
+
+    def transition(tid, to: str) -> bool:
+        """Whether the node made the transition: its reply, or where a reply was lost, its state."""
+        reply = call(change, ChangeState.Request(transition=Transition(id=tid)), 20.0)
+        return reply.success if reply is not None else state() == to
 
     good = start_node("rswa_actor.policy_node", [f"policy_file:={path}"], ros_env, tmp_path / "good.log")
     bad = subprocess.Popen([sys.executable, "-m", "rswa_actor.policy_node", "--ros-args", "-p", f"policy_file:={path}",
@@ -201,10 +215,10 @@ def test_the_policy_node_is_brought_up_through_its_lifecycle(trained_run, tmp_pa
         spin_until(executor, lambda: change.service_is_ready() and get.service_is_ready(), 60, "its services")
         assert state() == "unconfigured"
         obs_pub.publish(Float64MultiArray(data=[0.0] * 4))
-        assert transition(Transition.TRANSITION_CONFIGURE) and state() == "inactive"
-        assert transition(Transition.TRANSITION_ACTIVATE) and state() == "active"
+        assert transition(Transition.TRANSITION_CONFIGURE, "inactive") and state() == "inactive"
+        assert transition(Transition.TRANSITION_ACTIVATE, "active") and state() == "active"
         spin_until(executor, lambda: actions, 20, "actions once active")
-        assert transition(Transition.TRANSITION_DEACTIVATE) and state() == "inactive"
+        assert transition(Transition.TRANSITION_DEACTIVATE, "inactive") and state() == "inactive"
         drain = time.monotonic() + 0.5  # what was sent while active may still be on its way
         while time.monotonic() < drain:
             executor.spin_once(timeout_sec=0.05)
@@ -217,7 +231,8 @@ def test_the_policy_node_is_brought_up_through_its_lifecycle(trained_run, tmp_pa
         bad_change = node.create_client(ChangeState, "rswa_policy_bad/change_state")
         spin_until(executor, bad_change.service_is_ready, 60, "the other node's service")
         configure = ChangeState.Request(transition=Transition(id=Transition.TRANSITION_CONFIGURE))
-        assert not call(bad_change, configure).success
+        reply = call(bad_change, configure, 20.0) or call(bad_change, configure, 20.0)  # refused: no state changes
+        assert reply is not None and not reply.success
     finally:
         stop(good, bad)
     assert "configure refused" in (tmp_path / "bad.log").read_text()
@@ -261,8 +276,11 @@ def test_the_policy_node_stops_the_robot_when_it_stops_acting(trained_run, tmp_p
         if how in ("deactivate", "shutdown"):
             tid = Transition.TRANSITION_DEACTIVATE if how == "deactivate" else Transition.TRANSITION_ACTIVE_SHUTDOWN
             future = change.call_async(ChangeState.Request(transition=Transition(id=tid)))
-            spin_until(executor, lambda: (obs_pub.publish(observation), future.done())[1], 30, how)
-            assert future.result().success
+            # The reply may be lost while discovery matches the client's reply reader: the robot's
+            # stop command is what this waits for.
+            spin_until(executor, lambda: (obs_pub.publish(observation), future.done() or [0.25] in received)[1],
+                       30, how)
+            assert not future.done() or future.result().success
         else:
             proc.send_signal(getattr(signal, how))
             spin_until(executor, lambda: (obs_pub.publish(observation), proc.poll() is not None)[1], 30,
@@ -334,3 +352,58 @@ def test_an_error_in_a_transition_still_stops_the_robot(trained_run, tmp_path, r
         robot.destroy_node()
     finally:
         rclpy.try_shutdown()
+
+
+@pytest.mark.process
+def test_ros2_param_set_does_what_the_declaration_says(trained_run, tmp_path, ros_env, listener):
+    """Through the policy node's set_parameters service, as `ros2 param set` calls it: a read-only
+    parameter is refused with its reason, a value out of range or of the wrong kind is refused, an
+    integer is taken for a float, and a dynamic one takes effect at once (max_obs_age: the safe
+    action goes out only while the newest observation is older than it)."""
+    from helpers import spin_until, start_node, stop
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import Float64MultiArray
+
+    run_dir, _ = trained_run
+    path = tmp_path / "policy.safetensors"
+    export_policy(run_dir, path)
+    node, executor = listener
+    received: list[float] = []
+    node.create_subscription(Float64MultiArray, "robot/command", lambda m: received.append(time.monotonic()), 1000)
+    obs_pub = node.create_publisher(Float64MultiArray, "robot/obs", 10)
+    client = node.create_client(SetParameters, "rswa_policy/set_parameters")
+    log = tmp_path / "policy.log"
+    proc = start_node("rswa_actor.policy_node", [f"policy_file:={path}", "obs_topic:=robot/obs",
+                                                 "action_topic:=robot/command", "max_obs_age:=0.2",
+                                                 "autostart:=true"], ros_env, log)
+
+    def set_parameter(name, value):
+        future = client.call_async(SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()]))
+        spin_until(executor, future.done, 20, f"set {name}")
+        return future.result().results[0]
+
+    def messages_within(seconds: float) -> int:
+        before, end = len(received), time.monotonic() + seconds
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.02)
+        return len(received) - before
+
+    try:
+        spin_until(executor, lambda: client.service_is_ready() and len(received) > 10, 60,
+                   "the node's safe actions (no observation yet)")
+        refused = set_parameter("policy_file", "other.safetensors")
+        assert not refused.successful and "read-only" in refused.reason
+        for name, value, reason in (("max_obs_age", -1.0, "max_obs_age"), ("max_obs_age", 5000, "[0.0001, 3600]"),
+                                    ("safe_action", 3, "must be a string"), ("safe_action", "brake", "zero, hold")):
+            result = set_parameter(name, value)
+            assert not result.successful and reason in result.reason, (name, value, result.reason)
+        assert set_parameter("max_obs_age", 100).successful  # an integer for a float
+        obs_pub.publish(Float64MultiArray(data=[0.0, 0.0, 0.0, 0.0]))
+        spin_until(executor, lambda: "parameters now: max_obs_age 100 s" in log.read_text(), 10, "the change logged")
+        messages_within(0.3)  # the observation's action and what was on its way
+        assert messages_within(1.0) == 0, "fresh for 100 s: no safe action"
+        assert set_parameter("max_obs_age", 0.2).successful
+        assert messages_within(1.0) > 20, "older than 0.2 s: the safe action goes out again"
+    finally:
+        stop(proc)

@@ -448,6 +448,49 @@ def test_the_robot_node_refuses_a_bad_command_once_and_holds(ros_env, tmp_path, 
 
 
 @pytest.mark.process
+def test_the_robots_rate_changes_at_once_through_its_parameter_and_its_model_cannot(ros_env, tmp_path, listener):
+    """`ros2 param set /r/rswa_mujoco_robot rate 200`: the control loop runs at the new rate at
+    once; the model, read-only, is refused with the reason."""
+    import time
+
+    from helpers import spin_until, stop
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState
+
+    node, executor = listener
+    stamps: list[float] = []
+    sub = node.create_subscription(JointState, "/r/joint_states", lambda m: stamps.append(time.monotonic()), 1000)
+    client = node.create_client(SetParameters, "/r/rswa_mujoco_robot/set_parameters")
+    proc = robot(ros_env, tmp_path, "r", "rate:=20.0")
+
+    def set_parameter(name, value):
+        future = client.call_async(SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()]))
+        spin_until(executor, future.done, 20, f"set {name}")
+        return future.result().results[0]
+
+    def rate_over(seconds: float) -> float:
+        executor.spin_once(timeout_sec=0.2)  # what the old rate had on its way
+        before, end = len(stamps), time.monotonic() + seconds
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.01)
+        return (len(stamps) - before) / seconds
+
+    try:
+        spin_until(executor, lambda: client.service_is_ready() and sub.get_publisher_count() and len(stamps) > 3, 60,
+                   "the robot node")
+        slow = rate_over(1.0)
+        assert set_parameter("rate", 200).successful  # an integer for the float parameter
+        fast = rate_over(1.0)
+        refused = set_parameter("model", "Hopper")
+    finally:
+        stop(proc)
+    assert 10 < slow < 30 and fast > 5 * slow, (slow, fast)
+    assert not refused.successful and "read-only" in refused.reason
+    assert "control loop now 200 Hz" in (tmp_path / "r.log").read_text()
+
+
+@pytest.mark.process
 def test_two_actors_train_on_two_robot_nodes_and_one_survives_its_robots_restart(ros_env, tmp_path, listener):
     """The whole loop over DDS: `rswa train --robots robot0,robot1`, a learner and two actors with
     ros: envs, each on its own lockstep robot node. The learner's replay holds exactly what the robots

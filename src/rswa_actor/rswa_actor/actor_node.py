@@ -28,7 +28,7 @@ from rswa_msgs.msg import ActorStatus, FlowControl, PolicyWeights, TransitionBat
 from rswa_ros import topics
 from rswa_ros.convert import BATCH_SIZE, msg_to_weights, transitions_to_msg
 from rswa_ros.node import node_main, publish_with_retry, spin_until
-from rswa_ros.params import declare_parameters
+from rswa_ros.params import Param, declare_parameters
 from rswa_ros.signing import trust_from_params
 
 from .flow import FlowGate, Grant
@@ -45,10 +45,12 @@ PARAMETERS = {
     "robot_namespace": ("", "ros: envs: the namespace of the robot's topics and services (e.g. robot0)"),
     "seed": (0, "env and exploration seed"),
     "actor_id": ("", "unique id (default: actor-<host>-<pid>, unique across containers too)"),
-    "batch_size": (BATCH_SIZE, "transitions per TransitionBatch message"),
-    "status_period": (1.0, "seconds between ActorStatus heartbeats"),
-    "flow_timeout": (3.0, "seconds without FlowControl after which the actor pauses (no learner)"),
-    "min_subscribers": (1, "transition subscribers (learner, recorder) to wait for before stepping"),
+    "batch_size": Param(BATCH_SIZE, "transitions per TransitionBatch message", range=(1, 1_000_000)),
+    "status_period": Param(1.0, "seconds between ActorStatus heartbeats", range=(0.01, 3600.0)),
+    "flow_timeout": Param(3.0, "seconds without FlowControl after which the actor pauses (no learner)",
+                          range=(0.1, 3600.0)),
+    "min_subscribers": Param(1, "transition subscribers (learner, recorder) to wait for before stepping",
+                             range=(0, 1000)),
     "key_file": ("", "the run's HMAC key (rswa keygen): sign transitions, act only on signed weights and flow control"),
     "run_id": ("", "the run's id, the same on every node; needed with key_file"),
 }

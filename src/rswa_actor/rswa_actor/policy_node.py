@@ -42,7 +42,7 @@ from rswa_msgs.msg import PolicyWeights
 from rswa_ros import topics
 from rswa_ros.convert import msg_to_weights
 from rswa_ros.node import node_main, spin_until
-from rswa_ros.params import declare_parameters
+from rswa_ros.params import Param, declare_parameters
 from rswa_ros.signing import trust_from_params
 
 from rswa_core.topic_spec import observation_vector
@@ -53,23 +53,29 @@ from .weights_client import WeightsClient
 SAFE_ACTIONS = ("zero", "hold")
 PARAMETERS = {
     "policy_file": ("", "exported policy (rswa export RUN -o FILE); empty: follow the live rswa/policy topic"),
-    "pin_version": (0, "following rswa/policy: act only with this policy version (0: always the newest)"),
+    "pin_version": Param(0, "following rswa/policy: act only with this policy version (0: always the newest)",
+                         range=(0, 2**62)),
     "obs_topic": ("rswa/robot/observation", "std_msgs/Float64MultiArray observations"),
     "action_topic": ("rswa/robot/action", "std_msgs/Float64MultiArray actions"),
     "env_config": ("", "the topic env config the policy trained on (ros:CONFIG.yaml's file): the robot's "
                        "observation and action topics, types and bounds, in place of obs_topic/action_topic"),
     "robot_namespace": ("", "with env_config: the namespace of the robot's topics (e.g. robot0)"),
-    "obs_dim": (0, "observation size the robot sends (0: the policy's); a policy of another size is refused"),
-    "action_dim": (0, "action size the robot takes (0: the policy's); a policy of another size is refused"),
+    "obs_dim": Param(0, "observation size the robot sends (0: the policy's); a policy of another size is refused",
+                     range=(0, 1_000_000)),
+    "action_dim": Param(0, "action size the robot takes (0: the policy's); a policy of another size is refused",
+                        range=(0, 1_000_000)),
     "action_low": ([math.nan], "lower action bounds, one per dimension ([nan]: the policy's)"),
     "action_high": ([math.nan], "upper action bounds, one per dimension ([nan]: the policy's)"),
-    "max_obs_age": (0.1, "seconds; with no observation newer than this, the safe action goes out"),
-    "safe_action": ("zero", "zero | hold (the last good action)"),
-    "safety_period": (0.01, "seconds between checks for a stale observation"),
+    "max_obs_age": Param(0.1, "seconds; with no observation newer than this, the safe action goes out",
+                         range=(1e-4, 3600.0), dynamic=True),
+    "safe_action": Param("zero", "what goes out on a stale or bad observation: zero, or hold (the last good "
+                                 "action)", choices=SAFE_ACTIONS, dynamic=True),
+    "safety_period": Param(0.01, "seconds between checks for a stale observation", range=(1e-4, 10.0)),
     "stop_action": ([math.nan], "the command sent when the node stops acting (deactivate, shutdown, error, "
                                 "SIGINT): within the action bounds ([nan]: zeros, clipped into them)"),
-    "stop_timeout": (5.0, "seconds to wait for the robot to acknowledge the stop command (a reliable "
-                          "subscriber acknowledges at the writer's next heartbeat: Fast DDS sends one every 3 s)"),
+    "stop_timeout": Param(5.0, "seconds to wait for the robot to acknowledge the stop command (a reliable "
+                               "subscriber acknowledges at the writer's next heartbeat: Fast DDS sends one every "
+                               "3 s)", range=(0.0, 60.0), dynamic=True),
     "autostart": (False, "configure and activate at start-up"),
     "key_file": ("", "following a signed run: its key file"),
     "run_id": ("", "following a signed run: its run id"),
@@ -79,11 +85,7 @@ PARAMETERS = {
 class PolicyNode(LifecycleNode):
     def __init__(self, stop: threading.Event):
         super().__init__("rswa_policy")
-        p = self.params = declare_parameters(self, PARAMETERS)
-        if p["safe_action"] not in SAFE_ACTIONS:
-            raise ValueError(f"safe_action must be one of {SAFE_ACTIONS}, not {p['safe_action']!r}")
-        if p["max_obs_age"] <= 0 or p["safety_period"] <= 0 or p["stop_timeout"] < 0:
-            raise ValueError("max_obs_age and safety_period must be > 0, stop_timeout >= 0")
+        p = self.params = declare_parameters(self, PARAMETERS, self.on_parameters)  # dynamic ones act at once
         self.stop = stop
         self.trust = trust_from_params(p["key_file"], p["run_id"])[1]
         self.policy = None
@@ -104,6 +106,10 @@ class PolicyNode(LifecycleNode):
                 raise ValueError(f"configure refused: {self.configure_error}")  # node_main's one line
             if self.trigger_activate() != TransitionCallbackReturn.SUCCESS:
                 raise ValueError("activate refused: the node is not acting (see its log)")
+
+    def on_parameters(self, values: dict) -> None:
+        self.get_logger().info(f"parameters now: max_obs_age {values['max_obs_age']:g} s, safe_action "
+                               f"{values['safe_action']}, stop_timeout {values['stop_timeout']:g} s")
 
     # --- lifecycle transitions ---
     def on_configure(self, state) -> TransitionCallbackReturn:
@@ -278,6 +284,8 @@ class PolicyNode(LifecycleNode):
         self.act(np.concatenate([values for values, _ in self.latest]).astype(np.float32), self.sources[0])
 
     def act(self, obs: np.ndarray, where: str) -> None:
+        if not self.active:  # inactive, or stopped: nothing goes out, so nothing is computed
+            return
         if self.policy is None:
             return self.safe("no_policy", "no policy yet")
         if obs.shape != (self.policy.spec.obs_dim,):

@@ -29,7 +29,7 @@ from rswa_recorder.bag_io import seed_trainer_from_bag
 from rswa_ros import topics
 from rswa_ros.convert import BatchError, weights_to_msg
 from rswa_ros.node import node_main, spin_until
-from rswa_ros.params import declare_parameters
+from rswa_ros.params import Param, declare_parameters
 from rswa_ros.signing import trust_from_params
 
 from .intake import Intake, flow_budget
@@ -41,11 +41,11 @@ PARAMETERS = {  # name: (default, description)
     "out": ("", "run directory (default runs/<algo>-<weighting>-<env>-<time>)"),
     "resume": ("", "run directory to continue from its latest checkpoint (a local or a distributed run)"),
     **{key: ("", f"{config_help(key)} (default: the config's)") for key in ("precision", "device")},
-    "publish_every": (50, "updates between policy broadcasts"),
+    "publish_every": Param(50, "updates between policy broadcasts", range=(1, 10**9)),
     "checkpoint_every": RUN_OPTIONS["checkpoint_every"].parameter(),
-    "stats_period": (1.0, "seconds between LearnerStats messages"),
-    "max_lead_steps": (0, f"env steps actors may run ahead of the update-to-data ratio (0: {LEAD_BATCHES} batches "
-                          "per live actor)"),
+    "stats_period": Param(1.0, "seconds between LearnerStats messages", range=(0.01, 3600.0)),
+    "max_lead_steps": Param(0, f"env steps actors may run ahead of the update-to-data ratio (0: {LEAD_BATCHES} "
+                               "batches per live actor)", range=(0, 10**12)),
     "heartbeat_timeout": RUN_OPTIONS["heartbeat_timeout"].parameter(),
     "save_replay": RUN_OPTIONS["save_replay"].parameter(),
     "key_file": ("", "the run's HMAC key (rswa keygen): sign weights and flow control, accept only signed transitions"),

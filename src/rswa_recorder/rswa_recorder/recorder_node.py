@@ -28,7 +28,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rswa_ros import topics
 from rswa_ros.topics import RECORDABLE, all_latched
 from rswa_ros.node import node_main, spin_until
-from rswa_ros.params import declare_parameters
+from rswa_ros.params import Param, declare_parameters
 
 from .bag import BagWriter, qos_yaml
 
@@ -37,11 +37,11 @@ DEFAULT_TOPICS = [topics.TRANSITIONS, topics.POLICY, topics.STATS, topics.ACTOR_
 PARAMETERS = {
     "bag": ("", "bag directory to create (must not exist or be empty)"),
     "topics": (DEFAULT_TOPICS, f"topics to record: rswa's ({', '.join(sorted(RECORDABLE))}) or any other"),
-    "weights_every": (10, "record every Nth PolicyWeights message (the first always)"),
-    "compression": ("zstd", "chunk compression: zstd, lz4 or none"),
-    "split_megabytes": (0, "start a new .mcap file after this many MB (0: never)"),
-    "split_seconds": (0.0, "start a new .mcap file after this many seconds (0: never)"),
-    "queue_megabytes": (256, "bytes held for the writer before the recorder drops"),
+    "weights_every": Param(10, "record every Nth PolicyWeights message (the first always)", range=(1, 10**9)),
+    "compression": Param("zstd", "chunk compression", choices=("zstd", "lz4", "none")),
+    "split_megabytes": Param(0, "start a new .mcap file after this many MB (0: never)", range=(0, 10**7)),
+    "split_seconds": Param(0.0, "start a new .mcap file after this many seconds (0: never)", range=(0.0, 1e9)),
+    "queue_megabytes": Param(256, "bytes held for the writer before the recorder drops", range=(1, 10**6)),
 }
 
 

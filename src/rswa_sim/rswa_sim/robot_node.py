@@ -28,7 +28,7 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from rswa_ros.node import node_main, spin_until
-from rswa_ros.params import declare_parameters
+from rswa_ros.params import Param, declare_parameters
 
 from .robot import MODELS, CommandError, SimRobot
 
@@ -37,9 +37,10 @@ COMMAND_TYPES = {"std_msgs/msg/Float64MultiArray": Float64MultiArray,
                  "trajectory_msgs/msg/JointTrajectory": JointTrajectory}
 PARAMETERS = {
     "model": ("InvertedPendulum", f"one of {', '.join(MODELS)} (Gymnasium's v5 XML)"),
-    "rate": (-1.0, "control loop Hz (-1: real time, 1/dt; 0: lockstep, a period per command)"),
+    "rate": Param(-1.0, "control loop Hz (-1: real time, 1/dt; 0: lockstep, a period per command)",
+                  range=(-1.0, 100_000.0), dynamic=True),
     "seed": (0, "reset noise seed"),
-    "command_type": ("std_msgs/msg/Float64MultiArray", " | ".join(COMMAND_TYPES)),
+    "command_type": Param("std_msgs/msg/Float64MultiArray", "the command topic's type", choices=tuple(COMMAND_TYPES)),
     "life_log": ("", "a JSON-lines file of every state this life publishes ('': none)"),
 }
 
@@ -47,9 +48,7 @@ PARAMETERS = {
 class RobotNode(Node):
     def __init__(self, stop: threading.Event):
         super().__init__("rswa_mujoco_robot")
-        p = declare_parameters(self, PARAMETERS)
-        if p["command_type"] not in COMMAND_TYPES:
-            raise ValueError(f"command_type must be one of {', '.join(COMMAND_TYPES)}, not {p['command_type']!r}")
+        p = declare_parameters(self, PARAMETERS, lambda values: self.set_rate(values["rate"]))
         self.stop = stop
         self.robot = SimRobot(p["model"], p["seed"])
         self.robot.reset()
@@ -66,12 +65,23 @@ class RobotNode(Node):
         # Its calls go out on reset/_service_event, as rosbag2 records them: a bag of this robot then
         # says where each episode began (`rswa bag transitions`).
         reset.configure_introspection(self.get_clock(), QoSProfile(depth=100), ServiceIntrospectionState.METADATA)
-        rate = 1.0 / self.robot.dt if p["rate"] < 0 else p["rate"]
-        self.lockstep = rate == 0
-        self.timer = None if self.lockstep else self.create_timer(1.0 / rate, self.tick)
+        self.timer = None
+        self.set_rate(p["rate"], log=False)
         self.publish_state("start")
         self.get_logger().info(f"{p['model']}: joints {self.robot.joint_names}, {self.robot.num_actuators} actuators, "
-                               + ("lockstep" if self.lockstep else f"{rate:g} Hz") + f", dt {self.robot.dt:g} s")
+                               f"{self.rate_text}, dt {self.robot.dt:g} s")
+
+    def set_rate(self, rate: float, log: bool = True) -> None:
+        """The control loop's rate: at start-up, and at once when `ros2 param set` changes it."""
+        rate = 1.0 / self.robot.dt if rate < 0 else rate
+        with self.lock:
+            if self.timer is not None:
+                self.destroy_timer(self.timer)
+            self.lockstep = rate == 0
+            self.timer = None if self.lockstep else self.create_timer(1.0 / rate, self.tick)
+            self.rate_text = "lockstep" if self.lockstep else f"{rate:g} Hz"
+        if log:
+            self.get_logger().info(f"control loop now {self.rate_text}")
 
     def on_command(self, msg) -> None:
         values = list(msg.data) if isinstance(msg, Float64MultiArray) else \
