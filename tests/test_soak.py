@@ -25,8 +25,8 @@ def test_growth_compares_the_first_and_last_minute_after_the_warmup():
 def _result(**accounting):
     acc = {"silent_starts": [], "replay_twice": 0, "recorded_twice": 0,
            "replay": 100, "lost_after_the_learner_was_back": 0} | accounting
-    return {"finished": True, "env_steps": 100, "starts": {"actor-0": 2}, "accounting": acc, "growth": {},
-            "minutes": 1.0, "ran_s": 75.0}
+    return {"finished": False, "stopped_by_soak": True, "learner_exit": 0, "env_steps": 100,
+            "starts": {"actor-0": 2}, "accounting": acc, "growth": {}, "minutes": 1.0, "ran_s": 75.0}
 
 
 @pytest.mark.parametrize("change, failed", [
@@ -41,21 +41,31 @@ def test_each_soak_check_fails_on_its_own_fault(change, failed):
 def test_a_budget_that_ends_before_the_schedule_fails_the_soak():
     """Its later faults never happened: the soak says so rather than pass on what it did not test."""
     result = _result()
-    result["ran_s"] = 38.2  # a 2-minute schedule's 4,000 env steps, done at 38 s on a fast machine
-    result["minutes"] = 2.0
+    result |= {"ran_s": 38.2, "minutes": 2.0, "finished": True, "stopped_by_soak": False}  # a budget done at 38 s
     assert [k for k, v in checks(result).items() if v is False] == ["lasted_the_schedule"]
+
+
+@pytest.mark.parametrize("exit_code, finished, stopped, clean", [
+    (0, False, True, True), (0, True, False, True), (1, False, True, False), (-9, False, False, False),
+    (0, False, False, False)])
+def test_the_run_ended_cleanly_only_at_its_budget_or_at_the_soaks_stop_with_code_0(exit_code, finished, stopped,
+                                                                                    clean):
+    result = _result() | {"learner_exit": exit_code, "finished": finished, "stopped_by_soak": stopped}
+    assert checks(result)["ended_cleanly"] is clean
 
 
 def test_a_start_owes_data_only_with_budget_left_and_is_matched_by_its_own_clock():
     """actor-0 started at 0, 20 and 60 s; its bags' starts at 3 and 62 s (each process's clock, a few
-    seconds after the soak's): the start at 20 s sent nothing. It is owed data while under 90% of the
-    budget is done: at 60 s the budget is spent, so that start owes none."""
+    seconds after the soak's): the start at 20 s sent nothing. With a budget, it is owed data while
+    under 90% of the budget is done: at 60 s the budget is spent, so that start owes none. Without
+    one, every start is owed."""
     steps_at = lambda s: 1000 * s  # noqa: E731  10,000 env steps by 10 s
     starts, sent = {"actor-0": [0.0, 20.0, 60.0]}, {"actor-0": [3.0, 62.0]}
     assert silent_starts(starts, sent, steps_at, budget=100_000) == [{"actor": "actor-0", "started_s": 20.0}]
     assert silent_starts(starts, sent, steps_at, budget=21_000) == [], "at 20 s, over 90% of 21,000 was done"
     assert silent_starts(starts, {"actor-0": [3.0, 22.0]}, steps_at, budget=100_000) == [
         {"actor": "actor-0", "started_s": 60.0}]
+    assert silent_starts(starts, sent, steps_at, budget=None) == [{"actor": "actor-0", "started_s": 20.0}]
 
 
 def test_a_grown_rss_fails_the_soak():
@@ -84,13 +94,14 @@ def test_schedule_defaults_put_the_learners_kill_half_way():
 def test_a_short_soak_holds_every_transition_once_through_its_faults(ros_env, tmp_path):
     """21 s of faults, counted from the learner's first accepted batch, at 8-18 s: actor-0 SIGKILLed
     and started again, the recorder restarted, actor-1 SIGKILLed and started again, the learner
-    SIGKILLed and resumed. The budget outlasts the schedule where runs are fastest (on a 2-core EPYC of
-    family 26, 6000 env steps took 24 s from the first batch), and a slower or busier machine only
-    takes longer. The run finishes its budget; every start sent data; the replay holds each
-    transition once, and every bag transition it lacks was lost with the killed learner."""
+    SIGKILLed and resumed. No budget: the soak stops the run itself, SETTLE_S after actor-1's restart
+    at 16 s, whatever the machine's speed. It ends cleanly; every start sent data; the replay holds
+    each transition once, and every bag transition it lacks was lost with the killed learner."""
+    from rswa_bench.soak import QUIET_S, SETTLE_S
+
     out = tmp_path / "soak"
     done = subprocess.run([sys.executable, "-m", "rswa_tools.cli", "bench", "soak", "--json", "--minutes", "0.35",
-                           "--steps", "8000", "--actor-every", "8", "--recorder-every", "12", "--learner-at", "18",
+                           "--actor-every", "8", "--recorder-every", "12", "--learner-at", "18",
                            "--set", "threads=1", "--out", str(out)], env=ros_env, capture_output=True, text=True,
                           timeout=600)
     assert done.returncode == 0, (done.stdout + done.stderr)[-3000:]
@@ -99,11 +110,14 @@ def test_a_short_soak_holds_every_transition_once_through_its_faults(ros_env, tm
         "files": result["files"], "machine": result["machine"]}
     faults = [e["fault"].split()[0] for e in result["events"]]
     assert faults == ["actor-0", "recorder", "actor-1", "learner"], result["events"]
-    assert result["checks"] == {"finished": True, "lasted_the_schedule": True, "rejoined": True,
+    assert result["checks"] == {"ended_cleanly": True, "lasted_the_schedule": True, "rejoined": True,
                                 "accepted_once": True, "rss_within_5_percent": None,
                                 "fds_and_threads_flat": None}, result
+    assert result["stopped_by_soak"] and not result["finished"]
+    actor_1_restart = next(e["s"] for e in result["events"] if e["fault"].startswith("actor-1"))
+    assert actor_1_restart + SETTLE_S <= result["ran_s"] <= actor_1_restart + SETTLE_S + QUIET_S + 60, result["ran_s"]
     acc = result["accounting"]
     assert result["starts"] == {a: 1 + faults.count(a) for a in ("actor-0", "actor-1")}
-    assert acc["starts_recorded"]["actor-1"] >= 2, "actor-1's restart at 16 s came with most of the budget left"
-    assert acc["replay"] == result["env_steps"] == 8000
+    assert acc["starts_recorded"]["actor-1"] >= 2
+    assert acc["replay"] == result["env_steps"] > 0
     assert (out / SOAK_PLOT).stat().st_size > 10_000

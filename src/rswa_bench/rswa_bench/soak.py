@@ -3,17 +3,20 @@ actor SIGKILLed and started again under its own id every `actor_every` s (the tw
 recorder stopped and started again into a new bag every `recorder_every` s, and the learner SIGKILLed
 once at `learner_at` s and resumed from its checkpoint. Every process's RSS, open file descriptors
 and threads are sampled every `sample_every` s (from /proc: Linux only). The schedule's seconds count
-from the learner's first accepted batch, so a slow start on a busy machine takes nothing from it;
-the soak ends when the run's budget is done, or 120 s after the schedule without a new env step.
-At the end:
+from the learner's first accepted batch, so a slow start on a busy machine takes nothing from it.
 
-- finished: the run reached its budget (summary.json);
-- lasted the schedule: it reached the budget no sooner than the schedule's end, so every planned
-  fault happened (the budget is in env steps, the schedule in seconds, and machines differ by 5x:
-  on a fast one a small budget ends first; give more `--steps`);
-- rejoined: every start of every actor made with a tenth of the budget or more left sent data (it
-  sends only on a grant the learner made to that start, so sending means the learner took it back
-  under its id), as the bags' incarnations show;
+The soak lasts its minutes, whatever the machine's speed: env steps are counted, not budgeted. At
+the schedule's end, and SETTLE_S after the last actor start at the latest, it stops the run as an
+operator would: the actors first, then the learner once it has taken what they sent (its
+checkpoint), then the recorder. With `budget`, the run may end sooner, at its budget. At the end:
+
+- ended cleanly: the learner exited on its own at the budget, or on the soak's SIGINT, with code 0
+  and its summary written;
+- lasted the schedule: it ran to the schedule's end, so every planned fault happened (a budget that
+  a fast machine finishes sooner fails this);
+- rejoined: every start of every actor sent data (with a budget: those made with a tenth of it or
+  more left), as the bags' incarnations show. An actor sends only on a grant the learner made to
+  that start, so sending means the learner took it back under its id;
 - accepted once: the learner's replay holds no transition twice and as many as it counted; each
   replay transition missing from the bags came while the recorder was away (the recorder's gap); each
   bag transition missing from the replay was lost with the killed learner: sent after its last
@@ -161,14 +164,14 @@ def accounting(run_dir: Path, bags: list[Path], learner_back: float | None, t0_n
             "starts_recorded": {a: len(s) for a, s in sorted(starts.items())}, "starts_sent_s": sent}
 
 
-def silent_starts(starts: dict[str, list[float]], sent: dict[str, list[float]], steps_at, budget: int) -> list:
-    """The actor starts owed data that sent none: each start made with a tenth of the budget or more
-    left (with less, the learner may have none to grant it) whose process sent nothing before the
+def silent_starts(starts: dict[str, list[float]], sent: dict[str, list[float]], steps_at, budget: int | None) -> list:
+    """The actor starts owed data that sent none: each start (with a budget: made with a tenth of it
+    or more left, else the learner may have none to grant it) whose process sent nothing before the
     actor's next start. starts: the soak's start times; sent: the bags' starts that sent."""
     silent = []
     for actor, times in starts.items():
         for begun, then in zip(times, [*times[1:], float("inf")]):
-            owed = steps_at(begun) < 0.9 * budget
+            owed = budget is None or steps_at(begun) < 0.9 * budget
             # An incarnation is the process's own clock at its start: after the soak's start, before the next.
             if owed and not any(begun - 1.0 <= s < then for s in sent.get(actor, [])):
                 silent.append({"actor": actor, "started_s": round(begun, 1)})
@@ -176,8 +179,9 @@ def silent_starts(starts: dict[str, list[float]], sent: dict[str, list[float]], 
 
 
 def main(commands: Callable[[Path], dict[str, list[str]]], run_dir: Path, schedule: Schedule, env_id: str,
-         obs_dim: int, action_dim: int, budget: int, log) -> dict:
-    """commands(bag) -> {recorder, learner, actor-0, actor-1: argv}, the recorder writing into bag."""
+         obs_dim: int, action_dim: int, budget: int | None, log) -> dict:
+    """commands(bag) -> {recorder, learner, actor-0, actor-1: argv}, the recorder writing into bag.
+    budget: the run's env steps, or None: the schedule alone ends it."""
     run_dir = Path(run_dir)
     bags = [run_dir / "bag"]
     first = commands(bags[0])
@@ -195,12 +199,17 @@ def main(commands: Callable[[Path], dict[str, list[str]]], run_dir: Path, schedu
     for node in nodes.values():
         node.starts = [round(launched - clock0, 1)]
     end = schedule.minutes * 60
+    stop_at = end  # the schedule's end, later where an actor started less than SETTLE_S before it
     next_actor, next_recorder, next_sample, turn = schedule.actor_every, schedule.recorder_every, 0.0, 0
     learner_restart, recorder_gaps, events = None, [], []
     progress = _Progress(run_dir)
+    stopped_by_soak = False
     try:
-        # Until the budget is done (the learner exits), or a failure: no new env step for STALL_S after the schedule.
+        # To the stop (or the budget: the learner exits), or a failure: no new env step for STALL_S after the schedule.
         while startup is not None and learner.proc.poll() is None and not (now() > end and progress.stalled(STALL_S)):
+            if now() >= stop_at:
+                stopped_by_soak = _stop_run(actors, learner, run_dir, log)
+                break
             t = now()
             if t >= next_sample:
                 for node in nodes.values():
@@ -213,6 +222,7 @@ def main(commands: Callable[[Path], dict[str, list[str]]], run_dir: Path, schedu
                 actor = actors[turn % len(actors)]
                 actor.kill(signal.SIGKILL)
                 actor.start(now())
+                stop_at = max(stop_at, now() + SETTLE_S)  # the new start gets its time to rejoin
                 events.append({"s": round(t, 1), "fault": f"{actor.name} SIGKILLed and started again"})
                 next_actor, turn = next_actor + schedule.actor_every, turn + 1
             if t < end and t >= next_recorder:
@@ -232,7 +242,9 @@ def main(commands: Callable[[Path], dict[str, list[str]]], run_dir: Path, schedu
         for node in (*actors, recorder, learner):
             node.kill(signal.SIGINT)
     summary = read_summary(run_dir) if (run_dir / SUMMARY).exists() else {}
-    result = {"minutes": schedule.minutes, "ran_s": round(now(), 1), "startup_s": startup, "schedule": {
+    ran = round(now(), 1)
+    result = {"minutes": schedule.minutes, "ran_s": ran, "startup_s": startup, "stopped_by_soak": stopped_by_soak,
+              "schedule": {
         "actor_every_s": schedule.actor_every, "recorder_every_s": schedule.recorder_every,
         "learner_at_s": schedule.learner_at, "sample_every_s": schedule.sample_every, "warmup_s": schedule.warmup},
         "events": events, "finished": bool(summary.get("finished")), "env_steps": summary.get("env_steps"),
@@ -262,6 +274,23 @@ def main(commands: Callable[[Path], dict[str, list[str]]], run_dir: Path, schedu
 
 STARTUP_LIMIT_S = 300.0  # from the nodes' start to the learner's first accepted batch
 STALL_S = 120.0  # after the schedule: this long without a new env step ends the soak
+SETTLE_S = 20.0  # an actor started this long before the stop has had its time to rejoin
+QUIET_S = 3.0  # at the stop, after the actors exit: this long without a new env step, the learner has all
+
+
+def _stop_run(actors: list[Node], learner: Node, run_dir: Path, log) -> bool:
+    """The soak's planned end: the actors stop (SIGINT: each sends what it holds), the learner takes
+    what is on its way (its env steps quiet for QUIET_S, at most STALL_S), then stops and
+    checkpoints. True where the learner was still running to be stopped."""
+    for actor in actors:
+        actor.kill(signal.SIGINT)
+    quiet, deadline = _Progress(run_dir), time.monotonic() + STALL_S
+    while not quiet.stalled(QUIET_S) and time.monotonic() < deadline and learner.proc.poll() is None:
+        time.sleep(0.5)
+    running = learner.proc.poll() is None
+    learner.kill(signal.SIGINT)
+    log(f"the schedule is over: actors stopped, then the learner at {_latest_env_steps(run_dir)} env steps")
+    return running
 
 
 def _latest_env_steps(run_dir: Path) -> int:
@@ -300,7 +329,8 @@ def checks(result: dict) -> dict[str, bool | None]:
     """Each check: True, False, or None where the soak was too short to measure it (growth: after warmup)."""
     acc = result["accounting"]
     grown = [g for g in result["growth"].values() if g is not None]
-    return {"finished": result["finished"],
+    ended = result["learner_exit"] == 0 and (result["finished"] or result["stopped_by_soak"])
+    return {"ended_cleanly": ended,
             "lasted_the_schedule": result["ran_s"] >= result["minutes"] * 60,
             "rejoined": not acc["silent_starts"],
             "accepted_once": acc["replay_twice"] == 0 and acc["recorded_twice"] == 0

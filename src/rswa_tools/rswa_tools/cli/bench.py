@@ -27,7 +27,7 @@ FLAGS = {
     "learning": {"cases": "td3-fp32,sac-fp32,td3-bf16", "steps": 3000},
     "peers": {"algos": "td3,sac", "envs": "HalfCheetah-v5,Hopper-v5", "peers": "sb3,sbx", "steps": 10_000, "seed": 0},
 }
-SOAK_STEPS_PER_MINUTE = 3000  # about what the default config trains in a minute on 2 cores (20,000 in 6-7 min)
+SOAK_UNBOUNDED_STEPS = 10**12  # without --steps, the soak's minutes end the run, not a budget
 SOAK_CHECKPOINT_EVERY = 500  # env steps: what the learner's SIGKILL loses, about
 
 
@@ -46,8 +46,8 @@ def add_parser(sub):
     add_flag(p, FLAGS, "--periods", type=int, what="control periods in the largest robot bag converted")
     add_flag(p, FLAGS, "--steps", type=int, what={"actor": "env steps per measurement",
                                                    "tax": "env steps per run (default: the config's)",
-                                                   "soak": f"the run's budget (default: {SOAK_STEPS_PER_MINUTE} "
-                                                           "per minute)",
+                                                   "soak": "a budget that may end the run before its minutes "
+                                                           "(default: none, the minutes end it)",
                                                    "learning": "env steps per case",
                                                    "peers": "env steps per run"})
     add_flag(p, FLAGS, "--repeats", type=int, what={"actor": "interleaved measurements of each loop",
@@ -160,17 +160,18 @@ def _soak(args, log) -> dict:
     from rswa_launch.launch import node_commands
 
     schedule = soak.Schedule(args.minutes, args.actor_every, args.recorder_every, args.learner_at)
-    steps = args.steps or int(args.minutes * SOAK_STEPS_PER_MINUTE)
-    cfg = load_config(args.config, merge({"total_env_steps": steps, "stop_at_return": None},
-                                                 overrides_from_items(args.set)))  # the budget, not a target, ends it
+    cfg = load_config(args.config, merge({"total_env_steps": args.steps or SOAK_UNBOUNDED_STEPS,
+                                          "stop_at_return": None},  # time (or a budget), not a target, ends it
+                                         overrides_from_items(args.set)))
     env = make_env(cfg.env)
     obs_dim, action_dim = env.observation_space.shape[0], env.action_space.shape[0]
     env.close()
     run_dir = new_run_dir(Path(args.out or f"runs/soak-{time.strftime('%Y%m%d-%H%M%S')}").resolve(), cfg)
-    log(f"soak: {cfg.env}, {steps} env steps, {schedule.minutes:g} min of faults -> {run_dir}")
+    budget = f"at most {args.steps} env steps" if args.steps else "no budget"
+    log(f"soak: {cfg.env}, {schedule.minutes:g} min of faults, {budget} -> {run_dir}")
 
     def commands(bag: Path) -> dict[str, list[str]]:
         return dict(node_commands(run_dir, 2, cfg, record=True, bag=bag, save_replay=True, foxglove=None,
                                   checkpoint_every=SOAK_CHECKPOINT_EVERY))
 
-    return soak.main(commands, run_dir, schedule, cfg.env, obs_dim, action_dim, steps, log)
+    return soak.main(commands, run_dir, schedule, cfg.env, obs_dim, action_dim, args.steps, log)
