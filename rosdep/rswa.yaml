@@ -1,10 +1,12 @@
-# rosdep keys for rswa's pip dependencies that rosdistro's rosdep/python.yaml does not define.
-# Add this file to rosdep's sources, then install the workspace's dependencies:
+# rosdep keys for rswa's pip dependencies that rosdistro's rosdep files (base.yaml, python.yaml)
+# do not define. Add this file to rosdep's sources, then install the workspace's dependencies:
 #   echo "yaml file://$PWD/rosdep/rswa.yaml" | sudo tee /etc/ros/rosdep/sources.list.d/50-rswa.list
 #   rosdep update && rosdep install --from-paths src --ignore-src -y
-# numpy, PyYAML and matplotlib come through rosdistro's own keys (python3-numpy, python3-yaml,
-# python3-matplotlib). Install torch's CPU build first (README), or pip picks its CUDA build.
-# The versions tested are in constraints.txt; each package's setup.py pins them.
+# numpy, PyYAML, matplotlib, pandas, rich, gymnasium, mujoco and tensorboard come through rosdistro's
+# own keys (python3-numpy, python3-yaml, python3-matplotlib, python3-pandas, python3-rich,
+# python3-gymnasium-pip, python3-mujoco-pip, python3-tensorboard-pip). The versions tested are in
+# constraints.txt; each package's setup.py pins them. tests/test_packages.py holds this file to
+# rosdistro's key list (tests/fixtures/rosdistro-keys.txt): no key here is one of rosdistro's.
 python3-dm-control-pip:
   debian:
     pip:
@@ -25,16 +27,6 @@ python3-foxglove-sdk-pip:
   ubuntu:
     pip:
       packages: [foxglove-sdk]
-python3-gymnasium-pip:
-  debian:
-    pip:
-      packages: [gymnasium]
-  fedora:
-    pip:
-      packages: [gymnasium]
-  ubuntu:
-    pip:
-      packages: [gymnasium]
 python3-mcap-pip:
   debian:
     pip:
@@ -45,16 +37,6 @@ python3-mcap-pip:
   ubuntu:
     pip:
       packages: [mcap]
-python3-mujoco-pip:
-  debian:
-    pip:
-      packages: [mujoco]
-  fedora:
-    pip:
-      packages: [mujoco]
-  ubuntu:
-    pip:
-      packages: [mujoco]
 python3-ray-pip:
   debian:
     pip:
@@ -65,16 +47,6 @@ python3-ray-pip:
   ubuntu:
     pip:
       packages: [ray]
-python3-rich-pip:
-  debian:
-    pip:
-      packages: [rich]
-  fedora:
-    pip:
-      packages: [rich]
-  ubuntu:
-    pip:
-      packages: [rich]
 python3-rliable-pip:
   debian:
     pip:
@@ -95,16 +67,8 @@ python3-safetensors-pip:
   ubuntu:
     pip:
       packages: [safetensors]
-python3-tensorboard-pip:
-  debian:
-    pip:
-      packages: [tensorboard]
-  fedora:
-    pip:
-      packages: [tensorboard]
-  ubuntu:
-    pip:
-      packages: [tensorboard]
+# torch: rosdistro's python3-pytorch-pip installs torchvision too, from pip's default index, which
+# serves the CUDA build; rswa pins torch alone, the CPU build (install it first: README).
 python3-torch-pip:
   debian:
     pip:

@@ -24,9 +24,15 @@ ROS_MODULES = {"rclpy", "rswa_msgs", "builtin_interfaces", "rcl_interfaces", "am
                "lifecycle_msgs", "sensor_msgs", "std_srvs", "trajectory_msgs"}
 ROS_KEYS = ROS_MODULES | {"rosidl_default_runtime"}  # exec keys that are ROS packages (rosdistro's distribution)
 RSWA_KEYS = ROOT / "rosdep" / "rswa.yaml"
-# The keys of rosdistro's rosdep/python.yaml that rswa uses, by the pip distribution each stands for.
+# rosdistro's rosdep keys (base.yaml and python.yaml at the commit its header names), each with the
+# pip packages of its pip rule, if it has one.
+ROSDISTRO_KEYS = ROOT / "tests" / "fixtures" / "rosdistro-keys.txt"
+# The rosdistro keys that rswa uses, by the pip distribution each stands for (an apt key's by its name).
 UPSTREAM_KEYS = {"python3-numpy": "numpy", "python3-yaml": "PyYAML", "python3-matplotlib": "matplotlib",
-                 "python3-pandas": "pandas"}
+                 "python3-pandas": "pandas", "python3-rich": "rich", "python3-gymnasium-pip": "gymnasium",
+                 "python3-mujoco-pip": "mujoco", "python3-tensorboard-pip": "tensorboard"}
+# rswa's own keys for a library that a rosdistro key installs too, and why that key would not do.
+OWN_KEY_REASONS = {"torch": "python3-pytorch-pip installs torchvision too, from pip's default (CUDA) index"}
 # Libraries a package needs without naming them in an import: gymnasium's MuJoCo envs need mujoco,
 # torch.utils.tensorboard needs tensorboard, rliable's arch breaks on pandas 3 (requirements.txt).
 INDIRECT = {"rswa_core": {"mujoco", "tensorboard"}, "rswa_analysis": {"pandas"}}
@@ -38,6 +44,31 @@ OTHER_INTERPRETERS = {"rswa_bench/rswa_bench/peer_run.py"}
 
 def canonical(name: str) -> str:
     return re.sub(r"[-_.]+", "-", name).lower()
+
+
+@functools.cache
+def rosdistro_keys() -> dict[str, list[str]]:
+    """rosdistro's keys -> the pip packages of each key's pip rule ([] for none)."""
+    lines = [line for line in ROSDISTRO_KEYS.read_text().splitlines() if line and not line.startswith("#")]
+    return {key: pips.split() for key, _, pips in (line.partition("\t") for line in lines)}
+
+
+def test_rswa_defines_no_key_of_rosdistros_and_uses_rosdistros_where_it_has_one():
+    """rosdep/rswa.yaml against rosdistro's every key: none of its keys is one of rosdistro's, and
+    none installs a library a rosdistro key installs, but where the reason is written down; each
+    rosdistro key rswa uses exists there, with the pip package it stands for."""
+    upstream = rosdistro_keys()
+    assert len(upstream) > 2000, "the whole key list, not a sample"
+    ours = yaml.safe_load(RSWA_KEYS.read_text())
+    assert not ours.keys() & upstream.keys(), f"rosdep/rswa.yaml redefines {sorted(ours.keys() & upstream.keys())}"
+    provided = {canonical(pip) for pips in upstream.values() for pip in pips}
+    for key, rules in ours.items():
+        dist = canonical(rules["debian"]["pip"]["packages"][0])
+        assert dist not in provided or dist in OWN_KEY_REASONS, f"{key}: rosdistro has a key for {dist}"
+    for key, dist in UPSTREAM_KEYS.items():
+        assert key in upstream, f"{key} is no rosdistro key"
+        assert not upstream[key] or canonical(dist) in map(canonical, upstream[key]), (key, upstream[key])
+    assert "python3-pytorch-pip" in upstream and "torchvision" in upstream["python3-pytorch-pip"]
 
 
 def pip_keys() -> dict[str, str]:

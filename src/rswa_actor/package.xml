@@ -4,7 +4,7 @@
   <name>rswa_actor</name>
   <version>0.1.0</version>
   <description>The rswa actor node: steps MuJoCo (Gymnasium) and DeepMind Control tasks, or a robot's ROS 2 topics (ros: envs), with the latest policy and publishes transition batches; the policy node runs a trained policy on a robot.</description>
-  <maintainer email="rswa@example.org">rswa developers</maintainer>
+  <maintainer email="maintainers@users.noreply.rswa.example">rswa maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>

@@ -4,7 +4,7 @@
   <name>rswa_analysis</name>
   <version>0.1.0</version>
   <description>The analysis of rswa's runs, with no ROS: reports (rliable's IQM and probability of improvement), learning curves and the report's figures, and run labels.</description>
-  <maintainer email="rswa@example.org">rswa developers</maintainer>
+  <maintainer email="maintainers@users.noreply.rswa.example">rswa maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rswa_core</exec_depend>

@@ -4,7 +4,7 @@
   <name>rswa_bench</name>
   <version>0.1.0</version>
   <description>rswa's benchmarks, each printing JSON that names its machine: the learner's updates, FLOPs per update, the distribution tax, DDS transport, the actor loop, the recorder, a policy node and robot-bag conversion. `rswa bench` runs them.</description>
-  <maintainer email="rswa@example.org">rswa developers</maintainer>
+  <maintainer email="maintainers@users.noreply.rswa.example">rswa maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>

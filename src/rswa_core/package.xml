@@ -4,7 +4,7 @@
   <name>rswa_core</name>
   <version>0.1.0</version>
   <description>The RSWA algorithm core and trainer in plain PyTorch, no ROS: ensembles, TD3/SAC/PPO, buffers, environments, policy inference, the run directory and checkpoints.</description>
-  <maintainer email="rswa@example.org">rswa developers</maintainer>
+  <maintainer email="maintainers@users.noreply.rswa.example">rswa maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <!-- Python libraries from pip, by rosdistro's keys and rosdep/rswa.yaml's (README, "Native ROS 2"). -->

@@ -4,7 +4,7 @@
   <name>rswa_launch</name>
   <version>0.1.0</version>
   <description>Where rswa's processes run and how they stop: a distributed run's nodes (launch), one process on this machine or on a Ray cluster (placement, supervise), a local run in one process, and experiment grids of local runs.</description>
-  <maintainer email="rswa@example.org">rswa developers</maintainer>
+  <maintainer email="maintainers@users.noreply.rswa.example">rswa maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>

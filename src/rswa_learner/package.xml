@@ -4,7 +4,7 @@
   <name>rswa_learner</name>
   <version>0.1.0</version>
   <description>The rswa learner node: the RSWA trainer (rswa_core) fed by transition batches over DDS; publishes policy weights, flow control and stats.</description>
-  <maintainer email="rswa@example.org">rswa developers</maintainer>
+  <maintainer email="maintainers@users.noreply.rswa.example">rswa maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>

@@ -4,7 +4,7 @@
   <name>rswa_msgs</name>
   <version>0.1.0</version>
   <description>Interfaces of rswa: transition batches, policy weights, learner statistics, actor status, episode returns.</description>
-  <maintainer email="rswa@example.org">rswa developers</maintainer>
+  <maintainer email="maintainers@users.noreply.rswa.example">rswa maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <buildtool_depend>ament_cmake</buildtool_depend>

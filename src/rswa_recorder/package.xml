@@ -4,7 +4,7 @@
   <name>rswa_recorder</name>
   <version>0.1.0</version>
   <description>Records the rswa topics to rosbag2 MCAP bags, replays them, and reads them (bag info, reindex, seeding a replay buffer).</description>
-  <maintainer email="rswa@example.org">rswa developers</maintainer>
+  <maintainer email="maintainers@users.noreply.rswa.example">rswa maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>

@@ -4,7 +4,7 @@
   <name>rswa_ros</name>
   <version>0.1.0</version>
   <description>The ROS 2 glue the rswa nodes share: topic names and QoS, message conversion, parameters, and the node main().</description>
-  <maintainer email="rswa@example.org">rswa developers</maintainer>
+  <maintainer email="maintainers@users.noreply.rswa.example">rswa maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>

@@ -4,7 +4,7 @@
   <name>rswa_sim</name>
   <version>0.1.0</version>
   <description>A MuJoCo robot behind ROS 2 topics (JointState out, commands in, a reset service): what the rswa topic env trains against in place of real hardware, and a template for your own robot.</description>
-  <maintainer email="rswa@example.org">rswa developers</maintainer>
+  <maintainer email="maintainers@users.noreply.rswa.example">rswa maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>

@@ -4,7 +4,7 @@
   <name>rswa_tools</name>
   <version>0.1.0</version>
   <description>The rswa command line and operator tools: train and experiment (over rswa_launch), report and plot (over rswa_analysis), bench (over rswa_bench), monitor, topic tools, Foxglove bridge.</description>
-  <maintainer email="rswa@example.org">rswa developers</maintainer>
+  <maintainer email="maintainers@users.noreply.rswa.example">rswa maintainers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
@@ -24,7 +24,7 @@
   <exec_depend>python3-foxglove-sdk-pip</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-rich-pip</exec_depend>
+  <exec_depend>python3-rich</exec_depend>
   <exec_depend>python3-torch-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
