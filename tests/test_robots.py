@@ -111,6 +111,40 @@ def test_a_missing_or_broken_topic_env_config_is_one_line(tmp_path):
         make_env(f"ros:{tmp_path / 'bad.yaml'}")
 
 
+def test_a_reader_takes_the_qos_its_publishers_offer_or_the_one_it_is_told():
+    """reader_qos: best effort where any publisher offers only that (a sensor driver), reliable
+    else; transient local where every publisher is latched; an override wins, and a publisher that
+    then cannot match is named with both profiles."""
+    from types import SimpleNamespace
+
+    from rclpy.qos import DurabilityPolicy as D
+    from rclpy.qos import QoSProfile
+    from rclpy.qos import ReliabilityPolicy as R
+    from rswa_ros.topics import mismatch_text, reader_qos, unmatched_publisher
+
+    def publisher(reliability, durability, node="driver"):
+        return SimpleNamespace(node_name=node, qos_profile=QoSProfile(depth=5, reliability=reliability,
+                                                                      durability=durability))
+    sensor, latched, plain = publisher(R.BEST_EFFORT, D.VOLATILE), publisher(R.RELIABLE, D.TRANSIENT_LOCAL), \
+        publisher(R.RELIABLE, D.VOLATILE)
+    cases = [([], "auto", R.RELIABLE, D.VOLATILE), ([sensor], "auto", R.BEST_EFFORT, D.VOLATILE),
+             ([latched], "auto", R.RELIABLE, D.TRANSIENT_LOCAL), ([latched, plain], "auto", R.RELIABLE, D.VOLATILE),
+             ([latched, sensor], "auto", R.BEST_EFFORT, D.VOLATILE), ([sensor], "reliable", R.RELIABLE, D.VOLATILE),
+             ([plain], "best_effort", R.BEST_EFFORT, D.VOLATILE)]
+    for publishers, reliability, want_reliability, want_durability in cases:
+        qos = reader_qos(publishers, 10, reliability)
+        assert (qos.reliability, qos.durability, qos.depth) == (want_reliability, want_durability, 10)
+        assert (unmatched_publisher(publishers, qos) is None) == (reliability != "reliable" or sensor not in publishers)
+    strict = reader_qos([sensor], 10, "reliable")
+    assert mismatch_text("/p/joint_states", unmatched_publisher([sensor], strict), strict) == (
+        "/p/joint_states: its publisher driver offers best_effort, volatile, and this reader asks reliable, "
+        "volatile: they cannot match")
+    controller = reader_qos([latched], 10, history=False)  # a policy acts on new states only
+    assert (controller.reliability, controller.durability) == (R.RELIABLE, D.VOLATILE)
+    with pytest.raises(ValueError, match="reliability must be one of auto, reliable, best_effort"):
+        reader_qos([], 10, "sometimes")
+
+
 # --- over DDS: the robot node in its own process, the topic env in this one ---
 def robot(ros_env, tmp_path, namespace: str, *params: str, log: str = ""):
     """A lockstep MuJoCo robot node under /namespace."""
@@ -132,10 +166,14 @@ def topic_env(listener, spec, namespace: str):
 
 
 @pytest.mark.process
-@pytest.mark.parametrize("action_type", ["std_msgs/msg/Float64MultiArray", "trajectory_msgs/msg/JointTrajectory"])
-def test_the_topic_env_on_the_robot_node_is_inverted_pendulum(ros_env, tmp_path, listener, action_type):
+@pytest.mark.parametrize("action_type, state_reliability", [("std_msgs/msg/Float64MultiArray", "reliable"),
+                                                            ("trajectory_msgs/msg/JointTrajectory", "reliable"),
+                                                            ("std_msgs/msg/Float64MultiArray", "best_effort")])
+def test_the_topic_env_on_the_robot_node_is_inverted_pendulum(ros_env, tmp_path, listener, action_type,
+                                                             state_reliability):
     """Reset through the service, then every step equals Gymnasium's from the same state: the
-    observation (float32 of the JointState), the reward and the termination."""
+    observation (float32 of the JointState), the reward and the termination. A robot whose driver
+    publishes its states best effort (SensorDataQoS) is read best effort."""
     import dataclasses
 
     import gymnasium as gym
@@ -144,7 +182,7 @@ def test_the_topic_env_on_the_robot_node_is_inverted_pendulum(ros_env, tmp_path,
     spec = load_spec(str(PENDULUM))
     spec = dataclasses.replace(spec, timeout=30.0, action=dataclasses.replace(
         spec.action, type=action_type, joints=("slider",) if action_type.endswith("JointTrajectory") else ()))
-    proc = robot(ros_env, tmp_path, "robot0", f"command_type:={action_type}")
+    proc = robot(ros_env, tmp_path, "robot0", f"command_type:={action_type}", f"state_reliability:={state_reliability}")
     env = topic_env(listener, spec, "robot0")
     try:
         obs, _ = env.reset()
@@ -611,6 +649,31 @@ def returns_on_a_robot(ros_env, listener, tmp_path, name: str, act, episodes: in
     return returns
 
 
+@pytest.mark.process
+def test_rswa_trains_on_a_robot_whose_driver_publishes_best_effort(ros_env, tmp_path, listener):
+    """`rswa train --robots robot0` on a robot publishing joint_states best effort, as sensor drivers
+    do: the actor's topic env reads it as offered, and the learner makes its updates."""
+    import os
+    import signal
+
+    from helpers import rswa_train, spin_until, stats_records, stop
+
+    node, executor = listener
+    proc = robot(ros_env, tmp_path, "robot0", "state_reliability:=best_effort")
+    out, train, output = tmp_path / "run", None, ""
+    try:
+        train = rswa_train(ros_env, out, steps=10**6, actors=1, robots="robot0", no_record=True,
+                           extra=[f"env={PENDULUM_ID}", "eval_episodes=0"])
+        spin_until(executor, lambda: any(r["update_step"] >= 500 for r in stats_records(out)), 240, "500 updates")
+    finally:
+        if train is not None:
+            os.killpg(train.pid, signal.SIGINT)
+            output = train.communicate(timeout=120)[0]
+        stop(proc)
+    assert train.returncode == 130, output[-3000:]
+    assert "Traceback" not in node_log(out, "actor-0").read_text()
+
+
 # --- deployment: the policy node on the robot's own topics ---
 FIXTURE_POLICY = ROOT / "tests" / "fixtures" / "pendulum_policy.safetensors"  # how it was made: fixtures/README.md
 
@@ -675,6 +738,59 @@ def test_the_policy_node_on_the_robot_node_acts_as_exported_and_outlasts_random(
     rng = np.random.default_rng(0)
     random_lengths = returns_on_a_robot(ros_env, listener, tmp_path, "q", lambda obs: rng.uniform(-3.0, 3.0, 1), 10)
     assert kept_up >= 400 > max(random_lengths), (kept_up, random_lengths)
+
+
+@pytest.mark.process
+def test_the_policy_node_drives_a_best_effort_robot_that_comes_up_after_it(ros_env, tmp_path, listener):
+    """The policy node starts first, with no publisher of joint_states to read the QoS of. When the
+    robot comes up publishing best effort, it reads it again as offered, and keeps the pole up. With
+    reliability:=reliable against that robot, it says once why they cannot match."""
+    import subprocess
+    import sys
+
+    from helpers import spin_until, start_node, stop
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+    from std_srvs.srv import Trigger
+
+    node, executor = listener
+    states, commands = [], []
+    state_sub = node.create_subscription(
+        JointState, "/p/joint_states", lambda m: states.append(np.asarray([*m.position, *m.velocity], np.float32)),
+        QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT))
+    node.create_subscription(Float64MultiArray, "/p/command", lambda m: commands.append(list(m.data)),
+                             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    reset = node.create_client(Trigger, "/p/reset")
+    common = [f"policy_file:={FIXTURE_POLICY}", f"env_config:={PENDULUM}", "robot_namespace:=p", "max_obs_age:=0.5",
+              "autostart:=true"]
+    strict_args = [a for p in [*common, "reliability:=reliable"] for a in ("-p", p)]
+    procs = [start_node("rswa_actor.policy_node", common, ros_env, tmp_path / "policy.log"),
+             subprocess.Popen([sys.executable, "-m", "rswa_actor.policy_node", "--ros-args", *strict_args,
+                               "-r", "__node:=strict", "-r", "/p/command:=/p/strict_command"],  # it drives nothing
+                              env=ros_env, stdout=open(tmp_path / "strict.log", "w"), stderr=subprocess.STDOUT,
+                              start_new_session=True)]
+    try:
+        spin_until(executor, lambda: "reading /p/joint_states reliable" in (tmp_path / "policy.log").read_text(), 60,
+                   "the policy node up, before the robot")
+        procs.append(robot(ros_env, tmp_path, "p", "rate:=100.0", "state_reliability:=best_effort"))
+        spin_until(executor, lambda: state_sub.get_publisher_count() and reset.service_is_ready(), 60, "the robot")
+        spin_until(executor, lambda: any(c != [0.0] for c in commands), 60, "the policy node's first action")
+        future = reset.call_async(Trigger.Request())
+        spin_until(executor, future.done, 30, "the reset")
+        start = len(states)
+        spin_until(executor, lambda: len(states) >= start + 400 or steps_until_the_pole_falls(states[start:]),
+                   60, "400 states after the reset, or a fall")
+        spin_until(executor, lambda: "cannot match" in (tmp_path / "strict.log").read_text(), 30, "the warning")
+    finally:
+        stop(*procs)
+    assert steps_until_the_pole_falls(states[start:]) is None
+    log = (tmp_path / "policy.log").read_text()
+    assert "reading /p/joint_states best_effort, volatile, as its 1 publisher offer" in log, log
+    strict = (tmp_path / "strict.log").read_text()
+    assert strict.count("cannot match") == 1, strict
+    assert ("/p/joint_states: its publisher rswa_mujoco_robot offers best_effort, volatile, and this reader asks "
+            "reliable, volatile: they cannot match") in strict, strict
 
 
 @pytest.mark.process

@@ -28,10 +28,11 @@ import math
 import sys
 import threading
 import time
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from rclpy.duration import Duration
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.timer import Timer
 from std_msgs.msg import Float64MultiArray
@@ -40,6 +41,7 @@ from rswa_core.export import PolicyFileError, load_policy
 from rswa_core.topic_spec import ActionSink, load_spec, robot_topic
 from rswa_msgs.msg import PolicyWeights
 from rswa_ros import topics
+from rswa_ros.topics import RELIABILITIES, mismatch_text, qos_text, reader_qos, unmatched_publisher
 from rswa_ros.convert import msg_to_weights
 from rswa_ros.node import node_main, spin_until
 from rswa_ros.params import Param, declare_parameters
@@ -51,6 +53,7 @@ from .topic_env import MESSAGE_TYPES, action_message
 from .weights_client import WeightsClient
 
 SAFE_ACTIONS = ("zero", "hold")
+READER_CHECK_PERIOD = 0.5  # s between looks at the observation topics' publishers (their QoS)
 PARAMETERS = {
     "policy_file": ("", "exported policy (rswa export RUN -o FILE); empty: follow the live rswa/policy topic"),
     "pin_version": Param(0, "following rswa/policy: act only with this policy version (0: always the newest)",
@@ -77,9 +80,24 @@ PARAMETERS = {
                                "subscriber acknowledges at the writer's next heartbeat: Fast DDS sends one every "
                                "3 s)", range=(0.0, 60.0), dynamic=True),
     "autostart": (False, "configure and activate at start-up"),
+    "reliability": Param("auto", "how the observation topics are read: auto (as their publishers offer: best "
+                                 "effort from a sensor driver), reliable or best_effort", choices=RELIABILITIES),
     "key_file": ("", "following a signed run: its key file"),
     "run_id": ("", "following a signed run: its run id"),
 }
+
+
+@dataclass
+class Reader:
+    """An observation topic's subscription, made again when its publishers need another QoS."""
+    type: type
+    callback: object
+    subscription: object = None
+    qos: tuple = ()  # (reliability, durability) it reads with
+    profile: object = None
+    told: set = field(default_factory=set)  # the offered profiles a mismatch was told of
+    unmatched: bool = False  # a mismatch DDS reported, not told yet
+    tries: int = 0
 
 
 class PolicyNode(LifecycleNode):
@@ -100,6 +118,7 @@ class PolicyNode(LifecycleNode):
         self.configure_error = ""
         self.spec = self.sink = None
         self.sources, self.latest = [], []
+        self.readers: dict[str, Reader] = {}  # the observation topics' subscriptions
         self.stopped = False  # the stop command went out: nothing follows it until activated again
         if p["autostart"]:
             if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
@@ -135,17 +154,19 @@ class PolicyNode(LifecycleNode):
             return TransitionCallbackReturn.FAILURE
         if self.spec is None:
             self.sink = ActionSink(p["action_topic"], "std_msgs/msg/Float64MultiArray", (), ())
-            self.entities = [self.create_subscription(Float64MultiArray, p["obs_topic"], self.on_observation, 10)]
             self.sources = [p["obs_topic"]]
+            self.readers = {p["obs_topic"]: Reader(Float64MultiArray, self.on_observation)}
         else:
             self.sink = replace(self.spec.action, topic=robot_topic(self.spec.action.topic, p["robot_namespace"]))
             self.sources = [robot_topic(source.topic, p["robot_namespace"]) for source in self.spec.observation]
             self.latest = [None] * len(self.sources)
-            self.entities = [self.create_subscription(MESSAGE_TYPES[source.type], topic,
-                                                      lambda msg, i=i: self.on_source(i, msg), 10)
-                             for i, (source, topic) in enumerate(zip(self.spec.observation, self.sources))]
+            self.readers = {topic: Reader(MESSAGE_TYPES[source.type], lambda msg, i=i: self.on_source(i, msg))
+                            for i, (source, topic) in enumerate(zip(self.spec.observation, self.sources))}
+        self.entities = []
+        self.read_as_offered()
         self.action_pub = self.create_lifecycle_publisher(MESSAGE_TYPES[self.sink.type], self.sink.topic, 10)
         self.entities.append(self.create_timer(p["safety_period"], self.check_stale))
+        self.entities.append(self.create_timer(READER_CHECK_PERIOD, self.read_as_offered))
         if not p["policy_file"]:
             self.weights = WeightsClient(obs_dim, action_dim, "the robot", 0)
             self.entities.append(self.create_subscription(PolicyWeights, topics.POLICY, self.on_weights,
@@ -164,8 +185,57 @@ class PolicyNode(LifecycleNode):
             raise ValueError("obs_topic/action_topic and env_config exclude each other: the config names the topics")
         return load_spec(p["env_config"])
 
+    def read_as_offered(self) -> None:
+        """Each observation topic read with the QoS its publishers offer (or `reliability`'s): at
+        configure, and again when a publisher appears or leaves and the QoS it needs changes. A
+        publisher that cannot match the reader gets one warning naming both profiles."""
+        for topic, reader in self.readers.items():
+            publishers = self.get_publishers_info_by_topic(topic)
+            qos = reader_qos(publishers, 10, self.params["reliability"], history=False)  # no old state
+            wanted = (qos.reliability, qos.durability)
+            if reader.subscription is None or wanted != reader.qos:
+                if reader.subscription is not None:
+                    self.destroy_subscription(reader.subscription)
+                events = SubscriptionEventCallbacks(incompatible_qos=lambda _, topic=topic: self.on_incompatible(topic))
+                reader.subscription = self.create_subscription(reader.type, topic, reader.callback, qos,
+                                                               event_callbacks=events)
+                reader.qos, reader.profile = wanted, qos
+                offered = f"as its {len(publishers)} publisher{'s' * (len(publishers) != 1)} offer"
+                self.get_logger().info(f"reading {topic} {qos_text(qos)}, "
+                                       + (offered if self.params["reliability"] == "auto" else "as configured"))
+            if reader.unmatched:
+                self.tell_mismatch(topic, reader)
+
+    def on_incompatible(self, topic: str) -> None:
+        """DDS found a publisher this reader cannot match (in place of rclpy's own warning). auto:
+        read the topic again as offered; a configured reliability: say so, once per profile."""
+        if self.params["reliability"] == "auto":
+            return self.read_as_offered()
+        if topic in self.readers:
+            self.readers[topic].unmatched = True
+            self.tell_mismatch(topic, self.readers[topic])
+
+    def tell_mismatch(self, topic: str, reader: "Reader") -> None:
+        """The one warning line, with the publisher's node once the graph knows its name (it may not
+        yet as DDS reports the mismatch: the check every READER_CHECK_PERIOD tells it then)."""
+        publisher = unmatched_publisher(self.get_publishers_info_by_topic(topic), reader.profile)
+        if publisher is None:
+            reader.unmatched = False
+            return
+        reader.tries += 1
+        if publisher.node_name.startswith("_NODE_NAME_UNKNOWN") and reader.tries < 10:
+            return
+        reader.unmatched = False
+        key = qos_text(publisher.qos_profile)
+        if key not in reader.told:
+            reader.told.add(key)
+            self.get_logger().warning(mismatch_text(topic, publisher, reader.profile))
+
     def on_cleanup(self, state) -> TransitionCallbackReturn:
         """Back to unconfigured: the policy and the topics go, so configure can load anew."""
+        for reader in self.readers.values():
+            self.destroy_subscription(reader.subscription)
+        self.readers = {}
         for entity in self.entities:
             (self.destroy_timer if isinstance(entity, Timer) else self.destroy_subscription)(entity)
         self.destroy_lifecycle_publisher(self.action_pub)

@@ -31,7 +31,7 @@ import time
 import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.qos import DurabilityPolicy, QoSProfile
+from rclpy.qos import DurabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float32MultiArray, Float64, Float64MultiArray
 from std_srvs.srv import Empty, Trigger
@@ -41,7 +41,7 @@ from rswa_core.envs import make_env
 from rswa_core.errors import EnvError
 from rswa_core.topic_spec import (ActionSink, TopicEnvSpec, TopicTask, after_reset, load_spec, observation_vector,
                                   robot_topic, stamp_ns, time_ns)
-from rswa_ros.topics import all_latched, first_unmatched
+from rswa_ros.topics import first_unmatched, reader_qos
 
 MESSAGE_TYPES = {"sensor_msgs/msg/JointState": JointState, "std_msgs/msg/Float32MultiArray": Float32MultiArray,
                  "std_msgs/msg/Float64MultiArray": Float64MultiArray,
@@ -143,7 +143,8 @@ class TopicEnv:
 
     def connect(self) -> None:
         """Opens the readers once the robot's publishers are in the graph; the first reset calls it.
-        A reader takes the latched history where every publisher of its topic offers one (as rosbag2
+        A reader takes the QoS its publishers offer (rswa_ros.topics.reader_qos): best effort from a
+        best-effort driver, and the latched history where every publisher offers one (as rosbag2
         does): DDS matches each direction on its own, and a state a lockstep robot sent before its
         writer had matched this reader is then still delivered. The history is awaited here, so that
         it is not taken for the reset's state."""
@@ -154,10 +155,8 @@ class TopicEnv:
             raise RobotUnavailable(f"no {unmatched} within {self.spec.timeout:g} s (is the robot running?)")
         counts, latched = self._counts(), []
         for name, msg_type, parse in self._unopened:
-            offered = self.node.get_publishers_info_by_topic(name)
-            qos = QoSProfile(depth=10)
-            if all_latched(offered):
-                qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
+            qos = reader_qos(self.node.get_publishers_info_by_topic(name), depth=10)
+            if qos.durability == DurabilityPolicy.TRANSIENT_LOCAL:
                 latched.append(name)
             self.subscriptions[name] = self.node.create_subscription(msg_type, name, self._receiver(name, parse), qos)
         self._unopened = []

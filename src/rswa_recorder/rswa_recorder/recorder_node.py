@@ -26,7 +26,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from rswa_ros import topics
-from rswa_ros.topics import RECORDABLE, all_latched
+from rswa_ros.topics import RECORDABLE
 from rswa_ros.node import node_main, spin_until
 from rswa_ros.params import Param, declare_parameters
 
@@ -61,12 +61,7 @@ def installed_type(msgtype: str):
 def offered_qos(infos) -> QoSProfile:
     """A reader every publisher matches, and that gets their history: reliable and transient local
     where all of them offer it."""
-    qos = QoSProfile(depth=1000)
-    if any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in infos):
-        qos.reliability = ReliabilityPolicy.BEST_EFFORT
-    if all_latched(infos):
-        qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
-    return qos
+    return topics.reader_qos(infos, depth=1000)
 
 
 def recorded_qos(qos: QoSProfile) -> str:

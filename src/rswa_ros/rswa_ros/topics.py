@@ -34,10 +34,52 @@ RECORDABLE = {  # topic: (type, QoS), what the recorder, replay and the topic to
 SIGNED = (TRANSITIONS, POLICY, FLOW, ACTOR_STATUS)  # what a node with a key signs and checks (rswa_ros.signing)
 
 
+RELIABILITIES = ("auto", "reliable", "best_effort")  # how a reader of another node's topic reads it
+
+
 def all_latched(publishers) -> bool:
     """Whether every publisher of a topic (get_publishers_info_by_topic) offers transient local: a
     reader that asks for it then gets their history and still matches them all."""
     return all(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in publishers)
+
+
+def reader_qos(publishers, depth: int, reliability: str = "auto", history: bool = True) -> QoSProfile:
+    """A reader of a topic other nodes publish (a robot's driver, a sensor), from what its
+    publishers offer (get_publishers_info_by_topic): best effort where any offers only that (a
+    sensor driver's SensorDataQoS), reliable otherwise; with history, transient local where all are
+    latched (a controller takes none: an old state would look fresh on arrival). reliability: auto,
+    or reliable or best_effort to override what they offer."""
+    if reliability not in RELIABILITIES:
+        raise ValueError(f"reliability must be one of {', '.join(RELIABILITIES)}, not {reliability!r}")
+    qos = QoSProfile(depth=depth)
+    offered_best_effort = any(p.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for p in publishers)
+    if reliability == "best_effort" or (reliability == "auto" and offered_best_effort):
+        qos.reliability = ReliabilityPolicy.BEST_EFFORT
+    if history and publishers and all_latched(publishers):
+        qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
+    return qos
+
+
+def qos_text(qos) -> str:
+    return f"{qos.reliability.name.lower()}, {qos.durability.name.lower()}"
+
+
+def unmatched_publisher(publishers, reader: QoSProfile):
+    """The first publisher that cannot match this reader (a reliable reader of a best-effort
+    publisher, a transient-local reader of a volatile one), else None."""
+    for p in publishers:
+        offered = p.qos_profile
+        if (reader.reliability == ReliabilityPolicy.RELIABLE and offered.reliability == ReliabilityPolicy.BEST_EFFORT) \
+                or (reader.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                    and offered.durability == DurabilityPolicy.VOLATILE):
+            return p
+    return None
+
+
+def mismatch_text(topic: str, publisher, reader: QoSProfile) -> str:
+    """The one line that names both profiles."""
+    return (f"{topic}: its publisher {publisher.node_name} offers {qos_text(publisher.qos_profile)}, and this "
+            f"reader asks {qos_text(reader)}: they cannot match")
 
 
 def qualified(topic: str) -> str:

@@ -33,6 +33,9 @@ from rswa_ros.params import Param, declare_parameters
 from .robot import MODELS, CommandError, SimRobot
 
 STATE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# What most sensor and joint-state drivers offer (rclpy's qos_profile_sensor_data): best effort, volatile.
+SENSOR_DATA_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+STATE_QOS_BY_RELIABILITY = {"reliable": STATE_QOS, "best_effort": SENSOR_DATA_QOS}
 COMMAND_TYPES = {"std_msgs/msg/Float64MultiArray": Float64MultiArray,
                  "trajectory_msgs/msg/JointTrajectory": JointTrajectory}
 PARAMETERS = {
@@ -42,6 +45,9 @@ PARAMETERS = {
     "seed": (0, "reset noise seed"),
     "command_type": Param("std_msgs/msg/Float64MultiArray", "the command topic's type", choices=tuple(COMMAND_TYPES)),
     "life_log": ("", "a JSON-lines file of every state this life publishes ('': none)"),
+    "state_reliability": Param("reliable", "joint_states' QoS: reliable (a latched history of 1000), or "
+                                           "best_effort (a sensor driver's: volatile, depth 5)",
+                               choices=tuple(STATE_QOS_BY_RELIABILITY)),
 }
 
 
@@ -59,7 +65,8 @@ class RobotNode(Node):
         self.lock = threading.Lock()  # the reset service and the command callback or timer
         # A deep, latched history: a slow reader (a logger, a bag) loses nothing a reliable writer would
         # overwrite, and a late one gets the recent states (the topic env reads it latched, and awaits them).
-        self.state_pub = self.create_publisher(JointState, "joint_states", STATE_QOS)
+        self.state_pub = self.create_publisher(JointState, "joint_states",
+                                               STATE_QOS_BY_RELIABILITY[p["state_reliability"]])
         self.create_subscription(COMMAND_TYPES[p["command_type"]], "command", self.on_command, 10)
         reset = self.create_service(Trigger, "reset", self.on_reset)
         # Its calls go out on reset/_service_event, as rosbag2 records them: a bag of this robot then
