@@ -31,6 +31,7 @@ import time
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
@@ -43,7 +44,7 @@ from rswa_msgs.msg import PolicyWeights
 from rswa_ros import topics
 from rswa_ros.topics import RELIABILITIES, mismatch_text, qos_text, reader_qos, unmatched_publisher
 from rswa_ros.convert import msg_to_weights
-from rswa_ros.node import node_main, spin_until
+from rswa_ros.node import node_main, node_seconds, spin_until
 from rswa_ros.params import Param, declare_parameters
 from rswa_ros.signing import trust_from_params
 
@@ -104,6 +105,7 @@ class PolicyNode(LifecycleNode):
     def __init__(self, stop: threading.Event):
         super().__init__("rswa_policy")
         p = self.params = declare_parameters(self, PARAMETERS, self.on_parameters)  # dynamic ones act at once
+        self.seconds = node_seconds(self)  # observation ages in the robot's time (sim time on use_sim_time)
         self.stop = stop
         self.trust = trust_from_params(p["key_file"], p["run_id"])[1]
         self.policy = None
@@ -165,7 +167,9 @@ class PolicyNode(LifecycleNode):
         self.entities = []
         self.read_as_offered()
         self.action_pub = self.create_lifecycle_publisher(MESSAGE_TYPES[self.sink.type], self.sink.topic, 10)
-        self.entities.append(self.create_timer(p["safety_period"], self.check_stale))
+        # A steady timer: it checks for stale observations even while /clock stands still.
+        self.entities.append(self.create_timer(p["safety_period"], self.check_stale,
+                                               clock=Clock(clock_type=ClockType.STEADY_TIME)))
         self.entities.append(self.create_timer(READER_CHECK_PERIOD, self.read_as_offered))
         if not p["policy_file"]:
             self.weights = WeightsClient(obs_dim, action_dim, "the robot", 0)
@@ -344,7 +348,7 @@ class PolicyNode(LifecycleNode):
             values = observation_vector(msg, self.spec.observation[i])
         except ValueError as e:
             return self.safe("bad", f"{self.sources[i]}: {e}")
-        now = time.monotonic()
+        now = self.seconds()
         self.latest[i] = (values, now)
         if i:
             return
@@ -363,7 +367,7 @@ class PolicyNode(LifecycleNode):
                                        f"the policy takes {self.policy.spec.obs_dim}")
         if not np.isfinite(obs).all():
             return self.safe("nan", f"NaN or inf in the observation on {where}")
-        self.last_obs_time = time.monotonic()
+        self.last_obs_time = self.seconds()
         _, action, _ = self.policy.act(obs, deterministic=True)
         if not np.isfinite(action).all():  # clip keeps a NaN
             return self.safe("nan_action", f"the policy gave a NaN or inf action for the observation on {where}")
@@ -375,7 +379,7 @@ class PolicyNode(LifecycleNode):
         self.publish(action)
 
     def check_stale(self) -> None:
-        age = time.monotonic() - self.last_obs_time
+        age = self.seconds() - self.last_obs_time
         if self.active and age > self.params["max_obs_age"]:
             self.safe("stale", "no observation yet" if math.isinf(age) else
                       f"the newest observation is {age:.3f} s old (max_obs_age {self.params['max_obs_age']} s)")

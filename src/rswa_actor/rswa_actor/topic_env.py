@@ -3,10 +3,11 @@
 
 step(action) publishes the action, then waits for an observation on every observation topic received
 after it (and for the reward/termination topics, where the config names topics), within `timeout`.
-An observation later than `period` counts as a missed deadline (info["late_s"] says by how much; the
-actor logs the count). Anything that makes the step impossible, a robot gone quiet, a JointState
-without a named joint, an array of the wrong length, a NaN, raises RobotUnavailable naming the topic
-and field: the actor takes no step from it and waits for the robot.
+An observation later than `period`, in the robot's time (sim time where the node runs on use_sim_time),
+counts as a missed deadline (info["late_s"] says by how much; the actor logs the count). Anything
+that makes the step impossible, a robot gone quiet, a JointState without a named joint, an array of
+the wrong length, a NaN, raises RobotUnavailable naming the topic and field: the actor takes no step
+from it and waits for the robot.
 
 A robot node that restarts starts a new life: a new writer (a new publisher GID) on its state
 topics. A step that would join two lives raises RobotRestarted instead: its transition's next_obs
@@ -41,6 +42,7 @@ from rswa_core.envs import make_env
 from rswa_core.errors import EnvError
 from rswa_core.topic_spec import (ActionSink, TopicEnvSpec, TopicTask, after_reset, load_spec, observation_vector,
                                   robot_topic, stamp_ns, time_ns)
+from rswa_ros.node import node_seconds
 from rswa_ros.topics import first_unmatched, reader_qos
 
 MESSAGE_TYPES = {"sensor_msgs/msg/JointState": JointState, "std_msgs/msg/Float32MultiArray": Float32MultiArray,
@@ -99,6 +101,7 @@ class TopicEnv:
         self.spec, self.context = spec, context
         self.observation_space, self.action_space = spec.spaces()
         self.node = rclpy.create_node("rswa_topic_env", context=context)
+        self.seconds = node_seconds(self.node)  # the deadline's clock: the robot's (/clock on use_sim_time)
 
         def under(name: str) -> str:  # the robot's namespace, then absolute as in messages and logs
             return self.node.resolve_topic_name(robot_topic(name, namespace))
@@ -316,10 +319,10 @@ class TopicEnv:
         counts = self._counts()
         self._check_life()  # a new life already: the action would go to a robot in another state
         self.action_pub.publish(action_message(self.spec.action, action, self.spec.period))
-        started = time.monotonic()
+        started, sent = time.monotonic(), self.seconds()
         values = self._wait_after(counts, started, "after the action", list(self.latest))
         self._check_life()
-        latency = time.monotonic() - started
+        latency = self.seconds() - sent  # in the robot's time: sim time on use_sim_time
         next_obs = self._observation(values)
         late = latency - self.spec.period
         if late > 0:

@@ -20,7 +20,6 @@ import importlib
 import queue
 import sys
 import threading
-import time
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -75,6 +74,7 @@ class RecorderNode(Node):
         super().__init__("rswa_recorder")
         self.stop = stop
         p = declare_parameters(self, PARAMETERS)
+        self.clock = self.get_clock()  # a message's log time: ROS time, the robot's /clock on use_sim_time
         if not p["bag"]:
             raise ValueError("parameter bag (the bag directory) is required")
         if p["weights_every"] < 1:
@@ -131,7 +131,7 @@ class RecorderNode(Node):
                                           throttle_duration_sec=5.0)
                 return
             self.queued_bytes += len(data)
-        self.queue.put((topic, data, time.time_ns()))
+        self.queue.put((topic, data, self.clock.now().nanoseconds))  # ROS time: sim time on use_sim_time
 
     def _write_loop(self) -> None:
         while True:

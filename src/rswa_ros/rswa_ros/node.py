@@ -48,6 +48,15 @@ def node_main(program: str, make_node: Callable[[threading.Event], object], args
     return 0
 
 
+def node_seconds(node) -> Callable[[], float]:
+    """A clock in seconds that follows the robot's: ROS time where the node runs on sim time
+    (use_sim_time: /clock), else a steady clock, which a step of the wall clock does not move."""
+    if node.get_parameter("use_sim_time").value:
+        clock = node.get_clock()
+        return lambda: clock.now().nanoseconds / 1e9
+    return time.monotonic
+
+
 def spin_until(node, stop: threading.Event) -> None:
     """Spin the node's callbacks until stop is set. The EventsExecutor: measured ~8x the
     single-threaded executor's intake of transition batches."""

@@ -19,7 +19,12 @@ import sys
 import threading
 import time
 
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.service_introspection import ServiceIntrospectionState
 from sensor_msgs.msg import JointState
@@ -45,6 +50,8 @@ PARAMETERS = {
     "seed": (0, "reset noise seed"),
     "command_type": Param("std_msgs/msg/Float64MultiArray", "the command topic's type", choices=tuple(COMMAND_TYPES)),
     "life_log": ("", "a JSON-lines file of every state this life publishes ('': none)"),
+    "publish_clock": (False, "publish /clock, the sim's own time (dt a step, from 0), and stamp the states with "
+                             "it: nodes on use_sim_time then keep the sim's time, whatever its speed"),
     "state_reliability": Param("reliable", "joint_states' QoS: reliable (a latched history of 1000), or "
                                            "best_effort (a sensor driver's: volatile, depth 5)",
                                choices=tuple(STATE_QOS_BY_RELIABILITY)),
@@ -63,6 +70,15 @@ class RobotNode(Node):
         self.life, self.published = time.time_ns(), 0
         self.life_log = open(p["life_log"], "a", buffering=1) if p["life_log"] else None  # a line survives SIGKILL
         self.lock = threading.Lock()  # the reset service and the command callback or timer
+        # Its own time (publish_clock): dt a step from 0, on /clock; its node clock then follows it, so
+        # that the reset's service events are stamped in the sim's time too. The loop's timer is steady.
+        self.steady = RosClock(clock_type=ClockType.STEADY_TIME)
+        self.sim_ns, self.dt_ns = 0, round(self.robot.dt * 1e9)
+        self.clock_pub = None
+        if p["publish_clock"]:
+            self.clock_pub = self.create_publisher(Clock, "/clock", QoSProfile(depth=1))
+            self.set_parameters([Parameter("use_sim_time", value=True)])
+            self.clock_pub.publish(Clock(clock=Time(nanoseconds=self.sim_ns).to_msg()))
         # A deep, latched history: a slow reader (a logger, a bag) loses nothing a reliable writer would
         # overwrite, and a late one gets the recent states (the topic env reads it latched, and awaits them).
         self.state_pub = self.create_publisher(JointState, "joint_states",
@@ -85,7 +101,7 @@ class RobotNode(Node):
             if self.timer is not None:
                 self.destroy_timer(self.timer)
             self.lockstep = rate == 0
-            self.timer = None if self.lockstep else self.create_timer(1.0 / rate, self.tick)
+            self.timer = None if self.lockstep else self.create_timer(1.0 / rate, self.tick, clock=self.steady)
             self.rate_text = "lockstep" if self.lockstep else f"{rate:g} Hz"
         if log:
             self.get_logger().info(f"control loop now {self.rate_text}")
@@ -97,7 +113,7 @@ class RobotNode(Node):
             try:
                 self.command = self.robot.check_command(values)
                 if self.lockstep:
-                    self.robot.step(self.command)
+                    self.step_sim(self.command)
                     self.publish_state("step")
                 self.bad_command = ""
             except CommandError as e:
@@ -108,8 +124,15 @@ class RobotNode(Node):
 
     def tick(self) -> None:
         with self.lock:
-            self.robot.step(self.command)
+            self.step_sim(self.command)
             self.publish_state("step")
+
+    def step_sim(self, command) -> None:
+        """One control period of the physics, and of the sim's clock where it publishes one."""
+        self.robot.step(command)
+        self.sim_ns += self.dt_ns
+        if self.clock_pub is not None:
+            self.clock_pub.publish(Clock(clock=Time(nanoseconds=self.sim_ns).to_msg()))
 
     def on_reset(self, request, response):
         with self.lock:
@@ -123,7 +146,8 @@ class RobotNode(Node):
 
     def publish_state(self, cause: str) -> None:
         msg = JointState()
-        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.stamp = (Time(nanoseconds=self.sim_ns) if self.clock_pub is not None
+                            else self.get_clock().now()).to_msg()
         msg.name = self.robot.joint_names
         msg.position = position = self.robot.joint_positions().tolist()
         msg.velocity = velocity = self.robot.joint_velocities().tolist()
