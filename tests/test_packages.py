@@ -22,7 +22,8 @@ SRC = ROOT / "src"
 PYTHON_PACKAGES = sorted(setup.parent.name for setup in SRC.glob("*/setup.py"))  # as scripts/bootstrap.sh finds them
 ROS_MODULES = {"rclpy", "rswa_msgs", "builtin_interfaces", "rcl_interfaces", "ament_index_python", "std_msgs",
                "lifecycle_msgs", "sensor_msgs", "std_srvs", "trajectory_msgs", "rosgraph_msgs"}
-ROS_KEYS = ROS_MODULES | {"rosidl_default_runtime"}  # exec keys that are ROS packages (rosdistro's distribution)
+# exec keys that are ROS packages (rosdistro's distribution)
+ROS_KEYS = ROS_MODULES | {"rosidl_default_runtime", "launch", "launch_ros"}
 RSWA_KEYS = ROOT / "rosdep" / "rswa.yaml"
 # rosdistro's rosdep keys (base.yaml and python.yaml at the commit its header names), each with the
 # pip packages of its pip rule, if it has one.

@@ -12,6 +12,7 @@
   <exec_depend>rswa_core</exec_depend>
   <exec_depend>rswa_ros</exec_depend>
   <exec_depend>rswa_analysis</exec_depend>
+  <exec_depend>rswa_bringup</exec_depend>
   <!-- started as processes (the learner, actor and recorder nodes) or imported (a local run seeded from a bag) -->
   <exec_depend>rswa_recorder</exec_depend>
   <exec_depend>rswa_learner</exec_depend>

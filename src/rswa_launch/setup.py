@@ -14,7 +14,8 @@ setup(
     # The rswa packages this one imports or starts, and its pip libraries at the versions in
     # constraints.txt; rclpy and the interfaces come from ROS (package.xml).
     install_requires=[
-        "setuptools", "rswa_core", "rswa_ros", "rswa_analysis", "rswa_recorder", "rswa_learner", "rswa_actor",
+        "setuptools", "rswa_core", "rswa_ros", "rswa_analysis", "rswa_bringup", "rswa_recorder", "rswa_learner",
+        "rswa_actor",
         "PyYAML==6.0.4", "ray==2.58.0",
     ],
     zip_safe=False,

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from rswa_core.config import TrainConfig
 from rswa_core.options import default
-from rswa_core.seeds import actor_seed
+from rswa_bringup.nodes import train_nodes
 from rswa_core.progress import Progress, RecentRate, progress_line, summary_line
 from rswa_core.run_dir import BAG, CHECKPOINT, LOGS, SUMMARY, node_log, read_config, read_summary, resumed_bag
 from rswa_launch.placement import (DISCOVERY_SERVER_PORT, Local, RayCluster, Resources,
@@ -23,29 +23,16 @@ ACTOR_CPUS = 0.5  # an actor steps one env: half a core leaves the learner its o
 
 def node_commands(run_dir: Path, actors: int, cfg: TrainConfig, record: bool, bag: Path, save_replay: bool,
                   foxglove: list[str] | None, checkpoint_every: int, key_file: str | None = None,
-                  run_id: str = "", robots: list[str] = ()) -> list[tuple[str, list[str]]]:
-    """The nodes of a run on this machine, in start order. The learner continues run_dir, which holds
-    the run's config (a new run) or its checkpoint too (--resume). key_file: learner and actors sign
-    and check what they send and act on, for run_id. robots: actor i steps the robot under robots[i].
-    foxglove: the command of a Foxglove bridge to start beside the nodes (the rswa CLI's), or None."""
-    py = sys.executable
-    signing = ["-p", f"key_file:={Path(key_file).resolve()}", "-p", f"run_id:={run_id}"] if key_file else []
-    learner = [py, "-m", "rswa_learner.learner_node", "--ros-args", "-p", f"resume:={run_dir}",
-               "-p", f"checkpoint_every:={checkpoint_every}"]
-    if save_replay:
-        learner += ["-p", "save_replay:=true"]
-    learner += signing
-    cmds = []
-    if record:  # first, so that it is subscribed before any transition is sent
-        cmds.append(("recorder", [py, "-m", "rswa_recorder.recorder_node", "--ros-args", "-p", f"bag:={bag}"]))
-    cmds.append(("learner", learner))
+                  run_id: str = "", robots: list[str] = (), use_sim_time: bool = False) -> list[tuple[str, list[str]]]:
+    """The processes of a run on this machine, in start order: the nodes train.launch.py starts
+    (rswa_bringup.nodes.train_nodes), the learner continuing run_dir, which holds the run's config
+    (a new run) or its checkpoint too (--resume); and foxglove, the command of a Foxglove bridge to
+    start beside them (the rswa CLI's), or None."""
+    learner = {"resume": str(run_dir), "checkpoint_every": checkpoint_every, "save_replay": save_replay}
+    nodes = train_nodes(cfg, actors, learner, record, bag, key_file, run_id, robots, use_sim_time)
+    cmds = [(node.role, node.command()) for node in nodes]
     if foxglove:
-        cmds.append(("foxglove", foxglove))
-    for i in range(actors):
-        cmds.append((f"actor-{i}", [py, "-m", "rswa_actor.actor_node", "--ros-args", "-p", f"env:={cfg.env}",
-                                    "-p", f"seed:={actor_seed(cfg.seed, i)}", "-p", f"actor_id:=actor-{i}",
-                                    "-p", f"min_subscribers:={2 if record else 1}", *signing,
-                                    *(["-p", f"robot_namespace:={robots[i]}"] if robots else [])]))
+        cmds.insert(len(cmds) - actors, ("foxglove", foxglove))  # after the learner, before the actors
     return cmds
 
 
@@ -53,7 +40,7 @@ def train(run_dir: Path, actors: int, record: bool = True, save_replay: bool = d
           foxglove: list[str] | None = None, checkpoint_every: int = default("checkpoint_every"),
           key_file: str | None = None, robots: list[str] = (),
           hosts: Local | RayCluster | None = None, discovery_server: bool = False,
-          actor_cpus: float = ACTOR_CPUS) -> int:
+          actor_cpus: float = ACTOR_CPUS, use_sim_time: bool = False) -> int:
     """Runs the nodes of the run in run_dir (see node_commands) until the learner is done or Ctrl-C.
     hosts: where they run (default this machine). On Ray, discovery_server (always on when the
     cluster spans hosts) starts a Fast DDS discovery server beside the learner for every node."""
@@ -75,7 +62,7 @@ def train(run_dir: Path, actors: int, record: bool = True, save_replay: bool = d
           f"{actors} actors, {cfg.total_env_steps} env steps -> {run_dir}"
           + (f"; signed, run id {run_id}" if key_file else ""), flush=True)
     cmds = node_commands(run_dir, actors, cfg, record, bag, save_replay, foxglove, checkpoint_every,
-                         key_file, run_id, robots)
+                         key_file, run_id, robots, use_sim_time)
     if isinstance(hosts, RayCluster):
         procs = place_on_ray(hosts, dict(cmds), run_dir, cfg, discovery_server, actor_cpus)
     else:

@@ -52,6 +52,9 @@ def add_parser(sub):
     add_config_flag(p, "seed_from")
     add_option_flag(p, "save_replay")
     p.add_argument("--foxglove", action="store_true", help="also serve the topics to Foxglove on ws://127.0.0.1:8765")
+    p.add_argument("--use-sim-time", action="store_true",
+                   help="every node on /clock (use_sim_time): a simulator's time, e.g. the MuJoCo robot's "
+                        "publish_clock")
     p.add_argument("--ray", nargs="?", const="", metavar="ADDRESS",
                    help="let a Ray cluster place the nodes: the cluster at ADDRESS (HOST:PORT or auto), or without "
                         "one a local cluster (docs/cluster.md)")
@@ -75,7 +78,7 @@ def refuse_ignored_flags(args) -> None:
     if args.local:
         ignored = ["--no-record"] * args.no_record + ["--foxglove"] * args.foxglove + \
                   ["--actors"] * (args.actors != 2) + ["--save-replay"] * args.save_replay + \
-                  ["--key"] * bool(args.key) + ["--robots"] * bool(args.robots)
+                  ["--key"] * bool(args.key) + ["--robots"] * bool(args.robots) + ["--use-sim-time"] * args.use_sim_time
         if ignored:
             raise ConfigError(f"{', '.join(ignored)} apply to distributed runs only (--local has no actors, "
                               f"no DDS, and always checkpoints its replay buffer)")
@@ -145,7 +148,7 @@ def train_distributed(run_dir: Path, args) -> int:
                      save_replay=args.save_replay, foxglove=child.rswa("foxglove") if args.foxglove else None,
                      checkpoint_every=args.checkpoint_every,
                      key_file=args.key, hosts=hosts, discovery_server=args.discovery_server,
-                     actor_cpus=args.actor_cpus or ACTOR_CPUS)
+                     actor_cpus=args.actor_cpus or ACTOR_CPUS, use_sim_time=args.use_sim_time)
     finally:
         hosts.close()
 
