@@ -109,7 +109,7 @@ def test_rswa_train_starts_the_nodes_train_launch_starts(tmp_path):
     """The supervisor's processes are train_nodes' commands, the learner continuing the run directory
     that `rswa train` made; foxglove goes between the learner and the actors."""
     from rswa_bringup.nodes import train_nodes
-    from rswa_launch.launch import node_commands
+    from rswa_runner.distributed import node_commands
 
     cfg = load_config("default")
     commands = node_commands(tmp_path, 2, cfg, True, tmp_path / "bag", False, ["fox"], 500)

@@ -276,7 +276,7 @@ def test_training_through_a_fast_dds_discovery_server(ros_env, tmp_path):
     """Networks without multicast: every node finds the others through the discovery server."""
     import subprocess
 
-    from rswa_launch.placement import DISCOVERY_SERVER_PORT, discovery_server_command, node_command
+    from rswa_runner.placement import DISCOVERY_SERVER_PORT, discovery_server_command, node_command
 
     port = DISCOVERY_SERVER_PORT + int(ros_env["ROS_DOMAIN_ID"])
     cmd, extra_env = node_command(discovery_server_command("127.0.0.1", port))  # as `rswa train --ray` starts it

@@ -19,7 +19,7 @@ from rswa_core.config import ConfigError
 from rswa_core.run_dir import (CHECKPOINT, CONFIG, EPISODES, EVALUATIONS, EXPERIMENT_SPEC, PROGRESS, REPORT,
                                REPORT_JSON, REPORT_MD, REPORT_RUNS, RUNNER_LOG, SUMMARY, new_run_dir, read_jsonl,
                                read_summary)
-from rswa_launch.experiment import cell_config, cells, load_spec, run_experiment
+from rswa_runner.experiment import cell_config, cells, load_spec, run_experiment
 
 STEPS, CHECKPOINT_EVERY = 1000, 200
 SPEC = {
@@ -161,7 +161,7 @@ def test_bad_spec_is_refused_before_anything_runs(tmp_path, change, message):
 
 
 def test_shipped_specs_load():
-    from rswa_launch.experiment import SPEC_DIR
+    from rswa_runner.experiment import SPEC_DIR
 
     names = sorted(p.stem for p in SPEC_DIR.glob("*.yaml"))
     assert {"paper-fig1-td3", "small-td3-mujoco"} <= set(names)
@@ -228,11 +228,11 @@ def test_the_report_times_every_seed_to_the_threshold_and_counts_those_that_neve
 
 @pytest.mark.process
 def test_a_cell_process_refuses_what_is_not_a_run_directory_in_one_line(tmp_path):
-    from rswa_launch import local_run
+    from rswa_runner import local_run
 
     done = subprocess.run(local_run.command(tmp_path / "missing", 1000), capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and "Traceback" not in done.stderr
-    assert done.stderr.strip().splitlines() == [f"python -m rswa_launch.local_run: {tmp_path / 'missing'} is not a "
+    assert done.stderr.strip().splitlines() == [f"python -m rswa_runner.local_run: {tmp_path / 'missing'} is not a "
                                                 f"run directory (no {CONFIG})"]
 
 
@@ -276,7 +276,7 @@ def test_labels_name_what_differs_between_runs():
 
 
 def test_a_spec_crosses_and_varies_any_config_key(tmp_path):
-    from rswa_launch.experiment import cell_config
+    from rswa_runner.experiment import cell_config
 
     spec_path = tmp_path / "sweep.yaml"
     spec_path.write_text(yaml.safe_dump({
@@ -335,7 +335,7 @@ def test_the_paper_scale_ppo_spec_pairs_each_seed_on_the_recipe():
     paired seeds), Walker2d before Hopper, RSWA with the paper's K=100, each cell 1M env steps on one
     thread with CleanRL's recipe."""
     from rswa_core.config import load_config
-    from rswa_launch.experiment import cell_config
+    from rswa_runner.experiment import cell_config
 
     spec = load_spec("paper-ppo-1m")
     grid = cells(spec)
@@ -366,7 +366,7 @@ def test_recorded_runs_keep_their_keys_when_a_config_field_is_added():
 
     spec = load_spec("paper-ppo-1m-own-targets")
     keys = {config_key(r.config) for r in read_records(recorded, yaml.safe_load(
-        (ROOT / "src/rswa_launch/rswa_launch/experiments/paper-ppo-1m-own-targets.yaml").read_text()))}
+        (ROOT / "src/rswa_runner/rswa_runner/experiments/paper-ppo-1m-own-targets.yaml").read_text()))}
     found = [c for c in cells(spec) if config_key(to_dict(cell_config(spec, c))) in keys]
     assert [(c.env, c.weighting, c.seed) for c in found] == [("Walker2d-v5", "none", s) for s in range(5)]
     own = [cell_config(spec, c) for c in cells(spec) if c.weighting == "rswa"]
@@ -377,11 +377,11 @@ def test_a_report_takes_only_the_recorded_runs_its_spec_plans(tmp_path):
     """The own-target grid's report over paper-ppo-1m's records: its 5 plain Walker2d runs join,
     the shared-target RSWA and Hopper runs (not this spec's) stay out, and the verdict waits for the
     RSWA cells it plans."""
-    from rswa_launch.experiment import planned_runs
+    from rswa_runner.experiment import planned_runs
 
     exp = tmp_path / "exp"
     exp.mkdir()
-    spec_text = (ROOT / "src/rswa_launch/rswa_launch/experiments/paper-ppo-1m-own-targets.yaml").read_text()
+    spec_text = (ROOT / "src/rswa_runner/rswa_runner/experiments/paper-ppo-1m-own-targets.yaml").read_text()
     (exp / EXPERIMENT_SPEC).write_text(spec_text)
     results = write_report(exp, figure=False, resamples=100, recorded=ROOT / "docs/results/paper-ppo-1m",
                            planned=planned_runs(exp))
@@ -443,7 +443,7 @@ def test_a_verdict_waits_for_every_run_its_spec_plans_also_those_not_started(tmp
     """A grid of 3 seeds of which only seeds 0 and 1 have run directories (a grid cut short, or
     continued elsewhere): the seeds its spec plans count, so the verdict waits, where the run
     directories alone would have decided it on 2 seeds."""
-    from rswa_launch.experiment import planned_runs
+    from rswa_runner.experiment import planned_runs
 
     exp = tmp_path / "exp"
     exp.mkdir()

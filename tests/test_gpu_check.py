@@ -58,7 +58,7 @@ def test_bench_flops_counts_each_method_of_a_spec(tmp_path):
     twin critics, and 2x128 critics a quarter of that (the matmuls scale with width squared)."""
     import yaml
     from rswa_bench.flops import main
-    from rswa_launch.experiment import load_spec, method_configs
+    from rswa_runner.experiment import load_spec, method_configs
 
     spec = tmp_path / "spec.yaml"
     spec.write_text(yaml.safe_dump({

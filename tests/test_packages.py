@@ -274,7 +274,7 @@ def test_the_package_graph_has_no_cycle():
     assert not graph["rswa_recorder"] & {"rswa_learner", "rswa_actor"}
     assert graph["rswa_sim"] <= {"rswa_ros"}  # a stand-in robot knows nothing of the trainer
     assert graph["rswa_analysis"] == {"rswa_core"}  # reports and plots read run directories, with no ROS
-    assert {p for p in PYTHON_PACKAGES if "rswa_launch" in graph[p]} == {"rswa_tools"}  # only the CLI launches
+    assert {p for p in PYTHON_PACKAGES if "rswa_runner" in graph[p]} == {"rswa_tools"}  # only the CLI launches
 
 
 @pytest.mark.parametrize("package, allowed", [("rswa_core", set()), ("rswa_analysis", {"rswa_core"})])

@@ -335,8 +335,8 @@ def test_a_local_run_continues_distributed(ros_env, tmp_path, listener):
     from rswa_msgs.msg import PolicyWeights
     from rswa_ros import topics
     from rswa_ros.convert import msg_to_weights
-    from rswa_launch.launch import node_commands
-    from rswa_launch.supervise import spawn
+    from rswa_runner.distributed import node_commands
+    from rswa_runner.supervise import spawn
 
     run = tmp_path / "run"
     run_local(quiet_start(small(1200), run, checkpoint_every=600), until=600, log=lambda _: None)

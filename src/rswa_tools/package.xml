@@ -3,7 +3,7 @@
 <package format="3">
   <name>rswa_tools</name>
   <version>0.1.0</version>
-  <description>The rswa command line and operator tools: train and experiment (over rswa_launch), report and plot (over rswa_analysis), bench (over rswa_bench), monitor, topic tools, Foxglove bridge.</description>
+  <description>The rswa command line and operator tools: train and experiment (over rswa_runner), report and plot (over rswa_analysis), bench (over rswa_bench), monitor, topic tools, Foxglove bridge.</description>
   <maintainer email="maintainers@users.noreply.rswa.example">rswa maintainers</maintainer>
   <license>Apache-2.0</license>
 
@@ -15,7 +15,7 @@
   <exec_depend>rswa_actor</exec_depend>
   <exec_depend>rswa_sim</exec_depend>
   <exec_depend>rswa_analysis</exec_depend>
-  <exec_depend>rswa_launch</exec_depend>
+  <exec_depend>rswa_runner</exec_depend>
   <exec_depend>rswa_bench</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>

@@ -14,7 +14,7 @@ setup(
     # rclpy and the interfaces come from ROS (package.xml).
     install_requires=[
         "setuptools", "rswa_core", "rswa_ros", "rswa_recorder", "rswa_actor", "rswa_sim", "rswa_analysis",
-        "rswa_launch", "rswa_bench",
+        "rswa_runner", "rswa_bench",
         "foxglove-sdk==0.30.3", "numpy==2.4.6", "PyYAML==6.0.4", "rich==15.0.0", "torch==2.13.0",
     ],
     zip_safe=False,

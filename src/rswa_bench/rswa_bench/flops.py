@@ -38,7 +38,7 @@ def per_update(cfg, repeats: int = 2) -> dict:
 
 
 def main(spec_name: str, methods: list[tuple[str, object]], log, threads: int | None = None) -> dict:
-    """methods: (label, config) for each method of the spec (rswa_launch.experiment.method_configs)."""
+    """methods: (label, config) for each method of the spec (rswa_runner.experiment.method_configs)."""
     if threads:
         torch.set_num_threads(threads)
     rows = []

@@ -24,7 +24,7 @@ checkpoint), then the recorder. With `budget`, the run may end sooner, at its bu
 - growth: each process's RSS, fds and threads from `warmup` s on (the learner's from its restart),
   first minute's mean against last minute's.
 
-The CLI hands in the node commands (rswa_launch's, as `rswa train` starts them), so nothing here
+The CLI hands in the node commands (rswa_runner's, as `rswa train` starts them), so nothing here
 starts a node by name."""
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """What a run and a deployment start, written once: each node's package, executable, ROS name and
-parameters. `rswa train` starts them as processes (rswa_launch.launch), and the launch files
+parameters. `rswa train` starts them as processes (rswa_runner.distributed), and the launch files
 (launch/*.launch.py) turn them into launch_ros Nodes. No ROS import here, so both can use it.
 
 The parameter files (config/<kind>.yaml, one per kind of node, installed to
@@ -17,7 +17,7 @@ from pathlib import Path
 import yaml
 
 from rswa_core.config import TrainConfig, load_config, overrides_from_items
-from rswa_core.options import default
+from rswa_core.options import RUN_OPTIONS
 from rswa_core.run_dir import BAG, CHECKPOINT, default_run_dir, resumed_bag
 from rswa_core.seeds import actor_seed
 
@@ -119,7 +119,7 @@ TRAIN_ARGUMENTS = {
     "actors": ("2", "actor processes"),
     "robots": ("", "ros: envs: the robots' namespaces, comma-separated: one actor per robot"),
     "record": ("true", "record the run to <out>/bag"),
-    "checkpoint_every": (str(default("checkpoint_every")), "env steps between checkpoints"),
+    "checkpoint_every": RUN_OPTIONS["checkpoint_every"].launch_argument(),
     "use_sim_time": ("false", "every node on /clock, a simulator's time"),
     "params_dir": (str(PARAMS_DIR), "a directory of parameter files, <kind>.yaml for learner, actor and recorder"),
 }

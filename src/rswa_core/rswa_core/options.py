@@ -16,6 +16,10 @@ class RunOption:
         """As a node's PARAMETERS entry (rswa_ros.params.declare_parameters)."""
         return self.default, self.help
 
+    def launch_argument(self) -> tuple[str, str]:
+        """As a launch file's argument (rswa_bringup.nodes): its default as text, and its help."""
+        return str(self.default).lower() if isinstance(self.default, bool) else str(self.default), self.help
+
 
 RUN_OPTIONS = {
     "checkpoint_every": RunOption(5000, "env steps between checkpoints (also written on shutdown)"),

@@ -115,7 +115,7 @@ def _measure(args) -> dict:
 
         if not args.spec:
             raise ValueError("flops needs --spec NAME_OR_FILE")
-        from rswa_launch.experiment import load_spec, method_configs
+        from rswa_runner.experiment import load_spec, method_configs
 
         spec = load_spec(args.spec)
         return flops.main(spec.name, method_configs(spec), log, args.threads)
@@ -157,7 +157,7 @@ def _soak(args, log) -> dict:
     from rswa_core.config import load_config, merge, overrides_from_items
     from rswa_core.envs import make_env
     from rswa_core.run_dir import new_run_dir
-    from rswa_launch.launch import node_commands
+    from rswa_runner.distributed import node_commands
 
     schedule = soak.Schedule(args.minutes, args.actor_every, args.recorder_every, args.learner_at)
     cfg = load_config(args.config, merge({"total_env_steps": args.steps or SOAK_UNBOUNDED_STEPS,

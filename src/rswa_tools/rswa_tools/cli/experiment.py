@@ -1,4 +1,4 @@
-"""rswa experiment: a resumable grid of `rswa train --local` runs (rswa_launch.experiment)."""
+"""rswa experiment: a resumable grid of `rswa train --local` runs (rswa_runner.experiment)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 
 from rswa_core.config import ConfigError
-from rswa_launch.experiment import SPEC_DIR, run_experiment
+from rswa_runner.experiment import SPEC_DIR, run_experiment
 
 
 def add_parser(sub):

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from rswa_analysis.report import RESAMPLES, write_report
 from rswa_core.config import ConfigError
-from rswa_launch.experiment import planned_runs
+from rswa_runner.experiment import planned_runs
 
 
 def add_parser(sub):

@@ -11,7 +11,7 @@ from rswa_core.config import (ALGORITHMS, DEVICES, PRECISIONS, WEIGHTINGS, Confi
 from rswa_core.envs import make_env
 from rswa_core.options import add_option_flag
 from rswa_core.run_dir import BAG, CONFIG, default_run_dir, new_run_dir, read_config
-from rswa_launch.launch import ACTOR_CPUS
+from rswa_runner.distributed import ACTOR_CPUS
 from . import child
 
 
@@ -136,8 +136,8 @@ def run(args) -> int:
 
 
 def train_distributed(run_dir: Path, args) -> int:
-    from rswa_launch.launch import train
-    from rswa_launch.placement import connect
+    from rswa_runner.distributed import train
+    from rswa_runner.placement import connect
 
     robots = args.robots.split(",") if args.robots else []
     hosts = connect(args.ray)
@@ -154,6 +154,6 @@ def train_distributed(run_dir: Path, args) -> int:
 
 
 def train_local(run_dir: Path, args) -> int:
-    from rswa_launch.local_run import train_local
+    from rswa_runner.local_run import train_local
 
     return train_local(run_dir, args.checkpoint_every)

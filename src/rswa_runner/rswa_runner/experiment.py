@@ -2,7 +2,7 @@
 varied one at a time in `vary:`), resumable, with one progress view over the whole grid: N cells at a
 time on this machine, or (--ray) each cell wherever a Ray cluster has the resources it asks for.
 
-Each cell is a local run (`rswa_launch.local_run`, as `rswa train --local`) in its own process and
+Each cell is a local run (`rswa_runner.local_run`, as `rswa train --local`) in its own process and
 run directory. A finished cell (summary.json says finished) is never rerun; an unfinished one
 continues from its checkpoint, also when Ray restarts it on another node because its node died.
 --recorded REPORT_DIR: a cell that a report of this experiment holds finished (its runs.json) is not
@@ -26,8 +26,8 @@ from rswa_core.config import (ConfigError, load_config, merge, overrides_from_it
 from rswa_core.options import default
 from rswa_core.run_dir import CELL_LOG, CHECKPOINT, EXPERIMENT_SPEC, SUMMARY, new_run_dir, read_progress
 from rswa_core.signals import stop_on_signals
-from rswa_launch import local_run
-from rswa_launch.placement import Local, RayCluster, Resources, connect, resources_from, stop_together
+from rswa_runner import local_run
+from rswa_runner.placement import Local, RayCluster, Resources, connect, resources_from, stop_together
 
 SPEC_DIR = Path(__file__).resolve().parent / "experiments"
 SPEC_KEYS = ("name", "description", "config", "set", "grid", "vary", "parallel", "resources", "checkpoint_every",

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Sequence
 
 from rswa_core.config import ConfigError
-from rswa_launch.supervise import spawn, stop_in_order
+from rswa_runner.supervise import spawn, stop_in_order
 
 # What a child on another node takes from the driver's environment: the run's DDS settings.
 FORWARDED_ENV_PREFIXES = ("ROS_", "RMW_", "FASTDDS_", "FASTRTPS_", "MUJOCO_GL")

@@ -1,6 +1,6 @@
 """One run in this process, without DDS (`rswa train --local`, and each experiment cell):
 
-    python -m rswa_launch.local_run RUN_DIR [--checkpoint-every STEPS]
+    python -m rswa_runner.local_run RUN_DIR [--checkpoint-every STEPS]
 
 It continues RUN_DIR from its latest checkpoint, or starts it from its config. Ctrl-C or SIGTERM
 checkpoints, then exits 130; a finished run exits 0.
@@ -43,7 +43,7 @@ def command(run_dir: Path, checkpoint_every: int) -> list[str]:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m rswa_launch.local_run", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m rswa_runner.local_run", description=__doc__.split("\n\n")[0])
     p.add_argument("run_dir", type=Path)
     add_option_flag(p, "checkpoint_every", metavar="STEPS")
     args = p.parse_args(argv)

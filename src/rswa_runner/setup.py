@@ -1,6 +1,6 @@
 from setuptools import find_packages, setup
 
-PACKAGE = "rswa_launch"
+PACKAGE = "rswa_runner"
 
 setup(
     name=PACKAGE,

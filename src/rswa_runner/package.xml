@@ -1,9 +1,9 @@
 <?xml version="1.0"?>
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
-  <name>rswa_launch</name>
+  <name>rswa_runner</name>
   <version>0.1.0</version>
-  <description>Where rswa's processes run and how they stop: a distributed run's nodes (launch), one process on this machine or on a Ray cluster (placement, supervise), a local run in one process, and experiment grids of local runs.</description>
+  <description>Where rswa's processes run and how they stop: a distributed run's processes (distributed; its nodes: rswa_bringup), one process on this machine or on a Ray cluster (placement, supervise), a local run in one process, and experiment grids of local runs.</description>
   <maintainer email="maintainers@users.noreply.rswa.example">rswa maintainers</maintainer>
   <license>Apache-2.0</license>
 
