@@ -3,8 +3,8 @@ link cut for a few seconds and restored. Traffic stays inside the namespaces thi
 
 from __future__ import annotations
 
+import math
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -13,6 +13,9 @@ import time
 import pytest
 
 from helpers import learner_params, stats_records, wait_for
+
+from rswa_bench.link import cannot_make_hosts, in_host, make_lossy
+from rswa_bench.link import two_hosts as hosts_joined_by_a_veth
 
 pytestmark = pytest.mark.process  # real processes over real DDS
 
@@ -25,10 +28,9 @@ def sh(*cmd: str) -> subprocess.CompletedProcess:
 
 
 def can_make_namespaces() -> str | None:
-    if os.geteuid() != 0:
-        return "needs root to create network namespaces"
-    if not shutil.which("ip"):
-        return "iproute2 (ip) is not installed"
+    reason = cannot_make_hosts()
+    if reason:
+        return reason
     probe = sh("ip", "netns", "add", f"{NS}probe")
     if probe.returncode:
         return f"cannot create a network namespace here: {probe.stderr.strip()}"
@@ -41,27 +43,13 @@ def two_hosts():
     reason = can_make_namespaces()
     if reason:
         pytest.skip(reason)
-    steps = [("ip", "netns", "add", H1), ("ip", "netns", "add", H2),
-             ("ip", "link", "add", f"{NS}v1", "type", "veth", "peer", "name", f"{NS}v2"),
-             ("ip", "link", "set", f"{NS}v1", "netns", H1), ("ip", "link", "set", f"{NS}v2", "netns", H2)]
-    for host, dev, addr in ((H1, f"{NS}v1", "10.231.7.1/24"), (H2, f"{NS}v2", "10.231.7.2/24")):
-        steps += [("ip", "-n", host, "link", "set", "lo", "up"), ("ip", "-n", host, "addr", "add", addr, "dev", dev),
-                  ("ip", "-n", host, "link", "set", dev, "up", "multicast", "on"),
-                  ("ip", "-n", host, "route", "add", "224.0.0.0/4", "dev", dev)]
-    try:
-        for cmd in steps:
-            r = sh(*cmd)
-            assert r.returncode == 0, f"{' '.join(cmd)}: {r.stderr}"
-        yield
-    finally:
-        sh("ip", "netns", "del", H1)
-        sh("ip", "netns", "del", H2)
+    with hosts_joined_by_a_veth(NS) as hosts:
+        yield hosts
 
 
 def in_ns(host: str, module: str, params: list[str], env: dict, log) -> subprocess.Popen:
     args = [a for p in params for a in ("-p", p)]
-    return subprocess.Popen(["ip", "netns", "exec", host, sys.executable, "-m", module, "--ros-args", *args],
-                            env=env, stdout=open(log, "w"), stderr=subprocess.STDOUT, start_new_session=True)
+    return in_host(host, [sys.executable, "-m", module, "--ros-args", *args], log, env)
 
 
 def test_two_hosts_survive_a_cut_link(two_hosts, ros_env, tmp_path):
@@ -102,3 +90,53 @@ def test_two_hosts_survive_a_cut_link(two_hosts, ros_env, tmp_path):
                 p.wait(timeout=30)
             except subprocess.TimeoutExpired:
                 p.kill()
+
+
+LOSS, CAP = 0.10, "4mbit"  # a robot on poor Wi-Fi: packets lost at random, and a cap that queues
+
+
+def test_a_lossy_link_delivers_every_transition_once_and_the_policies(two_hosts, ros_env, tmp_path):
+    """10% loss each way and a 4 Mbit/s cap between the hosts: the run trains, the actor's batches
+    carry policies the learner published lately (so they reached it), and after the actor's stop
+    the learner holds every transition it sent, once."""
+    import re
+
+    from rswa_core.checkpoint import load_checkpoint
+    from rswa_core.run_dir import CHECKPOINT, read_summary
+
+    h1, v1, h2, v2 = two_hosts
+    make_lossy(h1, v1, LOSS, CAP)
+    make_lossy(h2, v2, LOSS, CAP)
+    env = dict(ros_env)
+    env.pop("ROS_AUTOMATIC_DISCOVERY_RANGE")
+    out = tmp_path / "run"
+    learner = in_ns(H1, "rswa_learner.learner_node", learner_params(out) + ["save_replay:=true"], env,
+                    tmp_path / "learner.log")
+    actor = in_ns(H2, "rswa_actor.actor_node", ["actor_id:=remote"], env, tmp_path / "actor.log")
+    try:
+        wait_for(lambda: any(r["update_step"] > 1500 for r in stats_records(out)), 240,
+                 "training across the lossy link", learner)
+        late = [r for r in stats_records(out) if r["update_step"] > 500 and math.isfinite(r["version_lag_mean"])]
+        assert late and all(r["policy_version"] - r["version_lag_mean"] >= 0.5 * r["policy_version"] for r in late), \
+            [(r["policy_version"], r["version_lag_mean"]) for r in late]
+        assert any(math.isfinite(r["policy_latency_s"]) for r in late), "the actor reports its policies' age"
+        actor.send_signal(signal.SIGINT)
+        actor.wait(timeout=60)
+        sent = int(re.search(r"remote: (\d+) env steps", (tmp_path / "actor.log").read_text()).group(1))
+        wait_for(lambda: stats_records(out)[-1]["env_steps"] == sent, 60, f"the learner to hold all {sent} steps",
+                 learner)
+    finally:
+        for p in (actor, learner):
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        for p in (actor, learner):
+            try:
+                p.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                p.kill()
+    summary = read_summary(out)
+    replay = load_checkpoint(out / CHECKPOINT)[0]["replay"]["arrays"]
+    rows = {replay["obs"][i].tobytes() + replay["next_obs"][i].tobytes() for i in range(len(replay["reward"]))}
+    assert summary["env_steps"] == sent == len(replay["reward"]) == len(rows), (summary["env_steps"], sent, len(rows))
+    last = stats_records(out)[-1]
+    assert last["sequence_gaps"] == 0 and last["batches_rejected"] == 0, last

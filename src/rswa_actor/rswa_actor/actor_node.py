@@ -19,7 +19,9 @@ import time
 
 import rclpy
 import torch
+from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.time import Time
 
 from rswa_core.adder import TransitionAdder
 from rswa_core.environment_loop import EnvironmentLoop
@@ -40,6 +42,8 @@ from .weights_client import WeightsClient
 STATE_WARMUP, STATE_RUNNING, STATE_PAUSED, STATE_STOPPING = (
     ActorStatus.STATE_WARMUP, ActorStatus.STATE_RUNNING, ActorStatus.STATE_PAUSED, ActorStatus.STATE_STOPPING)
 
+ACK_TIMEOUT_S = 10.0  # at the stop: how long the last batches may take to be acknowledged (a reliable writer's
+# heartbeat, every 3 s in Fast DDS, asks for the acknowledgement)
 PARAMETERS = {
     "env": ("InvertedPendulum-v5", "Gymnasium id, dmc:DOMAIN-TASK or ros:CONFIG.yaml (a robot's topics)"),
     "robot_namespace": ("", "ros: envs: the namespace of the robot's topics and services (e.g. robot0)"),
@@ -86,6 +90,7 @@ class ActorNode(Node):
         self.gate = FlowGate(p["flow_timeout"])
         self.progress = ActorProgress()
         self.policy, self.policy_version = None, 0
+        self.policy_latency_s = math.nan
         self.sequence, self.robot_missing = 0, ""
         self.state = STATE_WARMUP
         self.subscribers_ready, self._last_graph_check = False, -math.inf
@@ -111,6 +116,8 @@ class ActorNode(Node):
         if refused:
             self.get_logger().error(f"refused weights {refused}; keeping version {self.policy_version}")
             return
+        # Its age at arrival, in ROS time (the learner's stamp): one machine's clock, or hosts' in sync.
+        self.policy_latency_s = (self._clock.now() - Time.from_msg(msg.header.stamp)).nanoseconds / 1e9
         self._wake.set()
 
     def on_flow(self, msg: FlowControl) -> None:
@@ -168,6 +175,7 @@ class ActorNode(Node):
         msg.actor_id, msg.env_id, msg.state, msg.incarnation = self.actor_id, self.env_id, self.state, self.incarnation
         msg.batch_size = self.adder.batch_size
         msg.policy_version, msg.last_sequence = self.policy_version, max(self.sequence - 1, 0)
+        msg.policy_latency_s = self.policy_latency_s
         for key, value in self.progress.snapshot(self.loop.episodes, self.adder.pending).items():
             setattr(msg, key, value)
         msg.weights_rejected, msg.last_rejection = self.weights.rejected, self.weights.last_rejection
@@ -258,8 +266,13 @@ class ActorNode(Node):
             self.get_logger().warning(f"{self.actor_id}: {line}")
 
     def close(self) -> None:
+        """The last batch (flushed as the loop ended) is acknowledged before the process goes, within
+        ACK_TIMEOUT_S: on a lossy link its retransmissions may still be under way."""
         self.state = STATE_STOPPING
         self.publish_status()
+        if not self.batch_pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S)):
+            self.get_logger().warning(f"{self.actor_id}: the learner did not acknowledge the last batches within "
+                                      f"{ACK_TIMEOUT_S:g} s")
         self.env.close()
 
 

@@ -44,6 +44,7 @@ STATISTICS = (
     Statistic("env_steps_per_s", "node", "train/env_steps_per_s", monitor="steps/s", shown_as="{:.1f}"),
     Statistic("update_to_data_ratio", "node", "train/update_to_data_ratio", monitor="update:data", shown_as="{:.3f}"),
     Statistic("version_lag_mean", "node", "data/version_lag", monitor="lag", shown_as="{:.2f}"),
+    Statistic("policy_latency_s", "node", "data/policy_latency_s"),
     Statistic("num_actors", "node", monitor="actors", shown_as="{}"),
     Statistic("batches_accepted", "node"),
     Statistic("batches_rejected", "node", "data/batches_rejected", monitor="rejected", shown_as="{}"),

@@ -28,6 +28,7 @@ class ActorRecord:
     granted: int = 0
     batch_size: int = 1  # its full TransitionBatch (from its heartbeat): grants come in multiples of it
     last_trickle: int = 0  # when it last got one of the quanta left after the even shares (their serial)
+    policy_latency_s: float = math.nan  # its newest policy's age at arrival, from its heartbeat
 
 
 @dataclass
@@ -112,7 +113,8 @@ class Intake:
             record.received_sequence = msg.sequence
             record.granted = max(record.granted - len(msg.reward), 0)
 
-    def heard_from(self, actor_id: str, now: float | None = None, batch_size: int = 0, incarnation: int = 0) -> None:
+    def heard_from(self, actor_id: str, now: float | None = None, batch_size: int = 0, incarnation: int = 0,
+                   policy_latency_s: float = math.nan) -> None:
         """An actor's heartbeat: it counts as live even while paused and sending nothing. An older
         incarnation's late heartbeat is ignored."""
         try:
@@ -122,6 +124,7 @@ class Intake:
         if record is None:
             record = self.actors[actor_id] = ActorRecord(incarnation)
         record.last_seen = time.monotonic() if now is None else now
+        record.policy_latency_s = policy_latency_s
         if batch_size > 0:
             record.batch_size = batch_size
 
@@ -132,6 +135,12 @@ class Intake:
     def lead_steps(self, batches: int, now: float | None = None) -> int:
         """`batches` full batches of every live actor: how far they may run ahead of the learner."""
         return batches * max(sum(self.actors[a].batch_size for a in self.live_actors(now)), BATCH_SIZE)
+
+    def policy_latency(self, now: float | None = None) -> float:
+        """The mean over live actors of their newest policy's age at its arrival; NaN: none known."""
+        ages = [self.actors[a].policy_latency_s for a in self.live_actors(now)]
+        ages = [a for a in ages if math.isfinite(a)]
+        return sum(ages) / len(ages) if ages else math.nan
 
     def take_version_lag(self) -> float:
         lags, self.version_lags = self.version_lags, []

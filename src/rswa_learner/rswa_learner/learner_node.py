@@ -116,7 +116,8 @@ class LearnerNode(Node):
         if not self.trusted(msg, topics.ACTOR_STATUS):  # else a forged heartbeat would draw grants
             return
         if msg.state != ActorStatus.STATE_STOPPING:
-            self.intake.heard_from(msg.actor_id, batch_size=msg.batch_size, incarnation=msg.incarnation)
+            self.intake.heard_from(msg.actor_id, batch_size=msg.batch_size, incarnation=msg.incarnation,
+                                   policy_latency_s=msg.policy_latency_s)
             self.end_retired_streams()
 
     def end_retired_streams(self) -> None:
@@ -223,6 +224,7 @@ class LearnerNode(Node):
         for name, value in update_values(s).items():
             setattr(msg, name, value)
         msg.version_lag_mean = intake.take_version_lag()
+        msg.policy_latency_s = intake.policy_latency()
         msg.num_actors = len(intake.live_actors())
         msg.batches_accepted = intake.accepted_batches
         msg.batches_rejected = sum(intake.rejected.values())

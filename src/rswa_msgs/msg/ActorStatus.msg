@@ -29,3 +29,4 @@ uint64 nonce                  # per actor, strictly increasing (from the wall cl
 uint8[] signature             # HMAC-SHA256 of the topic and every other field
 
 uint64 incarnation            # this start of the actor process (TransitionBatch.incarnation)
+float64 policy_latency_s      # the newest policy's age at its arrival: its header stamp to the actor's receipt; NaN before the first

@@ -27,6 +27,7 @@ float64 value_diversity       # PPO: std over the K value nets of their values o
 float32[] critic_weights      # the K weights w_k of the last update, in critic order (RSWA: sorted by TD error)
 float32[] critic_td_errors    # the K online critics' |TD errors| of the last update (RSWA may sort by the target's)
 float64 version_lag_mean      # mean (latest version - batch policy_version) of batches accepted in the period
+float64 policy_latency_s      # mean over the live actors of their newest policy's age at its arrival (ActorStatus); NaN: none yet
 uint32 num_actors             # actors heard from within the heartbeat timeout
 uint64 batches_accepted
 uint64 batches_rejected       # all reasons together; the reasons are logged

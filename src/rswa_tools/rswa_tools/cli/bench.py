@@ -1,4 +1,4 @@
-"""rswa bench learner | tax | transport | actor | record | policy | bag | flops | soak | learning | peers:
+"""rswa bench learner | tax | transport | actor | record | policy | bag | flops | soak | learning | peers | link:
 benchmarks that print JSON as their last line (soak and learning: and exit 1 when one of their checks failed)."""
 
 from __future__ import annotations
@@ -26,6 +26,8 @@ FLAGS = {
              "recorder_every": 420.0, "learner_at": None, "out": None},
     "learning": {"cases": "td3-fp32,sac-fp32,td3-bf16", "steps": 3000},
     "peers": {"algos": "td3,sac", "envs": "HalfCheetah-v5,Hopper-v5", "peers": "sb3,sbx", "steps": 10_000, "seed": 0},
+    "link": {"config": "default", "set": [], "seconds": 60.0, "loss": 0.1, "cap": "4mbit", "publish_every": "50,200",
+             "out": None},
 }
 SOAK_UNBOUNDED_STEPS = 10**12  # without --steps, the soak's minutes end the run, not a budget
 SOAK_CHECKPOINT_EVERY = 500  # env steps: what the learner's SIGKILL loses, about
@@ -39,7 +41,10 @@ def add_parser(sub):
     add_flag(p, FLAGS, "--device", choices=DEVICES, what="where the updates run")
     add_flag(p, FLAGS, "--ks", what="ensemble sizes")
     add_flag(p, FLAGS, "--seconds", type=float, what="timed seconds per measurement")
+    add_flag(p, FLAGS, "--loss", type=float, what="the lossy link's share of packets dropped, each way")
     add_flag(p, FLAGS, "--rate", type=float, what="observations per second")
+    add_flag(p, FLAGS, "--cap", what="the lossy link's bandwidth, each way (tc's rate, e.g. 4mbit)")
+    add_flag(p, FLAGS, "--publish-every", what="updates between policy broadcasts; each runs on both links")
     add_flag(p, FLAGS, "--batch-sizes", what="transitions per message")
     add_flag(p, FLAGS, "--publishers", what="publisher process counts")
     add_flag(p, FLAGS, "--env", what="env id")
@@ -52,14 +57,16 @@ def add_parser(sub):
                                                    "peers": "env steps per run"})
     add_flag(p, FLAGS, "--repeats", type=int, what={"actor": "interleaved measurements of each loop",
                                                      "tax": "interleaved pairs of runs"})
-    add_flag(p, FLAGS, "--config", what={"tax": "the config both runs train", "soak": "the config it trains"})
+    add_flag(p, FLAGS, "--config", what={"tax": "the config both runs train", "soak": "the config it trains",
+                                         "link": "the config it trains"})
     add_flag(p, FLAGS, "--set", action="append", metavar="KEY=VALUE", what="config overrides")
     add_flag(p, FLAGS, "--minutes", type=float, what="the fault schedule's length")
     add_flag(p, FLAGS, "--actor-every", type=float, what="seconds between actor SIGKILLs (each actor in turn)")
     add_flag(p, FLAGS, "--recorder-every", type=float, what="seconds between recorder restarts")
     add_flag(p, FLAGS, "--learner-at", type=float, what="second of the learner's SIGKILL and resume (default: "
                                                         "half way)")
-    add_flag(p, FLAGS, "--out", what="its run directory (default runs/soak-TIME)")
+    add_flag(p, FLAGS, "--out", what={"soak": "its run directory (default runs/soak-TIME)",
+                                      "link": "its run directories' directory (default runs/link-TIME)"})
     add_flag(p, FLAGS, "--spec", what="the experiment spec whose methods are counted (a shipped name or a file)")
     add_flag(p, FLAGS, "--cases", what="the algorithm-precision cases trained")
     add_flag(p, FLAGS, "--algos", what="the algorithms compared, of td3, sac")
@@ -121,6 +128,8 @@ def _measure(args) -> dict:
         return flops.main(spec.name, method_configs(spec), log, args.threads)
     if args.target == "soak":
         return _soak(args, log)
+    if args.target == "link":
+        return _link(args, log)
     if args.target == "learning":
         from rswa_bench import learning
 
@@ -147,6 +156,30 @@ def _measure(args) -> dict:
     result["record_vs_transport"] = round(result["record_transitions_per_s"] /
                                           max(transport["transitions_per_s"], 1), 3)
     return result
+
+
+def _link(args, log) -> dict:
+    import time
+    from pathlib import Path
+
+    from rswa_bench import link
+    from rswa_core.config import load_config, merge, overrides_from_items
+    from rswa_core.run_dir import BAG, new_run_dir
+    from rswa_runner.distributed import node_commands
+
+    cfg = load_config(args.config, merge({"total_env_steps": SOAK_UNBOUNDED_STEPS, "stop_at_return": None},
+                                         overrides_from_items(args.set)))
+    out = Path(args.out or f"runs/link-{time.strftime('%Y%m%d-%H%M%S')}").resolve()
+
+    def commands(run_dir: Path, publish_every: int) -> dict[str, list[str]]:
+        new_run_dir(run_dir, cfg)
+        cmds = dict(node_commands(run_dir, 1, cfg, record=False, bag=run_dir / BAG, save_replay=False, foxglove=None,
+                                  checkpoint_every=10**9))
+        cmds["learner"] = [*cmds["learner"], "-p", f"publish_every:={publish_every}"]
+        return cmds
+
+    every = [int(n) for n in args.publish_every.split(",")]
+    return link.main(commands, out, args.seconds, args.loss, args.cap, every, log)
 
 
 def _soak(args, log) -> dict:
