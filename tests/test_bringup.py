@@ -58,6 +58,7 @@ def test_train_launch_starts_the_recorder_the_learner_and_n_actors_each_named_ap
     assert len({n.name for n in nodes}) == len(nodes), "ros2 param list /NODE names one node"
     learner = nodes[1].parameters
     assert learner["config"] == "default" and learner["out"] == str((tmp_path / "run").resolve())
+    assert [n.ends_run for n in nodes] == [False, True, False, False, False], "the learner's exit ends the run"
     assert learner["overrides"] == ["seed=7", "ensemble.k=3"]
     cfg = load_config("default", {"seed": 7, "ensemble": {"k": 3}})
     assert [n.parameters["seed"] for n in nodes[2:]] == [cfg.seed + 1_000_000 + 1000 * i for i in range(3)]

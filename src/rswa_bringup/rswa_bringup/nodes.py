@@ -35,6 +35,7 @@ class NodeSpec:
     parameters: dict = field(default_factory=dict)  # set after the parameter files
     namespace: str = ""
     params_files: tuple[Path, ...] = ()
+    ends_run: bool = False  # its exit ends the run: the others stop then (the learner's, at its budget)
 
     def ros_args(self) -> list[str]:
         args = ["--ros-args", "-r", f"__node:={self.name}"]
@@ -81,7 +82,8 @@ def train_nodes(cfg: TrainConfig, actors: int, learner: dict, record: bool = Tru
         nodes.append(NodeSpec("recorder", "rswa_recorder", "recorder", "rswa_recorder.recorder_node", "rswa_recorder",
                               {"bag": str(bag), **common}, params_files=params_file("recorder", params_dir)))
     nodes.append(NodeSpec("learner", "rswa_learner", "learner", "rswa_learner.learner_node", "rswa_learner",
-                          {**learner, **signing, **common}, params_files=params_file("learner", params_dir)))
+                          {**learner, **signing, **common}, params_files=params_file("learner", params_dir),
+                          ends_run=True))
     for i in range(actors):
         actor = {"env": cfg.env, "seed": actor_seed(cfg.seed, i), "actor_id": f"actor-{i}",
                  "min_subscribers": 2 if record else 1, **signing, **common}
