@@ -5,7 +5,8 @@ the learner on one, an actor on the other, DDS between them over the veth. The l
 netem) and caps each end at `rate` with a token bucket, which queues and so delays. Each condition
 trains for `seconds` from the learner's first accepted batch; its figures are the learner's stats
 over that window: updates and env steps per second, the policy's age at the actor (its header stamp
-to its arrival) and the version lag of the actor's batches.
+to its arrival: median and max over the stats records) and the mean version lag of the actor's
+batches.
 
 Traffic stays on the veth between the namespaces this bench makes, and it removes them on the way
 out. The CLI hands in the node commands (rswa_runner's, as `rswa train` starts them)."""
@@ -120,14 +121,19 @@ def condition(commands: Callable[[Path], dict[str, list[str]]], run_dir: Path, h
     if not window:
         raise RuntimeError(f"no stats record in the window (see {run_dir})")
 
-    def median(key: str) -> float | None:
-        values = [r[key] for r in window if r.get(key) is not None and r[key] == r[key]]
-        return round(statistics.median(values), 4) if values else None
+    def finite(key: str) -> list[float]:
+        return [r[key] for r in window if r.get(key) is not None and r[key] == r[key]]
 
-    return {"records": len(window), "updates_per_s": median("updates_per_s"),
-            "env_steps_per_s": median("env_steps_per_s"), "policy_latency_s": median("policy_latency_s"),
-            "version_lag": median("version_lag_mean"), "batches_rejected": window[-1]["batches_rejected"],
-            "sequence_gaps": window[-1]["sequence_gaps"]}
+    def rate(key: str) -> float:  # over the window: data comes in bursts of batches
+        first, last = window[0], window[-1]
+        return round((last[key] - first[key]) / max(last["time"] - first["time"], 1e-9), 2)
+
+    ages, lags = finite("policy_latency_s"), finite("version_lag_mean")
+    return {"records": len(window), "updates_per_s": rate("update_step"), "env_steps_per_s": rate("env_steps"),
+            "policy_latency_s": {"median": round(statistics.median(ages), 4), "max": round(max(ages), 4)}
+            if ages else None,
+            "version_lag": round(statistics.mean(lags), 3) if lags else None,
+            "batches_rejected": window[-1]["batches_rejected"], "sequence_gaps": window[-1]["sequence_gaps"]}
 
 
 def main(commands: Callable[[Path, int], dict[str, list[str]]], out: Path, seconds: float, loss: float, rate: str,
@@ -154,6 +160,6 @@ def main(commands: Callable[[Path, int], dict[str, list[str]]], out: Path, secon
                 result = condition(lambda run_dir: commands(run_dir, every), out / name, hosts, seconds)
                 result.update(link="lossy" if lossy else "clean", publish_every=every)
                 log(f"  {result['updates_per_s']} updates/s, {result['env_steps_per_s']} env steps/s, policy age "
-                    f"{result['policy_latency_s']} s, version lag {result['version_lag']}")
+                    f"{result['policy_latency_s']} s, version lag {result['version_lag']} (mean)")
                 results.append(result)
     return {"bench": "link", "seconds": seconds, "loss": loss, "rate": rate, "conditions": results}
