@@ -299,3 +299,24 @@ def test_bags_from_before_the_signing_fields_still_read(tmp_path):
     assert curve.label == "TD3+RSWA" and curve.returns.tolist() == [42.0]
     # An unsigned bag does not verify, and says why.
     assert verify_bag(bag, read_key(write_key(tmp_path / "k")))["failed"] == {"unsigned": 1}
+
+
+@pytest.mark.parametrize("reliability, durability, depth", [("RELIABLE", "TRANSIENT_LOCAL", 1), ("BEST_EFFORT", "VOLATILE", 64)])
+def test_a_topics_qos_goes_to_a_bags_yaml_and_back(reliability, durability, depth):
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    from rswa_recorder.bag_io import qos_from_yaml, qos_to_yaml
+    qos = QoSProfile(depth=depth, reliability=getattr(ReliabilityPolicy, reliability),
+                     durability=getattr(DurabilityPolicy, durability))
+    back = qos_from_yaml(qos_to_yaml(qos), "/robot0/joint_states")
+    assert (back.reliability, back.durability, back.depth) == (qos.reliability, qos.durability, depth)
+    assert qos_from_yaml("not: [a profile", "/rswa/stats").reliability == ReliabilityPolicy.RELIABLE  # rswa's own
+
+
+def test_a_stamp_set_from_ns_reads_back_the_same_ns():
+    from builtin_interfaces.msg import Time
+
+    from rswa_core.topic_spec import set_time_ns, time_ns
+    t = Time()
+    set_time_ns(t, 1_700_000_000_123_456_789)
+    assert (t.sec, t.nanosec) == (1_700_000_000, 123_456_789) and time_ns(t) == 1_700_000_000_123_456_789

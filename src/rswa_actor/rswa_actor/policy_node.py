@@ -39,7 +39,7 @@ from rclpy.timer import Timer
 from std_msgs.msg import Float64MultiArray
 
 from rswa_core.export import PolicyFileError, load_policy
-from rswa_core.topic_spec import ActionSink, load_spec, robot_topic
+from rswa_core.topic_spec import ActionSink, load_spec, observation_vector, robot_topic
 from rswa_msgs.msg import PolicyWeights
 from rswa_ros import topics
 from rswa_ros.topics import RELIABILITIES, mismatch_text, qos_text, reader_qos, unmatched_publisher
@@ -47,8 +47,6 @@ from rswa_ros.convert import msg_to_weights
 from rswa_ros.node import node_main, node_seconds, spin_until
 from rswa_ros.params import Param, declare_parameters
 from rswa_ros.signing import trust_from_params
-
-from rswa_core.topic_spec import observation_vector
 
 from .topic_env import MESSAGE_TYPES, action_message
 from .weights_client import WeightsClient

@@ -29,6 +29,7 @@ def write_robot_bag(path: Path, periods: int, period: float, episode: int = 500)
     from std_msgs.msg import Float64MultiArray
     from std_srvs.srv import Trigger
 
+    from rswa_core.topic_spec import set_time_ns
     from rswa_recorder.bag import BagWriter, qos_yaml
 
     topics = {"/robot0/joint_states": "sensor_msgs/msg/JointState", "/robot0/command": "std_msgs/msg/Float64MultiArray",
@@ -47,7 +48,7 @@ def write_robot_bag(path: Path, periods: int, period: float, episode: int = 500)
             for event.info.event_type, before in ((event.info.REQUEST_RECEIVED, 1_000_000),
                                                   (event.info.RESPONSE_SENT, 500_000)):
                 writer.write("/robot0/reset/_service_event", serialize_message(event), at - before)
-        state.header.stamp.sec, state.header.stamp.nanosec = divmod(at, 10**9)
+        set_time_ns(state.header.stamp, at)
         phase = 0.05 * k
         state.position = [0.1 * math.sin(phase), 0.1 * math.cos(phase)]
         state.velocity = [0.1 * math.cos(phase), -0.1 * math.sin(phase)]

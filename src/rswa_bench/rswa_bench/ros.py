@@ -157,6 +157,7 @@ def _weights_latency(node, executor, learner, key_file: str) -> tuple[list[float
     the listener checks the signature and the checksum and parses, as an actor does."""
     from rswa_msgs.msg import PolicyWeights
 
+    from rswa_core.topic_spec import set_time_ns
     from rswa_ros import topics
     from rswa_ros.convert import weights_to_msg
 
@@ -168,7 +169,7 @@ def _weights_latency(node, executor, learner, key_file: str) -> tuple[list[float
     size = 0
     for version in range(1, 21):
         msg = weights_to_msg(learner.policy_state(), version, 0, "td3", "rswa", learner.spec.to_json())
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(time.time_ns(), 10**9)
+        set_time_ns(msg.header.stamp, time.time_ns())
         if signer is not None:
             signer.sign(msg, "rswa/bench_policy")
         pub.publish(msg)

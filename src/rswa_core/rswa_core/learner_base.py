@@ -19,7 +19,7 @@ def pick_device(name: str) -> torch.device:
 
 
 class Learner:
-    """Role interface (Acme-like): update(batch) -> stats, policy_spec/policy_state for actors, state/load_state."""
+    """Role interface (Acme-like): update(batch) -> stats, spec/policy_state for actors, state/load_state."""
 
     algorithm = ""
     policy_kind = ""

@@ -1,4 +1,4 @@
-"""Policy networks. Actors import only this module (and its spec) from the learner package.
+"""Policy networks: what actors and the policy node run, with the spec that rebuilds them from weights.
 
 Policies act in the normalised action box [-1, 1]^A; ActionScale maps to the env's units.
 """

@@ -238,6 +238,11 @@ def time_ns(t) -> int | None:
     return t.sec * 10**9 + t.nanosec or None
 
 
+def set_time_ns(t, ns: int) -> None:
+    """Set a builtin_interfaces Time (sec, nanosec) to ns: time_ns's other direction."""
+    t.sec, t.nanosec = divmod(int(ns), 10**9)
+
+
 def stamp_ns(msg) -> int | None:
     """The robot's own time of a message, its header stamp, in ns; None for a type without a header
     or a zero stamp (a robot that does not stamp its messages)."""

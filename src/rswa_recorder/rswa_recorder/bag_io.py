@@ -8,12 +8,35 @@ from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
+import yaml
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 
-from .bag import BagError, ReadReport, read_messages
+from .bag import BagError, ReadReport, qos_yaml, read_messages
 from rswa_ros.convert import BatchError, msg_to_transitions
 from rswa_ros.signing import Verifier, sender_of
-from rswa_ros.topics import SIGNED, STATS, TRANSITIONS, qualified
+from rswa_ros.topics import RECORDABLE, SIGNED, STATS, TELEMETRY_QOS, TRANSITIONS, qualified
+
+
+def qos_to_yaml(qos: QoSProfile) -> str:
+    """The offered_qos_profiles a bag records for a topic read with this profile."""
+    return qos_yaml(qos.reliability == ReliabilityPolicy.RELIABLE, qos.durability == DurabilityPolicy.TRANSIENT_LOCAL,
+                    qos.depth)
+
+
+def qos_from_yaml(offered: str, topic: str) -> QoSProfile:
+    """The first offered profile of a bag channel; rswa's own QoS for the topic when there is none."""
+    fallback = RECORDABLE.get(topic.lstrip("/"), (None, TELEMETRY_QOS))[1]
+    try:
+        profile = (yaml.safe_load(offered) or [None])[0]
+        reliable = profile["reliability"] == "reliable"
+        latched = profile["durability"] == "transient_local"
+        depth = int(profile.get("depth") or fallback.depth)
+    except (yaml.YAMLError, TypeError, KeyError, IndexError, ValueError):
+        return fallback
+    return QoSProfile(depth=max(depth, 1), history=HistoryPolicy.KEEP_LAST,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
 
 def message_class(msgtype: str):

@@ -22,14 +22,15 @@ import sys
 import threading
 
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 
 from rswa_ros import topics
 from rswa_ros.topics import RECORDABLE
 from rswa_ros.node import node_main, spin_until
 from rswa_ros.params import Param, declare_parameters
 
-from .bag import BagWriter, qos_yaml
+from .bag import BagWriter
+from .bag_io import qos_to_yaml
 
 DEFAULT_TOPICS = [topics.TRANSITIONS, topics.POLICY, topics.STATS, topics.ACTOR_STATUS, topics.EPISODES]
 
@@ -63,12 +64,6 @@ def offered_qos(infos) -> QoSProfile:
     return topics.reader_qos(infos, depth=1000)
 
 
-def recorded_qos(qos: QoSProfile) -> str:
-    """The offered_qos_profiles a bag records for a topic read with this profile."""
-    return qos_yaml(qos.reliability == ReliabilityPolicy.RELIABLE, qos.durability == DurabilityPolicy.TRANSIENT_LOCAL,
-                    qos.depth)
-
-
 class RecorderNode(Node):
     def __init__(self, stop: threading.Event):
         super().__init__("rswa_recorder")
@@ -89,7 +84,7 @@ class RecorderNode(Node):
         self.waiting = [self.resolve_topic_name(t) for t in p["topics"] if t not in RECORDABLE]
         for topic in (t for t in p["topics"] if t in RECORDABLE):
             cls, qos = RECORDABLE[topic]
-            self.writer.add_topic(topics.qualified(topic), _type_name(cls), recorded_qos(qos))
+            self.writer.add_topic(topics.qualified(topic), _type_name(cls), qos_to_yaml(qos))
             self.create_subscription(cls, topic, lambda data, t=topics.qualified(topic): self.on_message(t, data), qos,
                                      raw=True)
         self.thread = threading.Thread(target=self._write_loop, name="rswa-bag-writer", daemon=True)
@@ -113,7 +108,7 @@ class RecorderNode(Node):
                 self.get_logger().error(f"cannot record {name}: its type {msgtype} is not installed here")
                 continue
             qos = offered_qos(infos)
-            self.writer.add_topic(name, msgtype, recorded_qos(qos))
+            self.writer.add_topic(name, msgtype, qos_to_yaml(qos))
             self.create_subscription(cls, name, lambda data, t=name: self.on_message(t, data), qos, raw=True)
             self.get_logger().info(f"recording {name} ({msgtype})")
         if not self.waiting:

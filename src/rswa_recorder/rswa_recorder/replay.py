@@ -18,29 +18,13 @@ from __future__ import annotations
 
 import time
 
-import yaml
 from rclpy.duration import Duration
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import ReliabilityPolicy
 
-from rswa_ros.topics import RECORDABLE, TELEMETRY_QOS, wait_for_subscriber
+from rswa_ros.topics import wait_for_subscriber
 
 from .bag import BagError, read_messages
-from .bag_io import SIGNED_TOPICS, decode, message_class
-
-
-def recorded_qos(offered: str, topic: str) -> QoSProfile:
-    """The first offered profile of a bag channel; rswa's own QoS for the topic when there is none."""
-    fallback = RECORDABLE.get(topic.lstrip("/"), (None, TELEMETRY_QOS))[1]
-    try:
-        profile = (yaml.safe_load(offered) or [None])[0]
-        reliable = profile["reliability"] == "reliable"
-        latched = profile["durability"] == "transient_local"
-        depth = int(profile.get("depth") or fallback.depth)
-    except (yaml.YAMLError, TypeError, KeyError, IndexError, ValueError):
-        return fallback
-    return QoSProfile(depth=max(depth, 1), history=HistoryPolicy.KEEP_LAST,
-                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+from .bag_io import SIGNED_TOPICS, decode, message_class, qos_from_yaml
 
 
 def replay(bag, rate: float = 1.0, topics: set[str] | None = None, loop: bool = False, stop=None, log=print,
@@ -64,7 +48,7 @@ def replay(bag, rate: float = 1.0, topics: set[str] | None = None, loop: bool = 
             for m in read_messages(bag, topics):
                 first = m.topic not in publishers
                 if first:
-                    qos = recorded_qos(m.qos, m.topic)
+                    qos = qos_from_yaml(m.qos, m.topic)
                     publishers[m.topic] = node.create_publisher(message_class(m.msgtype), m.topic, qos)
                     if not wait_for_subscriber(publishers[m.topic], wait_for_subscribers, stop):
                         log(f"{m.topic}: no subscriber after {wait_for_subscribers:g} s; replaying anyway")

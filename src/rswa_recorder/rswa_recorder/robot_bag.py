@@ -56,7 +56,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 
 from rswa_core import run_dir
 from rswa_core.topic_spec import (REWARD_TYPE, TERMINATED_TYPE, NonFinite, TopicEnvSpec, TopicTask, action_vector,
-                                  after_reset, observation_vector, robot_topic, stamp_ns, time_ns)
+                                  after_reset, observation_vector, robot_topic, set_time_ns, stamp_ns, time_ns)
 from rswa_core.transitions import Transitions
 from rswa_msgs.msg import EpisodeReturn
 from rswa_ros.convert import transitions_to_msg
@@ -166,7 +166,7 @@ class _Episodes:
         msg = EpisodeReturn(actor_id=self.actor_id, env_id=self.env_id, episode_id=self.episode_id,
                             episode_return=self.episode_return, length=self.steps,
                             actor_env_steps=self.report.transitions)
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(time_ns, 10**9)
+        set_time_ns(msg.header.stamp, time_ns)
         self.writer.write(qualified(EPISODES), serialize_message(msg), time_ns)
         self.episode_id += 1
         self.steps, self.episode_return = 0, 0.0
@@ -182,7 +182,7 @@ class _Episodes:
                         terminated=np.asarray(terminated, bool), truncated=np.asarray(truncated, bool),
                         log_prob=np.zeros(0, np.float32), episode_id=np.asarray(episode, np.uint64))
         msg = transitions_to_msg(t, self.actor_id, self.sequence, 0, self.env_id)
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamps[-1], 10**9)
+        set_time_ns(msg.header.stamp, stamps[-1])
         self.writer.write(qualified(TRANSITIONS), serialize_message(msg), stamps[-1])
         self.sequence += 1
 
