@@ -301,7 +301,8 @@ def test_bags_from_before_the_signing_fields_still_read(tmp_path):
     assert verify_bag(bag, read_key(write_key(tmp_path / "k")))["failed"] == {"unsigned": 1}
 
 
-@pytest.mark.parametrize("reliability, durability, depth", [("RELIABLE", "TRANSIENT_LOCAL", 1), ("BEST_EFFORT", "VOLATILE", 64)])
+@pytest.mark.parametrize("reliability, durability, depth",
+                         [("RELIABLE", "TRANSIENT_LOCAL", 1), ("BEST_EFFORT", "VOLATILE", 64)])
 def test_a_topics_qos_goes_to_a_bags_yaml_and_back(reliability, durability, depth):
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
@@ -320,3 +321,13 @@ def test_a_stamp_set_from_ns_reads_back_the_same_ns():
     t = Time()
     set_time_ns(t, 1_700_000_000_123_456_789)
     assert (t.sec, t.nanosec) == (1_700_000_000, 123_456_789) and time_ns(t) == 1_700_000_000_123_456_789
+
+
+def test_a_ros_type_name_and_its_class_go_both_ways():
+    from sensor_msgs.msg import JointState
+
+    from rswa_ros.topics import type_class, type_name
+    assert type_class("sensor_msgs/msg/JointState") is JointState
+    assert type_name(JointState) == "sensor_msgs/msg/JointState"
+    assert type_class("std_srvs/srv/Trigger_Event").__name__ == "Trigger_Event"
+    assert type_class("no_such_pkg/msg/Nothing") is None and type_class("sensor_msgs/msg/NoSuch") is None

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import importlib
 from collections import Counter
 from dataclasses import dataclass, field
 
@@ -15,7 +14,7 @@ from rclpy.serialization import deserialize_message
 from .bag import BagError, ReadReport, qos_yaml, read_messages
 from rswa_ros.convert import BatchError, msg_to_transitions
 from rswa_ros.signing import Verifier, sender_of
-from rswa_ros.topics import RECORDABLE, SIGNED, STATS, TELEMETRY_QOS, TRANSITIONS, qualified
+from rswa_ros.topics import RECORDABLE, SIGNED, STATS, TELEMETRY_QOS, TRANSITIONS, qualified, type_class
 
 
 def qos_to_yaml(qos: QoSProfile) -> str:
@@ -44,10 +43,10 @@ def message_class(msgtype: str):
     package, _, name = msgtype.partition("/msg/")
     if package != "rswa_msgs" or not name.isidentifier():
         raise BagError(f"topic type {msgtype!r} is not an rswa type")
-    try:
-        return getattr(importlib.import_module("rswa_msgs.msg"), name)
-    except AttributeError:
-        raise BagError(f"rswa_msgs has no message {name} (bag from a newer rswa?)") from None
+    cls = type_class(msgtype)
+    if cls is None:
+        raise BagError(f"rswa_msgs has no message {name} (bag from a newer rswa?)")
+    return cls
 
 
 def _cdr_default(field_type: str, offset: int) -> bytes:

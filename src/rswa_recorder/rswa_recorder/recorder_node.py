@@ -16,7 +16,6 @@ learner wait: the recorder is its own process with its own subscriptions.
 
 from __future__ import annotations
 
-import importlib
 import queue
 import sys
 import threading
@@ -45,19 +44,6 @@ PARAMETERS = {
 }
 
 
-def _type_name(cls) -> str:
-    return f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}"
-
-
-def installed_type(msgtype: str):
-    """pkg/msg/Name (or pkg/srv/Name_Event) -> its class, or None when it is not installed here."""
-    package, kind, name = (msgtype.split("/") + ["", ""])[:3]
-    try:
-        return getattr(importlib.import_module(f"{package}.{kind}"), name)
-    except (ImportError, AttributeError, ValueError):
-        return None
-
-
 def offered_qos(infos) -> QoSProfile:
     """A reader every publisher matches, and that gets their history: reliable and transient local
     where all of them offer it."""
@@ -84,7 +70,7 @@ class RecorderNode(Node):
         self.waiting = [self.resolve_topic_name(t) for t in p["topics"] if t not in RECORDABLE]
         for topic in (t for t in p["topics"] if t in RECORDABLE):
             cls, qos = RECORDABLE[topic]
-            self.writer.add_topic(topics.qualified(topic), _type_name(cls), qos_to_yaml(qos))
+            self.writer.add_topic(topics.qualified(topic), topics.type_name(cls), qos_to_yaml(qos))
             self.create_subscription(cls, topic, lambda data, t=topics.qualified(topic): self.on_message(t, data), qos,
                                      raw=True)
         self.thread = threading.Thread(target=self._write_loop, name="rswa-bag-writer", daemon=True)
@@ -103,7 +89,7 @@ class RecorderNode(Node):
                 continue
             self.waiting.remove(name)
             msgtype = types[name][0]
-            cls = installed_type(msgtype)
+            cls = topics.type_class(msgtype)
             if cls is None:
                 self.get_logger().error(f"cannot record {name}: its type {msgtype} is not installed here")
                 continue

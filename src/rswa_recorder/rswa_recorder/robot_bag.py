@@ -60,11 +60,10 @@ from rswa_core.topic_spec import (REWARD_TYPE, TERMINATED_TYPE, NonFinite, Topic
 from rswa_core.transitions import Transitions
 from rswa_msgs.msg import EpisodeReturn
 from rswa_ros.convert import transitions_to_msg
-from rswa_ros.topics import EPISODES, TELEMETRY_QOS, TRANSITIONS, TRANSITIONS_QOS, qualified
+from rswa_ros.topics import EPISODES, TELEMETRY_QOS, TRANSITIONS, TRANSITIONS_QOS, qualified, type_class
 
 from .cdr import decoder
 from .bag import BagError, BagWriter, bag_topics, qos_yaml, read_messages, ReadReport
-from .recorder_node import installed_type
 
 BATCH_STEPS = 1000  # transitions per TransitionBatch written
 
@@ -74,7 +73,7 @@ class _Source:
 
     def __init__(self, topic: str, msgtype: str, parse: Callable):
         self.topic, self.msgtype, self.parse = topic, msgtype, parse
-        self.decode = decoder(msgtype, installed_type(msgtype))
+        self.decode = decoder(msgtype, type_class(msgtype))
         self.raw: bytes | None = None
         self.time_ns = 0
         self._msg = self._value = None
@@ -243,7 +242,7 @@ class _Converter:
         present = _check_topics(bag, spec, {s.topic: s.msgtype for s in self.sources})
         self.reset_topic = absolute(spec.reset_service) + "/_service_event" if spec.reset_service else ""
         self.resets = self.reset_topic in present
-        self.reset_cls = installed_type(present[self.reset_topic]) if self.resets else None
+        self.reset_cls = type_class(present[self.reset_topic]) if self.resets else None
         self.by_topic = {s.topic: s for s in self.sources}
         self.period, self.half = int(spec.period * 1e9), int(spec.period * 5e8)
         self.timeout = int(spec.timeout * 1e9)

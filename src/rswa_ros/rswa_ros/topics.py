@@ -1,10 +1,25 @@
 """Topic names and QoS profiles: one place, so every node and tool agrees."""
 
+import importlib
 import time
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from rswa_msgs.msg import ActorStatus, EpisodeReturn, FlowControl, LearnerStats, PolicyWeights, TransitionBatch
+
+def type_name(cls) -> str:
+    """A message class -> its ROS type name, pkg/msg/Name."""
+    return f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}"
+
+
+def type_class(name: str):
+    """A ROS type name, pkg/msg/Name (or pkg/srv/Name_Event) -> its class; None when not installed here."""
+    package, kind, short = (name.split("/") + ["", ""])[:3]
+    try:
+        return getattr(importlib.import_module(f"{package}.{kind}"), short)
+    except (ImportError, AttributeError, ValueError):
+        return None
+
 
 TRANSITIONS = "rswa/transitions"
 POLICY = "rswa/policy"

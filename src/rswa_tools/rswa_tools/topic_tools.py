@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import array
-import importlib
 import math
 import statistics
 import time
@@ -37,8 +36,10 @@ def resolve_type(node, topic: str, wait: float = 3.0):
     while time.monotonic() < deadline:
         for t, types in node.get_topic_names_and_types():
             if t == name and types:
-                package, _, msg = types[0].partition("/msg/")
-                return getattr(importlib.import_module(f"{package}.msg"), msg)
+                cls = topics.type_class(types[0])
+                if cls is None:
+                    raise LookupError(f"topic {name}'s type {types[0]} is not installed here")
+                return cls
         time.sleep(0.1)
     raise LookupError(f"topic {name} not found on ROS_DOMAIN_ID (nothing publishes it)")
 
