@@ -3,6 +3,7 @@ start in one transport and finish in the other, and the run directories the two 
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import json
 import os
@@ -123,15 +124,41 @@ def test_a_local_run_stopped_mid_rollout_checkpoints_only_steps_it_learned_from(
         assert finishing == []
 
 
+def _branches_and_reaches(path) -> tuple[list[str], list[str]]:
+    """In one module, by its syntax tree: where it names `on_policy` or compares with "ppo", and
+    where it reaches into a trainer's learner or buffer (`trainer.learner`, `self.trainer.buffer`)."""
+    branches, reaches = [], []
+    for node in ast.walk(ast.parse(path.read_text())):
+        at = f"{path.name}:{getattr(node, 'lineno', 0)}"
+        if (isinstance(node, ast.Name) and node.id == "on_policy") or \
+                (isinstance(node, ast.Attribute) and node.attr == "on_policy"):
+            branches.append(at)
+        if isinstance(node, ast.Compare) and any(isinstance(c, ast.Constant) and c.value == "ppo"
+                                                 for c in [node.left, *node.comparators]):
+            branches.append(at)
+        if isinstance(node, ast.Attribute) and node.attr in ("learner", "buffer"):
+            owner = node.value
+            if (isinstance(owner, ast.Name) and owner.id == "trainer") or \
+                    (isinstance(owner, ast.Attribute) and owner.attr == "trainer"):
+                reaches.append(at)
+    return branches, reaches
+
+
 def test_no_driver_branches_on_the_kind_of_algorithm_or_reaches_past_the_trainer():
     """The data schedule (rswa_core.schedule) answers every on- against off-policy question, and the
     drivers hold the trainer, not its learner or buffer."""
     drivers = [ROOT / "src/rswa_core/rswa_core/local.py", *(ROOT / "src/rswa_learner/rswa_learner").glob("*.py")]
-    lines = [(f"{p.name}:{i}", line) for p in [*drivers, ROOT / "src/rswa_core/rswa_core/trainer.py"]
-             for i, line in enumerate(p.read_text().splitlines(), 1)]
-    assert not [at for at, line in lines if "on_policy" in line or '== "ppo"' in line]
-    assert not [at for at, line in lines if at.split(":")[0] != "trainer.py"
-                and ("trainer.learner" in line or "trainer.buffer" in line)]
+    found = {p: _branches_and_reaches(p) for p in [*drivers, ROOT / "src/rswa_core/rswa_core/trainer.py"]}
+    assert not [at for branches, _ in found.values() for at in branches]
+    assert not [at for p, (_, reaches) in found.items() if p.name != "trainer.py" for at in reaches]
+
+
+def test_the_architecture_check_sees_a_branch_and_a_reach(tmp_path):
+    """The check above finds what it forbids, written as a driver would write it."""
+    driver = tmp_path / "driver.py"
+    driver.write_text("def step(self, cfg):\n    if cfg.algo == 'ppo' or self.schedule.on_policy:\n"
+                      "        self.trainer.buffer.clear()\n")
+    assert _branches_and_reaches(driver) == (["driver.py:2", "driver.py:2"], ["driver.py:3"])
 
 
 def test_episodes_come_from_the_transitions_across_batches_and_streams(tmp_path):
