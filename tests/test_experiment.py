@@ -351,15 +351,15 @@ def test_the_paper_scale_ppo_spec_pairs_each_seed_on_the_recipe():
 
 
 def test_recorded_runs_keep_their_keys_when_a_config_field_is_added():
-    """paper-ppo-1m's runs.json predates ppo.value_targets. Read today, a record's config takes the
-    field's default, and its key is what it was; a departure from the default is a new key. So the
+    """paper-ppo-1m's cells predate ppo.value_targets. A record without the field, read today, takes
+    the field's default, and its key is what it was; a departure from the default is a new key. So the
     own-target grid finds its plain PPO cells among those records, and runs only its new ones."""
     from rswa_analysis.report import config_key, read_records
     from rswa_core.config import TrainConfig, from_dict, merge, to_dict
 
     recorded = ROOT / "docs/results/paper-ppo-1m"
     raw = json.loads((recorded / REPORT_RUNS).read_text())["runs"][0]["config"]
-    assert "value_targets" not in raw["ppo"]  # recorded before the field existed
+    raw["ppo"].pop("value_targets", None)  # as the cells were recorded, before the field existed
     today = to_dict(from_dict(TrainConfig, raw))
     assert today["ppo"]["value_targets"] == "shared" and config_key(today) == config_key(raw)
     assert config_key(merge(today, {"ppo": {"value_targets": "own"}})) != config_key(raw)
@@ -670,3 +670,20 @@ def test_a_report_keeps_its_runs_so_a_grid_goes_on_where_their_directories_are_g
     (report / REPORT_RUNS).write_text("{not json")
     with pytest.raises(ConfigError, match="not a report's runs"):
         run_experiment(str(rswa_only), tmp_path / "third", log=lines.append, recorded=report)
+
+
+def test_a_cell_is_done_only_when_its_summary_says_finished(tmp_path):
+    """A summary cut short by a kill, or one of a run not finished, never marks a cell done."""
+    from rswa_runner.experiment import cell_state
+    run = tmp_path / "cell"
+    run.mkdir()
+    assert cell_state(run) == "new" and read_summary(run, missing={}) == {}
+    (run / CHECKPOINT).mkdir(parents=True)
+    (run / SUMMARY).write_text('{"finished": tr')  # a write cut short
+    assert cell_state(run) == "partial"
+    with pytest.raises(json.JSONDecodeError):
+        read_summary(run)
+    (run / SUMMARY).write_text(json.dumps({"finished": False}))
+    assert cell_state(run) == "partial"
+    (run / SUMMARY).write_text(json.dumps({"finished": True}))
+    assert cell_state(run) == "done" and read_summary(run) == {"finished": True}

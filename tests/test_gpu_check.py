@@ -9,7 +9,7 @@ import subprocess
 import pytest
 from helpers import ROOT
 
-from rswa_core.run_dir import RUNNER_LOG, SUMMARY
+from rswa_core.run_dir import RUNNER_LOG, read_summary
 from rswa_core.machine import cpu_model_and_flags
 
 CPUINFO = """processor\t: 0
@@ -46,7 +46,7 @@ def test_the_gpu_check_dry_run_runs_every_step_on_the_cpu(tmp_path, ros_env):
     assert bench["device"] == "cpu" and "k2" in bench and bench["td3_updates_per_s_k2_fp32"] > 0
     machine = bench["machine"]
     assert machine["cpu"] and machine["sgemm_gflops_1_thread"] > 0 and isinstance(machine["vector_extensions"], list)
-    run = json.loads((out / "run" / SUMMARY).read_text())
+    run = read_summary(out / "run")
     assert run["finished"] and run["env_steps"] == 800
     log = [line.split(" ", 1)[1] for line in (out / "run" / RUNNER_LOG).read_text().splitlines()]
     assert log[0] == "started (distributed)" and log[2].startswith("resumed at env step 600")

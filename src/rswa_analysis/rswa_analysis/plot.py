@@ -6,17 +6,15 @@ one line per algorithm x weighting, one panel per env.
 
 from __future__ import annotations
 
-import json
 import math
 from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from rswa_core.config import to_dict
-from rswa_core.run_dir import CONFIG, EVALUATIONS, STATS, SUMMARY, read_config, read_jsonl
+from rswa_core.run_dir import CONFIG, EVALUATIONS, STATS, read_config, read_jsonl, read_summary
 
 from .labels import label, run_labels
 
@@ -42,21 +40,18 @@ def evaluation_points(records) -> tuple[np.ndarray, np.ndarray]:
 
 
 def load_run(run: Path) -> Curve:
-    cfg = yaml.safe_load((run / CONFIG).read_text())
-    curve = Curve(cfg["env"], label(cfg["algo"], cfg["ensemble"]["weighting"]), int(cfg["seed"]), np.zeros(0),
-                  np.zeros(0), str(run))
-    summary = run / SUMMARY
+    cfg = read_config(run)
+    curve = Curve(cfg.env, label(cfg.algo, cfg.ensemble.weighting), int(cfg.seed), np.zeros(0), np.zeros(0), str(run))
+    summary = read_summary(run, missing={})
     if (run / EVALUATIONS).exists():  # one record per evaluation, final one included
         records = read_jsonl(run / EVALUATIONS)
         curve.steps, curve.returns = evaluation_points((r["env_steps"], r["return"]) for r in records)
-        curve.stopped = summary.exists() and bool(json.loads(summary.read_text()).get("stopped_at_target"))
+        curve.stopped = bool(summary.get("stopped_at_target"))
         return curve
     # Older run directories: evaluations only inside the periodic stats, the final one in the summary.
     points = [(r["eval_env_steps"], r["eval_return"]) for r in read_jsonl(run / STATS)]
-    if summary.exists():
-        s = json.loads(summary.read_text())
-        if s.get("eval_return") is not None and not math.isnan(s["eval_return"]):
-            points.append((s["eval_env_steps"], s["eval_return"]))
+    if summary.get("eval_return") is not None and not math.isnan(summary["eval_return"]):
+        points.append((summary["eval_env_steps"], summary["eval_return"]))
     curve.steps, curve.returns = evaluation_points(points)
     return curve
 

@@ -26,7 +26,7 @@ import yaml
 from rswa_core import seeds
 from rswa_core.config import TrainConfig, from_dict, to_dict
 from rswa_core.run_dir import (CONFIG, EPISODES, EVALUATIONS, EXPERIMENT_SPEC, REPORT, REPORT_JSON, REPORT_MD,
-                               REPORT_RUNS, STATS, SUMMARY, read_config, read_jsonl)
+                               REPORT_RUNS, STATS, read_config, read_jsonl, read_summary)
 from .labels import run_labels
 
 RESAMPLES = 2000  # bootstrap resamples per interval (rliable's default, 50,000, takes minutes per report)
@@ -107,7 +107,7 @@ def load_runs(exp_dir: Path) -> list[RunResult]:
     for run in sorted(config.parent for config in Path(exp_dir).rglob(CONFIG)):
         cfg = to_dict(read_config(run))
         evals = read_jsonl(run / EVALUATIONS)
-        summary = json.loads((run / SUMMARY).read_text()) if (run / SUMMARY).exists() else {}
+        summary = read_summary(run, missing={})
         runs.append(RunResult(*identity(cfg),
                               np.asarray([e["env_steps"] for e in evals], float),
                               np.asarray([e["return"] for e in evals], float), [e.get("wall_s") for e in evals],

@@ -112,8 +112,11 @@ class WeightedCriticEnsemble:
         self.optimizer.load_state_dict(state["optimizer"])
 
 
-def critic_stats(step: CriticStep) -> dict:
-    td = step.td_abs
-    return {"critic_loss": step.loss, "q_mean": step.q_mean,
-            "td_error_mean": float(td.mean()), "td_error_std": float(td.std()) if td.numel() > 1 else 0.0,
+def td_error_stats(td: torch.Tensor) -> dict:
+    """The K critics' |TD errors| [K] summarised: how far apart they are is RSWA's signal (eq. 1)."""
+    return {"td_error_mean": float(td.mean()), "td_error_std": float(td.std()) if td.numel() > 1 else 0.0,
             "td_error_min": float(td.min()), "td_error_max": float(td.max())}
+
+
+def critic_stats(step: CriticStep) -> dict:
+    return {"critic_loss": step.loss, "q_mean": step.q_mean, **td_error_stats(step.td_abs)}

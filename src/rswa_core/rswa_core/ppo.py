@@ -10,7 +10,7 @@ import torch
 
 from .buffers import generalized_advantages
 from .config import TrainConfig
-from .critics import adam
+from .critics import adam, td_error_stats
 from .ensemble import EnsembleMLP, orthogonal_members
 from .learner_base import Learner
 from .networks import GaussianActor
@@ -149,8 +149,7 @@ class PPOLearner(Learner):
         last_weights = w[:, 0] if own_targets else weights[:, 0]
         return {"critic_loss": means["value_loss"], "actor_loss": means["policy_loss"], "alpha": float("nan"),
                 "entropy": means["entropy"], "approx_kl": means["approx_kl"], "q_mean": float(v_mix.mean()),
-                "td_error_mean": float(td.mean()), "td_error_std": float(td.std()) if td.numel() > 1 else 0.0,
-                "td_error_min": float(td.min()), "td_error_max": float(td.max()),
+                **td_error_stats(td),
                 "grad_clip_rate": clipped / max(minibatches, 1), "value_diversity": value_diversity(v),
                 "weights": last_weights.cpu(), "td_errors": td.cpu()}
 

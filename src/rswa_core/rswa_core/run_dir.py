@@ -51,8 +51,18 @@ def resumed_bag(run_dir: str | Path) -> Path:
     return Path(run_dir) / f"{BAG}-resumed-{time.strftime('%Y%m%d-%H%M%S')}"
 
 
-def read_summary(run_dir: str | Path) -> dict:
-    return json.loads((Path(run_dir) / SUMMARY).read_text())
+_REQUIRED = object()
+
+
+def read_summary(run_dir: str | Path, missing=_REQUIRED) -> dict:
+    """The run's summary.json. With `missing`, that is returned where there is none (a run not ended
+    yet) or where it does not parse (a write cut short); without it, those raise."""
+    try:
+        return json.loads((Path(run_dir) / SUMMARY).read_text())
+    except (FileNotFoundError, json.JSONDecodeError):
+        if missing is _REQUIRED:
+            raise
+        return missing
 
 
 def read_progress(run_dir: str | Path) -> dict | None:

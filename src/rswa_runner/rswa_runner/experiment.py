@@ -24,7 +24,7 @@ from rswa_analysis.report import config_key, read_records
 from rswa_core.config import (ConfigError, load_config, merge, overrides_from_items, resolve_shipped, set_dotted,
                               to_dict)
 from rswa_core.options import default
-from rswa_core.run_dir import CELL_LOG, CHECKPOINT, EXPERIMENT_SPEC, SUMMARY, new_run_dir, read_progress
+from rswa_core.run_dir import CELL_LOG, CHECKPOINT, EXPERIMENT_SPEC, new_run_dir, read_progress, read_summary
 from rswa_core.signals import stop_on_signals
 from rswa_runner import local_run
 from rswa_runner.placement import Local, RayCluster, Resources, connect, resources_from, stop_together
@@ -256,13 +256,8 @@ def planned_runs(exp_dir: Path) -> dict[Path, dict]:
 
 def cell_state(run_dir: Path) -> str:
     """done | partial (a checkpoint to continue from) | new."""
-    summary = run_dir / SUMMARY
-    if summary.exists():
-        try:
-            if json.loads(summary.read_text()).get("finished"):
-                return "done"
-        except json.JSONDecodeError:
-            pass
+    if read_summary(run_dir, missing={}).get("finished"):
+        return "done"
     return "partial" if (run_dir / CHECKPOINT).exists() else "new"
 
 
