@@ -10,7 +10,7 @@ from rswa_core.buffers import ReplayBuffer, RolloutBuffer, generalized_advantage
 from rswa_core.config import load_config
 from rswa_core.critics import WeightedCriticEnsemble
 from rswa_core.ensemble import EnsembleMLP, EnsembleQ, polyak_update
-from rswa_core.reference import LoopCriticUpdate, LoopMLPs
+from rswa_core.slow_reference import LoopCriticUpdate, LoopMLPs
 from rswa_core.weighting import Weighting, allocate_by_td_error, mix, random_simplex_weights
 
 

@@ -14,7 +14,9 @@ import pytest
 import yaml
 from helpers import ROOT, wait_for
 
-from rswa_analysis.report import area_under_curve, improvement_interval, iqm_interval, write_report
+from rswa_analysis.records import area_under_curve
+from rswa_analysis.report import write_report
+from rswa_analysis.statistics import improvement_interval, iqm_interval
 from rswa_core.config import ConfigError
 from rswa_core.run_dir import (CHECKPOINT, CONFIG, EPISODES, EVALUATIONS, EXPERIMENT_SPEC, PROGRESS, REPORT,
                                REPORT_JSON, REPORT_MD, REPORT_RUNS, RUNNER_LOG, SUMMARY, new_run_dir, read_jsonl,
@@ -318,7 +320,7 @@ def test_a_bad_sweep_is_refused_with_one_line(tmp_path, change, message):
 
 
 def test_critic_diagnostics_read_the_k_critics_of_stats_records():
-    from rswa_analysis.report import critic_diagnostics
+    from rswa_analysis.records import critic_diagnostics
 
     # Critic 2 always has the largest |TD error| and gets weight 0.4; the errors spread by 10%.
     records = [{"critic_td_errors": [1.0, 0.9, 1.1 + 0.01 * i, 1.0, 0.9], "critic_weights": [0.1, 0.2, 0.4, 0.2, 0.1]}
@@ -354,7 +356,7 @@ def test_recorded_runs_keep_their_keys_when_a_config_field_is_added():
     """paper-ppo-1m's cells predate ppo.value_targets. A record without the field, read today, takes
     the field's default, and its key is what it was; a departure from the default is a new key. So the
     own-target grid finds its plain PPO cells among those records, and runs only its new ones."""
-    from rswa_analysis.report import config_key, read_records
+    from rswa_analysis.records import config_key, read_records
     from rswa_core.config import TrainConfig, from_dict, merge, to_dict
 
     recorded = ROOT / "docs/results/paper-ppo-1m"
@@ -482,7 +484,7 @@ def test_the_smallest_callable_p_is_the_least_that_clears_half_over_every_order_
     """3 seeds against 3: P = 7/9 cannot clear 0.5 whatever the order, 8/9 can; 2 against 2 only a
     clean sweep, whose interval is a point. (5 against 5, at the report's 2,000 resamples: 0.84
     [0.52, 1.00].)"""
-    from rswa_analysis.report import improvement_interval, smallest_callable_p
+    from rswa_analysis.statistics import improvement_interval, smallest_callable_p
 
     p, lo, hi = smallest_callable_p(3, 3, 200)
     assert p == pytest.approx(8 / 9) and lo > 0.5
@@ -493,7 +495,7 @@ def test_the_smallest_callable_p_is_the_least_that_clears_half_over_every_order_
 
 
 def test_runs_json_keeps_each_runs_source_within_its_experiment(tmp_path):
-    from rswa_analysis.report import source_within
+    from rswa_analysis.records import source_within
 
     exp = tmp_path / "exp"
     synthetic_run(exp / "InvertedPendulum-v5" / "td3-rswa" / "seed0", [(1000, 10.0, 1.0)])
@@ -606,7 +608,7 @@ def test_a_sweep_gets_a_verdict_per_cell_against_its_base_and_waits_for_every_ru
 def test_a_run_that_stops_at_its_target_gets_the_auc_of_one_that_holds_it_to_the_budget(tmp_path):
     """The same climb to 900 at 4k env steps; one run stops there, the other runs on at 900 to its
     10k budget. Both get the same AUC, and a run that solves sooner gets the higher one."""
-    from rswa_analysis.report import load_runs
+    from rswa_analysis.records import load_runs
 
     climb = [(1000, 100.0, 1.0), (2000, 300.0, 2.0), (3000, 600.0, 3.0), (4000, 900.0, 4.0)]
     synthetic_run(tmp_path / "stopped", climb, stopped=True)

@@ -10,7 +10,7 @@ import pytest
 from helpers import ROOT
 
 from rswa_core.run_dir import RUNNER_LOG, read_summary
-from rswa_core.machine import cpu_model_and_flags
+from rswa_core.cpu import cpu_model_and_flags
 
 CPUINFO = """processor\t: 0
 model name\t: Intel(R) Xeon(R) Platinum 8480+

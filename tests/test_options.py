@@ -119,10 +119,10 @@ def test_the_scan_finds_each_way_of_writing_one_by_hand(source):
 def test_the_reference_page_is_made_from_the_declarations():
     """docs/reference.md is reference_markdown()'s output; a key added, or a help changed, without
     making the page again fails here."""
-    from rswa_tools.reference import reference_markdown
+    from rswa_tools.reference_doc import reference_markdown
 
     page = (ROOT / "docs" / "reference.md").read_text()
-    assert page == reference_markdown(), "stale: python -m rswa_tools.reference > docs/reference.md"
+    assert page == reference_markdown(), "stale: python -m rswa_tools.reference_doc > docs/reference.md"
     for dotted in ("ensemble.k", "ppo.rollout_steps", "stop_at_return", *RUN_OPTIONS):
         assert f"| `{dotted}` |" in page, dotted
     assert config_help("ensemble.k").split(" (")[0] in page

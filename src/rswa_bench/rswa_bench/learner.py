@@ -13,7 +13,7 @@ from rswa_core.config import load_config
 from rswa_core.critics import WeightedCriticEnsemble
 from rswa_core.factory import make_learner
 from rswa_core.learner_base import pick_device
-from rswa_core.reference import LoopCriticUpdate, LoopMLPs
+from rswa_core.slow_reference import LoopCriticUpdate, LoopMLPs
 from rswa_bench.machine import sgemm_gflops, timed
 
 OBS_DIM, ACTION_DIM, BATCH = 17, 6, 256  # HalfCheetah-v5 sizes, the paper's batch

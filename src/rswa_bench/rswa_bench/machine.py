@@ -9,7 +9,7 @@ import time
 
 import torch
 
-from rswa_core.machine import this_machine
+from rswa_core.cpu import this_machine
 
 def timed(fn, seconds: float, warmup: int = 3, min_reps: int = 3, device: str = "cpu") -> float:
     """Median seconds per call over at least `min_reps` calls and `seconds` of wall time (CUDA:

@@ -28,7 +28,7 @@ from .config import TrainConfig
 from .options import default
 from .envs import make_env
 from .factory import make_learner
-from .machine import this_machine
+from .cpu import this_machine
 from . import seeds
 from .networks import ActionScale
 from .progress import PhaseTimes, Progress, RunClock

@@ -20,7 +20,7 @@ from pathlib import Path
 import yaml
 
 from rswa_analysis.labels import setting_text, value_text
-from rswa_analysis.report import config_key, read_records
+from rswa_analysis.records import config_key, read_records
 from rswa_core.config import (ConfigError, load_config, merge, overrides_from_items, resolve_shipped, set_dotted,
                               to_dict)
 from rswa_core.options import default
@@ -81,7 +81,7 @@ def _threshold(path: Path, value):
     raise ConfigError(f"{path}: threshold must be a number or a mapping env -> number, not {value!r}")
 
 
-PUBLISHED_METRICS = ("training", "evaluation")  # what a published table's scores are: see rswa_analysis.report.parity
+PUBLISHED_METRICS = ("training", "evaluation")  # what a published table scores: rswa_analysis.statistics.parity
 
 
 def _published(path: Path, value) -> list[dict] | None:

@@ -5,7 +5,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from rswa_analysis.report import RESAMPLES, write_report
+from rswa_analysis.report import write_report
+from rswa_analysis.statistics import RESAMPLES
 from rswa_core.config import ConfigError
 from rswa_runner.experiment import planned_runs
 

@@ -2,7 +2,7 @@
 option (rswa_core/options.py) with its default and help. tests/test_options.py fails when the page
 and the declarations part.
 
-    python -m rswa_tools.reference > docs/reference.md
+    python -m rswa_tools.reference_doc > docs/reference.md
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from rswa_core.options import RUN_OPTIONS
 
 HEADER = """# Reference: config keys and run options
 
-Made by `python -m rswa_tools.reference > docs/reference.md` from `rswa_core/config.py` and
+Made by `python -m rswa_tools.reference_doc > docs/reference.md` from `rswa_core/config.py` and
 `rswa_core/options.py`, the one place each is declared; `tests/test_options.py` fails when this page
 and they part. Do not edit it by hand.
 """
