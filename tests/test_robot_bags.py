@@ -429,15 +429,17 @@ def test_offline_ratio_trains_with_every_weighting_and_a_resume_keeps_the_seeded
 
     bag = _seed_bag(tmp_path)
     cfg = small_config(algo, weighting, steps=300, seed_from=str(bag), offline_ratio=0.5, replay_size=150)
-    trainer = Trainer.start(cfg, tmp_path / "run", "local", checkpoint_every=200, log=lambda _: None)
-    assert trainer.needs_seed_data()
-    seed_trainer_from_bag(trainer, bag, lambda _: None)
+    trainer = Trainer.start(cfg, tmp_path / "run", "local", seed_trainer_from_bag, checkpoint_every=200,
+                            log=lambda _: None)
+    assert trainer.seeded == 500 and not trainer.needs_seed_data()  # the loader ran once, in the start
     run_local(trainer, until=200, log=lambda _: None)
     assert len(trainer.offline) == 500 and len(trainer.buffer) == 150  # online data evicts only online data
     held = trainer.offline.state()["arrays"]["obs"].copy()
 
-    resumed = Trainer.resume(tmp_path / "run", "local", checkpoint_every=200, log=lambda _: None)
-    assert not resumed.needs_seed_data() and resumed.seeded == 500
+    loads = []
+    resumed = Trainer.resume(tmp_path / "run", "local", lambda *call: loads.append(call), checkpoint_every=200,
+                             log=lambda _: None)
+    assert loads == [] and resumed.seeded == 500  # the checkpoint holds the seeded data: not read again
     np.testing.assert_array_equal(resumed.offline.obs[:500], held)
     run_local(resumed, log=lambda _: None)
     assert resumed.finished and resumed.learner.update_step > 0

@@ -86,6 +86,10 @@ def evaluate(actor: PolicyActor, env, episodes: int, seed: int) -> float:
     return run_episodes(actor, env, episodes, seed).mean_return
 
 
+# Fills a trainer's buffer from its seed_from (rswa_recorder.bag_io.seed_trainer_from_bag).
+SeedLoader = Callable[["Trainer", str, Callable[[str], None]], object]
+
+
 class Trainer:
     """One run in one run directory. Start one with Trainer.start, continue one with Trainer.resume."""
 
@@ -165,14 +169,17 @@ class Trainer:
 
     # --- a run directory: new or continued ---
     @classmethod
-    def start(cls, cfg: TrainConfig, run_dir: Path, runner: str, **kw) -> "Trainer":
+    def start(cls, cfg: TrainConfig, run_dir: Path, runner: str, seed_loader: SeedLoader | None = None,
+              **kw) -> "Trainer":
         new_run_dir(run_dir, cfg)
-        return cls.resume(run_dir, runner, **kw)
+        return cls.resume(run_dir, runner, seed_loader, **kw)
 
     @classmethod
-    def resume(cls, run_dir: Path, runner: str, **kw) -> "Trainer":
+    def resume(cls, run_dir: Path, runner: str, seed_loader: SeedLoader | None = None, **kw) -> "Trainer":
         """Continue from checkpoints/latest; a run directory without one (an experiment cell not yet
-        run) starts from scratch with its config."""
+        run) starts from scratch with its config. seed_loader(trainer, seed_from, log) fills the
+        buffer from seed_from where the run does not hold that data yet (the drivers pass the bag
+        reader, which the core does not import)."""
         trainer = cls(read_config(run_dir), run_dir, runner, **kw)
         if trainer.run_log.has_checkpoint():
             state, _ = load_checkpoint(trainer.run_log.checkpoint)
@@ -190,6 +197,8 @@ class Trainer:
         else:
             message = "started"
         trainer.note(message)
+        if seed_loader is not None and trainer.needs_seed_data():
+            seed_loader(trainer, trainer.cfg.seed_from, trainer.log)
         return trainer
 
     def note(self, event: str) -> None:

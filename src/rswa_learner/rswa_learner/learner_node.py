@@ -58,8 +58,8 @@ class LearnerNode(Node):
         super().__init__("rswa_learner")
         p = self.params = declare_parameters(self, PARAMETERS)
         self.signer, self.trust = trust_from_params(p["key_file"], p["run_id"])
-        options = dict(runner="distributed", checkpoint_every=p["checkpoint_every"], save_replay=p["save_replay"],
-                       log=self.get_logger().info)
+        options = dict(runner="distributed", seed_loader=seed_trainer_from_bag, checkpoint_every=p["checkpoint_every"],
+                       save_replay=p["save_replay"], log=self.get_logger().info)
         compute = {key: p[key] for key in ("precision", "device") if p[key]}
         if p["resume"]:
             if compute:
@@ -70,8 +70,6 @@ class LearnerNode(Node):
             cfg = load_config(p["config"], merge(overrides_from_items(p["overrides"]), compute))
             self.trainer = Trainer.start(cfg, p["out"] or default_run_dir(cfg), **options)
         trainer, cfg = self.trainer, self.trainer.cfg
-        if trainer.needs_seed_data():
-            seed_trainer_from_bag(trainer, cfg.seed_from, self.get_logger().info)
         self.intake = Intake(cfg.env, trainer.obs_dim, trainer.action_dim, p["heartbeat_timeout"])
         trainer.attach(transport=self.transport)
         self.stop = stop

@@ -26,15 +26,17 @@ def train_local(run_dir: Path, checkpoint_every: int = default("checkpoint_every
     def log(line):
         print(line, flush=True)
 
-    trainer = Trainer.resume(run_dir, "local", checkpoint_every=checkpoint_every, log=log)
-    if trainer.needs_seed_data():
-        from rswa_recorder.bag_io import seed_trainer_from_bag
-
-        seed_trainer_from_bag(trainer, trainer.cfg.seed_from, log)
+    trainer = Trainer.resume(run_dir, "local", _seed_from_bag, checkpoint_every=checkpoint_every, log=log)
     summary = run_local(trainer, log=log, stop=stop_on_signals())  # Ctrl-C: checkpoint, then exit
     print(f"rswa train --local: {summary_line(summary)}"
           + ("" if summary["finished"] else f"; continue with: rswa train --local --resume {run_dir}"), flush=True)
     return 0 if summary["finished"] else 130
+
+
+def _seed_from_bag(trainer, bag, log):
+    from rswa_recorder.bag_io import seed_trainer_from_bag  # rclpy only for a run that reads a bag
+
+    return seed_trainer_from_bag(trainer, bag, log)
 
 
 def command(run_dir: Path, checkpoint_every: int) -> list[str]:
