@@ -10,8 +10,7 @@ from torch import nn
 
 
 class EnsembleLinear(nn.Module):
-    """The parameters of M independent affine maps, weight [M, in, out], bias [M, 1, out];
-    EnsembleMLP applies them, a chunk of members at a time."""
+    """M independent affine maps, weight [M, in, out], bias [M, 1, out] (CORL's VectorizedLinear)."""
 
     def __init__(self, members: int, in_features: int, out_features: int):
         super().__init__()
@@ -23,6 +22,25 @@ class EnsembleLinear(nn.Module):
         nn.init.uniform_(self.weight, -bound, bound)
         nn.init.uniform_(self.bias, -bound, bound)
 
+    def forward(self, x: torch.Tensor, members: slice | None = None) -> torch.Tensor:
+        """x [M, B, in], or [B, in] that every member reads -> x @ W + b [M, B, out], for `members` only."""
+        weight, bias = self._params(members)
+        return torch.baddbmm(bias, _per_member(x, weight), weight)
+
+    def dot(self, x: torch.Tensor, members: slice | None = None) -> torch.Tensor:
+        """The same map for one output unit, as a product and a sum over the inputs: [M, B, 1]."""
+        weight, bias = self._params(members)
+        return (_per_member(x, weight) * weight.transpose(1, 2)).sum(-1, keepdim=True) + bias
+
+    def _params(self, members: slice | None) -> tuple[torch.Tensor, torch.Tensor]:
+        # All members: the parameters themselves (a slice's backward would copy their gradients).
+        return (self.weight, self.bias) if members is None else (self.weight[members], self.bias[members])
+
+
+def _per_member(x: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
+    """An input every member reads, [B, in], as [M, B, in]: a view, not a copy per member."""
+    return x.expand(weight.shape[0], *x.shape) if x.dim() == 2 else x
+
 
 class EnsembleLayerNorm(nn.Module):
     """LayerNorm over the features of each of M members, with a scale and shift per member [M, 1, F]."""
@@ -31,6 +49,10 @@ class EnsembleLayerNorm(nn.Module):
         super().__init__()
         self.scale = nn.Parameter(torch.ones(members, 1, features))
         self.shift = nn.Parameter(torch.zeros(members, 1, features))
+
+    def forward(self, x: torch.Tensor, members: slice | None = None) -> torch.Tensor:
+        scale, shift = (self.scale, self.shift) if members is None else (self.scale[members], self.shift[members])
+        return torch.addcmul(shift, nn.functional.layer_norm(x, x.shape[-1:]), scale)
 
 
 # Floats of one layer's activations that a chunk of members holds (2 MB): the fastest chunks on a
@@ -77,35 +99,34 @@ class EnsembleMLP(nn.Module):
             return self._members(x, members).float()
 
     def _members(self, x: torch.Tensor, members: slice | None) -> torch.Tensor:
-        """Each layer's tensors, all [M, ...]: (weight, bias) or, with layer_norm, (weight, bias, scale, shift)."""
-        params = [(layer.weight, layer.bias) for layer in self.layers]
-        if self.norms is not None:
-            params = [(*p, n.scale, n.shift) for p, n in zip(params, self.norms)] + params[len(self.norms):]
-        if members is not None:
-            params = [tuple(t[members] for t in p) for p in params]
-        count = params[0][0].shape[0]
+        first, stop, _ = (members or slice(None)).indices(self.members)
+        count = stop - first
         chunk = self.chunk or max(2, ACTIVATION_BUDGET // (x.shape[-2] * self.widest))
         chunks = count // chunk  # chunks of at least `chunk` members each, their sizes 1 apart at most
         if chunks <= 1:
-            return self._mlp(x, params)
-        pieces = [[t.tensor_split(chunks) for t in p] for p in params]
+            return self._mlp(x, members)
         xs = x.tensor_split(chunks) if x.dim() == 3 else [x] * chunks
-        return torch.cat([self._mlp(xc, [tuple(t[c] for t in p) for p in pieces]) for c, xc in enumerate(xs)])
+        return torch.cat([self._mlp(xc, slice(first + a, first + b))
+                          for (a, b), xc in zip(chunk_bounds(count, chunks), xs)])
 
-    def _mlp(self, x: torch.Tensor, params) -> torch.Tensor:
-        last = len(params) - 1
-        for i, (weight, bias, *norm) in enumerate(params):
-            if x.dim() == 2:
-                x = x.expand(weight.shape[0], *x.shape)  # a view: the shared input is not copied per member
-            if i == last and self.dot_output:  # [M, B, in] . [M, 1, in] -> [M, B, 1]
-                return (x * weight.transpose(1, 2)).sum(-1, keepdim=True) + bias
-            x = torch.baddbmm(bias, x, weight)
-            if norm:
-                scale, shift = norm
-                x = torch.addcmul(shift, nn.functional.layer_norm(x, x.shape[-1:]), scale)
+    def _mlp(self, x: torch.Tensor, members: slice | None) -> torch.Tensor:
+        last = len(self.layers) - 1
+        for i, layer in enumerate(self.layers):
+            if i == last and self.dot_output:
+                return layer.dot(x, members)
+            x = layer(x, members)
+            if self.norms is not None and i < len(self.norms):
+                x = self.norms[i](x, members)
             if i < last:
                 x = x.relu_()  # in place: baddbmm's (and addcmul's) backward does not need its output
         return x
+
+
+def chunk_bounds(count: int, chunks: int) -> list[tuple[int, int]]:
+    """[start, stop) of each chunk, as tensor_split cuts `count` rows: the first count % chunks get one more."""
+    size, extra = divmod(count, chunks)
+    stops = [(c + 1) * size + min(c + 1, extra) for c in range(chunks)]
+    return list(zip([0, *stops[:-1]], stops))
 
 
 class EnsembleQ(nn.Module):
