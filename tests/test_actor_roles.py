@@ -10,12 +10,12 @@ import pytest
 from rswa_actor.flow import FlowGate, Grant
 from rswa_actor.status import ActorProgress
 from rswa_actor.weights_client import WeightsClient
-from rswa_core.acting import PolicyActor
-from rswa_core.adder import TransitionAdder
+from rswa_core.acting.policy import PolicyActor
+from rswa_core.data.adder import TransitionAdder
 from rswa_core.config import load_config
-from rswa_core.environment_loop import EnvironmentLoop
-from rswa_core.envs import make_env
-from rswa_core.factory import make_learner
+from rswa_core.acting.environment_loop import EnvironmentLoop
+from rswa_core.acting.envs import make_env
+from rswa_core.agents.factory import make_learner
 
 
 def step_values(i: int, obs_dim=3, action_dim=2):

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 import torch
 
-from rswa_core.buffers import ReplayBuffer, RolloutBuffer, generalized_advantages
+from rswa_core.data.buffers import ReplayBuffer, RolloutBuffer, generalized_advantages
 from rswa_core.config import load_config
-from rswa_core.critics import WeightedCriticEnsemble
-from rswa_core.ensemble import EnsembleMLP, EnsembleQ, polyak_update
-from rswa_core.slow_reference import LoopCriticUpdate, LoopMLPs
-from rswa_core.weighting import Weighting, allocate_by_td_error, mix, random_simplex_weights
+from rswa_core.agents.critics import WeightedCriticEnsemble
+from rswa_core.agents.ensemble import EnsembleMLP, EnsembleQ, polyak_update
+from rswa_core.agents.slow_reference import LoopCriticUpdate, LoopMLPs
+from rswa_core.agents.weighting import Weighting, allocate_by_td_error, mix, random_simplex_weights
 
 
 @pytest.mark.parametrize("members, shared_input, layer_norm, chunk, dot_output",
@@ -284,8 +284,8 @@ def test_numpy_acting_matches_the_torch_policy(kind_algo):
     """Actors run the policy in numpy; the torch network is the definition."""
     import math
 
-    from rswa_core.acting import PolicyActor
-    from rswa_core.factory import make_learner
+    from rswa_core.acting.policy import PolicyActor
+    from rswa_core.agents.factory import make_learner
 
     cfg = load_config(f"{kind_algo}-rswa", {"ensemble": {"k": 2}, "network": {"hidden": [32, 32]}})
     learner = make_learner(cfg, 5, 2, [-2.0, -1.0], [2.0, 1.0])

@@ -17,7 +17,7 @@ from helpers import ROOT
 from rswa_bringup.nodes import (DEPLOY_ARGUMENTS, KINDS, PARAMS_DIR, TRAIN_ARGUMENTS, deploy_from_arguments,
                                 parameter_text, train_from_arguments)
 from rswa_core.config import load_config
-from rswa_core.run_dir import CHECKPOINT
+from rswa_core.run.run_dir import CHECKPOINT
 from rswa_ros.params import as_param, checked
 
 LAUNCH_DIR = ROOT / "src" / "rswa_bringup" / "launch"

@@ -5,9 +5,9 @@ from __future__ import annotations
 import pytest
 import torch
 from helpers import small_config
-from rswa_core.buffers import synthetic_update_inputs
-from rswa_core.checkpoint import STATE_FILE, TENSORS_FILE, load_checkpoint, save_checkpoint
-from rswa_core.factory import make_learner
+from rswa_core.data.buffers import synthetic_update_inputs
+from rswa_core.run.checkpoint import STATE_FILE, TENSORS_FILE, load_checkpoint, save_checkpoint
+from rswa_core.agents.factory import make_learner
 
 
 @pytest.mark.parametrize("algo, weighting", [("td3", "rswa"), ("sac", "rswa"), ("ppo", "rswa"),
@@ -43,7 +43,7 @@ def test_checkpoint_is_not_pickle_and_rejects_garbage(tmp_path):
 
 def test_interrupted_checkpoint_write_keeps_the_previous_one(tmp_path, monkeypatch):
     """A kill during a checkpoint write (simulated: the tensor write dies) leaves `latest` intact."""
-    from rswa_core import checkpoint as ckpt
+    from rswa_core.run import checkpoint as ckpt
 
     cfg = small_config("td3", "rswa")
     learner = make_learner(cfg, 4, 1, [-3.0], [3.0])
@@ -66,9 +66,9 @@ def test_a_runs_cpu_seconds_add_up_over_its_resumes(tmp_path):
     import json
 
     from helpers import train
-    from rswa_core.local import run_local
-    from rswa_core.run_dir import CONFIG, SUMMARY
-    from rswa_core.trainer import Trainer
+    from rswa_core.run.local import run_local
+    from rswa_core.run.run_dir import CONFIG, SUMMARY
+    from rswa_core.run.trainer import Trainer
 
     cfg = small_config("td3", "none", steps=300, eval_every=150, eval_episodes=1)
     first = train(cfg, tmp_path / "run")

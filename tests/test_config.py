@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from rswa_core.config import CONFIG_DIR, ConfigError, load_config, overrides_from_items
-from rswa_core.envs import make_env
+from rswa_core.acting.envs import make_env
 from rswa_core.errors import EnvError
 
 from rswa_core import config as config_module

@@ -11,8 +11,8 @@ import pytest
 from helpers import finish, learner_params, rswa_train, spin_until, start_node, stats_records, stop, wait_for
 
 from rswa_recorder.bag_io import batch_lengths
-from rswa_core.run_dir import BAG, CHECKPOINT, CONFIG, EPISODES, STATS, SUMMARY, node_log, read_summary
-from rswa_core.checkpoint import STATE_FILE, TENSORS_FILE
+from rswa_core.run.run_dir import BAG, CHECKPOINT, CONFIG, EPISODES, STATS, SUMMARY, node_log, read_summary
+from rswa_core.run.checkpoint import STATE_FILE, TENSORS_FILE
 
 pytestmark = pytest.mark.process  # real processes over real DDS
 
@@ -84,7 +84,7 @@ def test_late_actor_gets_current_policy(ros_env, tmp_path, listener):
 def test_bad_batches_are_rejected_and_counted(ros_env, tmp_path, listener):
 
     from rswa_ros import topics
-    from rswa_core.transitions import Transitions
+    from rswa_core.data.transitions import Transitions
     from rswa_ros.convert import transitions_to_msg
     from rswa_msgs.msg import LearnerStats, TransitionBatch
 

@@ -16,9 +16,9 @@ import torch
 from helpers import ROOT
 
 from rswa_core.config import load_config
-from rswa_core.export import PolicyFileError, export_policy, load_policy
-from rswa_core.local import run_local
-from rswa_core.trainer import Trainer
+from rswa_core.run.export import PolicyFileError, export_policy, load_policy
+from rswa_core.run.local import run_local
+from rswa_core.run.trainer import Trainer
 
 
 @pytest.fixture(scope="module")

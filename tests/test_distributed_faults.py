@@ -13,8 +13,8 @@ import psutil
 import pytest
 from rswa_ros.node import RCLError
 from helpers import learner_params, rswa_train, spin_until, start_node, stats_records, stop, wait_for
-from rswa_core.run_dir import CHECKPOINT, STATS
-from rswa_core.checkpoint import STATE_FILE
+from rswa_core.run.run_dir import CHECKPOINT, STATS
+from rswa_core.run.checkpoint import STATE_FILE
 
 pytestmark = pytest.mark.process  # real processes over real DDS
 
@@ -75,7 +75,7 @@ def test_an_actor_restarted_under_its_own_id_rejoins_and_its_old_start_is_refuse
     import subprocess
     import sys
 
-    from rswa_core.run_dir import read_summary
+    from rswa_core.run.run_dir import read_summary
     from rswa_msgs.msg import TransitionBatch
     from rswa_recorder.bag import read_messages
     from rswa_recorder.bag_io import bag_info, decode
@@ -184,7 +184,7 @@ def test_killed_learner_pauses_actors_and_resumes(ros_env, tmp_path, listener):
 
 def test_actor_refuses_crafted_weights(ros_env, tmp_path, listener):
     from rswa_core.config import load_config
-    from rswa_core.factory import make_learner
+    from rswa_core.agents.factory import make_learner
     from rswa_ros import topics
     from rswa_ros.convert import weights_checksum, weights_to_msg
     from rswa_msgs.msg import PolicyWeights
@@ -226,7 +226,7 @@ def test_actor_refuses_crafted_weights(ros_env, tmp_path, listener):
 
 def test_flood_cannot_stop_training(ros_env, tmp_path, listener):
     from rswa_ros import topics
-    from rswa_core.transitions import Transitions
+    from rswa_core.data.transitions import Transitions
     from rswa_ros.convert import transitions_to_msg
     from rswa_msgs.msg import TransitionBatch
 

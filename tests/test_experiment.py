@@ -18,9 +18,9 @@ from rswa_analysis.records import area_under_curve
 from rswa_analysis.report import write_report
 from rswa_analysis.statistics import improvement_interval, iqm_interval
 from rswa_core.config import ConfigError
-from rswa_core.run_dir import (CHECKPOINT, CONFIG, EPISODES, EVALUATIONS, EXPERIMENT_SPEC, PROGRESS, REPORT,
-                               REPORT_JSON, REPORT_MD, REPORT_RUNS, RUNNER_LOG, SUMMARY, new_run_dir, read_jsonl,
-                               read_summary)
+from rswa_core.run.run_dir import (CHECKPOINT, CONFIG, EPISODES, EVALUATIONS, EXPERIMENT_SPEC, PROGRESS, REPORT,
+                                   REPORT_JSON, REPORT_MD, REPORT_RUNS, RUNNER_LOG, SUMMARY, new_run_dir, read_jsonl,
+                                   read_summary)
 from rswa_runner.experiment import cell_config, cells, load_spec, run_experiment
 
 STEPS, CHECKPOINT_EVERY = 1000, 200
@@ -175,7 +175,7 @@ def synthetic_run(path: Path, curve: list[tuple[int, float, float]], stopped: bo
     """A finished run directory with the given evaluations (env steps, return, CPU s), as a run writes it;
     its wall seconds are three times its CPU seconds, as on a machine it shared."""
     from rswa_core.config import load_config
-    from rswa_core.run_dir import new_run_dir
+    from rswa_core.run.run_dir import new_run_dir
 
     over = {"algo": "td3", "total_env_steps": 10_000}
     for key, value in settings.items():

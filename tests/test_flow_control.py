@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rswa_core.transitions import Transitions
+from rswa_core.data.transitions import Transitions
 from rswa_ros.convert import BatchError, transitions_to_msg
 from rswa_learner.intake import Intake, flow_budget
 

@@ -14,7 +14,7 @@ import time
 import pytest
 
 from helpers import finish, learner_params, read_until, rswa_train, start_node, stop, wait_for
-from rswa_core.run_dir import STATS, TENSORBOARD, read_summary
+from rswa_core.run.run_dir import STATS, TENSORBOARD, read_summary
 
 pytestmark = pytest.mark.process  # real processes over real DDS
 

@@ -9,7 +9,7 @@ import subprocess
 import pytest
 from helpers import ROOT
 
-from rswa_core.run_dir import RUNNER_LOG, read_summary
+from rswa_core.run.run_dir import RUNNER_LOG, read_summary
 from rswa_core.cpu import cpu_model_and_flags
 
 CPUINFO = """processor\t: 0

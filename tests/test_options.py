@@ -49,7 +49,7 @@ def test_the_run_option_flags_and_learner_parameters_are_made_from_the_declarati
 
 
 def test_every_default_of_a_run_option_is_the_declared_one():
-    from rswa_core.trainer import Trainer
+    from rswa_core.run.trainer import Trainer
     from rswa_learner.intake import Intake
     from rswa_runner.experiment import ExperimentSpec
     from rswa_runner.distributed import train

@@ -277,6 +277,22 @@ def test_the_package_graph_has_no_cycle():
     assert {p for p in PYTHON_PACKAGES if "rswa_runner" in graph[p]} == {"rswa_tools"}  # only the CLI launches
 
 
+# rswa_core's floors, bottom up (docs/architecture.md): its top-level modules (config, options,
+# errors, seeds, cpu, signals, progress), then its sub-packages by role.
+CORE_FLOORS = ["", "data", "agents", "acting", "run"]
+
+
+def core_floor(module: str) -> int:
+    return CORE_FLOORS.index(module.split(".")[0]) if "." in module else 0
+
+
+def test_the_cores_sub_packages_import_only_below_them():
+    graph = module_graph("rswa_core")
+    assert {m.split(".")[0] for m in graph if "." in m} == set(CORE_FLOORS[1:])  # every sub-package has a floor
+    up = sorted(f"{m} imports {n}" for m, deps in graph.items() for n in deps if core_floor(n) > core_floor(m))
+    assert not up, up
+
+
 @pytest.mark.parametrize("package, allowed", [("rswa_core", set()), ("rswa_analysis", {"rswa_core"})])
 def test_the_core_and_the_analysis_import_no_ros(package, allowed):
     imports = imported_top_modules(package)

@@ -9,12 +9,12 @@ import pytest
 import torch
 from helpers import small_config, train
 
-from rswa_core.acting import PolicyActor
-from rswa_core.checkpoint import load_checkpoint, save_checkpoint
+from rswa_core.acting.policy import PolicyActor
+from rswa_core.run.checkpoint import load_checkpoint, save_checkpoint
 from rswa_core.config import load_config
-from rswa_core.export import export_policy, load_policy
-from rswa_core.factory import make_learner
-from rswa_core.normalization import RewardScaler, RunningMoments
+from rswa_core.run.export import export_policy, load_policy
+from rswa_core.agents.factory import make_learner
+from rswa_core.data.normalization import RewardScaler, RunningMoments
 
 
 def rollout(seed: int, n: int = 128, obs_dim: int = 4, offset: float = 5.0, scale: float = 3.0):

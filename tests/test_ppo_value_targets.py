@@ -11,8 +11,8 @@ from helpers import small_config
 from test_ppo_recipe import rollout
 
 from rswa_core.config import load_config
-from rswa_core.factory import make_learner
-from rswa_core.ppo import advantages_and_returns, value_diversity
+from rswa_core.agents.factory import make_learner
+from rswa_core.agents.ppo import advantages_and_returns, value_diversity
 
 
 def learner(weighting: str, value_targets: str, k: int | None = None, **ppo):

@@ -14,8 +14,8 @@ import pytest
 import yaml
 from helpers import wait_for
 
-from rswa_core.run_dir import (CHECKPOINT, EPISODES, EVALUATIONS, PROGRESS, RUNNER_LOG, SUMMARY, node_log, read_jsonl,
-                               read_summary)
+from rswa_core.run.run_dir import (CHECKPOINT, EPISODES, EVALUATIONS, PROGRESS, RUNNER_LOG, SUMMARY, node_log,
+                                   read_jsonl, read_summary)
 
 pytestmark = pytest.mark.process
 

@@ -16,7 +16,7 @@ import pytest
 import yaml
 
 from helpers import finish, result_line, ros_environment, rswa_train, start_node, stop, wait_for
-from rswa_core.run_dir import BAG, CHECKPOINT, read_summary
+from rswa_core.run.run_dir import BAG, CHECKPOINT, read_summary
 
 pytestmark = pytest.mark.process  # real processes over real DDS
 
@@ -93,9 +93,9 @@ def test_recorded_run_matches_what_the_learner_received(warmup_run):
     assert len(bag_data["reward"]) == summary["env_steps"] == WARMUP_RUN_STEPS
 
     # What the learner received is what its replay buffer holds (all warm-up: nothing overwritten).
-    from rswa_core.envs import make_env
-    from rswa_core.checkpoint import load_checkpoint
-    from rswa_core.networks import ActionScale
+    from rswa_core.acting.envs import make_env
+    from rswa_core.run.checkpoint import load_checkpoint
+    from rswa_core.agents.networks import ActionScale
 
     state, _ = load_checkpoint(out / CHECKPOINT)
     replay = state["replay"]["arrays"]
@@ -122,9 +122,9 @@ def test_learner_seeded_from_bag_holds_the_recorded_transitions(warmup_run, ros_
                          ros_env, tmp_path / "learner.log")
     wait_for(lambda: "seeded the replay buffer" in (tmp_path / "learner.log").read_text(), 60, "seeding", learner)
     stop(learner)
-    from rswa_core.checkpoint import load_checkpoint
-    from rswa_core.networks import ActionScale
-    from rswa_core.envs import make_env
+    from rswa_core.run.checkpoint import load_checkpoint
+    from rswa_core.agents.networks import ActionScale
+    from rswa_core.acting.envs import make_env
 
     state, _ = load_checkpoint(seeded / CHECKPOINT)
     replay = state["replay"]["arrays"]
@@ -175,7 +175,7 @@ def test_sigkill_recorder_then_reindex(ros_env, tmp_path):
 
 def test_replay_republishes_at_rate(ros_env, tmp_path):
     from rswa_recorder.bag import BagWriter, qos_yaml
-    from rswa_core.transitions import Transitions
+    from rswa_core.data.transitions import Transitions
     from rswa_ros.convert import transitions_to_msg
     from rclpy.serialization import serialize_message
 
@@ -223,7 +223,7 @@ def test_bad_bags_give_one_line(tmp_path, make, message, ros_env):
 
 def test_foreign_schema_and_other_env_are_refused(tmp_path, ros_env):
     from rswa_recorder.bag import BagWriter, qos_yaml
-    from rswa_core.transitions import Transitions
+    from rswa_core.data.transitions import Transitions
     from rswa_ros.convert import transitions_to_msg
     from rclpy.serialization import serialize_message
 
@@ -317,7 +317,7 @@ def test_a_topics_qos_goes_to_a_bags_yaml_and_back(reliability, durability, dept
 def test_a_stamp_set_from_ns_reads_back_the_same_ns():
     from builtin_interfaces.msg import Time
 
-    from rswa_core.topic_spec import set_time_ns, time_ns
+    from rswa_core.acting.topic_spec import set_time_ns, time_ns
     t = Time()
     set_time_ns(t, 1_700_000_000_123_456_789)
     assert (t.sec, t.nanosec) == (1_700_000_000, 123_456_789) and time_ns(t) == 1_700_000_000_123_456_789

@@ -13,7 +13,7 @@ import pytest
 import yaml
 from helpers import small_config, stop, wait_for
 
-from rswa_core.run_dir import EPISODES
+from rswa_core.run.run_dir import EPISODES
 from rswa_tools.cli import main
 
 T0 = 100 * 10**9  # ns: the bag's first message
@@ -359,7 +359,7 @@ def test_the_live_topic_env_and_the_converted_bag_agree(ros_env, tmp_path, liste
     three episodes, and `rswa record --topics` recording its topics: converting the bag gives the
     transitions the topic env made, field by field."""
     from rswa_actor.topic_env import TopicEnv
-    from rswa_core.topic_spec import load_spec
+    from rswa_core.acting.topic_spec import load_spec
     from rswa_sim import config_path
 
     config = yaml.safe_load(config_path("inverted_pendulum").read_text())
@@ -406,7 +406,7 @@ def test_the_live_topic_env_and_the_converted_bag_agree(ros_env, tmp_path, liste
 
 # --- offline_ratio: RLPD's separate buffer ---
 def test_a_mixed_minibatch_holds_the_configured_share_of_each_buffer():
-    from rswa_core.buffers import OfflineBuffer, ReplayBuffer, mixed_batch
+    from rswa_core.data.buffers import OfflineBuffer, ReplayBuffer, mixed_batch
 
     online, offline = ReplayBuffer(100, 3, 1, bootstrap_k=4), OfflineBuffer(3, 1, bootstrap_k=4)
     for buffer, reward, n in ((online, 0.0, 100), (offline, 1.0, 3000)):  # the offline one grows past 1024
@@ -421,10 +421,10 @@ def test_a_mixed_minibatch_holds_the_configured_share_of_each_buffer():
 @pytest.mark.parametrize("algo", ["td3", "sac"])
 @pytest.mark.parametrize("weighting", ["none", "averaged", "bootstrapped", "rswu", "rswa"])
 def test_offline_ratio_trains_with_every_weighting_and_a_resume_keeps_the_seeded_data(tmp_path, algo, weighting):
-    from rswa_core.local import run_local
-    from rswa_core.checkpoint import load_checkpoint
-    from rswa_core.run_dir import CHECKPOINT
-    from rswa_core.trainer import Trainer
+    from rswa_core.run.local import run_local
+    from rswa_core.run.checkpoint import load_checkpoint
+    from rswa_core.run.run_dir import CHECKPOINT
+    from rswa_core.run.trainer import Trainer
     from rswa_recorder.bag_io import seed_trainer_from_bag
 
     bag = _seed_bag(tmp_path)
@@ -452,7 +452,7 @@ def _seed_bag(tmp_path):
 
     from rclpy.serialization import serialize_message
 
-    from rswa_core.transitions import Transitions
+    from rswa_core.data.transitions import Transitions
     from rswa_recorder.bag import BagWriter, qos_yaml
     from rswa_ros.convert import transitions_to_msg
     from rswa_ros.topics import TRANSITIONS, qualified
@@ -471,8 +471,8 @@ def _seed_bag(tmp_path):
 def test_a_distributed_run_seeds_its_offline_buffer_and_checkpoints_it(ros_env, tmp_path):
     from helpers import finish, rswa_train
 
-    from rswa_core.checkpoint import load_checkpoint
-    from rswa_core.run_dir import CHECKPOINT, node_log
+    from rswa_core.run.checkpoint import load_checkpoint
+    from rswa_core.run.run_dir import CHECKPOINT, node_log
 
     bag, out = _seed_bag(tmp_path), tmp_path / "run"
     finish(rswa_train(ros_env, out, 600, 1, extra=[f"seed_from={bag}", "offline_ratio=0.5"], no_record=True))

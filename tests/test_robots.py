@@ -12,10 +12,10 @@ import rclpy.duration
 from helpers import ROOT
 
 from rswa_core.config import ConfigError, TrainConfig
-from rswa_core.envs import make_env
+from rswa_core.acting.envs import make_env
 from rswa_core.errors import EnvError, SpecError
-from rswa_core.topic_spec import load_spec
-from rswa_core.run_dir import CHECKPOINT, node_log, read_summary
+from rswa_core.acting.topic_spec import load_spec
+from rswa_core.run.run_dir import CHECKPOINT, node_log, read_summary
 
 PENDULUM = ROOT / "src" / "rswa_sim" / "config" / "inverted_pendulum.yaml"
 PENDULUM_ID = f"ros:{PENDULUM}"
@@ -90,9 +90,9 @@ def test_task_functions_are_imported_only_where_they_run():
     import subprocess
     import sys
 
-    from rswa_core.topic_spec import resolve_function
+    from rswa_core.acting.topic_spec import resolve_function
 
-    check = (f"import sys; from rswa_core.envs import make_env; make_env('{PENDULUM_ID}'); "
+    check = (f"import sys; from rswa_core.acting.envs import make_env; make_env('{PENDULUM_ID}'); "
              "print(sorted(m for m in sys.modules if m.startswith('rswa_sim')))")
     loaded = subprocess.run([sys.executable, "-c", check], capture_output=True, text=True, timeout=60).stdout
     assert loaded.strip() == "[]"
@@ -339,7 +339,7 @@ def test_no_transition_spans_two_lives_of_a_robot_restarted_mid_episode(ros_env,
     import signal
 
     from helpers import cpu_hog, rswa_train, spin_until, stop
-    from rswa_core.checkpoint import load_checkpoint
+    from rswa_core.run.checkpoint import load_checkpoint
     from rswa_msgs.msg import ActorStatus
     from rswa_ros import topics
 
@@ -538,7 +538,7 @@ def test_two_actors_train_on_two_robot_nodes_and_one_survives_its_robots_restart
     import signal
 
     from helpers import rswa_train, spin_until, stats_records, stop
-    from rswa_core.checkpoint import load_checkpoint
+    from rswa_core.run.checkpoint import load_checkpoint
     from rswa_msgs.msg import ActorStatus
     from rswa_ros import topics
     from rswa_sim.tasks import pendulum_fell, pendulum_upright
@@ -613,7 +613,7 @@ def test_two_actors_train_on_two_robot_nodes_and_one_survives_its_robots_restart
     assert summary["transport"]["batches_rejected"] == {}
 
     # It learned: the exported policy's deterministic return on a fresh robot beats random actions'.
-    from rswa_core.export import export_policy, load_policy
+    from rswa_core.run.export import export_policy, load_policy
 
     export_policy(out, tmp_path / "policy.safetensors")
     policy, _ = load_policy(str(tmp_path / "policy.safetensors"))
@@ -690,7 +690,7 @@ def test_the_policy_node_on_the_robot_node_acts_as_exported_and_outlasts_random(
     steps after a reset; random actions on a lockstep robot drop it within a few dozen."""
     from helpers import spin_until, start_node, stop
     from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from rswa_core.export import load_policy
+    from rswa_core.run.export import load_policy
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
     from std_srvs.srv import Trigger
@@ -801,7 +801,7 @@ def test_reward_and_termination_from_topics_and_a_missed_deadline(ros_env, tmp_p
     import dataclasses
     import time
 
-    from rswa_core.topic_spec import Signal
+    from rswa_core.acting.topic_spec import Signal
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Bool, Float64, Float64MultiArray
 

@@ -13,14 +13,14 @@ import sys
 import pytest
 from rclpy.serialization import serialize_message
 
-from rswa_core.transitions import Transitions
+from rswa_core.data.transitions import Transitions
 from rswa_msgs.msg import ActorStatus, FlowControl, PolicyWeights, TransitionBatch
 from rswa_recorder.bag import BagWriter, read_messages
 from rswa_recorder.bag_io import verify_bag
 from rswa_ros import topics
 from rswa_ros.convert import transitions_to_msg, weights_to_msg
 from rswa_ros.signing import EXPLAIN, KeyFileError, Signer, Verifier, read_key, write_key
-from rswa_core.run_dir import BAG, node_log, read_summary
+from rswa_core.run.run_dir import BAG, node_log, read_summary
 
 
 @pytest.fixture

@@ -1,4 +1,4 @@
-"""One declaration per statistic (rswa_core/statistics.py): every LearnerStats field is declared
+"""One declaration per statistic (rswa_core/run/statistics.py): every LearnerStats field is declared
 there or is one of the message's identity fields, every learner's update returns exactly the
 declared update statistics, and no list of statistic names or TensorBoard tag is written anywhere
 else in the source."""
@@ -12,10 +12,10 @@ import torch
 
 from helpers import ROOT, small_config
 
-from rswa_core.buffers import synthetic_update_inputs
-from rswa_core.factory import make_learner
-from rswa_core.statistics import (BY_NAME, PER_CRITIC_UPDATE_KEYS, STATISTICS, UPDATE_STATS, tensorboard_scalars,
-                                  update_values)
+from rswa_core.data.buffers import synthetic_update_inputs
+from rswa_core.agents.factory import make_learner
+from rswa_core.run.statistics import (BY_NAME, PER_CRITIC_UPDATE_KEYS, STATISTICS, UPDATE_STATS, tensorboard_scalars,
+                                      update_values)
 
 # What a LearnerStats message says beside the statistics: whose run it is, its counters, its target
 # and the signing refusals (a map, sent as two lists).
@@ -87,7 +87,7 @@ def test_no_statistic_is_declared_by_hand_outside_statistics_py():
             found = written_by_hand(ast.parse(path.read_text(), str(path)))
             if found:
                 written[str(path.relative_to(ROOT))] = found
-    assert not written, f"statistics named by hand (use rswa_core.statistics): {written}"
+    assert not written, f"statistics named by hand (use rswa_core.run.statistics): {written}"
     assert written_by_hand(ast.parse('KEYS = ("critic_loss", "actor_loss", "q_mean")'))
     assert written_by_hand(ast.parse('w.scalars(0, {"loss/critic": 1.0})'))
 

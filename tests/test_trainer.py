@@ -19,15 +19,15 @@ import pytest
 import torch
 from helpers import ROOT, SMALL, finish, rswa_train, stats_records, wait_for
 
-from rswa_core.checkpoint import STATE_FILE, TENSORS_FILE, load_checkpoint
+from rswa_core.run.checkpoint import STATE_FILE, TENSORS_FILE, load_checkpoint
 from rswa_core.config import ConfigError, load_config, overrides_from_items
-from rswa_core.envs import make_env
-from rswa_core.local import run_local
-from rswa_core.run_dir import (BAG, CHECKPOINT, CONFIG, EPISODES, EVALUATIONS, LOGS, PROGRESS, RUNNER_LOG, STATS,
-                               SUMMARY, TENSORBOARD, new_run_dir, read_jsonl, read_summary)
-from rswa_core.statistics import NODE_STATS
-from rswa_core.trainer import Trainer
-from rswa_core.transitions import Transitions
+from rswa_core.acting.envs import make_env
+from rswa_core.run.local import run_local
+from rswa_core.run.run_dir import (BAG, CHECKPOINT, CONFIG, EPISODES, EVALUATIONS, LOGS, PROGRESS, RUNNER_LOG, STATS,
+                                   SUMMARY, TENSORBOARD, new_run_dir, read_jsonl, read_summary)
+from rswa_core.run.statistics import NODE_STATS
+from rswa_core.run.trainer import Trainer
+from rswa_core.data.transitions import Transitions
 
 WARMUP = 300
 OVERRIDES = [*SMALL, "eval_every=400"]  # SMALL: 64x64, K=3, warm-up 300, 2 eval episodes
@@ -145,10 +145,10 @@ def _branches_and_reaches(path) -> tuple[list[str], list[str]]:
 
 
 def test_no_driver_branches_on_the_kind_of_algorithm_or_reaches_past_the_trainer():
-    """The data schedule (rswa_core.schedule) answers every on- against off-policy question, and the
+    """The data schedule (rswa_core.run.schedule) answers every on- against off-policy question, and the
     drivers hold the trainer, not its learner or buffer."""
-    drivers = [ROOT / "src/rswa_core/rswa_core/local.py", *(ROOT / "src/rswa_learner/rswa_learner").glob("*.py")]
-    found = {p: _branches_and_reaches(p) for p in [*drivers, ROOT / "src/rswa_core/rswa_core/trainer.py"]}
+    drivers = [ROOT / "src/rswa_core/rswa_core/run/local.py", *(ROOT / "src/rswa_learner/rswa_learner").glob("*.py")]
+    found = {p: _branches_and_reaches(p) for p in [*drivers, ROOT / "src/rswa_core/rswa_core/run/trainer.py"]}
     assert not [at for branches, _ in found.values() for at in branches]
     assert not [at for p, (_, reaches) in found.items() if p.name != "trainer.py" for at in reaches]
 
@@ -212,7 +212,7 @@ def test_checkpoint_holds_one_schema_and_resumes_exactly(tmp_path):
 def test_a_run_names_every_machine_that_trained_it(tmp_path, monkeypatch):
     """Its CPU seconds mean little without the CPU: summary.json lists each machine once, in the
     order they trained it, the one that resumed it last."""
-    import rswa_core.trainer as trainer_module
+    import rswa_core.run.trainer as trainer_module
 
     run = tmp_path / "run"
     first = {"cpu": "AMD EPYC (family 23, model 1)", "vector_extensions": ["avx2"], "cores": 2}
@@ -358,7 +358,7 @@ def test_a_local_run_continues_distributed(ros_env, tmp_path, listener):
     may start. Started together, they could make versions 2-9 before this reader matched the latched
     (depth 1) topic, and it would never see version 1 (seen in CI)."""
     from helpers import spin_until, stop
-    from rswa_core.run_dir import read_config
+    from rswa_core.run.run_dir import read_config
     from rswa_msgs.msg import PolicyWeights
     from rswa_ros import topics
     from rswa_ros.convert import msg_to_weights
@@ -492,7 +492,7 @@ def test_json_written_from_two_threads_at_once_stays_whole(tmp_path):
     one writer's rename must not take the other's file (a CI run's learner died of that)."""
     import threading
 
-    from rswa_core.run_dir import write_json_atomic
+    from rswa_core.run.run_dir import write_json_atomic
 
     path, errors = tmp_path / PROGRESS, []
 

@@ -101,8 +101,8 @@ def test_a_lossy_link_delivers_every_transition_once_and_the_policies(two_hosts,
     the learner holds every transition it sent, once."""
     import re
 
-    from rswa_core.checkpoint import load_checkpoint
-    from rswa_core.run_dir import CHECKPOINT, read_summary
+    from rswa_core.run.checkpoint import load_checkpoint
+    from rswa_core.run.run_dir import CHECKPOINT, read_summary
 
     h1, v1, h2, v2 = two_hosts
     make_lossy(h1, v1, LOSS, CAP)

@@ -15,9 +15,9 @@ from pathlib import Path
 
 from rswa_core import config as config_module
 from rswa_core.config import load_config
-from rswa_core.local import run_local
-from rswa_core.run_dir import STATS, read_jsonl
-from rswa_core.trainer import Trainer
+from rswa_core.run.local import run_local
+from rswa_core.run.run_dir import STATS, read_jsonl
+from rswa_core.run.trainer import Trainer
 
 ROOT = Path(__file__).resolve().parent.parent.parent
 HELPERS = Path(__file__).resolve().parent  # the helper scripts beside this module, run as processes

@@ -26,7 +26,7 @@ import rclpy
 import torch
 from rclpy.duration import Duration
 
-from rswa_core.transitions import Transitions
+from rswa_core.data.transitions import Transitions
 from rswa_msgs.msg import ActorStatus, PolicyWeights, TransitionBatch
 from rswa_ros import topics
 from rswa_ros.convert import msg_to_weights, transitions_to_msg, weights_checksum

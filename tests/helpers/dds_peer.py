@@ -8,7 +8,7 @@ import numpy as np
 import rclpy
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from rswa_core.transitions import Transitions
+from rswa_core.data.transitions import Transitions
 from rswa_ros.convert import msg_to_transitions, transitions_to_msg
 from rswa_msgs.msg import TransitionBatch
 

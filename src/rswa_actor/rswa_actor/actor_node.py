@@ -23,9 +23,9 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.time import Time
 
-from rswa_core.adder import TransitionAdder
-from rswa_core.environment_loop import EnvironmentLoop
-from rswa_core.transitions import Transitions
+from rswa_core.data.adder import TransitionAdder
+from rswa_core.acting.environment_loop import EnvironmentLoop
+from rswa_core.data.transitions import Transitions
 from rswa_msgs.msg import ActorStatus, FlowControl, PolicyWeights, TransitionBatch
 from rswa_ros import topics
 from rswa_ros.convert import BATCH_SIZE, msg_to_weights, transitions_to_msg

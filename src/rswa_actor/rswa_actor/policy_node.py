@@ -38,8 +38,8 @@ from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.timer import Timer
 from std_msgs.msg import Float64MultiArray
 
-from rswa_core.export import PolicyFileError, load_policy
-from rswa_core.topic_spec import ActionSink, load_spec, observation_vector, robot_topic
+from rswa_core.run.export import PolicyFileError, load_policy
+from rswa_core.acting.topic_spec import ActionSink, load_spec, observation_vector, robot_topic
 from rswa_msgs.msg import PolicyWeights
 from rswa_ros import topics
 from rswa_ros.topics import RELIABILITIES, mismatch_text, qos_text, reader_qos, unmatched_publisher

@@ -11,7 +11,7 @@ from collections import deque
 
 import numpy as np
 
-from rswa_core.transitions import episode_segments
+from rswa_core.data.transitions import episode_segments
 
 
 class ActorProgress:

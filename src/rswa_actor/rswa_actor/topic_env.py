@@ -1,5 +1,5 @@
 """The Gymnasium API over a robot's ROS 2 topics: the env of an actor whose env id is ros:CONFIG.yaml
-(rswa_core.topic_spec says what the config holds).
+(rswa_core.acting.topic_spec says what the config holds).
 
 step(action) publishes the action, then waits for an observation on every observation topic received
 after it (and for the reward/termination topics, where the config names topics), within `timeout`.
@@ -38,10 +38,10 @@ from std_msgs.msg import Bool, Float32MultiArray, Float64, Float64MultiArray
 from std_srvs.srv import Empty, Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from rswa_core.envs import make_env
+from rswa_core.acting.envs import make_env
 from rswa_core.errors import EnvError
-from rswa_core.topic_spec import (ActionSink, TopicEnvSpec, TopicTask, after_reset, load_spec, observation_vector,
-                                  robot_topic, stamp_ns, time_ns)
+from rswa_core.acting.topic_spec import (ActionSink, TopicEnvSpec, TopicTask, after_reset, load_spec,
+                                         observation_vector, robot_topic, stamp_ns, time_ns)
 from rswa_ros.node import node_seconds
 from rswa_ros.topics import first_unmatched, reader_qos
 

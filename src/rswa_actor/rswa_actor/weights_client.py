@@ -9,8 +9,8 @@ from __future__ import annotations
 
 from typing import Callable
 
-from rswa_core.acting import PolicyActor
-from rswa_core.networks import PolicySpec
+from rswa_core.acting.policy import PolicyActor
+from rswa_core.agents.networks import PolicySpec
 
 
 class WeightsClient:

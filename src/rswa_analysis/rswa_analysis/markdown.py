@@ -46,7 +46,7 @@ def _time_to_threshold_row(c: dict) -> list[str]:
 
 def _value_meanings(cells: list[dict]) -> str:
     """What each algorithm's value estimate is (its learner says), for the algorithms in these cells."""
-    from rswa_core.factory import LEARNERS
+    from rswa_core.agents.factory import LEARNERS
 
     algos = sorted({c["algo"] for c in cells})
     if len(algos) == 1:

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from rswa_core.config import to_dict
-from rswa_core.run_dir import CONFIG, EVALUATIONS, STATS, read_config, read_jsonl, read_summary
+from rswa_core.run.run_dir import CONFIG, EVALUATIONS, STATS, read_config, read_jsonl, read_summary
 
 from .labels import label, run_labels
 

@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from rswa_core.config import TrainConfig, from_dict, to_dict
-from rswa_core.run_dir import CONFIG, EPISODES, EVALUATIONS, REPORT_RUNS, STATS, read_config, read_jsonl, read_summary
+from rswa_core.run.run_dir import (CONFIG, EPISODES, EVALUATIONS, REPORT_RUNS, STATS, read_config, read_jsonl,
+                                   read_summary)
 from .labels import run_labels
 
 

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import yaml
 
-from rswa_core.run_dir import CONFIG, EXPERIMENT_SPEC, REPORT, REPORT_JSON, REPORT_MD, REPORT_RUNS
+from rswa_core.run.run_dir import CONFIG, EXPERIMENT_SPEC, REPORT, REPORT_JSON, REPORT_MD, REPORT_RUNS
 from .records import config_key, load_runs, read_records, with_planned, with_records, write_records
 from .statistics import RESAMPLES, parity, published_tables, spec_thresholds, summarize
 from .markdown import markdown

@@ -29,7 +29,7 @@ def write_robot_bag(path: Path, periods: int, period: float, episode: int = 500)
     from std_msgs.msg import Float64MultiArray
     from std_srvs.srv import Trigger
 
-    from rswa_core.topic_spec import set_time_ns
+    from rswa_core.acting.topic_spec import set_time_ns
     from rswa_recorder.bag import BagWriter, qos_yaml
 
     topics = {"/robot0/joint_states": "sensor_msgs/msg/JointState", "/robot0/command": "std_msgs/msg/Float64MultiArray",
@@ -72,7 +72,7 @@ def _convert_in_child(command: list[str], bag: Path, out: Path) -> dict:
 
 def main(command: list[str], periods: int) -> dict:
     """command: the user's `rswa bag transitions`, as the CLI starts it (this package sits below the CLI)."""
-    from rswa_core.topic_spec import load_spec
+    from rswa_core.acting.topic_spec import load_spec
 
     period = load_spec(str(CONFIG)).period
     sizes = sorted({max(periods // 10, 1000), periods})

@@ -7,9 +7,9 @@ from __future__ import annotations
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
-from rswa_core.buffers import synthetic_update_inputs
-from rswa_core.envs import make_env
-from rswa_core.factory import make_learner
+from rswa_core.data.buffers import synthetic_update_inputs
+from rswa_core.acting.envs import make_env
+from rswa_core.agents.factory import make_learner
 from rswa_bench.machine import timed
 
 

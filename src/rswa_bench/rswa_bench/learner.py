@@ -8,12 +8,12 @@ import sys
 
 import torch
 
-from rswa_core.buffers import synthetic_update_inputs
+from rswa_core.data.buffers import synthetic_update_inputs
 from rswa_core.config import load_config
-from rswa_core.critics import WeightedCriticEnsemble
-from rswa_core.factory import make_learner
-from rswa_core.learner_base import pick_device
-from rswa_core.slow_reference import LoopCriticUpdate, LoopMLPs
+from rswa_core.agents.critics import WeightedCriticEnsemble
+from rswa_core.agents.factory import make_learner
+from rswa_core.agents.learner_base import pick_device
+from rswa_core.agents.slow_reference import LoopCriticUpdate, LoopMLPs
 from rswa_bench.machine import sgemm_gflops, timed
 
 OBS_DIM, ACTION_DIM, BATCH = 17, 6, 256  # HalfCheetah-v5 sizes, the paper's batch

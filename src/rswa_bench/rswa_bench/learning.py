@@ -10,11 +10,11 @@ from pathlib import Path
 
 import numpy as np
 
-from rswa_core.acting import PolicyActor
+from rswa_core.acting.policy import PolicyActor
 from rswa_core.config import load_config
-from rswa_core.envs import make_env
-from rswa_core.local import run_local
-from rswa_core.trainer import Trainer, evaluate
+from rswa_core.acting.envs import make_env
+from rswa_core.run.local import run_local
+from rswa_core.run.trainer import Trainer, evaluate
 
 ENV = "InvertedPendulum-v5"
 CASES = {"td3-fp32": ("td3", "fp32"), "sac-fp32": ("sac", "fp32"), "td3-bf16": ("td3", "bf16")}

@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 from typing import Callable
 
-from rswa_core.run_dir import STATS, node_log, read_jsonl, read_progress
+from rswa_core.run.run_dir import STATS, node_log, read_jsonl, read_progress
 
 SUBNET = "10.231.9"  # the veth's addresses: inside the namespaces only
 

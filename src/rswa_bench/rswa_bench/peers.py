@@ -21,7 +21,7 @@ from pathlib import Path
 
 from rswa_core import seeds
 from rswa_core.config import load_config
-from rswa_core.run_dir import read_summary
+from rswa_core.run.run_dir import read_summary
 
 PEERS_VENV = Path(".venv-peers")
 PEER_LIBRARIES = {"sb3": ["stable-baselines3==2.9.2"], "sbx": ["sbx-rl==0.28.0", "jax[cpu]==0.10.2"]}
@@ -140,8 +140,8 @@ def update_only_ms(algo: str, env: str) -> float:
     transitions: the rate a run's update rate is held to."""
     import torch
 
-    from rswa_core.envs import make_env
-    from rswa_core.factory import make_learner
+    from rswa_core.acting.envs import make_env
+    from rswa_core.agents.factory import make_learner
     from rswa_bench.machine import timed
 
     torch.set_num_threads(1)

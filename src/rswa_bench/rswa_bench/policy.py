@@ -31,8 +31,8 @@ def main(rate_hz: float, seconds: float, log) -> dict:
     from std_msgs.msg import Float64MultiArray
 
     from rswa_core.config import load_config
-    from rswa_core.export import save_policy
-    from rswa_core.factory import make_learner
+    from rswa_core.run.export import save_policy
+    from rswa_core.agents.factory import make_learner
 
     if rate_hz <= 0 or seconds <= 0:
         raise ValueError("--rate and --seconds must be > 0")
@@ -74,7 +74,7 @@ def main(rate_hz: float, seconds: float, log) -> dict:
             if node_proc.poll() is not None or time.monotonic() > deadline:
                 raise RuntimeError(f"the policy node did not come up: {node_proc.stderr.read()[-500:]}")
             executor.spin_once(timeout_sec=0.05)
-        from rswa_core.acting import PolicyActor
+        from rswa_core.acting.policy import PolicyActor
 
         actor = PolicyActor(learner.spec)
         actor.load_weights(learner.policy_state())

@@ -20,7 +20,7 @@ OBS_DIM, ACTION_DIM = 17, 6  # HalfCheetah-v5
 
 
 def _batch(n: int, seq: int, actor: str):
-    from rswa_core.transitions import Transitions
+    from rswa_core.data.transitions import Transitions
     from rswa_ros.convert import transitions_to_msg
 
     return transitions_to_msg(Transitions.random(n, OBS_DIM, ACTION_DIM, seed=seq), actor, seq, 1, "HalfCheetah-v5")
@@ -73,7 +73,7 @@ def transport(batch_sizes: list[int], publishers: list[int], seconds: float, log
     from rswa_msgs.msg import TransitionBatch
 
     from rswa_core.config import load_config
-    from rswa_core.factory import make_learner
+    from rswa_core.agents.factory import make_learner
     from rswa_ros import topics
     from rswa_ros.convert import msg_to_transitions
 
@@ -157,7 +157,7 @@ def _weights_latency(node, executor, learner, key_file: str) -> tuple[list[float
     the listener checks the signature and the checksum and parses, as an actor does."""
     from rswa_msgs.msg import PolicyWeights
 
-    from rswa_core.topic_spec import set_time_ns
+    from rswa_core.acting.topic_spec import set_time_ns
     from rswa_ros import topics
     from rswa_ros.convert import weights_to_msg
 
@@ -216,12 +216,12 @@ def actor(env_id: str, steps: int, log, repeats: int = 9) -> dict:
     import torch
 
     from rswa_actor.actor_node import ActorNode
-    from rswa_core.envs import make_env
+    from rswa_core.acting.envs import make_env
     from rswa_msgs.msg import FlowControl
 
-    from rswa_core.acting import PolicyActor
+    from rswa_core.acting.policy import PolicyActor
     from rswa_core.config import load_config
-    from rswa_core.factory import make_learner
+    from rswa_core.agents.factory import make_learner
     from rswa_ros import topics
     from rswa_ros.convert import weights_to_msg
 

@@ -41,7 +41,7 @@ from typing import Callable
 
 import numpy as np
 
-from rswa_core.run_dir import CHECKPOINT, STATS, SUMMARY, node_log, read_jsonl, read_progress, read_summary
+from rswa_core.run.run_dir import CHECKPOINT, STATS, SUMMARY, node_log, read_jsonl, read_progress, read_summary
 
 SOAK_JSON, SOAK_PLOT = "soak.json", "soak.png"
 
@@ -139,7 +139,7 @@ def _learner_back(timeline: list[tuple[float, int]], restart: float) -> float | 
 def accounting(run_dir: Path, bags: list[Path], learner_back: float | None, t0_ns: int, env_id: str, obs_dim: int,
                action_dim: int) -> dict:
     """The learner's replay against what the bags recorded (see the module's docstring)."""
-    from rswa_core.checkpoint import load_checkpoint
+    from rswa_core.run.checkpoint import load_checkpoint
     from rswa_recorder.bag_io import LoadReport, transitions_from_bag
 
     replay = load_checkpoint(run_dir / CHECKPOINT)[0]["replay"]["arrays"]

@@ -16,7 +16,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from rswa_core.run_dir import BAG, STATS, read_jsonl, read_summary
+from rswa_core.run.run_dir import BAG, STATS, read_jsonl, read_summary
 from rswa_recorder.bag_io import batch_lengths
 from rswa_ros.convert import BATCH_SIZE
 

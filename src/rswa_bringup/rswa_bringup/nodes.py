@@ -18,7 +18,7 @@ import yaml
 
 from rswa_core.config import TrainConfig, load_config, overrides_from_items
 from rswa_core.options import RUN_OPTIONS
-from rswa_core.run_dir import BAG, CHECKPOINT, default_run_dir, resumed_bag
+from rswa_core.run.run_dir import BAG, CHECKPOINT, default_run_dir, resumed_bag
 from rswa_core.seeds import actor_seed
 
 PARAMS_DIR = Path(__file__).resolve().parent / "config"

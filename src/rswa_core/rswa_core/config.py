@@ -15,11 +15,11 @@ from typing import Any, Union, get_args, get_origin, get_type_hints
 
 import yaml
 
-# How the K critics are mixed (rswa_core.weighting); a name the CLI offers without importing torch.
+# How the K critics are mixed (rswa_core.agents.weighting); a name the CLI offers without importing torch.
 WEIGHTINGS = ("rswa", "rswu", "averaged", "bootstrapped", "none")
 
 ALGORITHMS = ("td3", "sac", "ppo")
-# How PPO's K value nets read eq. 4 (rswa_core.ppo; docs/algorithm.md, "PPO").
+# How PPO's K value nets read eq. 4 (rswa_core.agents.ppo; docs/algorithm.md, "PPO").
 PPO_VALUE_TARGETS = ("shared", "own")
 PRECISIONS = ("fp32", "bf16")
 DEVICES = ("auto", "cpu", "cuda")

@@ -9,7 +9,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 
 from rswa_core.options import default
-from rswa_core.transitions import Transitions
+from rswa_core.data.transitions import Transitions
 from rswa_ros.convert import BATCH_SIZE, BatchError, msg_to_transitions
 
 

@@ -1,4 +1,4 @@
-"""The learner node: the trainer (rswa_core.trainer) fed by transition batches from DDS.
+"""The learner node: the trainer (rswa_core.run.trainer) fed by transition batches from DDS.
 
     ros2 run rswa_learner learner --ros-args -p config:=default -p out:=runs/demo
     rswa-learner --ros-args -p config:=td3-rswa -p overrides:="['env=Hopper-v5','ensemble.k=10']"
@@ -20,10 +20,10 @@ from rclpy.node import Node
 
 from rswa_core.config import config_help, load_config, merge, overrides_from_items
 from rswa_core.options import RUN_OPTIONS
-from rswa_core.run_dir import CONFIG, TENSORBOARD, default_run_dir
-from rswa_core.statistics import EVAL_RETURN_TAG, NODE_STATS, tensorboard_scalars, update_values
-from rswa_core.tensorboard import ScalarWriter
-from rswa_core.trainer import Trainer
+from rswa_core.run.run_dir import CONFIG, TENSORBOARD, default_run_dir
+from rswa_core.run.statistics import EVAL_RETURN_TAG, NODE_STATS, tensorboard_scalars, update_values
+from rswa_core.run.tensorboard import ScalarWriter
+from rswa_core.run.trainer import Trainer
 from rswa_msgs.msg import ActorStatus, EpisodeReturn, FlowControl, LearnerStats, PolicyWeights, TransitionBatch
 from rswa_recorder.bag_io import seed_trainer_from_bag
 from rswa_ros import topics

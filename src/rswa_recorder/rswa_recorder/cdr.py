@@ -2,7 +2,7 @@
 
 rclpy's deserialize_message builds a full message object (about 30 us for a JointState); a robot's
 bag holds millions of them. These decoders read only the fields the topic env uses, into plain
-objects with the same attribute names, so the same code (rswa_core.topic_spec) reads both. A type
+objects with the same attribute names, so the same code (rswa_core.acting.topic_spec) reads both. A type
 without a decoder here goes through rclpy.
 """
 

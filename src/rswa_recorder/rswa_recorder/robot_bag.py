@@ -10,7 +10,7 @@ sample at its tick: the sample waits for that source's next message, as a live s
 observation, and is taken when it comes (with the newest of every other source then). A robot
 whose state comes late (a tick or its delivery delayed under load) so still makes one transition
 per state. A step's observation, reward and termination are made by the code the
-live topic env uses (rswa_core.topic_spec), so a robot seen live and the same robot in a bag give
+live topic env uses (rswa_core.acting.topic_spec), so a robot seen live and the same robot in a bag give
 the same transitions.
 
 An episode ends where
@@ -30,7 +30,7 @@ the reset's response came (its first response event), of those received after th
 first action is the first command after that observation (logged before the response or after:
 the command and the response come from two writers, with no order between them). Where the
 request event and the first observation source carry the robot's stamps (a header), a state
-stamped before the robot took the request is not the reset's (rswa_core.topic_spec.after_reset),
+stamped before the robot took the request is not the reset's (rswa_core.acting.topic_spec.after_reset),
 as live. The clock keeps the reset's phase (a tick half a
 period after the request). A robot that answers late, as a service can on a client it has just
 discovered, has run a period on its own by then: the episode starts from the state it reached, as
@@ -54,10 +54,11 @@ from typing import Callable
 import numpy as np
 from rclpy.serialization import deserialize_message, serialize_message
 
-from rswa_core import run_dir
-from rswa_core.topic_spec import (REWARD_TYPE, TERMINATED_TYPE, NonFinite, TopicEnvSpec, TopicTask, action_vector,
-                                  after_reset, observation_vector, robot_topic, set_time_ns, stamp_ns, time_ns)
-from rswa_core.transitions import Transitions
+from rswa_core.run import run_dir
+from rswa_core.acting.topic_spec import (REWARD_TYPE, TERMINATED_TYPE, NonFinite, TopicEnvSpec, TopicTask,
+                                         action_vector, after_reset, observation_vector, robot_topic, set_time_ns,
+                                         stamp_ns, time_ns)
+from rswa_core.data.transitions import Transitions
 from rswa_msgs.msg import EpisodeReturn
 from rswa_ros.convert import transitions_to_msg
 from rswa_ros.topics import EPISODES, TELEMETRY_QOS, TRANSITIONS, TRANSITIONS_QOS, qualified, type_class

@@ -8,7 +8,7 @@ import hashlib
 import numpy as np
 from builtin_interfaces.msg import Time
 
-from rswa_core.transitions import Transitions
+from rswa_core.data.transitions import Transitions
 from rswa_msgs.msg import PolicyWeights, TransitionBatch
 
 

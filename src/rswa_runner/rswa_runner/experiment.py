@@ -21,10 +21,9 @@ import yaml
 
 from rswa_analysis.labels import setting_text, value_text
 from rswa_analysis.records import config_key, read_records
-from rswa_core.config import (ConfigError, load_config, merge, overrides_from_items, resolve_shipped, set_dotted,
-                              to_dict)
+from rswa_core.config import ConfigError, load_config, merge, overrides_from_items, resolve_shipped, set_dotted, to_dict
 from rswa_core.options import default
-from rswa_core.run_dir import CELL_LOG, CHECKPOINT, EXPERIMENT_SPEC, new_run_dir, read_progress, read_summary
+from rswa_core.run.run_dir import CELL_LOG, CHECKPOINT, EXPERIMENT_SPEC, new_run_dir, read_progress, read_summary
 from rswa_core.signals import stop_on_signals
 from rswa_runner import local_run
 from rswa_runner.placement import Local, RayCluster, Resources, connect, resources_from, stop_together

@@ -20,8 +20,8 @@ from rswa_core.signals import stop_on_signals
 def train_local(run_dir: Path, checkpoint_every: int = default("checkpoint_every")) -> int:
     # Here, not at the top: the experiment runner imports this module for command() alone, and the
     # CLI answers --help and bad flags without loading torch.
-    from rswa_core.local import run_local
-    from rswa_core.trainer import Trainer
+    from rswa_core.run.local import run_local
+    from rswa_core.run.trainer import Trainer
 
     def log(line):
         print(line, flush=True)

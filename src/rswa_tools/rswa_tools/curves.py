@@ -7,7 +7,7 @@ from pathlib import Path
 
 from rswa_analysis.labels import label
 from rswa_analysis.plot import Curve, evaluation_points, labelled, load_run
-from rswa_core.run_dir import is_run_dir
+from rswa_core.run.run_dir import is_run_dir
 
 
 def load_bag(bag: Path) -> Curve:

@@ -12,7 +12,7 @@ from rich.panel import Panel
 from rich.table import Table
 from rich.text import Text
 
-from rswa_core.statistics import monitor_columns
+from rswa_core.run.statistics import monitor_columns
 
 SPARK = "▁▂▃▄▅▆▇█"
 
@@ -81,7 +81,7 @@ def render(state: MonitorState, now: float | None = None, learner_timeout: float
     if s is None or now - state.stats_time > learner_timeout:
         return Panel(Text(f"no learner found on domain {state.domain}", style="bold red"), title="rswa monitor")
     # The run's counters and the node's statistics, then the last update's: every statistic declared
-    # with a monitor column (rswa_core/statistics.py), in two tables that fit a 120-column terminal.
+    # with a monitor column (rswa_core/run/statistics.py), in two tables that fit a 120-column terminal.
     learner = one_row_table(f"learner: {s.algorithm} + {s.weighting} (K={s.ensemble_size})", [
         ("updates", str(s.update_step)), ("env steps", str(s.env_steps)), ("replay", str(s.replay_size)),
         *monitor_columns(s, "node"), ("refused", refusals(s))])

@@ -106,8 +106,8 @@ def verify(args) -> int:
 
 def transitions(args) -> int:
     """A robot's bag as an rswa bag of transitions; a summary line (or JSON), progress on stderr."""
-    from rswa_core.topic_spec import load_spec
-    from rswa_core.run_dir import EPISODES
+    from rswa_core.acting.topic_spec import load_spec
+    from rswa_core.run.run_dir import EPISODES
     from rswa_recorder.robot_bag import convert
 
     spec = load_spec(args.env[4:])  # SpecError is a ValueError: one line

@@ -164,7 +164,7 @@ def _link(args, log) -> dict:
 
     from rswa_bench import link
     from rswa_core.config import load_config, merge, overrides_from_items
-    from rswa_core.run_dir import BAG, new_run_dir
+    from rswa_core.run.run_dir import BAG, new_run_dir
     from rswa_runner.distributed import node_commands
 
     cfg = load_config(args.config, merge({"total_env_steps": SOAK_UNBOUNDED_STEPS, "stop_at_return": None},
@@ -188,8 +188,8 @@ def _soak(args, log) -> dict:
 
     from rswa_bench import soak
     from rswa_core.config import load_config, merge, overrides_from_items
-    from rswa_core.envs import make_env
-    from rswa_core.run_dir import new_run_dir
+    from rswa_core.acting.envs import make_env
+    from rswa_core.run.run_dir import new_run_dir
     from rswa_runner.distributed import node_commands
 
     schedule = soak.Schedule(args.minutes, args.actor_every, args.recorder_every, args.learner_at)

@@ -1,4 +1,4 @@
-"""rswa export RUN_DIR -o FILE: the run's latest policy as one safetensors file (rswa_core.export)."""
+"""rswa export RUN_DIR -o FILE: the run's latest policy as one safetensors file (rswa_core.run.export)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ def add_parser(sub):
 
 
 def run(args) -> int:
-    from rswa_core.export import export_policy
+    from rswa_core.run.export import export_policy
 
     try:
         meta = export_policy(args.run_dir, args.output)

@@ -8,9 +8,9 @@ from pathlib import Path
 
 from rswa_core.config import (ALGORITHMS, DEVICES, PRECISIONS, WEIGHTINGS, ConfigError, config_field, config_help,
                               load_config, merge, overrides_from_items, set_dotted)
-from rswa_core.envs import make_env
+from rswa_core.acting.envs import make_env
 from rswa_core.options import add_option_flag
-from rswa_core.run_dir import BAG, CONFIG, default_run_dir, new_run_dir, read_config
+from rswa_core.run.run_dir import BAG, CONFIG, default_run_dir, new_run_dir, read_config
 from rswa_runner.distributed import ACTOR_CPUS
 from . import child
 

@@ -10,7 +10,7 @@ once; readers and writers use these constants.
     episodes.jsonl      {env_steps, actor_id, episode_id, return, length, policy_version} per training episode
     progress.json       {env_steps, total_env_steps, update_step, eval_return, best_eval_return, ...}
     summary.json        written at every checkpoint and at the end (see Trainer.summary)
-    checkpoints/latest  the trainer's state (see Trainer.state; rswa_core.checkpoint's two files)
+    checkpoints/latest  the trainer's state (see Trainer.state; rswa_core.run.checkpoint's two files)
     runner.log          one line per start, resume and finish, with the driver (local or distributed)
     tensorboard/        the distributed learner's TensorBoard scalars
     bag/                the run recorded by `rswa train` (bag-resumed-TIME/ for each resume)
@@ -31,7 +31,7 @@ from pathlib import Path
 
 import yaml
 
-from .config import ConfigError, TrainConfig, from_dict, to_dict
+from rswa_core.config import ConfigError, TrainConfig, from_dict, to_dict
 
 CONFIG, EVALUATIONS, EPISODES, STATS = "config.yaml", "evaluations.jsonl", "episodes.jsonl", "stats.jsonl"
 PROGRESS, SUMMARY, CHECKPOINT = "progress.json", "summary.json", Path("checkpoints") / "latest"

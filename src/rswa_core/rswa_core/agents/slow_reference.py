@@ -6,7 +6,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from .ensemble import EnsembleMLP
+from rswa_core.agents.ensemble import EnsembleMLP
 
 
 class LoopMLPs(nn.Module):
@@ -52,7 +52,7 @@ class LoopCriticUpdate:
         self.optimizer = torch.optim.Adam(online.parameters(), lr=lr, fused=True)
 
     def update(self, batch, next_action, gamma, generator):
-        from .weighting import allocate_by_td_error, random_simplex_weights
+        from rswa_core.agents.weighting import allocate_by_td_error, random_simplex_weights
 
         obs, action, reward, next_obs = batch["obs"], batch["action"], batch["reward"], batch["next_obs"]
         sa, next_sa = torch.cat([obs, action], -1), torch.cat([next_obs, next_action], -1)

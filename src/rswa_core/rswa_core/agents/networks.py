@@ -14,7 +14,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from .normalization import EPSILON
+from rswa_core.data.normalization import EPSILON
 
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 POLICY_KINDS = ("deterministic", "squashed_gaussian", "gaussian")

@@ -11,12 +11,12 @@ import threading
 import time
 from typing import Callable
 
-from . import seeds
-from .adder import TransitionAdder
-from .envs import make_env
-from .environment_loop import EnvironmentLoop
-from .progress import RecentRate, progress_line
-from .trainer import Trainer
+from rswa_core import seeds
+from rswa_core.data.adder import TransitionAdder
+from rswa_core.acting.envs import make_env
+from rswa_core.acting.environment_loop import EnvironmentLoop
+from rswa_core.progress import RecentRate, progress_line
+from rswa_core.run.trainer import Trainer
 
 STREAM = "local"  # the actor id of this driver's episodes and rollout stream
 

@@ -6,10 +6,10 @@ import math
 
 import torch
 
-from .config import TrainConfig
-from .critics import WeightedCriticEnsemble, adam, critic_stats
-from .learner_base import Learner
-from .networks import SquashedGaussianActor
+from rswa_core.config import TrainConfig
+from rswa_core.agents.critics import WeightedCriticEnsemble, adam, critic_stats
+from rswa_core.agents.learner_base import Learner
+from rswa_core.agents.networks import SquashedGaussianActor
 
 
 class SACLearner(Learner):

@@ -7,9 +7,9 @@ from dataclasses import dataclass
 
 import torch
 
-from .config import EnsembleConfig, TrainConfig
-from .ensemble import EnsembleQ, polyak_update, set_requires_grad
-from .weighting import Weighting, mix
+from rswa_core.config import EnsembleConfig, TrainConfig
+from rswa_core.agents.ensemble import EnsembleQ, polyak_update, set_requires_grad
+from rswa_core.agents.weighting import Weighting, mix
 
 
 def adam(params, lr: float, eps: float = 1e-8) -> torch.optim.Adam:

@@ -10,10 +10,10 @@ import dataclasses
 import json
 from pathlib import Path
 
-from .acting import PolicyActor
-from .checkpoint import load_checkpoint
-from .networks import PolicySpec
-from .run_dir import CHECKPOINT, read_config
+from rswa_core.acting.policy import PolicyActor
+from rswa_core.run.checkpoint import load_checkpoint
+from rswa_core.agents.networks import PolicySpec
+from rswa_core.run.run_dir import CHECKPOINT, read_config
 
 FORMAT = "rswa-policy-1"
 
@@ -24,8 +24,8 @@ class PolicyFileError(ValueError):
 
 def export_policy(run_dir: str | Path, path: str | Path) -> dict:
     """Write the policy of run_dir's latest checkpoint to path; returns the file's metadata."""
-    from .envs import make_env
-    from .factory import make_learner
+    from rswa_core.acting.envs import make_env
+    from rswa_core.agents.factory import make_learner
 
     run_dir = Path(run_dir)
     cfg = read_config(run_dir)

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from . import seeds
-from .config import ConfigError, TrainConfig
-from .networks import PolicySpec
+from rswa_core import seeds
+from rswa_core.config import ConfigError, TrainConfig
+from rswa_core.agents.networks import PolicySpec
 
 
 def pick_device(name: str) -> torch.device:

@@ -11,7 +11,7 @@ from typing import Callable
 
 import numpy as np
 
-from .transitions import Transitions
+from rswa_core.data.transitions import Transitions
 
 NO_LOG_PROB = np.zeros(0, np.float32)
 

@@ -4,9 +4,9 @@ and in where the policy comes from (the trainer's newest, or the latest broadcas
 
 from __future__ import annotations
 
-from .acting import PolicyActor
-from .adder import TransitionAdder
-from .progress import PhaseTimes
+from rswa_core.acting.policy import PolicyActor
+from rswa_core.data.adder import TransitionAdder
+from rswa_core.progress import PhaseTimes
 
 
 class EnvironmentLoop:

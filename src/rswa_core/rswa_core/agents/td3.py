@@ -6,11 +6,11 @@ import copy
 
 import torch
 
-from .config import TrainConfig
-from .critics import WeightedCriticEnsemble, adam, critic_stats
-from .ensemble import polyak_update, set_requires_grad
-from .learner_base import Learner
-from .networks import DeterministicActor
+from rswa_core.config import TrainConfig
+from rswa_core.agents.critics import WeightedCriticEnsemble, adam, critic_stats
+from rswa_core.agents.ensemble import polyak_update, set_requires_grad
+from rswa_core.agents.learner_base import Learner
+from rswa_core.agents.networks import DeterministicActor
 
 
 class TD3Learner(Learner):

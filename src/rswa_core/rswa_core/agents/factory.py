@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from .config import TrainConfig
-from .learner_base import Learner
-from .ppo import PPOLearner
-from .sac import SACLearner
-from .td3 import TD3Learner
+from rswa_core.config import TrainConfig
+from rswa_core.agents.learner_base import Learner
+from rswa_core.agents.ppo import PPOLearner
+from rswa_core.agents.sac import SACLearner
+from rswa_core.agents.td3 import TD3Learner
 
 LEARNERS = {"td3": TD3Learner, "sac": SACLearner, "ppo": PPOLearner}
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import torch
 
-from .config import WEIGHTINGS
+from rswa_core.config import WEIGHTINGS
 
 
 def random_simplex_weights(k: int, n: int, generator: torch.Generator | None, device=None) -> torch.Tensor:

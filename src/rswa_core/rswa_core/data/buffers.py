@@ -12,7 +12,7 @@ import dataclasses
 import numpy as np
 import torch
 
-from .transitions import Transitions
+from rswa_core.data.transitions import Transitions
 
 TRANSITION_FIELDS = ("obs", "action", "reward", "next_obs", "terminated")
 

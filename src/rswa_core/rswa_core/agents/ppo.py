@@ -8,14 +8,14 @@ import functools
 import numpy as np
 import torch
 
-from .buffers import generalized_advantages
-from .config import TrainConfig
-from .critics import adam, td_error_stats
-from .ensemble import EnsembleMLP, orthogonal_members
-from .learner_base import Learner
-from .networks import GaussianActor
-from .normalization import RewardScaler, RunningMoments
-from .weighting import Weighting, mix
+from rswa_core.data.buffers import generalized_advantages
+from rswa_core.config import TrainConfig
+from rswa_core.agents.critics import adam, td_error_stats
+from rswa_core.agents.ensemble import EnsembleMLP, orthogonal_members
+from rswa_core.agents.learner_base import Learner
+from rswa_core.agents.networks import GaussianActor
+from rswa_core.data.normalization import RewardScaler, RunningMoments
+from rswa_core.agents.weighting import Weighting, mix
 
 ADAM_EPS = 1e-5  # CleanRL's and baselines' PPO
 

@@ -39,7 +39,7 @@ from typing import Callable
 import numpy as np
 import yaml
 
-from .errors import EnvError, SpecError
+from rswa_core.errors import EnvError, SpecError
 
 OBSERVATION_TYPES = ("sensor_msgs/msg/JointState", "std_msgs/msg/Float32MultiArray", "std_msgs/msg/Float64MultiArray")
 JOINT_FIELDS = ("position", "velocity", "effort")

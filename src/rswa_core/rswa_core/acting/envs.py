@@ -1,5 +1,5 @@
 """Environments by id: Gymnasium ids (MuJoCo *-v5 ...), DeepMind Control Suite tasks as 'dmc:DOMAIN-TASK',
-and ROS 2 topic envs as 'ros:CONFIG.yaml' (rswa_core.topic_spec: here only their spaces; the actor
+and ROS 2 topic envs as 'ros:CONFIG.yaml' (rswa_core.acting.topic_spec: here only their spaces; the actor
 node steps them over topics).
 
 Both come out with the Gymnasium API: reset(seed) -> (obs, info), step(a) -> (obs, r, terminated,
@@ -12,8 +12,8 @@ import os
 
 import numpy as np
 
-from .errors import EnvError
-from .topic_spec import SpacesOnly, load_spec
+from rswa_core.errors import EnvError
+from rswa_core.acting.topic_spec import SpacesOnly, load_spec
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless; also silences dm_control's GLFW warning
 

@@ -12,8 +12,8 @@ import math
 import numpy as np
 import torch
 
-from .networks import LOG_STD_MAX, LOG_STD_MIN, ActionScale, PolicySpec, build_policy
-from .normalization import EPSILON
+from rswa_core.agents.networks import LOG_STD_MAX, LOG_STD_MIN, ActionScale, PolicySpec, build_policy
+from rswa_core.data.normalization import EPSILON
 
 HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 
-from .buffers import ReplayBuffer, RolloutBuffer, make_buffer
+from rswa_core.data.buffers import ReplayBuffer, RolloutBuffer, make_buffer
 
 
 class OffPolicySchedule:

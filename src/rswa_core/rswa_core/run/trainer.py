@@ -1,9 +1,9 @@
 """The trainer: everything about a run except where its transitions come from.
 
-It owns the learner, its data schedule (rswa_core.schedule: the replay or rollout buffer, when an
+It owns the learner, its data schedule (rswa_core.run.schedule: the replay or rollout buffer, when an
 update is due, how far actors may run ahead), the evaluation and checkpoint schedules, and its run
 directory (written through run_dir.RunLog alone). Two drivers feed it and call step() after their
-data: `rswa_core.local` steps an env in this process, and the learner node takes batches from DDS.
+data: `rswa_core.run.local` steps an env in this process, and the learner node takes batches from DDS.
 Either can resume the other's run, since both write one checkpoint schema.
 
 Thread-safe where the learner node needs it: add() (its executor thread) and update() (its update
@@ -21,21 +21,21 @@ from typing import Callable
 
 import numpy as np
 
-from .acting import PolicyActor
-from .buffers import OfflineBuffer, ReplayBuffer, bootstrap_masks, mixed_batch
-from .checkpoint import load_checkpoint, save_checkpoint
-from .config import TrainConfig
-from .options import default
-from .envs import make_env
-from .factory import make_learner
-from .cpu import this_machine
-from . import seeds
-from .networks import ActionScale
-from .progress import PhaseTimes, Progress, RunClock
-from .statistics import PER_CRITIC_UPDATE_KEYS, update_values
-from .run_dir import RunLog, new_run_dir, read_config
-from .schedule import make_schedule
-from .transitions import Transitions, episode_segments
+from rswa_core.acting.policy import PolicyActor
+from rswa_core.data.buffers import OfflineBuffer, ReplayBuffer, bootstrap_masks, mixed_batch
+from rswa_core.run.checkpoint import load_checkpoint, save_checkpoint
+from rswa_core.config import TrainConfig
+from rswa_core.options import default
+from rswa_core.acting.envs import make_env
+from rswa_core.agents.factory import make_learner
+from rswa_core.cpu import this_machine
+from rswa_core import seeds
+from rswa_core.agents.networks import ActionScale
+from rswa_core.progress import PhaseTimes, Progress, RunClock
+from rswa_core.run.statistics import PER_CRITIC_UPDATE_KEYS, update_values
+from rswa_core.run.run_dir import RunLog, new_run_dir, read_config
+from rswa_core.run.schedule import make_schedule
+from rswa_core.data.transitions import Transitions, episode_segments
 
 
 
@@ -276,7 +276,7 @@ class Trainer:
             self.policy_version += 1
             return self.policy_version
 
-    # --- learning, on the data schedule (rswa_core.schedule) ---
+    # --- learning, on the data schedule (rswa_core.run.schedule) ---
     def step(self, max_updates: int | None = None, on_updates: Callable[[int], None] | None = None) -> int:
         """What both drivers call after their data: every update due (at most max_updates), then
         on_updates(n) if there were n > 0 (a driver hands out the new policy), then an evaluation and

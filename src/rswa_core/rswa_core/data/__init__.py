@@ -1,0 +1,1 @@
+"""Transitions, the buffers that hold them, the adder that makes them, and running normalisation."""
