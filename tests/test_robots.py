@@ -317,6 +317,67 @@ def test_a_state_the_robot_stamped_before_its_reset_is_not_the_resets(ros_env, l
         env.close()
 
 
+@pytest.mark.process
+def test_the_resets_state_is_the_one_at_its_response_when_the_requests_event_comes_late(ros_env, listener):
+    """The request's event and the response come on two writers. Where the event comes a period late,
+    after the robot's next tick, the reset's state is still the one it had at the response (as `rswa
+    bag transitions` takes it from a bag), not the newest when the event came."""
+    import dataclasses
+
+    from rclpy.qos import QoSProfile
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+    from std_srvs.srv import Trigger
+
+    node, executor = listener
+    pub = node.create_publisher(JointState, "/late/joint_states", 10)
+    events = node.create_publisher(Trigger.Event, "/late/reset/_service_event", QoSProfile(depth=10))
+
+    def state(x, stamp):
+        msg = JointState(name=["slider", "hinge"], position=[x, 0.0], velocity=[0.0, 0.0])
+        msg.header.stamp = stamp.to_msg()
+        pub.publish(msg)
+
+    taken = []
+
+    def on_reset(request, response):
+        taken.append(node.get_clock().now())
+        state(0.25, node.get_clock().now())  # the reset's state, before the response
+        response.success = True
+        return response
+
+    node.create_service(Trigger, "/late/reset", on_reset)
+    node.create_subscription(Float64MultiArray, "/late/command", lambda msg: None, 10)
+    env = topic_env(listener, dataclasses.replace(load_spec(str(PENDULUM)), timeout=30.0), "late")
+    spinning = threading.Event()
+
+    def spin():
+        while not spinning.is_set():
+            executor.spin_once(timeout_sec=0.02)
+            if taken:
+                request_ns = taken.pop().nanoseconds
+                spinning.wait(0.3)
+                state(0.5, node.get_clock().now())  # the next tick
+                spinning.wait(0.2)
+                event = Trigger.Event()
+                event.info.event_type = event.info.REQUEST_RECEIVED
+                event.info.stamp.sec, event.info.stamp.nanosec = divmod(request_ns, 10**9)
+                events.publish(event)
+
+    spinner = threading.Thread(target=spin)
+    spinner.start()
+    try:
+        state(0.75, node.get_clock().now())  # the robot's state before the env reads
+        obs, _ = env.reset()
+        assert env.requests.count == 1, "the reset waited for the request's event"
+        assert obs[0] == pytest.approx(0.25), obs
+        assert env.latest["/late/joint_states"].value[0] == pytest.approx(0.5), "the tick came before the event"
+    finally:
+        spinning.set()
+        spinner.join()
+        env.close()
+
+
 def life_log_states(path) -> dict[bytes, list[tuple[int, int, str]]]:
     """The robot's log of its lives: each state (as the float32 observation) -> (life, n, cause)."""
     import json

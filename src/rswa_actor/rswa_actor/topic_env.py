@@ -28,6 +28,8 @@ from __future__ import annotations
 
 import threading
 import time
+from collections import deque
+from typing import NamedTuple
 
 import numpy as np
 import rclpy
@@ -79,14 +81,23 @@ class RobotRestarted(RobotUnavailable):
     """The robot started a new life (a new writer) during the episode."""
 
 
+class _Message(NamedTuple):
+    count: int  # its number on the topic, from 1
+    value: object
+    error: str
+    stamp: int | None
+
+
 class _Latest:
     """The newest message of one topic: how many came, its value or why it is unusable, the robot's
     stamp of it (None: unstamped), and its writer's life: bumped when a message comes from another
-    writer (publisher GID) than the last."""
+    writer (publisher GID) than the last. The recent ones stay in `history`: the reset picks its
+    state there, as of its response, however late the request's event comes."""
 
     def __init__(self):
         self.count, self.value, self.error, self.stamp = 0, None, "", None
         self.life, self.writer = 0, None
+        self.history: deque[_Message] = deque(maxlen=256)
 
     def add(self, value, error: str, writer: bytes | None, stamp: int | None = None) -> None:
         if writer is not None:  # None: an rmw that does not say
@@ -94,6 +105,7 @@ class _Latest:
                 self.life += 1
             self.writer = writer
         self.count, self.value, self.error, self.stamp = self.count + 1, value, error, stamp
+        self.history.append(_Message(self.count, value, error, stamp))
 
 
 class TopicEnv:
@@ -267,9 +279,8 @@ class TopicEnv:
             raise RobotUnavailable(f"no {unmatched} within {self.spec.timeout:g} s (is the robot running?)")
         while True:
             started, counts, lives, requests = time.monotonic(), self._counts(), self._lives(), self.requests.count
-            self._call_reset()
-            values = self._wait_after(counts, started, "after the reset", self.observation_topics,
-                                      self._request_stamp(requests))
+            at_response = self._call_reset()
+            values = self._reset_state(counts, at_response, started, self._request_stamp(requests))
             if self._restarted(lives) is None:  # else the state may be the new life's first, not the reset's
                 break
         self.obs, self.episode_lives = self._observation(values), lives
@@ -292,21 +303,47 @@ class TopicEnv:
                 "reset's response: this reset's state is the newest after the response")
         return None
 
-    def _call_reset(self) -> None:
+    def _call_reset(self) -> dict[str, int] | None:
+        """Calls the reset service; each topic's message count when its response came (counted on
+        the spinner's thread, as the messages are), or None where the config names no service."""
         if self.reset_client is None:
-            return
+            return None
         name = self.reset_client.srv_name
         if not self.reset_client.wait_for_service(timeout_sec=self.spec.timeout):
             raise RobotUnavailable(f"reset service {name} not available within {self.spec.timeout:g} s")
         self._watch_requests()
-        done = threading.Event()
+        done, at_response = threading.Event(), {}
+
+        def on_response(_):
+            at_response.update(self._counts())
+            done.set()
+
         future = self.reset_client.call_async(self.reset_client.srv_type.Request())
-        future.add_done_callback(lambda _: done.set())
+        future.add_done_callback(on_response)
         if not done.wait(self.spec.timeout):
             raise RobotUnavailable(f"reset service {name} did not answer within {self.spec.timeout:g} s")
         result = future.result()
         if getattr(result, "success", True) is False:
             raise RobotUnavailable(f"reset service {name} refused: {result.message}")
+        return at_response
+
+    def _reset_state(self, counts: dict[str, int], at_response: dict[str, int] | None, started: float,
+                     request_stamp: int | None) -> dict:
+        """Every topic's newest value, each observation topic's as the module's docstring says: the
+        newest message received by the response, of those after the request; else the first after."""
+        values = self._wait_after(counts, started, "after the reset", self.observation_topics, request_stamp)
+        if at_response is None:
+            return values
+        with self.changed:
+            for name in self.observation_topics:
+                usable = [m for m in self.latest[name].history
+                          if m.count > counts[name] and after_reset(m.stamp, request_stamp)]
+                by_response = [m for m in usable if m.count <= at_response[name]]
+                chosen = by_response[-1] if by_response else usable[0]
+                if chosen.error:
+                    raise RobotUnavailable(chosen.error)
+                values[name] = chosen.value
+        return values
 
     def _check_life(self) -> None:
         restarted = self._restarted(self.episode_lives)
