@@ -67,7 +67,7 @@ def test_no_evaluation_follows_the_one_that_met_the_target(tmp_path):
     trainer = quiet_start(small(4000, stop_at_return=-1.0), tmp_path / "run")
     trainer.add(random_transitions(WARMUP + 150), "a")
     trainer.step()
-    assert trainer.reached_target is not None and trainer.reached_target["env_steps"] == WARMUP + 150
+    assert trainer.evaluator.target is not None and trainer.evaluator.target["env_steps"] == WARMUP + 150
     trainer.add(random_transitions(900, 1), "a")
     assert trainer.step() == 0 and len(read_jsonl(trainer.run_dir / EVALUATIONS)) == 1
     assert trainer.finish()["eval_env_steps"] == WARMUP + 150, "the final evaluation is the target's"
@@ -201,8 +201,8 @@ def test_checkpoint_holds_one_schema_and_resumes_exactly(tmp_path):
     assert meta == {"update_step": 300, "env_steps": 600, "algo": "td3", "env": "InvertedPendulum-v5",
                     "runner": "local"}
     resumed = Trainer.resume(run, "local", log=lambda _: None)
-    assert (resumed.env_steps, resumed.learner.update_step, resumed.next_eval) == (600, 300, 800)
-    assert resumed.last_eval == trainer.last_eval and len(resumed.buffer) == 600
+    assert (resumed.env_steps, resumed.learner.update_step, resumed.evaluator.next_at) == (600, 300, 800)
+    assert resumed.evaluator.last == trainer.evaluator.last and len(resumed.buffer) == 600
     for (name, a), b in zip(trainer.learner.policy_state().items(), resumed.learner.policy_state().values()):
         assert torch.equal(a, b), name
     with pytest.raises(ConfigError, match="already holds a run"):
@@ -247,7 +247,7 @@ def test_a_finished_runs_clock_has_stopped(tmp_path, monkeypatch):
     assert summary["finished"] and read_summary(tmp_path / "run") == summary
     real_monotonic = time.monotonic
     monkeypatch.setattr(time, "monotonic", lambda: real_monotonic() + 3600.0)
-    assert trainer.summary()["wall_s"] == summary["wall_s"]
+    assert trainer.reporter.summary()["wall_s"] == summary["wall_s"]
 
 
 def test_stop_at_return_ends_the_run_at_the_first_evaluation_that_meets_it(tmp_path):
@@ -297,8 +297,8 @@ def test_an_evaluation_is_dated_at_its_start_while_data_keeps_coming(tmp_path):
     trainer.evaluate_if_due()
     assert trainer.env_steps == 464
     (record,) = read_jsonl(tmp_path / "run" / EVALUATIONS)
-    assert record["env_steps"] == trainer.last_eval[0] == trainer.reached_target["env_steps"] == 400
-    assert trainer.next_eval == 800, "the next evaluation is due from the data this one saw"
+    assert record["env_steps"] == trainer.evaluator.last[0] == trainer.evaluator.target["env_steps"] == 400
+    assert trainer.evaluator.next_at == 800, "the next evaluation is due from the data this one saw"
 
 
 def test_the_progress_line_gives_the_time_left_and_the_best_evaluation():

@@ -14,7 +14,8 @@ from rswa_core.acting.policy import PolicyActor
 from rswa_core.config import load_config
 from rswa_core.acting.envs import make_env
 from rswa_core.run.local import run_local
-from rswa_core.run.trainer import Trainer, evaluate
+from rswa_core.run.evaluation import evaluate
+from rswa_core.run.trainer import Trainer
 
 ENV = "InvertedPendulum-v5"
 CASES = {"td3-fp32": ("td3", "fp32"), "sac-fp32": ("sac", "fp32"), "td3-bf16": ("td3", "bf16")}

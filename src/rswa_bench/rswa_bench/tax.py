@@ -2,7 +2,7 @@
 `--local` (one process), distributed (learner, actors and recorder over DDS, as `make run` does),
 distributed and signed (`--key`), and distributed with Ray placing the nodes on a local cluster
 (`--ray`), interleaved `repeats` times so the machine's drift hits each kind alike; each run's own
-summary.json gives its updates/s and CPU seconds per update (Trainer.update_timing), its stats.jsonl
+summary.json gives its updates/s and CPU seconds per update (rswa_core.run.reporting.UpdatePace), its stats.jsonl
 when its trainer's clock started (the start-up: from the command to there), where the learner's
 process spent its time per update (summary.json's time_by_phase), and a distributed run's bag how
 its transitions travelled."""

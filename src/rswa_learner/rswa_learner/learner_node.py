@@ -75,7 +75,7 @@ class LearnerNode(Node):
         self.stop = stop
         self._stats_clock = (time.monotonic(), trainer.env_steps, trainer.update_step)
         self.tensorboard = ScalarWriter(trainer.run_dir / TENSORBOARD)
-        self._logged_eval = trainer.last_eval
+        self._logged_eval = trainer.evaluator.last
 
         self.weights_pub = self.create_publisher(PolicyWeights, topics.POLICY, topics.LATCHED_QOS)
         self.flow_pub = self.create_publisher(FlowControl, topics.FLOW, topics.LATCHED_QOS)
@@ -229,18 +229,18 @@ class LearnerNode(Node):
         msg.refused_reasons = sorted(self.trust.refused)
         msg.refused_counts = [self.trust.refused[r] for r in msg.refused_reasons]
         msg.sequence_gaps = intake.sequence_gaps
-        msg.eval_env_steps, msg.eval_return = trainer.last_eval or (0, math.nan)
-        msg.eval_best_env_steps, msg.eval_best_return = trainer.best_eval or (0, math.nan)
+        msg.eval_env_steps, msg.eval_return = trainer.evaluator.last or (0, math.nan)
+        msg.eval_best_env_steps, msg.eval_best_return = trainer.evaluator.best or (0, math.nan)
         msg.stop_at_return = math.nan if cfg.stop_at_return is None else cfg.stop_at_return
         self.stats_pub.publish(msg)
         # The counters as the message has them, read once above: TensorBoard gets the same points.
-        trainer.record_stats(s, update_step=updates, env_steps=steps, **{k: getattr(msg, k) for k in NODE_STATS},
+        trainer.reporter.stats(s, update_step=updates, env_steps=steps, **{k: getattr(msg, k) for k in NODE_STATS},
                              rejected=dict(intake.rejected), refused=dict(self.trust.refused))
-        trainer.write_progress(msg.env_steps_per_s)
+        trainer.reporter.write_progress(msg.env_steps_per_s)
         self.tensorboard.scalars(steps, tensorboard_scalars(lambda name: getattr(msg, name)))
-        if trainer.last_eval != self._logged_eval:  # each evaluation once, at its own env step
-            self._logged_eval = trainer.last_eval
-            self.tensorboard.scalars(trainer.last_eval[0], {EVAL_RETURN_TAG: trainer.last_eval[1]})
+        if trainer.evaluator.last != self._logged_eval:  # each evaluation once, at its own env step
+            self._logged_eval = trainer.evaluator.last
+            self.tensorboard.scalars(trainer.evaluator.last[0], {EVAL_RETURN_TAG: trainer.evaluator.last[1]})
 
     # --- the node process (rswa_ros.node.node_main) ---
     def run(self) -> None:

@@ -134,6 +134,24 @@ def mixed_batch(online: ReplayBuffer, offline: OfflineBuffer, batch_size: int, o
     return {k: torch.cat([p[k] for p in parts], dim=1 if k == "masks" else 0) for k in parts[0]}
 
 
+class BatchSource:
+    """The minibatches an update learns from: the buffer's, or, where the run holds its seed_from data
+    apart (offline_ratio > 0), both mixed (mixed_batch)."""
+
+    def __init__(self, buffer, offline: OfflineBuffer | None, batch_size: int, offline_ratio: float):
+        self.buffer, self.offline, self.batch_size, self.offline_ratio = buffer, offline, batch_size, offline_ratio
+
+    @property
+    def seed_buffer(self) -> ReplayBuffer:
+        """Where seed_from data goes: the offline buffer where there is one, else the replay buffer."""
+        return self.buffer if self.offline is None else self.offline
+
+    def next(self, device: torch.device | str = "cpu") -> dict[str, torch.Tensor]:
+        if self.offline is None:
+            return self.buffer.next_batch(self.batch_size, device)
+        return mixed_batch(self.buffer, self.offline, self.batch_size, self.offline_ratio, device)
+
+
 class RolloutBuffer:
     """On-policy transitions of one policy version, kept per actor stream so GAE runs over contiguous steps."""
 

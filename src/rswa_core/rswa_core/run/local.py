@@ -71,15 +71,15 @@ def run_local(trainer: Trainer, env=None, until: int | None = None, progress_eve
         trainer.step(on_updates=new_policy)
         now = time.monotonic()
         if now - clock[0] >= progress_every:
-            trainer.write_progress((trainer.env_steps - clock[1]) / (now - clock[0]))
+            trainer.reporter.write_progress((trainer.env_steps - clock[1]) / (now - clock[0]))
             clock = (now, trainer.env_steps)
             rates = {"updates_per_s": update_rate.add(trainer.update_step, now),
                      "env_steps_per_s": step_rate.add(trainer.env_steps, now)}
-            trainer.record_stats(trainer.last_stats, **rates)
+            trainer.reporter.stats(trainer.last_stats, **rates)
             if now - printed >= print_every:
                 printed = now
-                log(progress_line(trainer.progress(rates["env_steps_per_s"], rates["updates_per_s"])))
-    trainer.record_stats(trainer.last_stats, **rates)  # the last updates' stats, however short the run
+                log(progress_line(trainer.reporter.progress(rates["env_steps_per_s"], rates["updates_per_s"])))
+    trainer.reporter.stats(trainer.last_stats, **rates)  # the last updates' stats, however short the run
     if trainer.env_steps >= cfg.total_env_steps or trainer.done():
         return trainer.finish()
     return trainer.checkpoint()

@@ -6,7 +6,7 @@ once; readers and writers use these constants.
                         discounted_return} per evaluation (value_estimate: the learner's value of the
                         episodes' first states; discounted_return: what they then got)
     stats.jsonl         the learner every few seconds: counters, losses, per-critic |TD errors| and
-                        weights, and the driver's own fields (Trainer.record_stats)
+                        weights, and the driver's own fields (rswa_core.run.reporting.RunReporter.stats)
     episodes.jsonl      {env_steps, actor_id, episode_id, return, length, policy_version} per training episode
     progress.json       {env_steps, total_env_steps, update_step, eval_return, best_eval_return, ...}
     summary.json        written at every checkpoint and at the end (see Trainer.summary)
