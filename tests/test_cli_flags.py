@@ -1,13 +1,12 @@
 """Commands whose choices read different flags (rswa bench TARGET, rswa topic ACTION, rswa bag
-ACTION) take only the flags the choice reads. Another is one line and exit code 2, before anything
-runs: never a flag silently ignored."""
+ACTION) are argparse subparsers that take only the flags the choice reads. Another is one line and
+exit code 2, before anything runs: never a flag silently ignored. So is every other argparse error."""
 
 from __future__ import annotations
 
 import pytest
 
 from rswa_tools.cli import bag, bench, build_parser, main, topic
-from rswa_tools.cli.flags import apply_flags
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -26,8 +25,15 @@ from rswa_tools.cli.flags import apply_flags
     (["topic", "echo", "/rswa/stats", "--window", "5"], "rswa topic echo: --window applies to rswa topic hz only"),
     (["topic", "hz", "/rswa/stats", "-t"], "rswa topic hz: --show-types applies to rswa topic list only"),
     (["topic", "list", "--wait", "1"], "rswa topic list: --wait applies to rswa topic echo and hz only"),
-    (["topic", "list", "/rswa/stats"], "rswa topic list: list takes no TOPIC"),
-    (["topic", "hz"], "rswa topic hz: hz needs a TOPIC"),
+    (["topic", "list", "/rswa/stats"],
+     "rswa topic list: unrecognized arguments: /rswa/stats (see rswa topic list --help)"),
+    (["topic", "hz"], "rswa topic hz: the following arguments are required: topic (see rswa topic hz --help)"),
+    (["bench", "--json", "learner"],
+     "rswa bench learner: unrecognized arguments: --json (see rswa bench learner --help)"),
+    (["bench", "nonsense"], "rswa bench: argument TARGET: invalid choice: 'nonsense' (choose from "
+     + ", ".join(f"'{t}'" for t in bench.FLAGS) + ") (see rswa bench --help)"),
+    (["train", "--bogus", "1"], "rswa train: unrecognized arguments: --bogus 1 (see rswa train --help)"),
+    (["train", "--steps", "many"], "rswa train: argument --steps: invalid int value: 'many' (see rswa train --help)"),
     (["bag", "reindex", "some.bag", "--json"],
      "rswa bag reindex: --json applies to rswa bag info, verify and transitions only"),
     (["bag", "info", "some.bag", "--key", "run.key"], "rswa bag info: --key applies to rswa bag verify only"),
@@ -39,41 +45,39 @@ def test_a_flag_the_choice_does_not_read_is_refused(argv, message, capsys):
     assert captured.err.strip() == message and captured.out == ""
 
 
+def subparsers(parser):
+    import argparse
+
+    return next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices
+
+
 @pytest.mark.parametrize("command, module", [("bench", bench), ("topic", topic), ("bag", bag)])
-def test_each_choice_gets_its_defaults_and_keeps_what_was_given(command, module):
+def test_each_choice_takes_its_own_flags_with_its_defaults_and_keeps_what_was_given(command, module):
+    choices = subparsers(subparsers(build_parser())[command])
+    assert set(choices) == set(module.FLAGS)
     for choice, defaults in module.FLAGS.items():
-        args = build_parser().parse_args([command, choice, *(["X"] if command == "bag" else [])])
-        apply_flags(args, f"rswa {command}", choice, module.FLAGS)
+        positional = ["X"] if command == "bag" or (command == "topic" and choice != "list") else []
+        args = build_parser().parse_args([command, choice, *positional])
         assert {name: getattr(args, name) for name in defaults} == defaults
+        taken = {a.dest for a in choices[choice]._actions} - {"help", "json", "bag", "topic"}
+        assert taken == set(defaults) - {"json"}, choice  # no flag it does not read
     args = build_parser().parse_args(["bench", "actor", "--steps", "300", "--repeats", "2"])
-    apply_flags(args, "rswa bench", "actor", bench.FLAGS)
     assert (args.env, args.steps, args.repeats) == ("HalfCheetah-v5", 300, 2)
 
 
 @pytest.mark.parametrize("command, module", [("bench", bench), ("topic", topic), ("bag", bag)])
-def test_the_help_names_each_flags_readers_and_defaults_as_flags_holds_them(command, module):
-    import argparse
-
-    subcommands = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
-    helps = {a.dest: a.help for a in subcommands.choices[command]._actions}
+def test_each_choices_help_shows_its_own_defaults(command, module):
+    choices = subparsers(subparsers(build_parser())[command])
     for choice, defaults in module.FLAGS.items():
+        helps = {a.dest: a.help for a in choices[choice]._actions}
         for name, default in defaults.items():
-            assert f"{choice}: " in helps[name] or f"{choice}, " in helps[name], (name, helps[name])
             if not (default is None or isinstance(default, bool) or default == []):
                 shown = f"{default:g}" if isinstance(default, float) else str(default)
-                assert f"(default {shown})" in helps[name], (name, helps[name])
-
-
-def test_a_flag_read_by_two_choices_says_each_ones_default():
-    import argparse
-
-    from rswa_tools.cli.flags import add_flag
-
-    parser = argparse.ArgumentParser()
-    flags = {"a": {"n": 3}, "b": {"n": 5.0}, "c": {"n": 3}, "d": {}}
-    add_flag(parser, flags, "--n", type=int, what="how many")
-    assert parser._actions[-1].help == "a, c: how many (default 3); b: how many (default 5)"
-    assert parser.parse_args([]).n is None  # not given: apply_flags fills the choice's default
+                assert helps[name].endswith(f"(default {shown})"), (choice, name, helps[name])
+    steps = {choice: {a.dest: a.help for a in choices[choice]._actions}.get("steps") for choice in choices}
+    if command == "bench":  # one flag, a help per choice
+        assert steps["actor"] == "env steps per measurement (default 5000)"
+        assert steps["peers"] == "env steps per run (default 10000)"
 
 
 @pytest.mark.parametrize("algo", ["td3", "sac"])

@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
-import argparse
+import sys
 
 from . import bag, bench, experiment, export, foxglove, keygen, monitor, plot, record, replay, report, topic, train
+from .flags import Parser
 
 COMMANDS = (train, experiment, report, record, bag, replay, topic, monitor, plot, foxglove, bench, keygen, export)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="rswa", description="RSWA ensemble-critic RL over ROS 2")
+def build_parser() -> Parser:
+    parser = Parser(prog="rswa", description="RSWA ensemble-critic RL over ROS 2")
     sub = parser.add_subparsers(dest="command", required=True)
     for command in COMMANDS:
         command.add_parser(sub).set_defaults(func=command.run)
@@ -18,5 +19,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    try:
+        args, extra = parser.parse_known_args(argv)
+    except SystemExit as e:  # argparse's one line, or its --help, went out
+        return e.code
+    if extra:
+        choices = getattr(args, "choices", None)
+        if choices is not None:  # a flag of another choice of a command such as rswa bench: refused by name
+            print(choices.refusal(getattr(args, choices.dest), extra), file=sys.stderr)
+        else:
+            print(f"rswa {args.command}: unrecognized arguments: {' '.join(extra)} (see rswa {args.command} --help)",
+                  file=sys.stderr)
+        return 2
     return args.func(args)

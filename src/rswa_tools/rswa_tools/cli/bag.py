@@ -10,7 +10,7 @@ from rswa_core.errors import SpecError
 from rswa_recorder.bag import BagError, reindex
 from rswa_recorder.bag_io import bag_info, verify_bag
 
-from .flags import add_flag, apply_flags
+from .flags import Parser, add_choices, flag
 
 
 # The flags each action reads, with their defaults; a flag given to an action that does not read it is refused.
@@ -18,23 +18,28 @@ FLAGS = {"info": {"json": False}, "reindex": {}, "verify": {"json": False, "key"
          "transitions": {"json": False, "env": None, "out": None, "namespace": "", "as_env": None}}
 
 
+HELP = {"info": "what a bag holds", "reindex": "repair a bag whose writer was killed",
+        "verify": "check a signed run's bag", "transitions": "a robot's own bag as transitions"}
+
+
 def add_parser(sub):
     p = sub.add_parser("bag", help="inspect or repair a bag")
-    p.add_argument("action", choices=list(FLAGS))
-    p.add_argument("bag")
-    add_flag(p, FLAGS, "--json", action="store_true", what="print JSON")
-    add_flag(p, FLAGS, "--key", metavar="FILE", what="the run's key file")
-    add_flag(p, FLAGS, "--env", metavar="ros:CONFIG.yaml", what="the topic env config the robot's topics are read by")
-    add_flag(p, FLAGS, "-o", "--out", metavar="OUT_BAG", what="the rswa bag of transitions to write")
-    add_flag(p, FLAGS, "--namespace", metavar="NS", what="the robot's namespace, as an actor's robot_namespace")
-    add_flag(p, FLAGS, "--as-env", metavar="ENV_ID", what="label the transitions with this env id (default: --env), "
-             "for a simulator whose observation, action and reward are the robot's")
+    bag = Parser(add_help=False)
+    bag.add_argument("bag")
+    add_choices(p, "rswa bag", "action", FLAGS, [
+        flag("--json", action="store_true", what="print JSON"),
+        flag("--key", metavar="FILE", what="the run's key file"),
+        flag("--env", metavar="ros:CONFIG.yaml", what="the topic env config the robot's topics are read by"),
+        flag("-o", "--out", metavar="OUT_BAG", what="the rswa bag of transitions to write"),
+        flag("--namespace", metavar="NS", what="the robot's namespace, as an actor's robot_namespace"),
+        flag("--as-env", metavar="ENV_ID", what="label the transitions with this env id (default: --env), "
+             "for a simulator whose observation, action and reward are the robot's"),
+    ], HELP, parents=(bag,))
     return p
 
 
 def run(args) -> int:
     try:
-        apply_flags(args, "rswa bag", args.action, FLAGS)
         if args.action == "verify" and args.key is None:
             raise ValueError("--key FILE is needed to verify")
         if args.action == "transitions" and (not (args.env or "").startswith("ros:") or not args.out):

@@ -9,7 +9,7 @@ import sys
 from rswa_core.config import DEVICES
 
 from . import child
-from .flags import add_flag, apply_flags
+from .flags import Parser, add_choices, flag
 
 
 # The flags each bench reads, with their defaults; a flag given to a bench that does not read it is refused.
@@ -33,54 +33,63 @@ SOAK_UNBOUNDED_STEPS = 10**12  # without --steps, the soak's minutes end the run
 SOAK_CHECKPOINT_EVERY = 500  # env steps: what the learner's SIGKILL loses, about
 
 
+HELP = {"learner": "updates/s of the learner for each K", "tax": "a run's time by phase, local against distributed",
+        "transport": "transition messages over DDS", "actor": "the acting loop's steps/s",
+        "record": "the recorder's rate", "policy": "the policy node's latency", "bag": "a robot bag's conversion rate",
+        "flops": "an experiment's methods' FLOPs per update", "soak": "a run through a schedule of faults",
+        "learning": "the learning check of each precision", "peers": "rswa against SB3 and SBX",
+        "link": "a learner and an actor over a clean and a lossy link"}
+
+
 def add_parser(sub):
     p = sub.add_parser("bench", help="benchmarks that print JSON")
-    p.add_argument("target", choices=list(FLAGS))
-    p.add_argument("--json", action="store_true", help="print only the JSON result line")
-    add_flag(p, FLAGS, "--threads", type=int, what="torch threads")
-    add_flag(p, FLAGS, "--device", choices=DEVICES, what="where the updates run")
-    add_flag(p, FLAGS, "--ks", what="ensemble sizes")
-    add_flag(p, FLAGS, "--seconds", type=float, what="timed seconds per measurement")
-    add_flag(p, FLAGS, "--loss", type=float, what="the lossy link's share of packets dropped, each way")
-    add_flag(p, FLAGS, "--rate", type=float, what="observations per second")
-    add_flag(p, FLAGS, "--cap", what="the lossy link's bandwidth, each way (tc's rate, e.g. 4mbit)")
-    add_flag(p, FLAGS, "--publish-every", what="updates between policy broadcasts; each runs on both links")
-    add_flag(p, FLAGS, "--batch-sizes", what="transitions per message")
-    add_flag(p, FLAGS, "--publishers", what="publisher process counts")
-    add_flag(p, FLAGS, "--env", what="env id")
-    add_flag(p, FLAGS, "--periods", type=int, what="control periods in the largest robot bag converted")
-    add_flag(p, FLAGS, "--steps", type=int, what={"actor": "env steps per measurement",
-                                                   "tax": "env steps per run (default: the config's)",
-                                                   "soak": "a budget that may end the run before its minutes "
-                                                           "(default: none, the minutes end it)",
-                                                   "learning": "env steps per case",
-                                                   "peers": "env steps per run"})
-    add_flag(p, FLAGS, "--repeats", type=int, what={"actor": "interleaved measurements of each loop",
-                                                     "tax": "interleaved pairs of runs"})
-    add_flag(p, FLAGS, "--config", what={"tax": "the config both runs train", "soak": "the config it trains",
-                                         "link": "the config it trains"})
-    add_flag(p, FLAGS, "--set", action="append", metavar="KEY=VALUE", what="config overrides")
-    add_flag(p, FLAGS, "--minutes", type=float, what="the fault schedule's length")
-    add_flag(p, FLAGS, "--actor-every", type=float, what="seconds between actor SIGKILLs (each actor in turn)")
-    add_flag(p, FLAGS, "--recorder-every", type=float, what="seconds between recorder restarts")
-    add_flag(p, FLAGS, "--learner-at", type=float, what="second of the learner's SIGKILL and resume (default: "
-                                                        "half way)")
-    add_flag(p, FLAGS, "--out", what={"soak": "its run directory (default runs/soak-TIME)",
-                                      "link": "its run directories' directory (default runs/link-TIME)"})
-    add_flag(p, FLAGS, "--spec", what="the experiment spec whose methods are counted (a shipped name or a file)")
-    add_flag(p, FLAGS, "--cases", what="the algorithm-precision cases trained")
-    add_flag(p, FLAGS, "--algos", what="the algorithms compared, of td3, sac")
-    add_flag(p, FLAGS, "--envs", what="the Gymnasium ids they train on")
-    add_flag(p, FLAGS, "--peers", what="the peer libraries, of sb3, sbx")
-    add_flag(p, FLAGS, "--seed", type=int, what="the seed of every run")
-    add_flag(p, FLAGS, "--kinds", what="the runs to compare, of local, distributed, signed, ray (--ray: a local "
-                                        "Ray cluster places the distributed run's nodes)")
+    common = Parser(add_help=False)
+    common.add_argument("--json", action="store_true", help="print only the JSON result line")
+    add_choices(p, "rswa bench", "target", FLAGS, [
+        flag("--threads", type=int, what="torch threads"),
+        flag("--device", choices=DEVICES, what="where the updates run"),
+        flag("--ks", what="ensemble sizes"),
+        flag("--seconds", type=float, what="timed seconds per measurement"),
+        flag("--loss", type=float, what="the lossy link's share of packets dropped, each way"),
+        flag("--rate", type=float, what="observations per second"),
+        flag("--cap", what="the lossy link's bandwidth, each way (tc's rate, e.g. 4mbit)"),
+        flag("--publish-every", what="updates between policy broadcasts; each runs on both links"),
+        flag("--batch-sizes", what="transitions per message"),
+        flag("--publishers", what="publisher process counts"),
+        flag("--env", what="env id"),
+        flag("--periods", type=int, what="control periods in the largest robot bag converted"),
+        flag("--steps", type=int, what={"actor": "env steps per measurement",
+                                         "tax": "env steps per run (default: the config's)",
+                                         "soak": "a budget that may end the run before its minutes "
+                                                 "(default: none, the minutes end it)",
+                                         "learning": "env steps per case",
+                                         "peers": "env steps per run"}),
+        flag("--repeats", type=int, what={"actor": "interleaved measurements of each loop",
+                                           "tax": "interleaved pairs of runs"}),
+        flag("--config", what={"tax": "the config both runs train", "soak": "the config it trains",
+                               "link": "the config it trains"}),
+        flag("--set", action="append", metavar="KEY=VALUE", what="config overrides"),
+        flag("--minutes", type=float, what="the fault schedule's length"),
+        flag("--actor-every", type=float, what="seconds between actor SIGKILLs (each actor in turn)"),
+        flag("--recorder-every", type=float, what="seconds between recorder restarts"),
+        flag("--learner-at", type=float, what="second of the learner's SIGKILL and resume (default: "
+                                              "half way)"),
+        flag("--out", what={"soak": "its run directory (default runs/soak-TIME)",
+                            "link": "its run directories' directory (default runs/link-TIME)"}),
+        flag("--spec", what="the experiment spec whose methods are counted (a shipped name or a file)"),
+        flag("--cases", what="the algorithm-precision cases trained"),
+        flag("--algos", what="the algorithms compared, of td3, sac"),
+        flag("--envs", what="the Gymnasium ids they train on"),
+        flag("--peers", what="the peer libraries, of sb3, sbx"),
+        flag("--seed", type=int, what="the seed of every run"),
+        flag("--kinds", what="the runs to compare, of local, distributed, signed, ray (--ray: a local "
+                              "Ray cluster places the distributed run's nodes)"),
+    ], HELP, parents=(common,))
     return p
 
 
 def run(args) -> int:
     try:
-        apply_flags(args, "rswa bench", args.target, FLAGS)
         return _run(args)
     except (ValueError, RuntimeError) as e:  # a bad flag or config, no CUDA, a run that failed: one line
         print(f"rswa bench {args.target}: {e}", file=sys.stderr)

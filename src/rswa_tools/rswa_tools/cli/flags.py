@@ -1,36 +1,75 @@
-"""Subcommands whose choices read different flags (rswa bench TARGET, rswa topic ACTION, rswa bag
-ACTION): a flag the choice does not read is refused, never silently ignored."""
+"""The CLI's parsers. Every error is one line. A command whose choices read different flags (rswa
+bench TARGET, rswa topic ACTION, rswa bag ACTION) has one subparser per choice, holding only the flags
+that choice reads, with its own defaults: another flag is refused in a line that names the choices
+that read it, never silently ignored."""
 
 from __future__ import annotations
 
-
-def add_flag(parser, flags: dict[str, dict], *names: str, what: str | dict[str, str], **kwargs) -> None:
-    """An argparse flag for apply_flags (default None: given or not is known), whose help names the
-    choices that read it and their defaults, from flags. what: the help, or one per choice."""
-    dest = names[-1].lstrip("-").replace("-", "_")
-    readers = [choice for choice, reads in flags.items() if dest in reads]
-    texts = what if isinstance(what, dict) else dict.fromkeys(readers, what)
-    groups: dict[str, list[str]] = {}
-    for choice in readers:
-        default = flags[choice][dest]
-        if default is None or isinstance(default, bool) or default == []:  # a switch, or no default to show
-            shown = ""
-        else:
-            shown = f" (default {default:g})" if isinstance(default, float) else f" (default {default})"
-        groups.setdefault(texts[choice] + shown, []).append(choice)
-    parser.add_argument(*names, default=None, help="; ".join(f"{', '.join(choices)}: {text}"
-                                                             for text, choices in groups.items()), **kwargs)
+import argparse
+from dataclasses import dataclass
 
 
-def apply_flags(args, command: str, choice: str, flags: dict[str, dict]) -> None:
-    """flags: for each choice, the flags (argparse dests, given as default None) it reads, with their
-    defaults. ValueError names a given flag the choice does not read; the rest get their defaults."""
-    reads = flags[choice]
-    for name in dict.fromkeys(n for names in flags.values() for n in names):
-        if getattr(args, name) is not None and name not in reads:
-            readers = [c for c, names in flags.items() if name in names]
-            readers = ", ".join(readers[:-1]) + " and " + readers[-1] if len(readers) > 1 else readers[0]
-            raise ValueError(f"--{name.replace('_', '-')} applies to {command} {readers} only")
-    for name, default in reads.items():
-        if getattr(args, name) is None:
-            setattr(args, name, list(default) if isinstance(default, list) else default)
+class Parser(argparse.ArgumentParser):
+    """An argparse parser whose errors are one line, naming the (sub)command and where its help is."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
+
+
+@dataclass(frozen=True)
+class Flag:
+    names: tuple[str, ...]
+    what: str | dict[str, str]  # the help, or one per choice that reads it
+    kwargs: dict
+
+    @property
+    def dest(self) -> str:
+        return self.names[-1].lstrip("-").replace("-", "_")
+
+
+def flag(*names: str, what: str | dict[str, str], **kwargs) -> Flag:
+    return Flag(names, what, kwargs)
+
+
+@dataclass(frozen=True)
+class Choices:
+    """What a command's parser keeps to refuse a flag: its choices' flags and their specs."""
+    command: str  # "rswa bench"
+    dest: str  # the choice's argparse dest
+    flags: dict[str, dict]  # choice -> {flag dest: default}
+    specs: tuple[Flag, ...]
+
+    def refusal(self, choice: str, extra: list[str]) -> str:
+        """The line for arguments `choice` does not take: the first flag that others read, by name."""
+        dests = {name: f.dest for f in self.specs for name in f.names}
+        for arg in extra:
+            dest = dests.get(arg.split("=", 1)[0])
+            if dest is not None:
+                readers = [c for c, reads in self.flags.items() if dest in reads]
+                readers = ", ".join(readers[:-1]) + " and " + readers[-1] if len(readers) > 1 else readers[0]
+                return f"{self.command} {choice}: --{dest.replace('_', '-')} applies to {self.command} {readers} only"
+        return (f"{self.command} {choice}: unrecognized arguments: {' '.join(extra)} "
+                f"(see {self.command} {choice} --help)")
+
+
+def add_choices(parser: argparse.ArgumentParser, command: str, dest: str, flags: dict[str, dict], specs: list[Flag],
+                helps: dict[str, str], parents: tuple[argparse.ArgumentParser, ...] = ()) -> dict:
+    """A subparser per choice of flags (choice -> {flag dest: default}), each with the flags it reads
+    (their specs), its defaults shown in their help; parents: arguments every choice takes. Returns
+    the subparsers, by choice."""
+    by_dest = {f.dest: f for f in specs}
+    sub = parser.add_subparsers(dest=dest, required=True, metavar=dest.upper())
+    parsers = {}
+    for choice, reads in flags.items():
+        p = parsers[choice] = sub.add_parser(choice, help=helps[choice], parents=list(parents))
+        for name, default in reads.items():
+            f = by_dest[name]
+            what = f.what[choice] if isinstance(f.what, dict) else f.what
+            if default is None or isinstance(default, bool) or default == []:  # a switch, or no default to show
+                shown = ""
+            else:
+                shown = f" (default {default:g})" if isinstance(default, float) else f" (default {default})"
+            p.add_argument(*f.names, default=list(default) if isinstance(default, list) else default,
+                           help=what + shown, **f.kwargs)
+    parser.set_defaults(choices=Choices(command, dest, flags, tuple(specs)))
+    return parsers

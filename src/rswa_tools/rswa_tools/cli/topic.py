@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 import time
 
-from .flags import add_flag, apply_flags
+from .flags import add_choices, flag
 
 
 # The flags each action reads, with their defaults; a flag given to an action that does not read it is refused.
@@ -16,16 +16,21 @@ FLAGS = {
 }
 
 
+HELP = {"list": "the topics in the graph", "echo": "print a topic's messages", "hz": "measure a topic's rate"}
+
+
 def add_parser(sub):
     p = sub.add_parser("topic", help="list, echo or measure the rate of topics (like ros2 topic)")
-    p.add_argument("action", choices=list(FLAGS))
-    p.add_argument("topic", nargs="?", help="echo, hz: the topic")
-    add_flag(p, FLAGS, "-t", "--show-types", action="store_true", what="with each topic's type")
-    add_flag(p, FLAGS, "--once", action="store_true", what="print one message and exit")
-    add_flag(p, FLAGS, "--truncate-length", type=int, what="longest array shown")
-    add_flag(p, FLAGS, "--window", type=int, what="messages in the rate window")
-    add_flag(p, FLAGS, "--count", type=int, what="exit after this many messages (0: run until Ctrl-C)")
-    add_flag(p, FLAGS, "--wait", type=float, what="seconds to wait for the topic to appear")
+    parsers = add_choices(p, "rswa topic", "action", FLAGS, [
+        flag("-t", "--show-types", action="store_true", what="with each topic's type"),
+        flag("--once", action="store_true", what="print one message and exit"),
+        flag("--truncate-length", type=int, what="longest array shown"),
+        flag("--window", type=int, what="messages in the rate window"),
+        flag("--count", type=int, what="exit after this many messages (0: run until Ctrl-C)"),
+        flag("--wait", type=float, what="seconds to wait for the topic to appear"),
+    ], HELP)
+    for action in ("echo", "hz"):
+        parsers[action].add_argument("topic", help="the topic")
     return p
 
 
@@ -35,13 +40,6 @@ def run(args) -> int:
     from rswa_ros.topics import RECORDABLE, TELEMETRY_QOS
     from rswa_tools import topic_tools
 
-    try:
-        apply_flags(args, "rswa topic", args.action, FLAGS)
-        if (args.action == "list") == bool(args.topic):
-            raise ValueError("list takes no TOPIC" if args.topic else f"{args.action} needs a TOPIC")
-    except ValueError as e:
-        print(f"rswa topic {args.action}: {e}", file=sys.stderr)
-        return 2
     rclpy.init(args=[])
     node = rclpy.create_node("rswa_topic")
     try:
@@ -55,7 +53,7 @@ def run(args) -> int:
             print(f"rswa topic {args.action}: {e}", file=sys.stderr)
             return 2
         qos = RECORDABLE.get(args.topic.strip("/"), (None, TELEMETRY_QOS))[1]
-        meter = topic_tools.RateMeter(args.window)
+        meter = topic_tools.RateMeter(args.window) if args.action == "hz" else None
         seen = []
 
         def on_message(msg):
