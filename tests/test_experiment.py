@@ -375,6 +375,33 @@ def test_recorded_runs_keep_their_keys_when_a_config_field_is_added():
     assert len(own) == 10 and all(cfg.ppo.value_targets == "own" and cfg.ensemble.k == 100 for cfg in own)
 
 
+def test_stop_at_return_keeps_its_name_and_records_written_before_read_the_same(tmp_path):
+    """The evaluation that met stop_at_return is `stop_at_return_met` in the summary, the checkpoint
+    and a report's runs.json. Summaries (stopped_at_target), checkpoints (reached_target) and
+    runs.json records written under the older names, with a threshold, read as today's; a run that
+    met none holds null, never NaN."""
+    from rswa_analysis.records import from_record, run_record
+    from rswa_core.run.run_dir import stop_at_return_met, summary_line
+
+    met = {"stop_at_return": 900.0, "return": 950.5, "env_steps": 4000, "update_step": 3000, "wall_s": 12.0}
+    old = {"threshold": 900.0, **{k: v for k, v in met.items() if k != "stop_at_return"}}
+    for record in ({"stop_at_return_met": met}, {"stopped_at_target": old}, {"reached_target": old}):
+        assert stop_at_return_met(record) == met and list(stop_at_return_met(record)) == list(met)
+    assert stop_at_return_met({"stopped_at_target": None}) is None and stop_at_return_met({}) is None
+    line = summary_line({"stopped_at_target": old, "env_steps": 4000, "update_step": 3000, "wall_s": 12.0,
+                         "eval_return": 950.5, "finished": True})
+    assert line.startswith("reached stop_at_return 900 (eval return 950.5)"), line
+    recorded = json.loads((ROOT / "docs/results/ip-td3-weightings" / REPORT_RUNS).read_text())["runs"]
+    old_records = [r for r in recorded if "stopped_at_target" in r]
+    assert old_records, "a runs.json written under the older name"
+    for raw in old_records:
+        run = from_record(raw, tmp_path)
+        assert run.stop_at_return_met == stop_at_return_met(raw)
+        again = run_record(run)
+        assert "stopped_at_target" not in again and again["stop_at_return_met"] == run.stop_at_return_met
+    assert any(r["stopped_at_target"] for r in old_records), "one of them met its target"
+
+
 def test_a_report_takes_only_the_recorded_runs_its_spec_plans(tmp_path):
     """The own-target grid's report over paper-ppo-1m's records: its 5 plain Walker2d runs join,
     the shared-target RSWA and Hopper runs (not this spec's) stay out, and the verdict waits for the

@@ -67,7 +67,8 @@ def test_no_evaluation_follows_the_one_that_met_the_target(tmp_path):
     trainer = quiet_start(small(4000, stop_at_return=-1.0), tmp_path / "run")
     trainer.add(random_transitions(WARMUP + 150), "a")
     trainer.step()
-    assert trainer.evaluator.target is not None and trainer.evaluator.target["env_steps"] == WARMUP + 150
+    met = trainer.evaluator.stop_at_return_met
+    assert met is not None and met["env_steps"] == WARMUP + 150
     trainer.add(random_transitions(900, 1), "a")
     assert trainer.step() == 0 and len(read_jsonl(trainer.run_dir / EVALUATIONS)) == 1
     assert trainer.finish()["eval_env_steps"] == WARMUP + 150, "the final evaluation is the target's"
@@ -197,7 +198,7 @@ def test_checkpoint_holds_one_schema_and_resumes_exactly(tmp_path):
     assert not summary["finished"] and summary["env_steps"] == 600 and summary["update_step"] == 300
     state, meta = load_checkpoint(run / CHECKPOINT)
     assert set(state) == {"learner", "env_steps", "policy_version", "next_eval", "seeded", "acting", "replay",
-                          "wall_s", "cpu_s", "reached_target", "machines"}
+                          "wall_s", "cpu_s", "stop_at_return_met", "machines"}
     assert meta == {"update_step": 300, "env_steps": 600, "algo": "td3", "env": "InvertedPendulum-v5",
                     "runner": "local"}
     resumed = Trainer.resume(run, "local", log=lambda _: None)
@@ -257,28 +258,28 @@ def test_stop_at_return_ends_the_run_at_the_first_evaluation_that_meets_it(tmp_p
     (evaluation,) = read_jsonl(tmp_path / "run" / EVALUATIONS)
     assert evaluation["env_steps"] == 400 and 0 < evaluation["wall_s"] <= summary["wall_s"]
     assert summary["finished"] and summary["env_steps"] == 400 and summary["update_step"] == 400 - WARMUP
-    assert summary["stopped_at_target"] == {"threshold": -1.0, "return": evaluation["return"], "env_steps": 400,
+    assert summary["stop_at_return_met"] == {"stop_at_return": -1.0, "return": evaluation["return"], "env_steps": 400,
                                             "update_step": 400 - WARMUP, "wall_s": evaluation["wall_s"]}
     assert read_summary(tmp_path / "run") == summary
     # A threshold never met: the whole budget, and the summary says no target was met.
     summary = run_local(quiet_start(small(800, stop_at_return=1e9), tmp_path / "never"), log=lambda _: None)
-    assert summary["finished"] and summary["env_steps"] == 800 and summary["stopped_at_target"] is None
+    assert summary["finished"] and summary["env_steps"] == 800 and summary["stop_at_return_met"] is None
 
 
 def test_stop_at_return_holds_across_a_resume(tmp_path):
     run = tmp_path / "run"
     first = run_local(quiet_start(small(5000, stop_at_return=-1.0), run, checkpoint_every=200), until=200,
                       log=lambda _: None)
-    assert not first["finished"] and first["stopped_at_target"] is None
+    assert not first["finished"] and first["stop_at_return_met"] is None
     resumed = Trainer.resume(run, "local", log=lambda _: None)
     assert resumed.clock.before[0] == pytest.approx(first["wall_s"], abs=0.05)
     summary = run_local(resumed, log=lambda _: None)
-    target = summary["stopped_at_target"]
+    target = summary["stop_at_return_met"]
     assert summary["finished"] and target["env_steps"] == summary["env_steps"] == 400
     assert target["wall_s"] > first["wall_s"], "wall time counts every process of the run"
     # A run that met its target stays stopped: resuming it trains and evaluates no more.
     again = run_local(Trainer.resume(run, "local", log=lambda _: None), log=lambda _: None)
-    assert (again["env_steps"], again["update_step"], again["stopped_at_target"]) == (400, 400 - WARMUP, target)
+    assert (again["env_steps"], again["update_step"], again["stop_at_return_met"]) == (400, 400 - WARMUP, target)
     assert len(read_jsonl(run / EVALUATIONS)) == 1
 
 
@@ -297,7 +298,7 @@ def test_an_evaluation_is_dated_at_its_start_while_data_keeps_coming(tmp_path):
     trainer.evaluate_if_due()
     assert trainer.env_steps == 464
     (record,) = read_jsonl(tmp_path / "run" / EVALUATIONS)
-    assert record["env_steps"] == trainer.evaluator.last[0] == trainer.evaluator.target["env_steps"] == 400
+    assert record["env_steps"] == trainer.evaluator.last[0] == trainer.evaluator.stop_at_return_met["env_steps"] == 400
     assert trainer.evaluator.next_at == 800, "the next evaluation is due from the data this one saw"
 
 
@@ -412,8 +413,8 @@ def test_a_distributed_run_stops_at_its_target_also_after_a_resume(ros_env, tmp_
     run = tmp_path / "run"
     output = finish(rswa_train(ros_env, run, steps=1_000_000, actors=2, extra=["eval_every=400", "stop_at_return=-1"]))
     summary = read_summary(run)
-    target = summary["stopped_at_target"]
-    assert summary["finished"] and target["threshold"] == -1.0 and 400 <= target["env_steps"] < 400 + 4 * 64 * 2
+    target = summary["stop_at_return_met"]
+    assert summary["finished"] and target["stop_at_return"] == -1.0 and 400 <= target["env_steps"] < 400 + 4 * 64 * 2
     assert summary["update_step"] == target["update_step"] and summary["eval_env_steps"] == target["env_steps"]
     assert summary["env_steps"] < 2000, "the actors were stopped at the target, not at the budget"
     assert "rswa train: reached stop_at_return -1" in output, output[-2000:]
@@ -424,7 +425,7 @@ def test_a_distributed_run_stops_at_its_target_also_after_a_resume(ros_env, tmp_
                       until=400, log=lambda _: None)
     finish(rswa_train(ros_env, run, steps=0, actors=1, resume=True))
     summary = read_summary(run)
-    target = summary["stopped_at_target"]
+    target = summary["stop_at_return_met"]
     assert summary["finished"] and summary["runner"] == "distributed" and 600 <= target["env_steps"] < 1000
     assert target["wall_s"] > first["wall_s"]
 

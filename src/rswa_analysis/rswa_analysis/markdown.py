@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from rswa_core import seeds
+from rswa_core.run.run_dir import STOP_AT_RETURN_MET
 from .records import LAST_TRAINING_EPISODES
 from .statistics import LEVEL, clip_rates_differ, mean_std
 
@@ -114,7 +115,7 @@ def protocol_text(results: dict) -> str:
             f"percentile intervals of rliable's stratified bootstrap over seeds, {results['resamples']:,} "
             "resamples: with this few seeds they are coarse, and an IQM interval cannot be wider than the "
             "seeds' own range.")
-    stopped = sum(c["stopped_at_target"] for c in results["cells"])
+    stopped = sum(c[STOP_AT_RETURN_MET] for c in results["cells"])
     if stopped:
         text += (f" {stopped} runs stopped at their stop_at_return: their final return is the evaluation that met "
                  "it, and their AUC holds that return from there to the budget, so that every run is averaged over "

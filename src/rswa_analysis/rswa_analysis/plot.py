@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from rswa_core.config import to_dict
-from rswa_core.run.run_dir import CONFIG, EVALUATIONS, STATS, read_config, read_jsonl, read_summary
+from rswa_core.run.run_dir import (CONFIG, EVALUATIONS, STATS, read_config, read_jsonl, read_summary,
+                                   stop_at_return_met)
 
 from .labels import label, run_labels
 
@@ -46,7 +47,7 @@ def load_run(run: Path) -> Curve:
     if (run / EVALUATIONS).exists():  # one record per evaluation, final one included
         records = read_jsonl(run / EVALUATIONS)
         curve.steps, curve.returns = evaluation_points((r["env_steps"], r["return"]) for r in records)
-        curve.stopped = bool(summary.get("stopped_at_target"))
+        curve.stopped = bool(stop_at_return_met(summary))
         return curve
     # Older run directories: evaluations only inside the periodic stats, the final one in the summary.
     points = [(r["eval_env_steps"], r["eval_return"]) for r in read_jsonl(run / STATS)]

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from rswa_core.config import TrainConfig, from_dict, to_dict
-from rswa_core.run.run_dir import (CONFIG, EPISODES, EVALUATIONS, REPORT_RUNS, STATS, read_config, read_jsonl,
-                                   read_summary)
+from rswa_core.run.run_dir import (CONFIG, EPISODES, EVALUATIONS, REPORT_RUNS, STATS, STOP_AT_RETURN_MET,
+                                   read_config, read_jsonl, read_summary, stop_at_return_met)
 from .labels import run_labels
 
 
@@ -35,7 +35,7 @@ class RunResult:
     value_estimates: list  # the learner's value of the evaluation episodes' first states (None: not recorded)
     discounted_returns: list  # what those episodes then got, discounted
     finished: bool
-    stopped_at_target: dict | None
+    stop_at_return_met: dict | None
     path: Path
     critics: dict | None = None  # critic_diagnostics of its stats.jsonl (None: no per-critic records)
     updates: dict | None = None  # update_diagnostics of its stats.jsonl (None: not recorded)
@@ -99,7 +99,7 @@ def load_runs(exp_dir: Path) -> list[RunResult]:
                               np.asarray([e["env_steps"] for e in evals], float),
                               np.asarray([e["return"] for e in evals], float), [e.get("wall_s") for e in evals],
                               [e.get("value_estimate") for e in evals], [e.get("discounted_return") for e in evals],
-                              bool(summary.get("finished")), summary.get("stopped_at_target"), run,
+                              bool(summary.get("finished")), stop_at_return_met(summary), run,
                               *_diagnostics(read_jsonl(run / STATS)), summary.get("cpu_s"),
                               int(summary.get("update_step", 0)), int(summary.get("env_steps", 0)),
                               tuple(e["return"] for e in read_jsonl(run / EPISODES)), cfg,
@@ -153,7 +153,7 @@ def run_record(r: RunResult, exp_dir: Path | None = None) -> dict:
     and updates' diagnostics and the training episodes' window (not the episodes, stats or
     checkpoint). Its source: the run directory within its experiment directory."""
     return {"config": r.config, "source": str(source_within(r.path, exp_dir)), "finished": True,
-            "stopped_at_target": r.stopped_at_target, "cpu_s": r.cpu_s, "update_step": r.update_step,
+            STOP_AT_RETURN_MET: r.stop_at_return_met, "cpu_s": r.cpu_s, "update_step": r.update_step,
             "env_steps": r.env_steps, "critics": r.critics, "updates": r.updates,
             "evaluations": {"env_steps": r.steps.tolist(), "return": r.returns.tolist(), "wall_s": r.wall_s,
                             "cpu_s": r.eval_cpu_s,
@@ -167,7 +167,7 @@ def from_record(d: dict, where: Path) -> RunResult:
     cfg, e = to_dict(from_dict(TrainConfig, d["config"])), d["evaluations"]
     return RunResult(*identity(cfg),
                      np.asarray(e["env_steps"], float), np.asarray(e["return"], float),
-                     e["wall_s"], e["value_estimate"], e["discounted_return"], True, d["stopped_at_target"],
+                     e["wall_s"], e["value_estimate"], e["discounted_return"], True, stop_at_return_met(d),
                      Path(d["source"]), d["critics"], d.get("updates"), d["cpu_s"], int(d["update_step"]),
                      int(d["env_steps"]),
                      tuple(d["last_training_returns"]), cfg, where, machines=d.get("machines", []),

@@ -64,7 +64,7 @@ def write_report(exp_dir: Path, out_dir: Path | None = None, figure: bool = True
         from . import plot
 
         fig, _ = plot.curves_figure([plot.Curve(r.env, r.label, r.seed, r.steps, r.returns, str(r.path),
-                                                bool(r.stopped_at_target)) for r in reported])
+                                                bool(r.stop_at_return_met)) for r in reported])
         written += plot.save(fig, str(out_dir / "curves.png"))
         text += "\n![learning curves](curves.png)\n"
         if all(v is not None for r in reported for v in r.value_estimates):

@@ -10,6 +10,7 @@ from collections import defaultdict
 
 import numpy as np
 
+from rswa_core.run.run_dir import STOP_AT_RETURN_MET
 from .records import LAST_TRAINING_EPISODES, RunResult, machines_of
 
 
@@ -125,7 +126,7 @@ def summarize(runs: list[RunResult], reference: str = "rswa", thresholds: dict[s
         members.sort(key=lambda r: r.seed)
         cell = {"env": env, "label": text, "algo": members[0].algo, "weighting": members[0].weighting,
                 "seeds": [r.seed for r in members], "env_steps": members[0].total_env_steps,
-                "stopped_at_target": sum(bool(r.stopped_at_target) for r in members)}
+                STOP_AT_RETURN_MET: sum(bool(r.stop_at_return_met) for r in members)}
         for metric in ("final", "auc"):
             values = [getattr(r, metric) for r in members]
             mean, std = mean_std(values)

@@ -75,21 +75,6 @@ def progress_line(p: Progress) -> str:
     return "  ".join(parts)
 
 
-def summary_line(summary: dict) -> str:
-    """What a run's summary.json says, in one line: how it ended, its evaluations and its time."""
-    target = summary.get("stopped_at_target")
-    if target:
-        how = f"reached stop_at_return {target['threshold']:g} (eval return {target['return']:.1f})"
-    else:
-        how = "finished" if summary["finished"] else "stopped"
-    line = (f"{how} after {summary['env_steps']} env steps and {summary['update_step']} updates in "
-            f"{duration(summary.get('wall_s', 0.0))}; eval return {summary['eval_return']:.1f}")
-    best = summary.get("best_eval_return", math.nan)
-    if not math.isnan(best) and best != summary["eval_return"]:
-        line += f" (best {best:.1f} at {summary['best_eval_env_steps']})"
-    return line
-
-
 class RunClock:
     """The wall and CPU seconds (every thread of the process) a run has trained, over all the
     processes that continued it. CPU seconds are its cost, which a paused process (SIGSTOP) or a busy

@@ -13,8 +13,9 @@ from pathlib import Path
 from rswa_core.config import TrainConfig
 from rswa_core.options import default
 from rswa_bringup.nodes import train_nodes
-from rswa_core.progress import Progress, RecentRate, progress_line, summary_line
-from rswa_core.run.run_dir import BAG, CHECKPOINT, LOGS, SUMMARY, node_log, read_config, read_summary, resumed_bag
+from rswa_core.progress import Progress, RecentRate, progress_line
+from rswa_core.run.run_dir import (BAG, CHECKPOINT, LOGS, SUMMARY, node_log, read_config, read_summary, resumed_bag,
+                                   summary_line)
 from rswa_runner.placement import (DISCOVERY_SERVER_PORT, Local, RayCluster, Resources,
                                   discovery_server_command, stop_together)
 

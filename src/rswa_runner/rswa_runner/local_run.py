@@ -13,7 +13,6 @@ import sys
 from pathlib import Path
 
 from rswa_core.options import add_option_flag, default
-from rswa_core.progress import summary_line
 from rswa_core.signals import stop_on_signals
 
 
@@ -21,6 +20,7 @@ def train_local(run_dir: Path, checkpoint_every: int = default("checkpoint_every
     # Here, not at the top: the experiment runner imports this module for command() alone, and the
     # CLI answers --help and bad flags without loading torch.
     from rswa_core.run.local import run_local
+    from rswa_core.run.run_dir import summary_line
     from rswa_core.run.trainer import Trainer
 
     def log(line):

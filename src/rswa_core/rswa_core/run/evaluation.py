@@ -50,8 +50,8 @@ def evaluate(actor: PolicyActor, env, episodes: int, seed: int) -> float:
 
 
 class Evaluator:
-    """When the next evaluation is due, the last and the best (each (env_steps, return)), and
-    `target`: the evaluation that met stop_at_return, once one has (the run then stops)."""
+    """When the next evaluation is due, the last and the best (each (env_steps, return)), and the
+    evaluation that met stop_at_return, once one has (the run then stops)."""
 
     def __init__(self, cfg: TrainConfig):
         self.cfg = cfg
@@ -60,7 +60,7 @@ class Evaluator:
         self.last: tuple[int, float] | None = None
         self.best: tuple[int, float] | None = None
         self.last_update = -1  # the update step of the policy last evaluated
-        self.target: dict | None = None
+        self.stop_at_return_met: dict | None = None
 
     def resume(self, records: list[dict]) -> None:
         """The last and the best of a resumed run's evaluations (evaluations.jsonl's records)."""
@@ -72,7 +72,7 @@ class Evaluator:
     def due(self, env_steps: int) -> bool:
         """At each multiple of eval_every, until an evaluation meets the target: a distributed run's
         actors still send data while it stops, and its last evaluation is the one that met it."""
-        return self.target is None and bool(self.cfg.eval_episodes) and env_steps >= self.next_at
+        return self.stop_at_return_met is None and bool(self.cfg.eval_episodes) and env_steps >= self.next_at
 
     def scheduled(self, at: int) -> None:
         """The next evaluation after one at `at` env steps."""
@@ -100,8 +100,8 @@ class Evaluator:
                "discounted_return": float(np.mean(episodes.discounted_returns))})
         log(f"eval at {at} env steps: return {ret:.1f}")
         target = cfg.stop_at_return
-        if target is not None and ret >= target and self.target is None:
-            self.target = {"threshold": target, "return": ret, "env_steps": at, "update_step": update_step,
-                           "wall_s": wall_s}
+        if target is not None and ret >= target and self.stop_at_return_met is None:
+            self.stop_at_return_met = {"stop_at_return": target, "return": ret, "env_steps": at,
+                                       "update_step": update_step, "wall_s": wall_s}
             log(f"return {ret:.1f} >= stop_at_return {target:g}: stopping after {at} env steps and {wall_s:.0f} s")
         return ret

@@ -10,7 +10,7 @@ from typing import Callable, NamedTuple
 from rswa_core.config import TrainConfig
 from rswa_core.progress import PhaseTimes, Progress
 from rswa_core.run.evaluation import Evaluator
-from rswa_core.run.run_dir import RunLog
+from rswa_core.run.run_dir import STOP_AT_RETURN_MET, RunLog
 from rswa_core.run.statistics import PER_CRITIC_UPDATE_KEYS, update_values
 
 
@@ -67,7 +67,7 @@ class RunReporter:
         return {"algo": cfg.algo, "weighting": cfg.ensemble.weighting, "k": cfg.ensemble.k, "env": cfg.env,
                 "seed": cfg.seed, "runner": self.runner, "update_step": f.update_step,
                 "env_steps": f.env_steps, "policy_version": f.policy_version, "finished": f.finished,
-                "stopped_at_target": ev.target, "wall_s": round(f.wall_s, 2),
+                STOP_AT_RETURN_MET: ev.stop_at_return_met, "wall_s": round(f.wall_s, 2),
                 "cpu_s": round(f.cpu_s, 2), "eval_return": eval_return, "eval_env_steps": eval_steps,
                 "best_eval_return": best_return, "best_eval_env_steps": best_steps, "seeded_transitions": f.seeded,
                 "transport": self.transport(), "update_timing": self.pace.timing, "machines": f.machines,

@@ -9,7 +9,7 @@ once; readers and writers use these constants.
                         weights, and the driver's own fields (rswa_core.run.reporting.RunReporter.stats)
     episodes.jsonl      {env_steps, actor_id, episode_id, return, length, policy_version} per training episode
     progress.json       {env_steps, total_env_steps, update_step, eval_return, best_eval_return, ...}
-    summary.json        written at every checkpoint and at the end (see Trainer.summary)
+    summary.json        written at every checkpoint and at the end (rswa_core.run.reporting.RunReporter.summary)
     checkpoints/latest  the trainer's state (see Trainer.state; rswa_core.run.checkpoint's two files)
     runner.log          one line per start, resume and finish, with the driver (local or distributed)
     tensorboard/        the distributed learner's TensorBoard scalars
@@ -24,6 +24,7 @@ An experiment directory holds experiment.yaml (its spec), a run directory per ce
 from __future__ import annotations
 
 import json
+import math
 import os
 import threading
 import time
@@ -32,6 +33,7 @@ from pathlib import Path
 import yaml
 
 from rswa_core.config import ConfigError, TrainConfig, from_dict, to_dict
+from rswa_core.progress import duration
 
 CONFIG, EVALUATIONS, EPISODES, STATS = "config.yaml", "evaluations.jsonl", "episodes.jsonl", "stats.jsonl"
 PROGRESS, SUMMARY, CHECKPOINT = "progress.json", "summary.json", Path("checkpoints") / "latest"
@@ -63,6 +65,34 @@ def read_summary(run_dir: str | Path, missing=_REQUIRED) -> dict:
         if missing is _REQUIRED:
             raise
         return missing
+
+
+STOP_AT_RETURN_MET = "stop_at_return_met"  # summary.json's and the checkpoint's key: the evaluation that met it
+
+
+def stop_at_return_met(record: dict) -> dict | None:
+    """The evaluation that met stop_at_return, as a summary, a checkpoint's state or a report's
+    record holds it: {stop_at_return, return, env_steps, update_step, wall_s}, or None. Records
+    written before the name was one (stopped_at_target, reached_target, with a threshold) read the same."""
+    met = record.get(STOP_AT_RETURN_MET, record.get("stopped_at_target", record.get("reached_target")))
+    if met and "threshold" in met:
+        met = {"stop_at_return": met["threshold"], **{k: v for k, v in met.items() if k != "threshold"}}
+    return met
+
+
+def summary_line(summary: dict) -> str:
+    """What a run's summary.json says, in one line: how it ended, its evaluations and its time."""
+    met = stop_at_return_met(summary)
+    if met:
+        how = f"reached stop_at_return {met['stop_at_return']:g} (eval return {met['return']:.1f})"
+    else:
+        how = "finished" if summary["finished"] else "stopped"
+    line = (f"{how} after {summary['env_steps']} env steps and {summary['update_step']} updates in "
+            f"{duration(summary.get('wall_s', 0.0))}; eval return {summary['eval_return']:.1f}")
+    best = summary.get("best_eval_return", math.nan)
+    if not math.isnan(best) and best != summary["eval_return"]:
+        line += f" (best {best:.1f} at {summary['best_eval_env_steps']})"
+    return line
 
 
 def read_progress(run_dir: str | Path) -> dict | None:

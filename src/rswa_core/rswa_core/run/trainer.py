@@ -32,7 +32,7 @@ from rswa_core.agents.networks import ActionScale
 from rswa_core.progress import PhaseTimes, RunClock
 from rswa_core.run.evaluation import Evaluator
 from rswa_core.run.reporting import RunFacts, RunReporter
-from rswa_core.run.run_dir import RunLog, new_run_dir, read_config
+from rswa_core.run.run_dir import STOP_AT_RETURN_MET, RunLog, new_run_dir, read_config, stop_at_return_met
 from rswa_core.run.schedule import make_schedule
 from rswa_core.data.transitions import Transitions, episode_segments
 
@@ -239,7 +239,8 @@ class Trainer:
         return updates
 
     def update_due(self) -> bool:
-        return self.evaluator.target is None and self.schedule.update_due(self.env_steps, self.learner.update_step)
+        return (self.evaluator.stop_at_return_met is None
+                and self.schedule.update_due(self.env_steps, self.learner.update_step))
 
     def update(self) -> bool:
         """One update if one is due (PPO: one iteration over a full rollout). False: none was due."""
@@ -257,7 +258,7 @@ class Trainer:
     def env_steps_allowed(self, lead: int) -> int:
         """How far actors may run ahead: the flow-control budget that keeps the schedule above.
         lead: env steps they may run ahead of the update-to-data ratio (off-policy only)."""
-        if self.evaluator.target is not None:
+        if self.evaluator.stop_at_return_met is not None:
             return self.env_steps
         return self.schedule.env_steps_allowed(self.env_steps, self.learner.update_step, lead)
 
@@ -266,7 +267,7 @@ class Trainer:
 
     def done(self) -> bool:
         """The budget is spent and learned from, or an evaluation met stop_at_return."""
-        return self.evaluator.target is not None or (self.env_steps >= self.cfg.total_env_steps
+        return self.evaluator.stop_at_return_met is not None or (self.env_steps >= self.cfg.total_env_steps
                                                    and not self.update_due())
 
     def wall_s(self) -> float:
@@ -308,7 +309,7 @@ class Trainer:
         episodes."""
         s = {"learner": self.learner.state(), "env_steps": self.env_steps, "policy_version": self.policy_version,
              "next_eval": self.evaluator.next_at, "seeded": self.seeded, "acting": self._read_acting_state(),
-             "wall_s": self.wall_s(), "cpu_s": self.cpu_s(), "reached_target": self.evaluator.target,
+             "wall_s": self.wall_s(), "cpu_s": self.cpu_s(), STOP_AT_RETURN_MET: self.evaluator.stop_at_return_met,
              "machines": self.machines}
         buffer_state = self.buffer.state() if self.save_replay else None
         if buffer_state is not None:
@@ -321,7 +322,7 @@ class Trainer:
         self.learner.load_state(s["learner"])
         self.env_steps, self.policy_version = int(s["env_steps"]), int(s["policy_version"])
         self.seeded = int(s["seeded"])
-        self.evaluator.next_at, self.evaluator.target = int(s["next_eval"]), s.get("reached_target")
+        self.evaluator.next_at, self.evaluator.stop_at_return_met = int(s["next_eval"]), stop_at_return_met(s)
         self.resumed_acting_state = s["acting"]
         self.clock = RunClock(float(s.get("wall_s", 0.0)), float(s.get("cpu_s", 0.0)))
         here = self.machines[-1]
@@ -356,7 +357,7 @@ class Trainer:
         self.finished = True
         self.clock.stop()
         summary = self.checkpoint()
-        reached = " (stop_at_return reached)" if self.evaluator.target else ""
+        reached = " (stop_at_return reached)" if self.evaluator.stop_at_return_met else ""
         self.note(f"finished at env step {self.env_steps}{reached}")
         return summary
 
