@@ -230,11 +230,11 @@ def test_the_report_times_every_seed_to_the_threshold_and_counts_those_that_neve
 
 @pytest.mark.process
 def test_a_cell_process_refuses_what_is_not_a_run_directory_in_one_line(tmp_path):
-    from rswa_runner import local_run
+    from rswa_runner import local
 
-    done = subprocess.run(local_run.command(tmp_path / "missing", 1000), capture_output=True, text=True, timeout=120)
+    done = subprocess.run(local.command(tmp_path / "missing", 1000), capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and "Traceback" not in done.stderr
-    assert done.stderr.strip().splitlines() == [f"python -m rswa_runner.local_run: {tmp_path / 'missing'} is not a "
+    assert done.stderr.strip().splitlines() == [f"python -m rswa_runner.local: {tmp_path / 'missing'} is not a "
                                                 f"run directory (no {CONFIG})"]
 
 

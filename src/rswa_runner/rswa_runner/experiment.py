@@ -2,7 +2,7 @@
 varied one at a time in `vary:`), resumable, with one progress view over the whole grid: N cells at a
 time on this machine, or (--ray) each cell wherever a Ray cluster has the resources it asks for.
 
-Each cell is a local run (`rswa_runner.local_run`, as `rswa train --local`) in its own process and
+Each cell is a local run (`rswa_runner.local`, as `rswa train --local`) in its own process and
 run directory. A finished cell (summary.json says finished) is never rerun; an unfinished one
 continues from its checkpoint, also when Ray restarts it on another node because its node died.
 --recorded REPORT_DIR: a cell that a report of this experiment holds finished (its runs.json) is not
@@ -25,7 +25,7 @@ from rswa_core.config import ConfigError, load_config, merge, overrides_from_ite
 from rswa_core.options import default
 from rswa_core.run.run_dir import CELL_LOG, CHECKPOINT, EXPERIMENT_SPEC, new_run_dir, read_progress, read_summary
 from rswa_core.signals import stop_on_signals
-from rswa_runner import local_run
+from rswa_runner import local
 from rswa_runner.placement import Local, RayCluster, Resources, connect, resources_from, stop_together
 
 SPEC_DIR = Path(__file__).resolve().parent / "experiments"
@@ -337,7 +337,7 @@ def _run_cells(spec: ExperimentSpec, out: Path, grid: list[Cell], todo: list[Cel
             while todo and len(running) < limit:
                 cell = todo.pop(0)
                 run_dir = out / cell.path
-                cmd = local_run.command(run_dir.resolve(), spec.checkpoint_every)
+                cmd = local.command(run_dir.resolve(), spec.checkpoint_every)
                 running[cell] = (hosts.start(str(cell), cmd, run_dir / CELL_LOG, resources=spec.resources,
                                              append=True), time.monotonic())
             for cell, (proc, t0) in list(running.items()):

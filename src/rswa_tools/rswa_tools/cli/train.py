@@ -129,7 +129,11 @@ def run(args) -> int:
             if args.robots and not cfg.env.startswith("ros:"):
                 raise ConfigError(f"--robots drives ros: envs, not {cfg.env}")
             run_dir = new_run_dir(args.out or default_run_dir(cfg), cfg)
-        return train_local(run_dir, args) if args.local else train_distributed(run_dir, args)
+        if args.local:
+            from rswa_runner import local
+
+            return local.train(run_dir, args.checkpoint_every)
+        return train_distributed(run_dir, args)
     except ValueError as e:  # ConfigError, EnvError, BagError: one line
         print(f"rswa train: {e}", file=sys.stderr)
         return 2
@@ -151,9 +155,3 @@ def train_distributed(run_dir: Path, args) -> int:
                      actor_cpus=args.actor_cpus or ACTOR_CPUS, use_sim_time=args.use_sim_time)
     finally:
         hosts.close()
-
-
-def train_local(run_dir: Path, args) -> int:
-    from rswa_runner.local_run import train_local
-
-    return train_local(run_dir, args.checkpoint_every)

@@ -1,9 +1,10 @@
 """One run in this process, without DDS (`rswa train --local`, and each experiment cell):
 
-    python -m rswa_runner.local_run RUN_DIR [--checkpoint-every STEPS]
+    python -m rswa_runner.local RUN_DIR [--checkpoint-every STEPS]
 
 It continues RUN_DIR from its latest checkpoint, or starts it from its config. Ctrl-C or SIGTERM
-checkpoints, then exits 130; a finished run exits 0.
+checkpoints, then exits 130; a finished run exits 0. "local" names this run in every layer: the
+loop is rswa_core.run.local, this is its process, `rswa train --local` its flag.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from rswa_core.options import add_option_flag, default
 from rswa_core.signals import stop_on_signals
 
 
-def train_local(run_dir: Path, checkpoint_every: int = default("checkpoint_every")) -> int:
+def train(run_dir: Path, checkpoint_every: int = default("checkpoint_every")) -> int:
     # Here, not at the top: the experiment runner imports this module for command() alone, and the
     # CLI answers --help and bad flags without loading torch.
     from rswa_core.run.local import run_local
@@ -40,17 +41,17 @@ def _seed_from_bag(trainer, bag, log):
 
 
 def command(run_dir: Path, checkpoint_every: int) -> list[str]:
-    """The process that runs train_local(run_dir): what the experiment runner starts per cell."""
+    """The process that runs train(run_dir): what the experiment runner starts per cell."""
     return [sys.executable, "-m", __name__, str(run_dir), "--checkpoint-every", str(checkpoint_every)]
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m rswa_runner.local_run", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m rswa_runner.local", description=__doc__.split("\n\n")[0])
     p.add_argument("run_dir", type=Path)
     add_option_flag(p, "checkpoint_every", metavar="STEPS")
     args = p.parse_args(argv)
     try:
-        return train_local(args.run_dir, args.checkpoint_every)
+        return train(args.run_dir, args.checkpoint_every)
     except ValueError as e:  # ConfigError, EnvError, BagError: one line
         print(f"{p.prog}: {e}", file=sys.stderr)
         return 2
