@@ -743,6 +743,44 @@ def steps_until_the_pole_falls(states) -> int | None:
     return next((k for k, s in enumerate(states) if abs(s[1]) > 0.2), None)
 
 
+class RobotWatch:
+    """This process watching the robot under /namespace: every state it publishes and every command
+    it gets, and its reset service."""
+
+    def __init__(self, node, namespace: str, reliability):
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64MultiArray
+        from std_srvs.srv import Trigger
+
+        self.states, self.commands = [], []
+        self.state_sub = node.create_subscription(
+            JointState, f"/{namespace}/joint_states",
+            lambda m: self.states.append(np.asarray([*m.position, *m.velocity], np.float32)),
+            QoSProfile(depth=1000, reliability=reliability))
+        node.create_subscription(Float64MultiArray, f"/{namespace}/command",
+                                 lambda m: self.commands.append(list(m.data)),
+                                 QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+        self.reset = node.create_client(Trigger, f"/{namespace}/reset")
+
+    def robot_up(self) -> bool:
+        return bool(self.state_sub.get_publisher_count()) and self.reset.service_is_ready()
+
+    def states_after_a_reset(self, executor, n: int = 400) -> int:
+        """Once the policy node acts (a command other than the safe zero), resets the robot and
+        watches n states or a fall; returns the index of the first state after the reset."""
+        from helpers import spin_until
+        from std_srvs.srv import Trigger
+
+        spin_until(executor, lambda: any(c != [0.0] for c in self.commands), 60, "the policy node's first action")
+        future = self.reset.call_async(Trigger.Request())
+        spin_until(executor, future.done, 30, "the reset")
+        start = len(self.states)
+        spin_until(executor, lambda: len(self.states) >= start + n or steps_until_the_pole_falls(self.states[start:]),
+                   60, f"{n} states after the reset, or a fall")
+        return start
+
+
 @pytest.mark.process
 def test_the_policy_node_on_the_robot_node_acts_as_exported_and_outlasts_random(ros_env, tmp_path, listener):
     """The policy node reads the robot's JointState through the env config the policy trained on, and
@@ -750,33 +788,20 @@ def test_the_policy_node_on_the_robot_node_acts_as_exported_and_outlasts_random(
     at 100 Hz (4x real time), holding the newest command. A learned policy keeps the pole up for 400
     steps after a reset; random actions on a lockstep robot drop it within a few dozen."""
     from helpers import spin_until, start_node, stop
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rclpy.qos import ReliabilityPolicy
     from rswa_core.run.export import load_policy
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64MultiArray
-    from std_srvs.srv import Trigger
 
     node, executor = listener
-    states, commands = [], []
-    state_sub = node.create_subscription(
-        JointState, "/p/joint_states", lambda m: states.append(np.asarray([*m.position, *m.velocity], np.float32)),
-        QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
-    node.create_subscription(Float64MultiArray, "/p/command", lambda m: commands.append(list(m.data)),
-                             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
-    reset = node.create_client(Trigger, "/p/reset")
+    watch = RobotWatch(node, "p", ReliabilityPolicy.RELIABLE)
+    states, commands = watch.states, watch.commands
     procs = [robot(ros_env, tmp_path, "p", "rate:=100.0")]
     try:
-        spin_until(executor, lambda: state_sub.get_publisher_count() and reset.service_is_ready(), 60, "the robot")
+        spin_until(executor, watch.robot_up, 60, "the robot")
         procs.append(start_node("rswa_actor.policy_node", [
             f"policy_file:={FIXTURE_POLICY}", f"env_config:={PENDULUM}", "robot_namespace:=p", "max_obs_age:=0.5",
             "autostart:=true"], ros_env, tmp_path / "policy.log"))
         # Until its first observation it sends the safe action (zero); then the policy's.
-        spin_until(executor, lambda: any(c != [0.0] for c in commands), 60, "the policy node's first action")
-        future = reset.call_async(Trigger.Request())
-        spin_until(executor, future.done, 30, "the reset")
-        start = len(states)
-        spin_until(executor, lambda: len(states) >= start + 400 or steps_until_the_pole_falls(states[start:]),
-                   60, "400 states after the reset, or a fall")
+        start = watch.states_after_a_reset(executor)
         kept_up = steps_until_the_pole_falls(states[start:]) or len(states) - start
     finally:
         stop(*procs)
@@ -810,19 +835,11 @@ def test_the_policy_node_drives_a_best_effort_robot_that_comes_up_after_it(ros_e
     import sys
 
     from helpers import spin_until, start_node, stop
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64MultiArray
-    from std_srvs.srv import Trigger
+    from rclpy.qos import ReliabilityPolicy
 
     node, executor = listener
-    states, commands = [], []
-    state_sub = node.create_subscription(
-        JointState, "/p/joint_states", lambda m: states.append(np.asarray([*m.position, *m.velocity], np.float32)),
-        QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT))
-    node.create_subscription(Float64MultiArray, "/p/command", lambda m: commands.append(list(m.data)),
-                             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
-    reset = node.create_client(Trigger, "/p/reset")
+    watch = RobotWatch(node, "p", ReliabilityPolicy.BEST_EFFORT)
+    states = watch.states
     common = [f"policy_file:={FIXTURE_POLICY}", f"env_config:={PENDULUM}", "robot_namespace:=p", "max_obs_age:=0.5",
               "autostart:=true"]
     strict_args = [a for p in [*common, "reliability:=reliable"] for a in ("-p", p)]
@@ -835,13 +852,8 @@ def test_the_policy_node_drives_a_best_effort_robot_that_comes_up_after_it(ros_e
         spin_until(executor, lambda: "reading /p/joint_states reliable" in (tmp_path / "policy.log").read_text(), 60,
                    "the policy node up, before the robot")
         procs.append(robot(ros_env, tmp_path, "p", "rate:=100.0", "state_reliability:=best_effort"))
-        spin_until(executor, lambda: state_sub.get_publisher_count() and reset.service_is_ready(), 60, "the robot")
-        spin_until(executor, lambda: any(c != [0.0] for c in commands), 60, "the policy node's first action")
-        future = reset.call_async(Trigger.Request())
-        spin_until(executor, future.done, 30, "the reset")
-        start = len(states)
-        spin_until(executor, lambda: len(states) >= start + 400 or steps_until_the_pole_falls(states[start:]),
-                   60, "400 states after the reset, or a fall")
+        spin_until(executor, watch.robot_up, 60, "the robot")
+        start = watch.states_after_a_reset(executor)
         spin_until(executor, lambda: "cannot match" in (tmp_path / "strict.log").read_text(), 30, "the warning")
     finally:
         stop(*procs)

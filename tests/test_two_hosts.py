@@ -12,7 +12,7 @@ import time
 
 import pytest
 
-from helpers import learner_params, stats_records, wait_for
+from helpers import learner_params, stats_records, stop, wait_for
 
 from rswa_bench.link import cannot_make_hosts, in_host, make_lossy
 from rswa_bench.link import two_hosts as hosts_joined_by_a_veth
@@ -83,13 +83,7 @@ def test_two_hosts_survive_a_cut_link(two_hosts, ros_env, tmp_path):
         assert all(r["env_steps_per_s"] == 0 for r in during[1:]), "the cut shows as no data in the stats"
         assert any(r["num_actors"] == 0 for r in during), "the actor counts as gone while the link is down"
     finally:
-        for p in (actor, learner):
-            p.send_signal(signal.SIGINT)
-        for p in (actor, learner):
-            try:
-                p.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        stop(actor, learner)
 
 
 LOSS, CAP = 0.10, "4mbit"  # a robot on poor Wi-Fi: packets lost at random, and a cap that queues
@@ -126,14 +120,7 @@ def test_a_lossy_link_delivers_every_transition_once_and_the_policies(two_hosts,
         wait_for(lambda: stats_records(out)[-1]["env_steps"] == sent, 60, f"the learner to hold all {sent} steps",
                  learner)
     finally:
-        for p in (actor, learner):
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        for p in (actor, learner):
-            try:
-                p.wait(timeout=60)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        stop(actor, learner, timeout=60)
     summary = read_summary(out)
     replay = load_checkpoint(out / CHECKPOINT)[0]["replay"]["arrays"]
     rows = {replay["obs"][i].tobytes() + replay["next_obs"][i].tobytes() for i in range(len(replay["reward"]))}

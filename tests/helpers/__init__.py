@@ -147,13 +147,14 @@ def start_node(module: str, params: list[str], env, log: Path):
                             stdout=open(log, "w"), stderr=subprocess.STDOUT, start_new_session=True)
 
 
-def stop(*procs):
+def stop(*procs, timeout: float = 30):
+    """Ctrl-C to each process still running, then a SIGKILL to any not gone within timeout s."""
     for p in procs:
         if p.poll() is None:
             p.send_signal(signal.SIGINT)
     for p in procs:
         try:
-            p.wait(timeout=30)
+            p.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
             p.kill()
 
