@@ -1,11 +1,14 @@
 """The trainer: everything about a run except where its transitions come from.
 
 It owns the learner, its data schedule (rswa_core.run.schedule: the replay or rollout buffer, when an
-update is due, how far actors may run ahead) and the batches it draws (data.buffers.BatchSource),
-its evaluator (rswa_core.run.evaluation), the checkpoint schedule, and its run directory (written
-through run_dir.RunLog alone; its reports by rswa_core.run.reporting). Two drivers feed it and call step() after their
-data: `rswa_core.run.local` steps an env in this process, and the learner node takes batches from DDS.
-Either can resume the other's run, since both write one checkpoint schema.
+update is due, how far actors may run ahead), the checkpoint schedule and its run directory (written
+through run_dir.RunLog alone). Three parts hold a role each: the batches it draws
+(data.buffers.BatchSource), its evaluations (run.evaluation.Evaluator) and its reports
+(run.reporting.RunReporter).
+
+Two drivers feed it and call step() after their data: `rswa_core.run.local` steps an env in this
+process, and the learner node takes batches from DDS. Either can resume the other's run, since both
+write one checkpoint schema.
 
 Thread-safe where the learner node needs it: add() (its executor thread) and update() (its update
 thread) share the buffer under one lock.
