@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 
 from . import bag, bench, experiment, export, foxglove, keygen, monitor, plot, record, replay, report, topic, train
-from .flags import Parser
+from .flags import Parser, error_line
 
 COMMANDS = (train, experiment, report, record, bag, replay, topic, monitor, plot, foxglove, bench, keygen, export)
 
@@ -29,7 +29,6 @@ def main(argv=None) -> int:
         if choices is not None:  # a flag of another choice of a command such as rswa bench: refused by name
             print(choices.refusal(getattr(args, choices.dest), extra), file=sys.stderr)
         else:
-            print(f"rswa {args.command}: unrecognized arguments: {' '.join(extra)} (see rswa {args.command} --help)",
-                  file=sys.stderr)
+            print(error_line(f"rswa {args.command}", f"unrecognized arguments: {' '.join(extra)}"), file=sys.stderr)
         return 2
     return args.func(args)

@@ -9,11 +9,16 @@ import argparse
 from dataclasses import dataclass
 
 
+def error_line(prog: str, message: str) -> str:
+    """A CLI error in one line, naming the (sub)command and where its help is."""
+    return f"{prog}: {message} (see {prog} --help)"
+
+
 class Parser(argparse.ArgumentParser):
-    """An argparse parser whose errors are one line, naming the (sub)command and where its help is."""
+    """An argparse parser whose errors are one line (error_line)."""
 
     def error(self, message: str):
-        self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
+        self.exit(2, error_line(self.prog, message) + "\n")
 
 
 @dataclass(frozen=True)
@@ -48,8 +53,7 @@ class Choices:
                 readers = [c for c, reads in self.flags.items() if dest in reads]
                 readers = ", ".join(readers[:-1]) + " and " + readers[-1] if len(readers) > 1 else readers[0]
                 return f"{self.command} {choice}: --{dest.replace('_', '-')} applies to {self.command} {readers} only"
-        return (f"{self.command} {choice}: unrecognized arguments: {' '.join(extra)} "
-                f"(see {self.command} {choice} --help)")
+        return error_line(f"{self.command} {choice}", f"unrecognized arguments: {' '.join(extra)}")
 
 
 def add_choices(parser: argparse.ArgumentParser, command: str, dest: str, flags: dict[str, dict], specs: list[Flag],
